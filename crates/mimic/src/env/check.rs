@@ -1,0 +1,1 @@
+//! The environment contract checker (filled in below).

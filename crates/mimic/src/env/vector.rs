@@ -1,0 +1,1 @@
+//! Vector environments (placeholder module filled in below).

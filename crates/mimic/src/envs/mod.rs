@@ -1,0 +1,45 @@
+//! Built-in environments and the registry that makes them by id.
+//!
+//! Classic control (exact to Gymnasium 1.x, seeds included): `CartPole-v1`, `MountainCar-v0`,
+//! `MountainCarContinuous-v0`, `Acrobot-v1`, `Pendulum-v1`. Tabular MDPs with their full model
+//! (see [`crate::tabular`]): `FrozenLake-v1` (4x4, and `FrozenLake8x8-v1`; slippery or not),
+//! `CliffWalking-v0`, a configurable `GridWorld`, and the lecture's `DistributionShift-v0`.
+//!
+//! [`make`] returns the environment wrapped in its [`TimeLimit`](crate::env::TimeLimit), as
+//! `gymnasium.make` does.
+
+use crate::env::{EnvError, EnvSpec, Simulator};
+
+/// Make a registered environment by id, wrapped in its time limit.
+pub fn make(id: &str) -> Result<Box<dyn Simulator>, EnvError> {
+    registry()
+        .iter()
+        .find(|e| e.id == id)
+        .map(|e| (e.make)())
+        .ok_or_else(|| {
+            let known: Vec<&str> = registry().iter().map(|e| e.id).collect();
+            EnvError::Make(format!("unknown environment id '{id}'; known ids: {}", known.join(", ")))
+        })
+}
+
+/// One registry entry.
+pub struct Registered {
+    /// The id, as in Gymnasium where the env exists there.
+    pub id: &'static str,
+    /// One line on what it is.
+    pub description: &'static str,
+    /// Constructor (with the time limit applied).
+    pub make: fn() -> Box<dyn Simulator>,
+}
+
+/// Every built-in environment.
+pub fn registry() -> &'static [Registered] {
+    &REGISTRY
+}
+
+/// The specs of every built-in environment (for `mimic envs`).
+pub fn specs() -> Vec<EnvSpec> {
+    registry().iter().map(|e| (e.make)().spec().clone()).collect()
+}
+
+static REGISTRY: [Registered; 0] = [];

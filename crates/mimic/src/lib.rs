@@ -1,0 +1,13 @@
+//! # mimic
+//!
+//! Imitation learning (Behavior Cloning, DAgger) and value-based reinforcement learning, with
+//! environments that reproduce Gymnasium's numbers exactly.
+//!
+//! The crate is organised by folders, each a layer; dependencies point one way
+//! (`env` ← `envs`, `data`, `approx`, `experts` ← `algos` ← `eval`): algorithms never name a
+//! concrete environment. See `ARCHITECTURE.md` in the repository for the code map.
+#![warn(missing_docs)]
+
+pub mod env;
+pub mod envs;
+pub mod rng;
