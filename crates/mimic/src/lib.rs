@@ -11,3 +11,9 @@
 pub mod env;
 pub mod envs;
 pub mod rng;
+pub mod policy;
+pub mod algos;
+pub mod approx;
+pub mod data;
+pub mod online;
+pub mod experts;

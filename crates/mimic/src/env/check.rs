@@ -1,1 +1,1 @@
-//! The environment contract checker (filled in below).
+//! The environment contract checker.

@@ -1,1 +1,1 @@
-//! Vector environments (placeholder module filled in below).
+//! Vector environments: N copies stepped together.

@@ -8,16 +8,18 @@
 //! [`make`] returns the environment wrapped in its [`TimeLimit`](crate::env::TimeLimit), as
 //! `gymnasium.make` does.
 
+pub mod classic;
+pub mod toytext;
+
 use crate::env::{EnvError, EnvSpec, Simulator};
 
 /// Make a registered environment by id, wrapped in its time limit.
 pub fn make(id: &str) -> Result<Box<dyn Simulator>, EnvError> {
     registry()
-        .iter()
         .find(|e| e.id == id)
         .map(|e| (e.make)())
         .ok_or_else(|| {
-            let known: Vec<&str> = registry().iter().map(|e| e.id).collect();
+            let known: Vec<&str> = registry().map(|e| e.id).collect();
             EnvError::Make(format!("unknown environment id '{id}'; known ids: {}", known.join(", ")))
         })
 }
@@ -33,13 +35,16 @@ pub struct Registered {
 }
 
 /// Every built-in environment.
-pub fn registry() -> &'static [Registered] {
-    &REGISTRY
+pub fn registry() -> impl Iterator<Item = &'static Registered> {
+    classic::ENTRIES.iter().chain(toytext::ENTRIES.iter())
 }
 
 /// The specs of every built-in environment (for `mimic envs`).
 pub fn specs() -> Vec<EnvSpec> {
-    registry().iter().map(|e| (e.make)().spec().clone()).collect()
+    registry().map(|e| (e.make)().spec().clone()).collect()
 }
 
-static REGISTRY: [Registered; 0] = [];
+/// The scripted controller ("heuristic" policy) for an env id, if it has one.
+pub fn heuristic(id: &str) -> Option<Box<dyn crate::policy::Policy>> {
+    classic::heuristic(id)
+}

@@ -1,0 +1,2 @@
+//! Algorithms, one file each. They take a config and explicit generators, and never name a
+//! concrete environment.

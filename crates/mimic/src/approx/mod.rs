@@ -1,0 +1,1 @@
+//! Function approximators: tabular, linear in features, neural.

@@ -1,0 +1,1 @@
+//! Trajectories, datasets and their Parquet (Minari) storage.

@@ -1,0 +1,1 @@
+//! Experts that label the states a learner visits.

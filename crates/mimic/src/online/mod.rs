@@ -1,0 +1,1 @@
+//! Online learning: Follow-the-Regularized-Leader, online gradient descent, regret.
