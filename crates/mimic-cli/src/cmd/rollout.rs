@@ -1,0 +1,149 @@
+//! `mimic rollout`: run a policy in an environment, report returns, optionally save trajectories.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use mimic::env::{Action, Space};
+use mimic::policy::{Policy, RandomPolicy};
+use serde::Serialize;
+
+/// Arguments of `mimic rollout`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Environment id (see `mimic envs`).
+    #[arg(long)]
+    env: String,
+    /// `random`, `heuristic`, or `actions:FILE` (a JSON array of actions replayed from reset(seed)).
+    #[arg(long, default_value = "random")]
+    policy: String,
+    /// Episodes to run (ignored by `actions:FILE`, which runs until its actions run out).
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// Seed of the first episode's reset; episode k resets with seed + k.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Write the trajectories here: a `.parquet` file, or a folder for Minari's dataset layout.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Overwrite `--out` if it exists.
+    #[arg(long)]
+    force: bool,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Serialize)]
+struct Report {
+    env: String,
+    policy: String,
+    episodes: usize,
+    steps: usize,
+    mean_return: f64,
+    std_return: f64,
+    min_return: f64,
+    max_return: f64,
+    mean_length: f64,
+    out: Option<String>,
+}
+
+/// Parse a JSON array of actions for `space`, naming the file and the index on errors.
+pub fn read_actions(path: &Path, space: &Space) -> Result<Vec<Action>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read actions file {}", path.display()))?;
+    let values: Vec<serde_json::Value> = serde_json::from_str(&text)
+        .with_context(|| format!("{}: expected a JSON array of actions", path.display()))?;
+    values
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let a = match (space, v) {
+                (Space::Discrete(_), serde_json::Value::Number(n)) => match n.as_u64() {
+                    Some(k) => Action::Discrete(k as usize),
+                    None => bail!("{}: action {i} is {n}, expected a non-negative integer", path.display()),
+                },
+                (Space::Box(_), serde_json::Value::Array(xs)) => {
+                    let mut out = Vec::with_capacity(xs.len());
+                    for x in xs {
+                        match x.as_f64() {
+                            Some(f) => out.push(f as f32),
+                            None => bail!("{}: action {i} has a non-number entry {x}", path.display()),
+                        }
+                    }
+                    Action::continuous(&out)
+                }
+                (Space::Box(_), serde_json::Value::Number(n)) => Action::continuous(&[n.as_f64().unwrap_or(f64::NAN) as f32]),
+                (Space::Discrete(_), other) => bail!("{}: action {i} is {other}, expected an integer for {space}", path.display()),
+                (Space::Box(_), other) => bail!("{}: action {i} is {other}, expected an array of numbers for {space}", path.display()),
+            };
+            if !space.contains(&a) {
+                bail!("{}: action {i} ({v}) is not in the action space {space}", path.display());
+            }
+            Ok(a)
+        })
+        .collect()
+}
+
+/// Build the policy named by `spec` for env `id`.
+pub fn build_policy(spec: &str, id: &str, space: &Space) -> Result<Box<dyn Policy>> {
+    match spec {
+        "random" => Ok(Box::new(RandomPolicy::new(space.clone()))),
+        "heuristic" => mimic::envs::heuristic(id).with_context(|| {
+            let with: Vec<&str> = mimic::envs::registry().filter(|e| mimic::envs::heuristic(e.id).is_some()).map(|e| e.id).collect();
+            format!("{id} has no heuristic controller; environments with one: {}", with.join(", "))
+        }),
+        other => bail!("unknown policy '{other}': expected random, heuristic or actions:FILE"),
+    }
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let mut env = super::make_env(&args.env)?;
+    if let Some(out) = &args.out {
+        crate::output::check_fresh(out, args.force)?;
+    }
+    let spec = env.spec().clone();
+    let (trajectories, policy_name) = if let Some(file) = args.policy.strip_prefix("actions:") {
+        let actions = read_actions(Path::new(file), &spec.action_space)?;
+        (mimic::eval::replay_actions(&mut *env, &actions, args.seed)?, format!("actions:{file}"))
+    } else {
+        let mut policy = build_policy(&args.policy, &args.env, &spec.action_space)?;
+        let mut rng = mimic::rng::split(args.seed, "policy");
+        let name = policy.name();
+        (mimic::eval::rollouts(&mut *env, &mut *policy, args.episodes, args.seed, &mut rng)?, name)
+    };
+    let stats = mimic::eval::ReturnStats::from_trajectories(&trajectories);
+    let mut written = None;
+    if let Some(out) = &args.out {
+        let dataset = mimic::data::Dataset::new(
+            format!("mimic/{}/{}-v0", spec.id, policy_name.split(':').next().unwrap_or("policy")),
+            &spec,
+            trajectories,
+        )?
+        .with_algorithm(&policy_name);
+        mimic::data::write_dataset(out, &dataset, args.force)?;
+        written = Some(out.display().to_string());
+    }
+    let steps = stats.total_steps;
+    let report = Report {
+        env: spec.id.clone(),
+        policy: policy_name,
+        episodes: stats.episodes,
+        steps,
+        mean_return: stats.mean_return,
+        std_return: stats.std_return,
+        min_return: stats.min_return,
+        max_return: stats.max_return,
+        mean_length: stats.mean_length,
+        out: written,
+    };
+    if args.json {
+        return super::print_json(&report);
+    }
+    println!(
+        "{}  {}  {} episodes, {} steps: return {:.2} ± {:.2} (min {:.2}, max {:.2}), length {:.1}",
+        report.env, report.policy, report.episodes, report.steps, report.mean_return, report.std_return, report.min_return, report.max_return, report.mean_length
+    );
+    if let Some(o) = &report.out {
+        println!("wrote {o}");
+    }
+    Ok(())
+}
