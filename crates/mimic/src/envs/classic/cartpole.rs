@@ -123,6 +123,8 @@ impl Env for CartPole {
         theta_dot += TAU * thetaacc;
         self.state = [x, x_dot, theta, theta_dot];
 
+        // Literally as cartpole.py (a NaN state does not terminate, unlike `!range.contains`).
+        #[allow(clippy::manual_range_contains)]
         let terminated = x < -X_THRESHOLD
             || x > X_THRESHOLD
             || theta < -THETA_THRESHOLD
