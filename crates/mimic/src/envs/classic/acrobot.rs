@@ -92,7 +92,9 @@ fn dsdt(s: &[f64; 5]) -> [f64; 5] {
 fn rk4(y0: &[f64; 5]) -> [f64; 5] {
     let dt = DT - 0.0; // t[1] - t[0]
     let dt2 = dt / 2.0;
-    let axpy = |y: &[f64; 5], h: f64, k: &[f64; 5]| -> [f64; 5] { std::array::from_fn(|i| y[i] + h * k[i]) };
+    let axpy = |y: &[f64; 5], h: f64, k: &[f64; 5]| -> [f64; 5] {
+        std::array::from_fn(|i| y[i] + h * k[i])
+    };
     let k1 = dsdt(y0);
     let k2 = dsdt(&axpy(y0, dt2, &k1));
     let k3 = dsdt(&axpy(y0, dt2, &k2));
@@ -203,7 +205,8 @@ impl Env for Acrobot {
         let scale = 2.0; // cells per link length
         let at = |x: f64, y: f64| -> Option<(usize, usize)> {
             let (col, row) = ((c + scale * x).round(), (c - scale * y).round());
-            (col >= 0.0 && row >= 0.0 && col < N as f64 && row < N as f64).then_some((row as usize, col as usize))
+            (col >= 0.0 && row >= 0.0 && col < N as f64 && row < N as f64)
+                .then_some((row as usize, col as usize))
         };
         // the goal: tip height −cos θ₁ − cos(θ₁+θ₂) > 1 above the pivot
         if let Some((row, _)) = at(0.0, 1.0) {

@@ -192,7 +192,13 @@ mod tests {
     #[test]
     #[ignore = "prints the measured returns: cargo test -p mimic --lib heuristics -- --ignored --nocapture"]
     fn print_heuristic_returns() {
-        for id in ["CartPole-v1", "MountainCar-v0", "MountainCarContinuous-v0", "Acrobot-v1", "Pendulum-v1"] {
+        for id in [
+            "CartPole-v1",
+            "MountainCar-v0",
+            "MountainCarContinuous-v0",
+            "Acrobot-v1",
+            "Pendulum-v1",
+        ] {
             let r = returns(id, 20);
             let min = r.iter().cloned().fold(f64::INFINITY, f64::min);
             println!("{id}: mean {:.3} min {min:.3}", mean(&r));

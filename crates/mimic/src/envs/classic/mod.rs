@@ -271,7 +271,11 @@ mod tests {
             ("Acrobot-v1", vec![Action::Discrete(3), Action::Discrete(usize::MAX)]),
             (
                 "Pendulum-v1",
-                vec![Action::Discrete(1), Action::continuous(&[f32::NAN]), Action::continuous(&[1.0, 1.0])],
+                vec![
+                    Action::Discrete(1),
+                    Action::continuous(&[f32::NAN]),
+                    Action::continuous(&[1.0, 1.0]),
+                ],
             ),
         ];
         for (id, actions) in bad {
@@ -314,13 +318,19 @@ mod tests {
             let a = action(id, 0);
             assert!(matches!(env.step(&a, &mut obs), Err(EnvError::NeedsReset { .. })), "{id}");
             let mut short = vec![0.0; dim - 1];
-            assert!(matches!(env.reset(Some(0), &mut short), Err(EnvError::ObsBuffer { .. })), "{id}");
+            assert!(
+                matches!(env.reset(Some(0), &mut short), Err(EnvError::ObsBuffer { .. })),
+                "{id}"
+            );
             env.reset(Some(0), &mut obs).unwrap();
             assert!(matches!(env.step(&a, &mut short), Err(EnvError::ObsBuffer { .. })), "{id}");
             assert!(!env.render_text().is_empty(), "{id}");
         }
         // The bare envs refuse to step before reset as well (no TimeLimit in front).
         let mut cp = CartPole::new();
-        assert!(matches!(cp.step(&Action::Discrete(0), &mut [0.0; 4]), Err(EnvError::NeedsReset { .. })));
+        assert!(matches!(
+            cp.step(&Action::Discrete(0), &mut [0.0; 4]),
+            Err(EnvError::NeedsReset { .. })
+        ));
     }
 }

@@ -17,7 +17,9 @@
 use std::f64::consts::PI;
 
 use crate::env::seeding::GymRng;
-use crate::env::{check_obs_buffer, reseed, Action, Env, EnvError, EnvSpec, Simulator, Snapshot, Space, Step};
+use crate::env::{
+    check_obs_buffer, reseed, Action, Env, EnvError, EnvSpec, Simulator, Snapshot, Space, Step,
+};
 
 /// Registered id.
 pub(super) const ID: &str = "Pendulum-v1";
