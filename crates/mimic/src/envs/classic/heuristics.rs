@@ -188,20 +188,4 @@ mod tests {
         let r = returns("Pendulum-v1", 20);
         assert!(mean(&r) > -200.0, "mean {} {r:?}", mean(&r));
     }
-
-    #[test]
-    #[ignore = "prints the measured returns: cargo test -p mimic --lib heuristics -- --ignored --nocapture"]
-    fn print_heuristic_returns() {
-        for id in [
-            "CartPole-v1",
-            "MountainCar-v0",
-            "MountainCarContinuous-v0",
-            "Acrobot-v1",
-            "Pendulum-v1",
-        ] {
-            let r = returns(id, 20);
-            let min = r.iter().cloned().fold(f64::INFINITY, f64::min);
-            println!("{id}: mean {:.3} min {min:.3}", mean(&r));
-        }
-    }
 }
