@@ -21,6 +21,7 @@
 pub mod check;
 pub mod seeding;
 mod space;
+pub mod tabular;
 mod time_limit;
 pub mod vector;
 
@@ -163,6 +164,11 @@ pub trait Env: Send {
     fn render_text(&self) -> String {
         String::new()
     }
+
+    /// The full tabular model, for environments that have one (toy-text MDPs). Default: `None`.
+    fn tabular(&self) -> Option<&crate::env::tabular::TabularMdp> {
+        None
+    }
 }
 
 /// Everything needed to put a [`Simulator`] back where it was.
@@ -208,6 +214,9 @@ impl<E: Env + ?Sized> Env for Box<E> {
     }
     fn render_text(&self) -> String {
         (**self).render_text()
+    }
+    fn tabular(&self) -> Option<&crate::env::tabular::TabularMdp> {
+        (**self).tabular()
     }
 }
 

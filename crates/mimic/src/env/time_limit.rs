@@ -60,6 +60,9 @@ impl<E: Env> Env for TimeLimit<E> {
     fn render_text(&self) -> String {
         self.inner.render_text()
     }
+    fn tabular(&self) -> Option<&crate::env::tabular::TabularMdp> {
+        self.inner.tabular()
+    }
 }
 
 impl<E: Simulator + Clone + 'static> Simulator for TimeLimit<E> {
