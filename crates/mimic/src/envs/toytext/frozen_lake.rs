@@ -173,8 +173,8 @@ mod tests {
     fn slippery_outcomes_in_gymnasium_order() {
         let env = FrozenLake::v1_4x4(true);
         let o = env.mdp().outcomes(0, RIGHT);
-        // directions UP (stay), RIGHT (to 1), DOWN (to 4); fail = (1 - 1/3) / 2
-        assert_eq!(o.iter().map(|o| o.next_state).collect::<Vec<_>>(), vec![0, 1, 4]);
+        // directions (a-1)%4 = DOWN (to 4), RIGHT (to 1), (a+1)%4 = UP (stay); fail = (1 - 1/3) / 2
+        assert_eq!(o.iter().map(|o| o.next_state).collect::<Vec<_>>(), vec![4, 1, 0]);
         assert_eq!(o[0].prob, (1.0 - 1.0 / 3.0) / 2.0);
         assert_eq!(o[1].prob, 1.0 / 3.0);
         // holes and goal absorb
