@@ -153,8 +153,8 @@ fn policy_iteration_agrees_with_value_iteration() {
         }
         // VI's greedy policy is optimal too: its exact value equals V*
         let v_greedy = dp::evaluate_deterministic(&mdp, &vi.policy, gamma, &cfg).unwrap();
-        for s in 0..mdp.n_states() {
-            assert!((v_greedy[s] - vi.v[s]).abs() < 1e-8, "{id} γ={gamma} s={s}");
+        for (s, (g, v)) in v_greedy.iter().zip(&vi.v).enumerate() {
+            assert!((g - v).abs() < 1e-8, "{id} γ={gamma} s={s}");
         }
     }
 }

@@ -2,7 +2,7 @@
 //!
 //! Classic control (exact to Gymnasium 1.x, seeds included): `CartPole-v1`, `MountainCar-v0`,
 //! `MountainCarContinuous-v0`, `Acrobot-v1`, `Pendulum-v1`. Tabular MDPs with their full model
-//! (see [`crate::tabular`]): `FrozenLake-v1` (4x4, and `FrozenLake8x8-v1`; slippery or not),
+//! (see [`crate::env::tabular`]): `FrozenLake-v1` (4x4, and `FrozenLake8x8-v1`; slippery or not),
 //! `CliffWalking-v0`, a configurable `GridWorld`, and the lecture's `DistributionShift-v0`.
 //!
 //! [`make`] returns the environment wrapped in its [`TimeLimit`](crate::env::TimeLimit), as

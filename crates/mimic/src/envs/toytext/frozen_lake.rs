@@ -109,10 +109,9 @@ fn model(map: &[&str], is_slippery: bool, success_rate: f64, rs: [f64; 3]) -> Re
         Outcome::new(prob, nr * ncol + nc, reward, letter == 'G' || letter == 'H')
     };
     let mut p = Vec::with_capacity(n_s);
-    for row in 0..nrow {
-        for col in 0..ncol {
+    for (row, line) in desc.iter().enumerate() {
+        for (col, &letter) in line.iter().enumerate() {
             let s = row * ncol + col;
-            let letter = desc[row][col];
             let mut per_action = Vec::with_capacity(4);
             for a in 0..4 {
                 let li = if letter == 'G' || letter == 'H' {
