@@ -289,6 +289,28 @@ fn snapshot_restore_replays_the_same_future() {
     assert!(matches!(fl.restore(&bad), Err(EnvError::BadSnapshot { .. })));
 }
 
+/// Same seed, same run: two fresh envs, reset with seed 11 once and then with `None`.
+#[test]
+fn same_seed_same_run() {
+    let run = || {
+        let mut env = make("FrozenLake8x8-v1").unwrap();
+        let mut obs = [0.0f32];
+        env.reset(Some(11), &mut obs).unwrap();
+        let mut trace = Vec::new();
+        for t in 0..1000 {
+            let st = env.step(&Action::Discrete(t % 4), &mut obs).unwrap();
+            trace.push((obs[0], st.reward, st.terminated, st.truncated));
+            if st.done() {
+                env.reset(None, &mut obs).unwrap();
+            }
+        }
+        trace
+    };
+    let a = run();
+    assert_eq!(a, run());
+    assert!(a.iter().filter(|x| x.2 || x.3).count() > 3, "several episodes were played");
+}
+
 #[test]
 fn env_contract_errors() {
     for id in ["FrozenLake-v1", "CliffWalking-v1", "GridWorld-v0", "DistributionShift-v0"] {

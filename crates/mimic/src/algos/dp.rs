@@ -38,7 +38,8 @@ pub struct DpConfig {
     /// values of order 100.
     pub tol: f64,
     /// Most sweeps of value iteration or of iterative policy evaluation before giving up with
-    /// [`DpError::NoConvergence`]. Default 1,000,000 (FrozenLake at γ = 1 needs a few hundred).
+    /// [`DpError::NoConvergence`]. Default 1,000,000 (FrozenLake 4x4 needs about 700 sweeps at γ = 0.99 and 1,000 at
+    /// γ = 1, 8x8 about 1,700 at γ = 1).
     pub max_iters: usize,
     /// Most improvement rounds of policy iteration. Default 10,000 (it takes a handful; the
     /// number of deterministic policies bounds it).
@@ -114,7 +115,7 @@ pub enum DpError {
 }
 
 const GAMMA_ONE_HINT: &str =
-    "; with gamma = 1 the values are finite only if every policy considered ends (or earns nothing) — some policy here collects reward forever";
+    "; with gamma = 1 values are finite only if the policies considered end, or earn nothing while they loop: here some policy collects non-zero reward forever";
 
 /// What value iteration and policy iteration return.
 #[derive(Clone, Debug, PartialEq)]

@@ -329,6 +329,10 @@ impl TabularMdp {
         let k = s * self.n_actions + a;
         &self.outcomes[self.offsets[k]..self.offsets[k + 1]]
     }
+    /// The outcome list of `(s, a)`, or `None` if `s` or `a` is out of range.
+    pub fn try_outcomes(&self, s: usize, a: usize) -> Option<&[Outcome]> {
+        (s < self.n_states && a < self.n_actions).then(|| self.outcomes(s, a))
+    }
     /// The initial-state distribution.
     pub fn initial_distribution(&self) -> &[f64] {
         &self.initial
@@ -453,6 +457,7 @@ mod tests {
         let mdp = TabularMdp::new(1, two_state(), vec![1.0, 0.0]).unwrap();
         assert_eq!((mdp.n_states(), mdp.n_actions()), (2, 1));
         assert_eq!(mdp.outcomes(0, 0).len(), 2);
+        assert!(mdp.try_outcomes(2, 0).is_none() && mdp.try_outcomes(0, 1).is_none());
         assert!((mdp.expected_reward(0, 0) - 1.75).abs() < 1e-15);
         assert_eq!(mdp.reward_matrix(), vec![1.75, 0.0]);
         assert_eq!(mdp.continuing_transitions(), vec![0.25, 0.0, 0.0, 0.0]);
