@@ -66,7 +66,8 @@ fn model_matches_gymnasium_p_exactly() {
                 }
             }
         }
-        let init: Vec<f64> = f["model"]["initial"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        let init: Vec<f64> =
+            f["model"]["initial"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
         assert_eq!(mdp.initial_distribution(), init.as_slice(), "{id}");
     }
 }
@@ -186,7 +187,17 @@ fn cliff_walking_optimal_undiscounted_return_is_minus_13() {
     let few = DpConfig { max_iters: 10_000, ..cfg.clone() };
     assert!(matches!(dp::policy_iteration(&mdp, 1.0, &few), Err(DpError::NoConvergence { .. })));
     // … while from a proper policy (go up, then right, then down) it finds −13 too
-    let proper: Vec<usize> = (0..48).map(|s| if s == 36 { 0 } else if s % 12 == 11 { 2 } else { 1 }).collect();
+    let proper: Vec<usize> = (0..48)
+        .map(|s| {
+            if s == 36 {
+                0
+            } else if s % 12 == 11 {
+                2
+            } else {
+                1
+            }
+        })
+        .collect();
     let pi = dp::policy_iteration_from(&mdp, 1.0, &proper, &cfg).unwrap();
     assert_eq!(pi.v[CliffWalking::START], -13.0);
 }
@@ -321,8 +332,14 @@ fn env_contract_errors() {
         assert!(matches!(env.reset(Some(0), &mut [0.0, 0.0]), Err(EnvError::ObsBuffer { .. })), "{id}");
         env.reset(Some(0), &mut obs).unwrap();
         let n_a = env.spec().action_space.n().unwrap();
-        assert!(matches!(env.step(&Action::Discrete(n_a), &mut obs), Err(EnvError::InvalidAction { .. })), "{id}");
-        assert!(matches!(env.step(&Action::continuous(&[0.0]), &mut obs), Err(EnvError::InvalidAction { .. })));
+        assert!(
+            matches!(env.step(&Action::Discrete(n_a), &mut obs), Err(EnvError::InvalidAction { .. })),
+            "{id}"
+        );
+        assert!(matches!(
+            env.step(&Action::continuous(&[0.0]), &mut obs),
+            Err(EnvError::InvalidAction { .. })
+        ));
         assert!(env.spec().observation_space.contains_obs(&obs));
         assert!(!env.render_text().is_empty());
     }

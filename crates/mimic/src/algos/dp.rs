@@ -55,7 +55,13 @@ pub struct DpConfig {
 
 impl Default for DpConfig {
     fn default() -> Self {
-        Self { tol: 1e-12, max_iters: 1_000_000, max_policy_iters: 10_000, improvement_tol: 1e-9, max_direct_states: 2_000 }
+        Self {
+            tol: 1e-12,
+            max_iters: 1_000_000,
+            max_policy_iters: 10_000,
+            improvement_tol: 1e-9,
+            max_direct_states: 2_000,
+        }
     }
 }
 
@@ -187,7 +193,10 @@ pub fn q_from_v(mdp: &TabularMdp, v: &[f64], gamma: f64) -> Result<Vec<f64>, DpE
 /// ```
 pub fn greedy_policy(q: &[f64], n_actions: usize) -> Result<Vec<usize>, DpError> {
     if n_actions == 0 || q.len() % n_actions != 0 {
-        return Err(DpError::Shape(format!("Q has {} entries, not a multiple of {n_actions} actions", q.len())));
+        return Err(DpError::Shape(format!(
+            "Q has {} entries, not a multiple of {n_actions} actions",
+            q.len()
+        )));
     }
     Ok(q.chunks(n_actions).map(argmax_first).collect())
 }
@@ -225,7 +234,8 @@ pub fn value_iteration(mdp: &TabularMdp, gamma: f64, config: &DpConfig) -> Resul
         // Sutton & Barto eq. 4.10: V_{k+1}(s) = max_a Σ p(s', r | s, a) [r + γ V_k(s')]
         delta = 0.0;
         for s in 0..n {
-            let best = (0..mdp.n_actions()).map(|a| backup(mdp, &v, gamma, s, a)).fold(f64::NEG_INFINITY, f64::max);
+            let best =
+                (0..mdp.n_actions()).map(|a| backup(mdp, &v, gamma, s, a)).fold(f64::NEG_INFINITY, f64::max);
             delta = f64::max(delta, (best - v[s]).abs());
             next[s] = best;
         }
@@ -259,12 +269,20 @@ pub fn value_iteration(mdp: &TabularMdp, gamma: f64, config: &DpConfig) -> Resul
 ///
 /// Errors: γ outside `[0, 1]`; a table of the wrong length, with negative entries or rows not
 /// summing to 1 within 1e-9.
-pub fn policy_evaluation(mdp: &TabularMdp, pi: &[f64], gamma: f64, config: &DpConfig) -> Result<Vec<f64>, DpError> {
+pub fn policy_evaluation(
+    mdp: &TabularMdp,
+    pi: &[f64],
+    gamma: f64,
+    config: &DpConfig,
+) -> Result<Vec<f64>, DpError> {
     check_gamma(gamma)?;
     config.check()?;
     let (n, na) = (mdp.n_states(), mdp.n_actions());
     if pi.len() != n * na {
-        return Err(DpError::BadPolicy(format!("table has {} entries, expected {n} states × {na} actions", pi.len())));
+        return Err(DpError::BadPolicy(format!(
+            "table has {} entries, expected {n} states × {na} actions",
+            pi.len()
+        )));
     }
     for (s, row) in pi.chunks(na).enumerate() {
         if let Some((a, p)) = row.iter().enumerate().find(|(_, p)| !(p.is_finite() && **p >= 0.0)) {
@@ -276,7 +294,8 @@ pub fn policy_evaluation(mdp: &TabularMdp, pi: &[f64], gamma: f64, config: &DpCo
         }
     }
     // r_π(s) = Σ_a π(a|s) r(s, a)
-    let r_pi: Vec<f64> = (0..n).map(|s| (0..na).map(|a| pi[s * na + a] * mdp.expected_reward(s, a)).sum()).collect();
+    let r_pi: Vec<f64> =
+        (0..n).map(|s| (0..na).map(|a| pi[s * na + a] * mdp.expected_reward(s, a)).sum()).collect();
     if n <= config.max_direct_states {
         // A = I − γ P_π, P_π(s'|s) = Σ_a π(a|s) Σ_{non-terminal outcomes to s'} p
         let mut a_mat = vec![0.0; n * n];
@@ -507,7 +526,9 @@ mod tests {
         let mdp = chain();
         let pi = [0.3, 0.7, 0.6, 0.4, 1.0, 0.0];
         let direct = policy_evaluation(&mdp, &pi, 0.9, &DpConfig::default()).unwrap();
-        let iter = policy_evaluation(&mdp, &pi, 0.9, &DpConfig { max_direct_states: 0, ..DpConfig::default() }).unwrap();
+        let iter =
+            policy_evaluation(&mdp, &pi, 0.9, &DpConfig { max_direct_states: 0, ..DpConfig::default() })
+                .unwrap();
         for (a, b) in direct.iter().zip(&iter) {
             assert!((a - b).abs() < 1e-10, "{a} vs {b}");
         }
@@ -522,11 +543,20 @@ mod tests {
             assert!(matches!(policy_iteration(&mdp, g, &cfg), Err(DpError::Gamma(_))));
         }
         assert!(matches!(policy_evaluation(&mdp, &[1.0; 5], 0.9, &cfg), Err(DpError::BadPolicy(_))));
-        assert!(matches!(policy_evaluation(&mdp, &[0.5, 0.4, 1.0, 0.0, 1.0, 0.0], 0.9, &cfg), Err(DpError::BadPolicy(_))));
-        assert!(matches!(policy_evaluation(&mdp, &[1.5, -0.5, 1.0, 0.0, 1.0, 0.0], 0.9, &cfg), Err(DpError::BadPolicy(_))));
+        assert!(matches!(
+            policy_evaluation(&mdp, &[0.5, 0.4, 1.0, 0.0, 1.0, 0.0], 0.9, &cfg),
+            Err(DpError::BadPolicy(_))
+        ));
+        assert!(matches!(
+            policy_evaluation(&mdp, &[1.5, -0.5, 1.0, 0.0, 1.0, 0.0], 0.9, &cfg),
+            Err(DpError::BadPolicy(_))
+        ));
         assert!(matches!(evaluate_deterministic(&mdp, &[0, 2, 0], 0.9, &cfg), Err(DpError::BadPolicy(_))));
         assert!(matches!(q_from_v(&mdp, &[0.0], 0.9), Err(DpError::Shape(_))));
-        assert!(matches!(value_iteration(&mdp, 0.9, &DpConfig { tol: 0.0, ..cfg.clone() }), Err(DpError::BadConfig(_))));
+        assert!(matches!(
+            value_iteration(&mdp, 0.9, &DpConfig { tol: 0.0, ..cfg.clone() }),
+            Err(DpError::BadConfig(_))
+        ));
         let few = DpConfig { max_iters: 1, ..cfg };
         assert!(matches!(value_iteration(&mdp, 0.9, &few), Err(DpError::NoConvergence { .. })));
     }

@@ -45,7 +45,9 @@ impl Outcome {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TabularError {
     /// No states or no actions.
-    #[error("a tabular MDP needs at least one state and one action (got {n_states} states, {n_actions} actions)")]
+    #[error(
+        "a tabular MDP needs at least one state and one action (got {n_states} states, {n_actions} actions)"
+    )]
     Empty {
         /// states given
         n_states: usize,
@@ -89,7 +91,9 @@ pub enum TabularError {
         sum: f64,
     },
     /// A next state outside `0..n_states`.
-    #[error("state {state}, action {action}: next state {next_state} is out of range (n_states = {n_states})")]
+    #[error(
+        "state {state}, action {action}: next state {next_state} is out of range (n_states = {n_states})"
+    )]
     StateOutOfRange {
         /// state
         state: usize,
@@ -261,7 +265,12 @@ impl TabularMdp {
                 let mut sum = 0.0;
                 for (i, o) in list.iter().enumerate() {
                     if !(o.prob.is_finite() && (0.0..=1.0).contains(&o.prob)) {
-                        return Err(TabularError::BadProbability { state: s, action: a, index: i, prob: o.prob });
+                        return Err(TabularError::BadProbability {
+                            state: s,
+                            action: a,
+                            index: i,
+                            prob: o.prob,
+                        });
                     }
                     if o.next_state >= n_states {
                         return Err(TabularError::StateOutOfRange {
@@ -272,7 +281,12 @@ impl TabularMdp {
                         });
                     }
                     if !o.reward.is_finite() {
-                        return Err(TabularError::BadReward { state: s, action: a, index: i, reward: o.reward });
+                        return Err(TabularError::BadReward {
+                            state: s,
+                            action: a,
+                            index: i,
+                            reward: o.reward,
+                        });
                     }
                     sum += o.prob;
                 }
@@ -468,10 +482,16 @@ mod tests {
     fn validation_errors() {
         let mut p = two_state();
         p[0][0][0].prob = 0.3;
-        assert!(matches!(TabularMdp::new(1, p, vec![1.0, 0.0]), Err(TabularError::NotNormalized { state: 0, action: 0, .. })));
+        assert!(matches!(
+            TabularMdp::new(1, p, vec![1.0, 0.0]),
+            Err(TabularError::NotNormalized { state: 0, action: 0, .. })
+        ));
         let mut p = two_state();
         p[1][0][0].next_state = 2;
-        assert!(matches!(TabularMdp::new(1, p, vec![1.0, 0.0]), Err(TabularError::StateOutOfRange { next_state: 2, .. })));
+        assert!(matches!(
+            TabularMdp::new(1, p, vec![1.0, 0.0]),
+            Err(TabularError::StateOutOfRange { next_state: 2, .. })
+        ));
         let mut p = two_state();
         p[1][0][0].prob = -0.0 - 1.0;
         assert!(matches!(TabularMdp::new(1, p, vec![1.0, 0.0]), Err(TabularError::BadProbability { .. })));
@@ -480,9 +500,15 @@ mod tests {
         assert!(matches!(TabularMdp::new(1, p, vec![1.0, 0.0]), Err(TabularError::BadReward { .. })));
         let mut p = two_state();
         p[1][0].clear();
-        assert!(matches!(TabularMdp::new(1, p, vec![1.0, 0.0]), Err(TabularError::NoOutcomes { state: 1, action: 0 })));
+        assert!(matches!(
+            TabularMdp::new(1, p, vec![1.0, 0.0]),
+            Err(TabularError::NoOutcomes { state: 1, action: 0 })
+        ));
         assert!(matches!(TabularMdp::new(2, two_state(), vec![1.0, 0.0]), Err(TabularError::Shape { .. })));
-        assert!(matches!(TabularMdp::new(1, two_state(), vec![0.5, 0.4]), Err(TabularError::BadInitial { .. })));
+        assert!(matches!(
+            TabularMdp::new(1, two_state(), vec![0.5, 0.4]),
+            Err(TabularError::BadInitial { .. })
+        ));
         assert!(matches!(TabularMdp::new(1, two_state(), vec![1.0]), Err(TabularError::BadInitial { .. })));
         assert!(matches!(TabularMdp::new(1, vec![], vec![]), Err(TabularError::Empty { .. })));
         // within 1e-9 is accepted

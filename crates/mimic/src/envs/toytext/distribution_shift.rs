@@ -45,9 +45,14 @@ impl DistributionShift {
     /// assert_eq!(env.mdp().outcomes(0, DistributionShift::A2)[0].next_state, DistributionShift::S2);
     /// ```
     pub fn new() -> Self {
-        let stay = |s: usize, r: f64| vec![vec![Outcome::new(1.0, s, r, false)], vec![Outcome::new(1.0, s, r, false)]];
+        let stay = |s: usize, r: f64| {
+            vec![vec![Outcome::new(1.0, s, r, false)], vec![Outcome::new(1.0, s, r, false)]]
+        };
         let p = vec![
-            vec![vec![Outcome::new(1.0, Self::S1, 0.0, false)], vec![Outcome::new(1.0, Self::S2, 0.0, false)]],
+            vec![
+                vec![Outcome::new(1.0, Self::S1, 0.0, false)],
+                vec![Outcome::new(1.0, Self::S2, 0.0, false)],
+            ],
             stay(Self::S1, 1.0),
             stay(Self::S2, 0.0),
         ];

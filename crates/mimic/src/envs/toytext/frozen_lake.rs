@@ -27,9 +27,8 @@ impl FrozenLake {
     /// Gymnasium's `MAPS["4x4"]`.
     pub const MAP_4X4: [&'static str; 4] = ["SFFF", "FHFH", "FFFH", "HFFG"];
     /// Gymnasium's `MAPS["8x8"]`.
-    pub const MAP_8X8: [&'static str; 8] = [
-        "SFFFFFFF", "FFFFFFFF", "FFFHFFFF", "FFFFFHFF", "FFFHFFFF", "FHHFFFHF", "FHFFHFHF", "FFFHFFFG",
-    ];
+    pub const MAP_8X8: [&'static str; 8] =
+        ["SFFFFFFF", "FFFFFFFF", "FFFHFFFF", "FFFFFHFF", "FFFHFFFF", "FHHFFFHF", "FHFFHFHF", "FFFHFFFG"];
 
     /// `FrozenLakeEnv(desc=map, is_slippery=is_slippery)` with the default success rate 1/3 and
     /// reward schedule (1, 0, 0).
@@ -77,9 +76,18 @@ impl FrozenLake {
 }
 
 /// Gymnasium's `FrozenLakeEnv.__init__` model.
-fn model(map: &[&str], is_slippery: bool, success_rate: f64, rs: [f64; 3]) -> Result<TabularMdp, TabularError> {
+fn model(
+    map: &[&str],
+    is_slippery: bool,
+    success_rate: f64,
+    rs: [f64; 3],
+) -> Result<TabularMdp, TabularError> {
     if !(0.0..=1.0).contains(&success_rate) {
-        return Err(TabularError::BadParameter { name: "success_rate", value: success_rate, why: "must be in [0, 1]" });
+        return Err(TabularError::BadParameter {
+            name: "success_rate",
+            value: success_rate,
+            why: "must be in [0, 1]",
+        });
     }
     if let Some(&r) = rs.iter().find(|r| !r.is_finite()) {
         return Err(TabularError::BadParameter { name: "reward_schedule", value: r, why: "must be finite" });
@@ -154,7 +162,9 @@ fn parse_map(map: &[&str]) -> Result<Vec<Vec<char>>, TabularError> {
         }
         for (c, &ch) in row.iter().enumerate() {
             if !"SFHG".contains(ch) {
-                return Err(bad(format!("row {r}, column {c}: unknown tile {ch:?} (FrozenLake tiles are S, F, H, G)")));
+                return Err(bad(format!(
+                    "row {r}, column {c}: unknown tile {ch:?} (FrozenLake tiles are S, F, H, G)"
+                )));
             }
         }
     }
@@ -179,7 +189,11 @@ mod tests {
         // holes and goal absorb
         assert_eq!(env.mdp().outcomes(5, 0), &[Outcome::new(1.0, 5, 0.0, true)]);
         // entering the goal pays 1 and terminates
-        assert!(env.mdp().outcomes(14, RIGHT).iter().any(|o| o.next_state == 15 && o.reward == 1.0 && o.terminated));
+        assert!(env
+            .mdp()
+            .outcomes(14, RIGHT)
+            .iter()
+            .any(|o| o.next_state == 15 && o.reward == 1.0 && o.terminated));
     }
 
     #[test]

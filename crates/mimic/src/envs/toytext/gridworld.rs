@@ -96,10 +96,18 @@ fn parse(map: &str) -> Result<Vec<Vec<char>>, TabularError> {
 
 fn model(map: &str, slip_prob: f64, step_cost: f64) -> Result<TabularMdp, TabularError> {
     if !(0.0..=1.0).contains(&slip_prob) {
-        return Err(TabularError::BadParameter { name: "slip_prob", value: slip_prob, why: "must be in [0, 1]" });
+        return Err(TabularError::BadParameter {
+            name: "slip_prob",
+            value: slip_prob,
+            why: "must be in [0, 1]",
+        });
     }
     if !step_cost.is_finite() {
-        return Err(TabularError::BadParameter { name: "step_cost", value: step_cost, why: "must be finite" });
+        return Err(TabularError::BadParameter {
+            name: "step_cost",
+            value: step_cost,
+            why: "must be finite",
+        });
     }
     let grid = parse(map)?;
     let (rows, cols) = (grid.len(), grid[0].len());
@@ -107,7 +115,12 @@ fn model(map: &str, slip_prob: f64, step_cost: f64) -> Result<TabularMdp, Tabula
     let target = |r: usize, c: usize, d: usize| -> (usize, usize) {
         let (dr, dc) = DELTAS[d];
         let (nr, nc) = (r as isize + dr, c as isize + dc);
-        if nr < 0 || nc < 0 || nr >= rows as isize || nc >= cols as isize || grid[nr as usize][nc as usize] == '#' {
+        if nr < 0
+            || nc < 0
+            || nr >= rows as isize
+            || nc >= cols as isize
+            || grid[nr as usize][nc as usize] == '#'
+        {
             (r, c) // bump: stay
         } else {
             (nr as usize, nc as usize)

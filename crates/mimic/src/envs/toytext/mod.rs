@@ -41,8 +41,8 @@ use super::Registered;
 use crate::env::seeding::GymRng;
 use crate::env::tabular::TabularMdp;
 use crate::env::{
-    check_action, check_obs_buffer, reseed, Action, Env, EnvError, EnvSpec, Simulator, Snapshot, Space,
-    Step, TimeLimit,
+    check_action, check_obs_buffer, reseed, Action, Env, EnvError, EnvSpec, Simulator, Snapshot, Space, Step,
+    TimeLimit,
 };
 
 /// Registry entries of the tabular environments.
@@ -165,7 +165,10 @@ impl Env for TabularEnv {
         check_obs_buffer(&self.spec, obs)?;
         check_action(&self.spec, action)?;
         if !self.started {
-            return Err(EnvError::NeedsReset { env: self.spec.id.clone(), what: "step() called before reset()" });
+            return Err(EnvError::NeedsReset {
+                env: self.spec.id.clone(),
+                what: "step() called before reset()",
+            });
         }
         let a = action.as_discrete().expect("checked against a Discrete space");
         let rng = self.rng.as_mut().expect("reset leaves a generator");
@@ -219,7 +222,11 @@ impl Simulator for TabularEnv {
             return Err(bad(format!("it was made by {}", snap.env_id)));
         }
         if snap.state.len() != 1 || snap.extra.len() != 1 {
-            return Err(bad(format!("state has {} numbers and extra {}, expected 1 and 1", snap.state.len(), snap.extra.len())));
+            return Err(bad(format!(
+                "state has {} numbers and extra {}, expected 1 and 1",
+                snap.state.len(),
+                snap.extra.len()
+            )));
         }
         let x = snap.state[0];
         if !(x >= 0.0 && x.fract() == 0.0 && (x as usize) < self.mdp.n_states()) {
