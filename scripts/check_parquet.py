@@ -139,10 +139,13 @@ def check_directory(path):
     print(f"{path}: Minari directory, data_format {meta.get('data_format')}, mimic_version {meta.get('mimic_version')}")
     # Minari reads each episode folder as a pyarrow dataset (metadata.json ignored); here all at
     # once with the folder name as the episode_id partition key.
-    ds = pads.dataset(data, format="parquet", partitioning=["episode_id"],
-                      ignore_prefixes=["_", ".", "metadata.json"])
-    table = ds.to_table()
-    check_column_types(table.schema, meta, data)
+    # (pyarrow cannot infer the partition type of a dataset without episodes: skip the scan then.)
+    table = None
+    if meta["total_episodes"] > 0:
+        ds = pads.dataset(data, format="parquet", partitioning=["episode_id"],
+                          ignore_prefixes=["_", ".", "metadata.json"])
+        table = ds.to_table()
+        check_column_types(table.schema, meta, data)
     episodes, tables = [], []
     for i in range(meta["total_episodes"]):
         ep = pq.read_table(data / str(i) / "part-0.parquet")
@@ -155,7 +158,7 @@ def check_directory(path):
         if emeta["id"] != i or emeta["total_steps"] != steps:
             fail(f"{data / str(i)}/metadata.json: {emeta}")
         episodes.append((steps, ret, end))
-    if table.num_rows != sum(s + 1 for s, _, _ in episodes):
+    if table is not None and table.num_rows != sum(s + 1 for s, _, _ in episodes):
         fail(f"{data}: dataset scan found {table.num_rows} rows")
     report(meta, episodes)
     try:

@@ -37,7 +37,10 @@ pub enum EvalError {
 }
 
 fn record_err(env: &dyn Env) -> impl Fn(TrajectoryError) -> EvalError + '_ {
-    move |source| EvalError::Record { env: env.spec().id.clone(), source }
+    move |source| EvalError::Record {
+        env: env.spec().id.clone(),
+        source,
+    }
 }
 
 /// Run one episode of `policy` in `env`, reset with `seed`, until `terminated` or `truncated`.
@@ -57,9 +60,13 @@ pub fn rollout_episode(
         // a_t ~ π(·|o_t); (r_t, o_{t+1}, terminated, truncated) = env.step(a_t)
         let action = policy.act(&obs, rng);
         let step = env.step(&action, &mut obs)?;
-        builder.push(&action, step.reward, &obs).map_err(record_err(env))?;
+        builder
+            .push(&action, step.reward, &obs)
+            .map_err(record_err(env))?;
         if step.done() {
-            return builder.finish(step.terminated, step.truncated).map_err(record_err(env));
+            return builder
+                .finish(step.terminated, step.truncated)
+                .map_err(record_err(env));
         }
     }
 }
@@ -80,7 +87,11 @@ pub fn rollouts(
 /// Replay `actions` from `reset(seed)`: when an episode ends and actions remain, reset with the
 /// next seed (`seed + 1`, `seed + 2`, ...). The last episode, if the actions run out before it
 /// ends, is kept with both flags false (with no actions at all, it is the reset observation alone).
-pub fn replay_actions(env: &mut dyn Env, actions: &[Action], seed: u64) -> Result<Vec<Trajectory>, EvalError> {
+pub fn replay_actions(
+    env: &mut dyn Env,
+    actions: &[Action],
+    seed: u64,
+) -> Result<Vec<Trajectory>, EvalError> {
     let spec = env.spec();
     let mut builder = TrajectoryBuilder::new(&spec.observation_space, &spec.action_space);
     let mut obs = vec![0.0f32; spec.observation_space.flat_dim()];
@@ -90,20 +101,30 @@ pub fn replay_actions(env: &mut dyn Env, actions: &[Action], seed: u64) -> Resul
     for action in actions {
         if !in_episode {
             env.reset(Some(next_seed), &mut obs)?;
-            builder.start(&obs, Some(next_seed)).map_err(record_err(env))?;
+            builder
+                .start(&obs, Some(next_seed))
+                .map_err(record_err(env))?;
             next_seed = next_seed.wrapping_add(1);
             in_episode = true;
         }
         let step = env.step(action, &mut obs)?;
-        builder.push(action, step.reward, &obs).map_err(record_err(env))?;
+        builder
+            .push(action, step.reward, &obs)
+            .map_err(record_err(env))?;
         if step.done() {
-            out.push(builder.finish(step.terminated, step.truncated).map_err(record_err(env))?);
+            out.push(
+                builder
+                    .finish(step.terminated, step.truncated)
+                    .map_err(record_err(env))?,
+            );
             in_episode = false;
         }
     }
     if actions.is_empty() {
         env.reset(Some(next_seed), &mut obs)?;
-        builder.start(&obs, Some(next_seed)).map_err(record_err(env))?;
+        builder
+            .start(&obs, Some(next_seed))
+            .map_err(record_err(env))?;
         in_episode = true;
     }
     if in_episode {
