@@ -53,6 +53,7 @@ pub fn rollout_episode(
     let spec = env.spec();
     let mut builder = TrajectoryBuilder::new(&spec.observation_space, &spec.action_space);
     let mut obs = vec![0.0f32; spec.observation_space.flat_dim()];
+    let space = spec.action_space.clone();
     policy.reset();
     env.reset(seed, &mut obs)?;
     builder.start(&obs, seed).map_err(record_err(env))?;
@@ -60,8 +61,9 @@ pub fn rollout_episode(
         // a_t ~ π(·|o_t); (r_t, o_{t+1}, terminated, truncated) = env.step(a_t)
         let action = policy.act(&obs, rng);
         let step = env.step(&action, &mut obs)?;
+        // Record the action as executed (clipped into a Box, as Pendulum does).
         builder
-            .push(&action, step.reward, &obs)
+            .push(&space.clip(&action), step.reward, &obs)
             .map_err(record_err(env))?;
         if step.done() {
             return builder
@@ -95,6 +97,7 @@ pub fn replay_actions(
     let spec = env.spec();
     let mut builder = TrajectoryBuilder::new(&spec.observation_space, &spec.action_space);
     let mut obs = vec![0.0f32; spec.observation_space.flat_dim()];
+    let space = spec.action_space.clone();
     let mut out = Vec::new();
     let mut next_seed = seed;
     let mut in_episode = false;
@@ -108,8 +111,9 @@ pub fn replay_actions(
             in_episode = true;
         }
         let step = env.step(action, &mut obs)?;
+        // Record the action as executed (clipped into a Box, as Pendulum does).
         builder
-            .push(action, step.reward, &obs)
+            .push(&space.clip(action), step.reward, &obs)
             .map_err(record_err(env))?;
         if step.done() {
             out.push(

@@ -1,6 +1,6 @@
 //! `mimic demo`: the main job on built-in defaults.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 
 /// Arguments of `mimic demo`.
 #[derive(clap::Args)]
@@ -24,7 +24,7 @@ pub fn run(args: Args) -> Result<()> {
         let mut policy = super::rollout::build_policy(name, &args.env, &space)?;
         let mut rng = mimic::rng::split(args.seed, "policy");
         let trajs = mimic::eval::rollouts(&mut *env, &mut *policy, args.episodes, args.seed, &mut rng)?;
-        let s = mimic::eval::ReturnStats::from_trajectories(&trajs);
+        let s = mimic::eval::ReturnStats::from_trajectories(&trajs).context("no episodes")?;
         println!("{:<12} {:>10} {:>10.1} {:>10.1}", name, s.episodes, s.mean_return, s.std_return);
     }
     Ok(())

@@ -47,12 +47,20 @@ pub fn run(args: Args) -> Result<()> {
         }
         return super::print_json(&Out { envs: rows });
     }
-    println!("{:<28} {:<10} {:<12} {:>7}  {:<9}  observation space", "id", "actions", "horizon", "thresh", "kind");
+    println!("{:<28} {:<20} {:>7} {:>7}  {:<8} observation space", "id", "action space", "horizon", "thresh", "kind");
     for r in &rows {
         let kind = if r.tabular { "tabular" } else { "control" };
         let horizon = r.max_episode_steps.map(|m| m.to_string()).unwrap_or_else(|| "-".into());
         let thr = r.reward_threshold.map(|t| format!("{t}")).unwrap_or_else(|| "-".into());
-        println!("{:<28} {:<10} {:<12} {:>7}  {:<9}  {}", r.id, short(&r.action_space), horizon, thr, kind, short(&r.observation_space));
+        println!(
+            "{:<28} {:<20} {:>7} {:>7}  {:<8} {}",
+            r.id,
+            short(&r.action_space),
+            horizon,
+            thr,
+            kind,
+            short(&r.observation_space)
+        );
     }
     Ok(())
 }

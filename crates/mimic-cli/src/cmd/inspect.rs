@@ -37,8 +37,15 @@ struct Report {
 pub fn run(args: Args) -> Result<()> {
     let ds = mimic::data::read_dataset(&args.file)?;
     let trajs = ds.trajectories();
-    let stats = mimic::eval::ReturnStats::from_trajectories(trajs);
-    let meta = ds.metadata();
+    let stats = mimic::eval::ReturnStats::from_trajectories(trajs).unwrap_or(mimic::eval::ReturnStats {
+        episodes: 0,
+        mean_return: f64::NAN,
+        std_return: f64::NAN,
+        mean_length: 0.0,
+        min_return: f64::NAN,
+        max_return: f64::NAN,
+    });
+    let meta = ds.meta();
     let r = Report {
         file: args.file.display().to_string(),
         dataset_id: meta.dataset_id.clone(),
@@ -47,7 +54,7 @@ pub fn run(args: Args) -> Result<()> {
         observation_space: meta.observation_space.to_string(),
         action_space: meta.action_space.to_string(),
         episodes: stats.episodes,
-        steps: stats.total_steps,
+        steps: ds.total_steps(),
         terminated: trajs.iter().filter(|t| t.terminated()).count(),
         truncated: trajs.iter().filter(|t| t.truncated()).count(),
         mean_return: stats.mean_return,

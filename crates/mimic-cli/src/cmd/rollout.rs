@@ -75,7 +75,13 @@ pub fn read_actions(path: &Path, space: &Space) -> Result<Vec<Action>> {
                 (Space::Discrete(_), other) => bail!("{}: action {i} is {other}, expected an integer for {space}", path.display()),
                 (Space::Box(_), other) => bail!("{}: action {i} is {other}, expected an array of numbers for {space}", path.display()),
             };
-            if !space.contains(&a) {
+            // Discrete actions must be in the space. Box actions need the right length; their values
+            // go to the env, which clips where Gymnasium clips (Pendulum, MountainCarContinuous).
+            let fits = match (&a, space) {
+                (Action::Continuous(v), Space::Box(b)) => v.len() == b.dim(),
+                _ => space.contains(&a),
+            };
+            if !fits {
                 bail!("{}: action {i} ({v}) is not in the action space {space}", path.display());
             }
             Ok(a)
@@ -110,19 +116,18 @@ pub fn run(args: Args) -> Result<()> {
         let name = policy.name();
         (mimic::eval::rollouts(&mut *env, &mut *policy, args.episodes, args.seed, &mut rng)?, name)
     };
-    let stats = mimic::eval::ReturnStats::from_trajectories(&trajectories);
+    let stats = mimic::eval::ReturnStats::from_trajectories(&trajectories)
+        .context("the rollout produced no episodes (--episodes 0, or an empty actions file)")?;
+    let steps: usize = trajectories.iter().map(|t| t.len()).sum();
     let mut written = None;
     if let Some(out) = &args.out {
-        let dataset = mimic::data::Dataset::new(
-            format!("mimic/{}/{}-v0", spec.id, policy_name.split(':').next().unwrap_or("policy")),
-            &spec,
-            trajectories,
-        )?
-        .with_algorithm(&policy_name);
+        let kind = policy_name.split(':').next().unwrap_or("policy");
+        let meta = mimic::data::DatasetMeta::new(format!("mimic/{}/{kind}-v0", spec.id), &spec)
+            .with_algorithm(&policy_name);
+        let dataset = mimic::data::Dataset::new(meta, trajectories)?;
         mimic::data::write_dataset(out, &dataset, args.force)?;
         written = Some(out.display().to_string());
     }
-    let steps = stats.total_steps;
     let report = Report {
         env: spec.id.clone(),
         policy: policy_name,

@@ -147,6 +147,22 @@ impl Space {
             _ => false,
         }
     }
+    /// The action clamped into a `Box` (unchanged for `Discrete`, and for NaN entries): what an
+    /// env that clips, like Pendulum, actually applies, and so what a trajectory records.
+    ///
+    /// ```
+    /// # use mimic::env::{Action, Space};
+    /// let s = Space::flat_box(vec![-2.0], vec![2.0]);
+    /// assert_eq!(s.clip(&Action::continuous(&[3.5])), Action::continuous(&[2.0]));
+    /// ```
+    pub fn clip(&self, a: &Action) -> Action {
+        match (self, a) {
+            (Space::Box(b), Action::Continuous(v)) if v.len() == b.dim() => Action::Continuous(
+                v.iter().zip(&b.low).zip(&b.high).map(|((x, lo), hi)| if x.is_nan() { *x } else { x.clamp(*lo, *hi) }).collect(),
+            ),
+            _ => a.clone(),
+        }
+    }
     /// Draw a member, as Gymnasium does: uniform on bounded boxes and on `Discrete`;
     /// on unbounded coordinates a standard normal, on half-bounded ones a shifted exponential.
     pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> Action {

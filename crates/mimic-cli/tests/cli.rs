@@ -1,0 +1,143 @@
+//! End-to-end tests of the `mimic` binary: what a user types, what they get back.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn mimic(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_mimic")).args(args).output().expect("run mimic")
+}
+
+fn ok_json(args: &[&str]) -> serde_json::Value {
+    let out = mimic(args);
+    assert!(out.status.success(), "mimic {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!("mimic {args:?} did not print one JSON object ({e}): {}", String::from_utf8_lossy(&out.stdout))
+    })
+}
+
+fn err_text(args: &[&str]) -> String {
+    let out = mimic(args);
+    assert!(!out.status.success(), "mimic {args:?} should have failed");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn envs_lists_every_registered_id_with_spaces_and_horizons() {
+    let v = ok_json(&["envs", "--json"]);
+    let envs = v["envs"].as_array().unwrap();
+    let cp = envs.iter().find(|e| e["id"] == "CartPole-v1").expect("CartPole-v1 listed");
+    assert_eq!(cp["max_episode_steps"], 500);
+    assert_eq!(cp["action_space"], "Discrete(2)");
+    assert!(envs.iter().any(|e| e["id"] == "FrozenLake-v1" && e["tabular"] == true));
+}
+
+#[test]
+fn heuristic_cartpole_reaches_500_on_every_episode() {
+    let v = ok_json(&["rollout", "--env", "CartPole-v1", "--policy", "heuristic", "--episodes", "20", "--json"]);
+    assert_eq!(v["mean_return"], 500.0);
+    assert_eq!(v["std_return"], 0.0);
+    assert_eq!(v["episodes"], 20);
+    assert_eq!(v["mean_length"], 500.0);
+}
+
+#[test]
+fn solve_frozen_lake_gives_the_known_optimal_values() {
+    // 0.5420 at γ = 0.99 and 14/17 undiscounted: the known optimum of FrozenLake 4x4 slippery.
+    let v = ok_json(&["solve", "--env", "FrozenLake-v1", "--gamma", "0.99", "--json"]);
+    assert!((v["v_start"].as_f64().unwrap() - 0.5420).abs() < 5e-5, "{v}");
+    let v = ok_json(&["solve", "--env", "FrozenLake-v1", "--gamma", "1", "--method", "pi", "--json"]);
+    assert!((v["v_start"].as_f64().unwrap() - 14.0 / 17.0).abs() < 1e-6, "{v}");
+    assert_eq!(v["policy"].as_array().unwrap().len(), 16);
+}
+
+#[test]
+fn bad_input_is_a_clear_error() {
+    let e = err_text(&["rollout", "--env", "CartPole-v0"]);
+    assert!(e.contains("unknown environment id 'CartPole-v0'") && e.contains("CartPole-v1"), "{e}");
+    let e = err_text(&["solve", "--env", "CartPole-v1"]);
+    assert!(e.contains("not a tabular environment"), "{e}");
+    let e = err_text(&["inspect", "/nonexistent/file.parquet"]);
+    assert!(e.contains("/nonexistent/file.parquet"), "{e}");
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.parquet");
+    std::fs::write(&junk, b"this is not parquet").unwrap();
+    let e = err_text(&["inspect", junk.to_str().unwrap()]);
+    assert!(e.contains("junk.parquet") && e.contains("not a Parquet file"), "{e}");
+    let acts = dir.path().join("a.json");
+    std::fs::write(&acts, b"[0, 1, 2]").unwrap();
+    let e = err_text(&["rollout", "--env", "CartPole-v1", "--policy", &format!("actions:{}", acts.display())]);
+    assert!(e.contains("action 2") && e.contains("a.json"), "{e}");
+    let e = err_text(&["rollout", "--env", "FrozenLake-v1", "--policy", "heuristic"]);
+    assert!(e.contains("no heuristic"), "{e}");
+}
+
+#[test]
+fn existing_output_is_never_overwritten_without_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t.parquet");
+    let o = out.to_str().unwrap();
+    let args = ["rollout", "--env", "MountainCar-v0", "--episodes", "2", "--out", o, "--json"];
+    ok_json(&args);
+    let before = std::fs::read(&out).unwrap();
+    let e = err_text(&args);
+    assert!(e.contains("already exists") && e.contains("--force"), "{e}");
+    assert_eq!(std::fs::read(&out).unwrap(), before);
+    let mut forced = args.to_vec();
+    forced.push("--force");
+    ok_json(&forced);
+    let v = ok_json(&["inspect", o, "--json"]);
+    assert_eq!(v["episodes"], 2);
+    assert_eq!(v["env_id"], "MountainCar-v0");
+}
+
+/// `mimic rollout --policy actions:a.json --seed S --out t.parquet` reproduces Gymnasium's
+/// trajectory for the same seed and actions (fixtures made by scripts/gen_gym_fixtures.py from
+/// Gymnasium 1.4.0 itself), read back from the Parquet file, for all five classic envs.
+#[test]
+fn actions_replay_reproduces_gymnasium_through_the_parquet_file() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../mimic/tests/fixtures/gymnasium");
+    let dir = tempfile::tempdir().unwrap();
+    for id in ["CartPole-v1", "MountainCar-v0", "MountainCarContinuous-v0", "Acrobot-v1", "Pendulum-v1"] {
+        let fx: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(fixtures.join(format!("{id}.json"))).unwrap()).unwrap();
+        let run = &fx["runs"][0];
+        let seed = run["seed"].as_u64().unwrap().to_string();
+        let acts = dir.path().join(format!("{id}.json"));
+        std::fs::write(&acts, serde_json::to_vec(&run["actions"]).unwrap()).unwrap();
+        let out = dir.path().join(format!("{id}.parquet"));
+        let policy = format!("actions:{}", acts.display());
+        ok_json(&["rollout", "--env", id, "--policy", &policy, "--seed", &seed, "--out", out.to_str().unwrap(), "--json"]);
+
+        let ds = mimic::data::read_dataset(&out).unwrap();
+        let resets = run["resets"].as_array().unwrap();
+        assert_eq!(ds.trajectories().len(), resets.len(), "{id}: one trajectory per reset");
+        let (mut step_obs, mut rewards, mut ends) = (Vec::new(), Vec::new(), Vec::new());
+        for (traj, reset) in ds.trajectories().iter().zip(resets) {
+            let first: Vec<f64> = traj.obs(0).iter().map(|&x| x as f64).collect();
+            let want: Vec<f64> = reset["obs"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+            assert_close(&first, &want, &format!("{id}: reset obs"));
+            for t in 0..traj.len() {
+                step_obs.push(traj.obs(t + 1).iter().map(|&x| x as f64).collect::<Vec<f64>>());
+                rewards.push(traj.rewards()[t]);
+                let last = t + 1 == traj.len();
+                ends.push((last && traj.terminated(), last && traj.truncated()));
+            }
+        }
+        let want_obs = run["obs"].as_array().unwrap();
+        assert_eq!(step_obs.len(), want_obs.len(), "{id}: steps");
+        for (k, (got, want)) in step_obs.iter().zip(want_obs).enumerate() {
+            let want: Vec<f64> = want.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+            assert_close(got, &want, &format!("{id}: obs at step {k}"));
+            assert!((rewards[k] - run["rewards"][k].as_f64().unwrap()).abs() < 1e-6, "{id}: reward at step {k}");
+            let flags = (run["terminated"][k].as_bool().unwrap(), run["truncated"][k].as_bool().unwrap());
+            assert_eq!(ends[k], flags, "{id}: flags at step {k}");
+        }
+    }
+}
+
+fn assert_close(got: &[f64], want: &[f64], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    for (g, w) in got.iter().zip(want) {
+        assert!((g - w).abs() <= 1e-6, "{what}: {got:?} vs {want:?}");
+    }
+}
