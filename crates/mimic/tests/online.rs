@@ -11,6 +11,7 @@ use rand::Rng as _;
 // ---------- independent reference linear algebra (Gauss–Jordan with partial pivoting) ----------
 
 /// Solves `M z = r` for square row-major `M` (d·d).
+#[allow(clippy::needless_range_loop)]
 fn gauss_solve(m: &[f64], r: &[f64]) -> Vec<f64> {
     let d = r.len();
     let mut a: Vec<Vec<f64>> = (0..d).map(|i| {

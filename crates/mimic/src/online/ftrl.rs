@@ -1,7 +1,7 @@
 //! Follow-the-Regularized-Leader for online linear regression on a ball, with the exact
 //! constrained leader.
 //!
-//! FTRL (Shalev-Shwartz 2012, "Online Learning and Online Convex Optimization", §2.3, eq. 2.4)
+//! FTRL (Shalev-Shwartz 2012, "Online Learning and Online Convex Optimization", §2.3)
 //! plays, before seeing round `t`,
 //!
 //! `θ_t = argmin_{‖θ‖≤D} Σ_{i<t} (θᵀx_i − y_i)² + λ‖θ‖²`
@@ -199,8 +199,8 @@ impl BallQuadratic {
         theta.iter_mut().for_each(|v| *v = 0.0);
         for k in 0..d {
             let w = f(self.coef[k], self.evals[k]);
-            for i in 0..d {
-                theta[i] += w * self.vecs[i * d + k];
+            for (i, th) in theta.iter_mut().enumerate() {
+                *th += w * self.vecs[i * d + k];
             }
         }
     }

@@ -1,7 +1,7 @@
 //! Regret: the learner's cumulative loss against the best fixed parameter in hindsight.
 //!
 //! `R_T = Σ_{t=1}^T ℓ_t(θ_t) − min_{‖θ‖≤D} Σ_{t=1}^T ℓ_t(θ)`, `ℓ_t(θ) = (θᵀx_t − y_t)²`
-//! (Shalev-Shwartz 2012, eq. 1.1; the "no-regret" property of the lecture is `R_T/T → 0`).
+//! (Shalev-Shwartz 2012, §1; the "no-regret" property of the lecture is `R_T/T → 0`).
 //!
 //! The comparator's cumulative loss is a quadratic in `θ`,
 //! `Σ_t ℓ_t(θ) = θᵀSθ − 2sᵀθ + Σ_t y_t²` with `S = Σ_t x_t x_tᵀ`, `s = Σ_t y_t x_t`, so
