@@ -1,2 +1,12 @@
 //! Algorithms, one file each. They take a config and explicit generators, and never name a
 //! concrete environment.
+
+pub mod common;
+pub mod expected_sarsa;
+pub mod lstd;
+pub mod mc;
+pub mod q_learning;
+pub mod sarsa;
+pub mod td;
+
+pub use common::AlgoError;

@@ -347,7 +347,7 @@ pub enum FeatureSpec {
     Rbf {
         /// centres per dimension
         per_dim: usize,
-        /// width in the scaled [0,1] box; default 1/(N−1), the grid spacing
+        /// width in the scaled unit box; default 1/(N−1), the grid spacing
         sigma: Option<f64>,
         /// divide by the sum of the features
         normalize: bool,
