@@ -18,3 +18,4 @@ pub mod data;
 pub mod online;
 pub mod experts;
 pub mod schedule;
+pub mod eval;

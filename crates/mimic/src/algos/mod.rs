@@ -2,6 +2,7 @@
 //! concrete environment.
 
 pub mod common;
+pub mod dp;
 pub mod expected_sarsa;
 pub mod lstd;
 pub mod mc;
