@@ -207,12 +207,8 @@ impl ScheduleConfig {
     pub fn build(&self) -> Result<Box<dyn Schedule>, ScheduleError> {
         Ok(match *self {
             ScheduleConfig::Constant { value } => Box::new(Constant::new(value)?),
-            ScheduleConfig::Linear { start, end, steps } => {
-                Box::new(Linear::new(start, end, steps)?)
-            }
-            ScheduleConfig::Exponential { start, rate, min } => {
-                Box::new(Exponential::new(start, rate, min)?)
-            }
+            ScheduleConfig::Linear { start, end, steps } => Box::new(Linear::new(start, end, steps)?),
+            ScheduleConfig::Exponential { start, rate, min } => Box::new(Exponential::new(start, rate, min)?),
         })
     }
 }
@@ -254,10 +250,7 @@ impl FromStr for ScheduleConfig {
         let bad = |why: String| ScheduleError::Parse { text: text.to_string(), why };
         let parts: Vec<&str> = text.trim().split(':').collect();
         let num = |i: usize, name: &str| -> Result<f64, ScheduleError> {
-            parts[i]
-                .trim()
-                .parse::<f64>()
-                .map_err(|_| bad(format!("{name} '{}' is not a number", parts[i])))
+            parts[i].trim().parse::<f64>().map_err(|_| bad(format!("{name} '{}' is not a number", parts[i])))
         };
         let want = |n: usize| -> Result<(), ScheduleError> {
             if parts.len() == n + 1 {
@@ -273,9 +266,10 @@ impl FromStr for ScheduleConfig {
             }
             "linear" => {
                 want(3)?;
-                let steps = parts[3].trim().parse::<u64>().map_err(|_| {
-                    bad(format!("STEPS '{}' is not a non-negative integer", parts[3]))
-                })?;
+                let steps = parts[3]
+                    .trim()
+                    .parse::<u64>()
+                    .map_err(|_| bad(format!("STEPS '{}' is not a non-negative integer", parts[3])))?;
                 ScheduleConfig::Linear { start: num(1, "START")?, end: num(2, "END")?, steps }
             }
             "exp" | "exponential" => {
@@ -326,9 +320,7 @@ impl TryFrom<ScheduleRepr> for ScheduleConfig {
     fn try_from(r: ScheduleRepr) -> Result<Self, ScheduleError> {
         let cfg = match r {
             ScheduleRepr::Text(s) => return s.parse(),
-            ScheduleRepr::Tagged(TaggedSchedule::Constant { value }) => {
-                ScheduleConfig::Constant { value }
-            }
+            ScheduleRepr::Tagged(TaggedSchedule::Constant { value }) => ScheduleConfig::Constant { value },
             ScheduleRepr::Tagged(TaggedSchedule::Linear { start, end, steps }) => {
                 ScheduleConfig::Linear { start, end, steps }
             }
@@ -353,13 +345,10 @@ mod tests {
         assert_eq!(serde_json::from_str::<ScheduleConfig>(&json).unwrap(), c);
         let from_text: ScheduleConfig = serde_json::from_str(r#""exp:1.0:0.995:0.01""#).unwrap();
         assert_eq!(from_text, c);
+        assert!(serde_json::from_str::<ScheduleConfig>(r#"{"kind":"const","value":1,"x":2}"#).is_err());
         assert!(
-            serde_json::from_str::<ScheduleConfig>(r#"{"kind":"const","value":1,"x":2}"#).is_err()
+            serde_json::from_str::<ScheduleConfig>(r#"{"kind":"exp","start":1,"rate":0,"min":0}"#).is_err()
         );
-        assert!(serde_json::from_str::<ScheduleConfig>(
-            r#"{"kind":"exp","start":1,"rate":0,"min":0}"#
-        )
-        .is_err());
         assert_eq!(c.to_string().parse::<ScheduleConfig>().unwrap(), c);
     }
 

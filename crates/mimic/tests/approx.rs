@@ -1,9 +1,8 @@
 //! Known-answer tests for approximators, feature maps and schedules.
 
 use mimic::approx::{
-    build_features, build_q, build_v, ApproxError, BoundsSpec, FeatureBuf, FeatureSpec, FeatureVec,
-    Features, Fourier, LinearQ, OneHot, Polynomial, QFunction, Rbf, Scaling, TabularQ, TileCoding,
-    ValueFunction,
+    build_features, build_q, build_v, ApproxError, BoundsSpec, FeatureBuf, FeatureSpec, FeatureVec, Features,
+    Fourier, LinearQ, OneHot, Polynomial, QFunction, Rbf, Scaling, TabularQ, TileCoding, ValueFunction,
 };
 use mimic::env::Space;
 use mimic::schedule::{Schedule, ScheduleConfig};
@@ -158,16 +157,11 @@ fn tiles_partition_matches_tiles3_offsets() {
     let mut same = 0;
     for _ in 0..3000 {
         let a: Vec<f32> = (0..3).map(|_| rng.random::<f32>()).collect();
-        let b: Vec<f32> =
-            a.iter().map(|x| (x + rng.random_range(-0.15f32..0.15)).clamp(0.0, 1.0)).collect();
+        let b: Vec<f32> = a.iter().map(|x| (x + rng.random_range(-0.15f32..0.15)).clamp(0.0, 1.0)).collect();
         let (ta, tb) = (active(&t, &a), active(&t, &b));
         for tiling in 0..tilings {
             let ours = ta[tiling] == tb[tiling];
-            assert_eq!(
-                ours,
-                tiles3(&a, tiling) == tiles3(&b, tiling),
-                "{a:?} {b:?} tiling {tiling}"
-            );
+            assert_eq!(ours, tiles3(&a, tiling) == tiles3(&b, tiling), "{a:?} {b:?} tiling {tiling}");
             same += ours as usize;
         }
     }
@@ -213,10 +207,7 @@ fn one_hot_linear_equals_tabular() {
         let a = rng.random_range(0..n_actions);
         let target = rng.random_range(-5.0..5.0);
         let alpha = rng.random_range(0.0..1.0);
-        assert_eq!(
-            tab.update(&s, a, target, alpha).unwrap(),
-            lin.update(&s, a, target, alpha).unwrap()
-        );
+        assert_eq!(tab.update(&s, a, target, alpha).unwrap(), lin.update(&s, a, target, alpha).unwrap());
     }
     // layouts differ (state-major table vs action-major heads): compare entry by entry
     for s in 0..n_states {
@@ -272,8 +263,7 @@ fn linear_dense_update_is_semi_gradient() {
 #[test]
 fn greedy_breaks_ties_by_lowest_index() {
     let mut q =
-        build_q(&"tiles:2x2".parse().unwrap(), &Space::flat_box(vec![0.0], vec![1.0]), 4, None)
-            .unwrap();
+        build_q(&"tiles:2x2".parse().unwrap(), &Space::flat_box(vec![0.0], vec![1.0]), 4, None).unwrap();
     assert_eq!(q.greedy(&[0.5]).unwrap(), 0);
     q.update(&[0.5], 2, 1.0, 0.5).unwrap();
     q.update(&[0.5], 3, 1.0, 0.5).unwrap();
@@ -318,18 +308,12 @@ fn spec_parser_accepts_good_specs() {
         ("tabular", FeatureSpec::Tabular),
         ("tiles:8x8x8", FeatureSpec::Tiles { tilings: 8, tiles: vec![8, 8], hash_size: None }),
         ("tiles:16x4", FeatureSpec::Tiles { tilings: 16, tiles: vec![4], hash_size: None }),
-        (
-            "tiles:8x4x4x4x4:4096",
-            FeatureSpec::Tiles { tilings: 8, tiles: vec![4; 4], hash_size: Some(4096) },
-        ),
+        ("tiles:8x4x4x4x4:4096", FeatureSpec::Tiles { tilings: 8, tiles: vec![4; 4], hash_size: Some(4096) }),
         ("fourier:3", FeatureSpec::Fourier { order: 3, scaled_step: false }),
         ("fourier:0:scaled", FeatureSpec::Fourier { order: 0, scaled_step: true }),
         ("poly:2", FeatureSpec::Poly { degree: 2 }),
         ("rbf:5", FeatureSpec::Rbf { per_dim: 5, sigma: None, normalize: false }),
-        (
-            "rbf:5:sigma=0.1:norm",
-            FeatureSpec::Rbf { per_dim: 5, sigma: Some(0.1), normalize: true },
-        ),
+        ("rbf:5:sigma=0.1:norm", FeatureSpec::Rbf { per_dim: 5, sigma: Some(0.1), normalize: true }),
     ];
     for (text, want) in cases {
         let got: FeatureSpec = text.parse().unwrap_or_else(|e| panic!("{text}: {e}"));
@@ -377,9 +361,7 @@ fn approximator_space_mismatch_errors() {
     );
     let err = build_q(&FeatureSpec::Tabular, &cartpole, 2, None).unwrap_err().to_string();
     assert!(
-        err.contains(
-            "tabular needs a Discrete observation space; use tiles:..., fourier:..., rbf:..."
-        ),
+        err.contains("tabular needs a Discrete observation space; use tiles:..., fourier:..., rbf:..."),
         "{err}"
     );
     for spec in ["tiles:8x8", "fourier:2", "rbf:3", "poly:2"] {
@@ -395,12 +377,9 @@ fn approximator_space_mismatch_errors() {
     assert_eq!(q.params().len(), 2 * 256);
     assert_eq!(q.q(&[0.0, 100.0, 0.0, -100.0], 1).unwrap(), 0.0);
     let short: BoundsSpec = "-3:3".parse().unwrap();
-    let err =
-        build_q(&"fourier:3".parse().unwrap(), &cartpole, 2, Some(&short)).unwrap_err().to_string();
+    let err = build_q(&"fourier:3".parse().unwrap(), &cartpole, 2, Some(&short)).unwrap_err().to_string();
     assert!(err.contains("1 bounds given"), "{err}");
-    let err = build_q(&"tiles:8x4x4".parse().unwrap(), &cartpole, 2, Some(&bounds))
-        .unwrap_err()
-        .to_string();
+    let err = build_q(&"tiles:8x4x4".parse().unwrap(), &cartpole, 2, Some(&bounds)).unwrap_err().to_string();
     assert!(err.contains("2 tile counts given for a 4-dimensional observation"), "{err}");
     let err = build_q(&FeatureSpec::Tabular, &discrete, 4, Some(&bounds)).unwrap_err().to_string();
     assert!(err.contains("bounds apply to Box"), "{err}");

@@ -9,8 +9,7 @@ use mimic::algos::mc::McConfig;
 use mimic::algos::td::TdConfig;
 use mimic::algos::{expected_sarsa, lstd, mc, q_learning, sarsa, td, AlgoError};
 use mimic::approx::{
-    build_q, FeatureBuf, FeatureVec, Features, LinearV, OneHot, QFunction, TabularQ, TabularV,
-    ValueFunction,
+    build_q, FeatureBuf, FeatureVec, Features, LinearV, OneHot, QFunction, TabularQ, TabularV, ValueFunction,
 };
 use mimic::env::{Action, Env, EnvError, EnvSpec, Space, Step, TimeLimit};
 use mimic::policy::{FnPolicy, RandomPolicy};
@@ -154,10 +153,7 @@ struct Corridor {
 
 impl Corridor {
     fn new() -> Self {
-        Self {
-            spec: spec("Corridor", Space::flat_box(vec![0.0], vec![1.0]), Space::discrete(2)),
-            x: 0.0,
-        }
+        Self { spec: spec("Corridor", Space::flat_box(vec![0.0], vec![1.0]), Space::discrete(2)), x: 0.0 }
     }
 }
 
@@ -208,8 +204,7 @@ fn td0_known_answer_on_deterministic_chain() {
     // Episode 2: V(0) = 0; V(1) += .5(0 + .5 − 0) = .25; V(2) += .5(1 − .5) = .75.
     let cfg = TdConfig { episodes: 2, alpha: ScheduleConfig::constant(0.5), ..TdConfig::default() };
     let mut v = TabularV::new(3, 0.0).unwrap();
-    let log = td::predict(&cfg, &mut Chain::new(3, 0), &mut always(1), &mut v, &mut rng(0), ignore)
-        .unwrap();
+    let log = td::predict(&cfg, &mut Chain::new(3, 0), &mut always(1), &mut v, &mut rng(0), ignore).unwrap();
     assert_eq!(v.values(), &[0.0, 0.25, 0.75]);
     assert_eq!(log.returns, vec![1.0, 1.0]);
     assert_eq!(log.lengths, vec![3, 3]);
@@ -219,12 +214,8 @@ fn td0_known_answer_on_deterministic_chain() {
 #[test]
 fn td0_bootstraps_through_truncation_not_termination() {
     // Two-step MDP cut after one step: the truncated transition S0 -> S1 must bootstrap V(S1).
-    let cfg = TdConfig {
-        episodes: 1,
-        alpha: ScheduleConfig::constant(0.5),
-        gamma: 0.9,
-        ..TdConfig::default()
-    };
+    let cfg =
+        TdConfig { episodes: 1, alpha: ScheduleConfig::constant(0.5), gamma: 0.9, ..TdConfig::default() };
     let mut v = TabularV::new(2, 0.0).unwrap();
     v.params_mut()[1] = 10.0;
     let mut env = TimeLimit::new(TwoStep::new(), 1);
@@ -248,8 +239,7 @@ fn random_walk_error(v: &[f64]) -> f64 {
 fn td0_learns_random_walk_values() {
     // Learning test, seed 1: α = 0.05 over 1000 episodes; S&B Figure 6.2 shows the RMS error
     // of TD with α = 0.05 under 0.1 after 100 episodes and falling; 0.08 leaves room for noise.
-    let cfg =
-        TdConfig { episodes: 1000, alpha: ScheduleConfig::constant(0.05), ..TdConfig::default() };
+    let cfg = TdConfig { episodes: 1000, alpha: ScheduleConfig::constant(0.05), ..TdConfig::default() };
     let mut v = TabularV::new(5, 0.5).unwrap();
     let mut policy = RandomPolicy::new(Space::discrete(2));
     td::predict(&cfg, &mut Chain::new(5, 2), &mut policy, &mut v, &mut rng(1), ignore).unwrap();
@@ -282,8 +272,7 @@ fn mc_first_and_every_visit_known_answer() {
 #[test]
 fn mc_constant_alpha_and_truncated_episodes() {
     // Constant α = 0.5: V(2) moves halfway to its return 1 each episode.
-    let cfg =
-        McConfig { episodes: 2, alpha: Some(ScheduleConfig::constant(0.5)), ..McConfig::default() };
+    let cfg = McConfig { episodes: 2, alpha: Some(ScheduleConfig::constant(0.5)), ..McConfig::default() };
     let mut v = TabularV::new(3, 0.0).unwrap();
     mc::predict(&cfg, &mut Chain::new(3, 0), &mut always(1), &mut v, &mut rng(0), ignore).unwrap();
     assert_eq!(v.values(), &[0.75, 0.75, 0.75]);
@@ -355,8 +344,7 @@ fn lstd_known_answer_on_chain_and_random_walk() {
     let cfg = LstdConfig { episodes: 3, gamma: 0.9, ..LstdConfig::default() };
     let f = OneHot::new(3).unwrap();
     let (w, log) =
-        lstd::predict(&cfg, &mut Chain::new(3, 0), &mut always(1), &f, &mut rng(0), ignore)
-            .unwrap();
+        lstd::predict(&cfg, &mut Chain::new(3, 0), &mut always(1), &f, &mut rng(0), ignore).unwrap();
     for (got, want) in w.iter().zip([0.81, 0.9, 1.0]) {
         assert!((got - want).abs() < 1e-12, "{w:?}");
     }
@@ -366,8 +354,7 @@ fn lstd_known_answer_on_chain_and_random_walk() {
     let cfg = LstdConfig { episodes: 1000, ..LstdConfig::default() };
     let f = OneHot::new(5).unwrap();
     let mut policy = RandomPolicy::new(Space::discrete(2));
-    let (w, _) =
-        lstd::predict(&cfg, &mut Chain::new(5, 2), &mut policy, &f, &mut rng(3), ignore).unwrap();
+    let (w, _) = lstd::predict(&cfg, &mut Chain::new(5, 2), &mut policy, &f, &mut rng(3), ignore).unwrap();
     assert!(random_walk_error(&w) < 0.03, "{w:?}");
     // The weights plug into a LinearV.
     let mut v = LinearV::new(Box::new(f));
@@ -400,19 +387,12 @@ fn q_learning_target_bootstraps_on_truncation_only() {
     // Truncated after S0 -> S1: target 1 + γ max(1, 3).
     let mut q = two_step_q();
     let mut env = TimeLimit::new(TwoStep::new(), 1);
-    q_learning::train(&control(1, alpha, 0.0, gamma), &mut env, &mut q, &mut rng(0), ignore)
-        .unwrap();
+    q_learning::train(&control(1, alpha, 0.0, gamma), &mut env, &mut q, &mut rng(0), ignore).unwrap();
     assert!((q.q(&[0.0], 0).unwrap() - alpha * (1.0 + gamma * 3.0)).abs() < 1e-12);
     // Full episode: S1's greedy action 1 terminates with reward 0: Q(S1,1) = 3 + α(0 − 3).
     let mut q = two_step_q();
-    q_learning::train(
-        &control(1, alpha, 0.0, gamma),
-        &mut TwoStep::new(),
-        &mut q,
-        &mut rng(0),
-        ignore,
-    )
-    .unwrap();
+    q_learning::train(&control(1, alpha, 0.0, gamma), &mut TwoStep::new(), &mut q, &mut rng(0), ignore)
+        .unwrap();
     assert!((q.q(&[0.0], 0).unwrap() - alpha * (1.0 + gamma * 3.0)).abs() < 1e-12);
     assert_eq!(q.q(&[1.0], 1).unwrap(), 1.5);
     assert_eq!(q.q(&[1.0], 0).unwrap(), 1.0);
@@ -428,8 +408,7 @@ fn sarsa_target_uses_next_action() {
     assert!((q.q(&[0.0], 0).unwrap() - alpha * (1.0 + gamma * 3.0)).abs() < 1e-12);
     // Terminal transition: target R = 0.
     let mut q = two_step_q();
-    sarsa::train(&control(1, alpha, 0.0, gamma), &mut TwoStep::new(), &mut q, &mut rng(0), ignore)
-        .unwrap();
+    sarsa::train(&control(1, alpha, 0.0, gamma), &mut TwoStep::new(), &mut q, &mut rng(0), ignore).unwrap();
     assert_eq!(q.q(&[1.0], 1).unwrap(), 1.5);
     // ε = 1: A' is uniform; the target is 1 + γ Q(S1, A') for whichever A' was drawn, so Q(S0,A)
     // is one of α(1 + γ·1), α(1 + γ·3), and over seeds both occur.
@@ -437,8 +416,7 @@ fn sarsa_target_uses_next_action() {
     for seed in 0..20 {
         let mut q = two_step_q();
         let mut env = TimeLimit::new(TwoStep::new(), 1);
-        sarsa::train(&control(1, alpha, 1.0, gamma), &mut env, &mut q, &mut rng(seed), ignore)
-            .unwrap();
+        sarsa::train(&control(1, alpha, 1.0, gamma), &mut env, &mut q, &mut rng(seed), ignore).unwrap();
         let row: f64 = q.row(0).unwrap().iter().sum();
         let k = [1.0, 3.0].iter().position(|x| (row - alpha * (1.0 + gamma * x)).abs() < 1e-12);
         seen[k.expect("target must use Q(S1, A') of an action")] = true;
@@ -454,14 +432,8 @@ fn expected_sarsa_target_is_the_epsilon_greedy_expectation() {
     for seed in 0..5 {
         let mut q = two_step_q();
         let mut env = TimeLimit::new(TwoStep::new(), 1);
-        expected_sarsa::train(
-            &control(1, alpha, eps, gamma),
-            &mut env,
-            &mut q,
-            &mut rng(seed),
-            ignore,
-        )
-        .unwrap();
+        expected_sarsa::train(&control(1, alpha, eps, gamma), &mut env, &mut q, &mut rng(seed), ignore)
+            .unwrap();
         let row: f64 = q.row(0).unwrap().iter().sum();
         assert!((row - alpha * (1.0 + gamma * 2.5)).abs() < 1e-12, "seed {seed}: {row}");
     }
@@ -576,8 +548,7 @@ fn schedules_drive_alpha_and_epsilon() {
     let mut q = TabularQ::new(48, 4, 0.0).unwrap();
     let mut seen = Vec::new();
     let mut env = TimeLimit::new(Cliff::new(), 50);
-    q_learning::train(&cfg, &mut env, &mut q, &mut rng(0), |s| seen.push((s.epsilon, s.alpha)))
-        .unwrap();
+    q_learning::train(&cfg, &mut env, &mut q, &mut rng(0), |s| seen.push((s.epsilon, s.alpha))).unwrap();
     assert_eq!(seen.len(), 12);
     assert_eq!(seen[0], (1.0, 0.5));
     // episode 1: ε = 1 − 1/10, α = 0.5 · 0.5; episode 5: ε = 0.5, α = max(0.5^6, 0.1) = 0.1
@@ -607,22 +578,15 @@ fn config_serde_and_errors() {
     assert!(err.to_string().contains("gamma = 1.5"), "{err}");
     let mut q3 = TabularQ::new(48, 3, 0.0).unwrap();
     let err =
-        sarsa::train(&ControlConfig::default(), &mut Cliff::new(), &mut q3, &mut rng(0), ignore)
-            .unwrap_err();
+        sarsa::train(&ControlConfig::default(), &mut Cliff::new(), &mut q3, &mut rng(0), ignore).unwrap_err();
     assert!(err.to_string().contains("has 4 actions but the Q function has 3"), "{err}");
     let bad = ControlConfig { epsilon: ScheduleConfig::constant(2.0), ..ControlConfig::default() };
-    let err =
-        expected_sarsa::train(&bad, &mut Cliff::new(), &mut q, &mut rng(0), ignore).unwrap_err();
+    let err = expected_sarsa::train(&bad, &mut Cliff::new(), &mut q, &mut rng(0), ignore).unwrap_err();
     assert!(err.to_string().contains("epsilon schedule gave 2"), "{err}");
     // a Q function built for another observation space
     let mut small = TabularQ::new(5, 4, 0.0).unwrap();
-    let err = q_learning::train(
-        &ControlConfig::default(),
-        &mut Cliff::new(),
-        &mut small,
-        &mut rng(0),
-        ignore,
-    )
-    .unwrap_err();
+    let err =
+        q_learning::train(&ControlConfig::default(), &mut Cliff::new(), &mut small, &mut rng(0), ignore)
+            .unwrap_err();
     assert!(err.to_string().contains("not a state index in 0..5"), "{err}");
 }

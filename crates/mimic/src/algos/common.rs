@@ -224,22 +224,14 @@ impl ControlConfig {
 }
 
 /// The current (α, ε), checked: α ≥ 0, ε ∈ [0, 1].
-pub(crate) fn rates(
-    cfg: &ControlConfig,
-    steps: u64,
-    episodes: usize,
-) -> Result<(f64, f64), AlgoError> {
+pub(crate) fn rates(cfg: &ControlConfig, steps: u64, episodes: usize) -> Result<(f64, f64), AlgoError> {
     let t = cfg.clock.tick(steps, episodes);
     let (alpha, eps) = (cfg.alpha.value(t), cfg.epsilon.value(t));
     if !(0.0..=1.0).contains(&eps) {
-        return Err(AlgoError::Config(format!(
-            "epsilon schedule gave {eps} at {t}; it must be in [0, 1]"
-        )));
+        return Err(AlgoError::Config(format!("epsilon schedule gave {eps} at {t}; it must be in [0, 1]")));
     }
     if alpha < 0.0 {
-        return Err(AlgoError::Config(format!(
-            "alpha schedule gave {alpha} at {t}; it must be >= 0"
-        )));
+        return Err(AlgoError::Config(format!("alpha schedule gave {alpha} at {t}; it must be >= 0")));
     }
     Ok((alpha, eps))
 }

@@ -9,9 +9,7 @@
 //! ε in the expectation is the rate of the step at which `A'` would be chosen. Bootstrapping
 //! stops only when the episode **terminated**; on truncation the expectation is still added.
 
-use crate::algos::common::{
-    discrete_actions, epsilon_greedy, rates, ControlConfig, EpisodeStats, TrainLog,
-};
+use crate::algos::common::{discrete_actions, epsilon_greedy, rates, ControlConfig, EpisodeStats, TrainLog};
 use crate::algos::AlgoError;
 use crate::approx::{argmax, QFunction};
 use crate::env::{Action, Env};
@@ -68,14 +66,8 @@ pub fn train(
             // Q(S,A) ← Q(S,A) + α [target − Q(S,A)]
             q.update(&obs, a, target, alpha)?;
             if step.done() {
-                let stats = EpisodeStats {
-                    episode,
-                    ret,
-                    length,
-                    terminated: step.terminated,
-                    epsilon: eps,
-                    alpha,
-                };
+                let stats =
+                    EpisodeStats { episode, ret, length, terminated: step.terminated, epsilon: eps, alpha };
                 log.push(&stats);
                 on_episode(&stats);
                 break;

@@ -49,13 +49,7 @@ impl LstdAccumulator {
 
     /// Add one transition `(φ(S), R, φ(S'), terminated)`:
     /// `A += φ (φ − γφ')ᵀ` (with `γφ' = 0` if terminated), `b += R φ`.
-    pub fn add(
-        &mut self,
-        phi: FeatureVec<'_>,
-        reward: f64,
-        phi_next: FeatureVec<'_>,
-        terminated: bool,
-    ) {
+    pub fn add(&mut self, phi: FeatureVec<'_>, reward: f64, phi_next: FeatureVec<'_>, terminated: bool) {
         let d = self.dim;
         let g = if terminated { 0.0 } else { self.gamma };
         let add_row = |i: usize, x: f64, a: &mut [f64]| {
@@ -106,9 +100,8 @@ impl LstdAccumulator {
 fn solve_in_place(m: &mut [f64], y: &mut [f64], d: usize) -> Result<(), AlgoError> {
     let scale = m.iter().fold(0.0f64, |s, v| s.max(v.abs())).max(f64::MIN_POSITIVE);
     for col in 0..d {
-        let pivot = (col..d)
-            .max_by(|&i, &j| m[i * d + col].abs().total_cmp(&m[j * d + col].abs()))
-            .unwrap_or(col);
+        let pivot =
+            (col..d).max_by(|&i, &j| m[i * d + col].abs().total_cmp(&m[j * d + col].abs())).unwrap_or(col);
         if m[pivot * d + col].abs() <= 1e-12 * scale {
             return Err(AlgoError::Singular(format!(
                 "the LSTD matrix A is singular (feature {col} has no independent data); \

@@ -50,14 +50,7 @@ pub struct McConfig {
 
 impl Default for McConfig {
     fn default() -> Self {
-        Self {
-            episodes: 100,
-            gamma: 1.0,
-            alpha: None,
-            first_visit: true,
-            clock: Clock::Episodes,
-            seed: 0,
-        }
+        Self { episodes: 100, gamma: 1.0, alpha: None, first_visit: true, clock: Clock::Episodes, seed: 0 }
     }
 }
 

@@ -8,9 +8,7 @@
 //! The behaviour policy is ε-greedy in Q. Bootstrapping stops only when the episode
 //! **terminated**; on truncation (time limit) the target still includes `γ max_a Q(S',a)`.
 
-use crate::algos::common::{
-    discrete_actions, epsilon_greedy, rates, ControlConfig, EpisodeStats, TrainLog,
-};
+use crate::algos::common::{discrete_actions, epsilon_greedy, rates, ControlConfig, EpisodeStats, TrainLog};
 use crate::algos::AlgoError;
 use crate::approx::QFunction;
 use crate::env::{Action, Env};
@@ -59,14 +57,8 @@ pub fn train(
             // Q(S,A) ← Q(S,A) + α [target − Q(S,A)]
             q.update(&obs, a, target, alpha)?;
             if step.done() {
-                let stats = EpisodeStats {
-                    episode,
-                    ret,
-                    length,
-                    terminated: step.terminated,
-                    epsilon: eps,
-                    alpha,
-                };
+                let stats =
+                    EpisodeStats { episode, ret, length, terminated: step.terminated, epsilon: eps, alpha };
                 log.push(&stats);
                 on_episode(&stats);
                 break;

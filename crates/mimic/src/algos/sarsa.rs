@@ -8,9 +8,7 @@
 //! Bootstrapping stops only when the episode **terminated** (target `R`); on truncation
 //! (time limit) the target is still `R + γ Q(S',A')`, with `A'` drawn as usual.
 
-use crate::algos::common::{
-    discrete_actions, epsilon_greedy, rates, ControlConfig, EpisodeStats, TrainLog,
-};
+use crate::algos::common::{discrete_actions, epsilon_greedy, rates, ControlConfig, EpisodeStats, TrainLog};
 use crate::algos::AlgoError;
 use crate::approx::QFunction;
 use crate::env::{Action, Env};
@@ -60,14 +58,8 @@ pub fn train(
                 a = a_next;
             }
             if step.done() {
-                let stats = EpisodeStats {
-                    episode,
-                    ret,
-                    length,
-                    terminated: step.terminated,
-                    epsilon: eps,
-                    alpha,
-                };
+                let stats =
+                    EpisodeStats { episode, ret, length, terminated: step.terminated, epsilon: eps, alpha };
                 log.push(&stats);
                 on_episode(&stats);
                 break;

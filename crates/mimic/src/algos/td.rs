@@ -37,13 +37,7 @@ pub struct TdConfig {
 
 impl Default for TdConfig {
     fn default() -> Self {
-        Self {
-            episodes: 100,
-            gamma: 1.0,
-            alpha: ScheduleConfig::constant(0.1),
-            clock: Clock::Steps,
-            seed: 0,
-        }
+        Self { episodes: 100, gamma: 1.0, alpha: ScheduleConfig::constant(0.1), clock: Clock::Steps, seed: 0 }
     }
 }
 
@@ -77,21 +71,12 @@ pub fn predict(
             ret += step.reward;
             length += 1;
             // V(S) ← V(S) + α [R + γ V(S') − V(S)], with V(terminal) = 0
-            let target = if step.terminated {
-                step.reward
-            } else {
-                step.reward + cfg.gamma * v.value(&next_obs)?
-            };
+            let target =
+                if step.terminated { step.reward } else { step.reward + cfg.gamma * v.value(&next_obs)? };
             v.update(&obs, target, alpha)?;
             if step.done() {
-                let stats = EpisodeStats {
-                    episode,
-                    ret,
-                    length,
-                    terminated: step.terminated,
-                    epsilon: 0.0,
-                    alpha,
-                };
+                let stats =
+                    EpisodeStats { episode, ret, length, terminated: step.terminated, epsilon: 0.0, alpha };
                 log.push(&stats);
                 on_episode(&stats);
                 break;

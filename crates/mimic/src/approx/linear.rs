@@ -5,9 +5,7 @@
 //! `w_a ← w_a + α [U − q̂(S, A, w)] φ(S)`, with per-feature step scales if the features have them
 //! (Fourier's `α_i = α/‖c_i‖`).
 
-use super::{
-    check_update, ApproxError, FeatureBuf, FeatureVec, Features, QFunction, ValueFunction,
-};
+use super::{check_update, ApproxError, FeatureBuf, FeatureVec, Features, QFunction, ValueFunction};
 
 /// `q̂(s, a) = w_aᵀ φ(s)`: one weight vector per action over state features.
 #[derive(Debug)]
@@ -26,10 +24,7 @@ impl LinearQ {
             return Err(ApproxError::Config("a Q function needs at least one action".into()));
         }
         let len = features.dim().checked_mul(n_actions).ok_or_else(|| {
-            ApproxError::Config(format!(
-                "{} features x {n_actions} actions is too large",
-                features.dim()
-            ))
+            ApproxError::Config(format!("{} features x {n_actions} actions is too large", features.dim()))
         })?;
         Ok(Self { features, n_actions, weights: vec![0.0; len], buf: FeatureBuf::new() })
     }
@@ -66,11 +61,7 @@ impl QFunction for LinearQ {
     }
     fn q_values(&mut self, obs: &[f32], out: &mut [f64]) -> Result<(), ApproxError> {
         if out.len() != self.n_actions {
-            return Err(ApproxError::BufLen {
-                what: "q-values",
-                got: out.len(),
-                expected: self.n_actions,
-            });
+            return Err(ApproxError::BufLen { what: "q-values", got: out.len(), expected: self.n_actions });
         }
         let d = self.features.dim();
         let phi = self.features.eval(obs, &mut self.buf)?;
@@ -93,13 +84,7 @@ impl QFunction for LinearQ {
         }
         Ok(best)
     }
-    fn update(
-        &mut self,
-        obs: &[f32],
-        a: usize,
-        target: f64,
-        step_size: f64,
-    ) -> Result<f64, ApproxError> {
+    fn update(&mut self, obs: &[f32], a: usize, target: f64, step_size: f64) -> Result<f64, ApproxError> {
         self.check_action(a)?;
         check_update(target, step_size)?;
         let d = self.features.dim();

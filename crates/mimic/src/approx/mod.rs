@@ -52,8 +52,7 @@ mod linear;
 mod tabular;
 
 pub use features::{
-    BoundsSpec, FeatureBuf, FeatureVec, Features, Fourier, OneHot, Polynomial, Rbf, Scaling,
-    TileCoding,
+    BoundsSpec, FeatureBuf, FeatureVec, Features, Fourier, OneHot, Polynomial, Rbf, Scaling, TileCoding,
 };
 pub use linear::{LinearQ, LinearV};
 pub use tabular::{TabularQ, TabularV};
@@ -192,11 +191,7 @@ pub(crate) fn check_update(target: f64, step_size: f64) -> Result<(), ApproxErro
         return Err(ApproxError::BadNumber { what: "target", value: target, extra: "" });
     }
     if !step_size.is_finite() || step_size < 0.0 {
-        return Err(ApproxError::BadNumber {
-            what: "step size",
-            value: step_size,
-            extra: " and >= 0",
-        });
+        return Err(ApproxError::BadNumber { what: "step size", value: step_size, extra: " and >= 0" });
     }
     Ok(())
 }
@@ -215,13 +210,7 @@ pub trait QFunction: Send + fmt::Debug {
     /// Semi-gradient step towards `target` (S&B eq. 10.1):
     /// `w ← w + α (target − q̂(obs, a, w)) ∇_w q̂(obs, a, w)`, `α = step_size`.
     /// Returns `δ = target − q̂(obs, a, w)` before the step.
-    fn update(
-        &mut self,
-        obs: &[f32],
-        a: usize,
-        target: f64,
-        step_size: f64,
-    ) -> Result<f64, ApproxError>;
+    fn update(&mut self, obs: &[f32], a: usize, target: f64, step_size: f64) -> Result<f64, ApproxError>;
     /// All parameters, flat (tabular: the table, row `s` = state; linear: head after head).
     fn params(&self) -> &[f64];
     /// All parameters, mutable (to initialise optimistically or load a checkpoint).
@@ -258,13 +247,7 @@ impl<Q: QFunction + ?Sized> QFunction for Box<Q> {
     fn greedy(&mut self, obs: &[f32]) -> Result<usize, ApproxError> {
         (**self).greedy(obs)
     }
-    fn update(
-        &mut self,
-        obs: &[f32],
-        a: usize,
-        target: f64,
-        step_size: f64,
-    ) -> Result<f64, ApproxError> {
+    fn update(&mut self, obs: &[f32], a: usize, target: f64, step_size: f64) -> Result<f64, ApproxError> {
         (**self).update(obs, a, target, step_size)
     }
     fn params(&self) -> &[f64] {
@@ -511,11 +494,7 @@ pub fn build_features(
     match (spec, obs_space) {
         (FeatureSpec::Tabular, Space::Discrete(d)) => {
             if bounds.is_some() {
-                return Err(mismatch(
-                    spec,
-                    obs_space,
-                    "bounds apply to Box observation spaces only",
-                ));
+                return Err(mismatch(spec, obs_space, "bounds apply to Box observation spaces only"));
             }
             Ok(Box::new(OneHot::new(d.n())?))
         }

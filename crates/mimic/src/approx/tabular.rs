@@ -36,9 +36,9 @@ impl TabularQ {
         if !init.is_finite() {
             return Err(ApproxError::BadNumber { what: "initial value", value: init, extra: "" });
         }
-        let len = n_states.checked_mul(n_actions).ok_or_else(|| {
-            ApproxError::Config(format!("a {n_states} x {n_actions} Q table is too large"))
-        })?;
+        let len = n_states
+            .checked_mul(n_actions)
+            .ok_or_else(|| ApproxError::Config(format!("a {n_states} x {n_actions} Q table is too large")))?;
         Ok(Self { n_states, n_actions, table: vec![init; len] })
     }
     /// Number of states.
@@ -68,11 +68,7 @@ impl QFunction for TabularQ {
     }
     fn q_values(&mut self, obs: &[f32], out: &mut [f64]) -> Result<(), ApproxError> {
         if out.len() != self.n_actions {
-            return Err(ApproxError::BufLen {
-                what: "q-values",
-                got: out.len(),
-                expected: self.n_actions,
-            });
+            return Err(ApproxError::BufLen { what: "q-values", got: out.len(), expected: self.n_actions });
         }
         let s = discrete_index(obs, self.n_states)?;
         out.copy_from_slice(&self.table[s * self.n_actions..(s + 1) * self.n_actions]);
@@ -82,13 +78,7 @@ impl QFunction for TabularQ {
         let s = discrete_index(obs, self.n_states)?;
         Ok(argmax(&self.table[s * self.n_actions..(s + 1) * self.n_actions]))
     }
-    fn update(
-        &mut self,
-        obs: &[f32],
-        a: usize,
-        target: f64,
-        step_size: f64,
-    ) -> Result<f64, ApproxError> {
+    fn update(&mut self, obs: &[f32], a: usize, target: f64, step_size: f64) -> Result<f64, ApproxError> {
         self.check_action(a)?;
         check_update(target, step_size)?;
         let s = discrete_index(obs, self.n_states)?;

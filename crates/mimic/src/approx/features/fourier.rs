@@ -42,12 +42,8 @@ impl Fourier {
     /// ```
     pub fn new(scaling: Scaling, order: usize, scaled_step: bool) -> Result<Self, ApproxError> {
         let d = scaling.dim();
-        let n = checked_pow(
-            order + 1,
-            d,
-            MAX_DENSE_FEATURES,
-            &format!("fourier:{order} over {d} dimensions"),
-        )?;
+        let n =
+            checked_pow(order + 1, d, MAX_DENSE_FEATURES, &format!("fourier:{order} over {d} dimensions"))?;
         let mut coeffs = vec![0.0; n * d];
         for k in 0..n {
             // digits of k in base (order+1), most significant first = dimension 0
@@ -89,11 +85,7 @@ impl Features for Fourier {
     fn is_sparse(&self) -> bool {
         false
     }
-    fn eval<'b>(
-        &self,
-        obs: &[f32],
-        buf: &'b mut FeatureBuf,
-    ) -> Result<FeatureVec<'b>, ApproxError> {
+    fn eval<'b>(&self, obs: &[f32], buf: &'b mut FeatureBuf) -> Result<FeatureVec<'b>, ApproxError> {
         self.scaling.scale_into(obs, &mut buf.scaled)?;
         let d = self.scaling.dim();
         let n = self.dim();

@@ -114,8 +114,7 @@ pub trait Features: Send + Sync + fmt::Debug {
     /// Whether [`Features::eval`] returns [`FeatureVec::Sparse`].
     fn is_sparse(&self) -> bool;
     /// `φ(obs)`, written into `buf`.
-    fn eval<'b>(&self, obs: &[f32], buf: &'b mut FeatureBuf)
-        -> Result<FeatureVec<'b>, ApproxError>;
+    fn eval<'b>(&self, obs: &[f32], buf: &'b mut FeatureBuf) -> Result<FeatureVec<'b>, ApproxError>;
     /// Per-feature step-size multipliers (e.g. Fourier's `1 / ‖c_i‖`), if any: the linear update
     /// becomes `w_i ← w_i + α · scale_i · δ · φ_i`.
     fn step_scales(&self) -> Option<&[f64]> {
@@ -158,11 +157,7 @@ impl BoundsSpec {
     /// Explicit bounds for every dimension.
     pub fn all(low: &[f64], high: &[f64]) -> Result<Self, ApproxError> {
         if low.len() != high.len() {
-            return Err(ApproxError::Bounds(format!(
-                "{} lower and {} upper bounds",
-                low.len(),
-                high.len()
-            )));
+            return Err(ApproxError::Bounds(format!("{} lower and {} upper bounds", low.len(), high.len())));
         }
         Self::new(low.iter().zip(high).map(|(&l, &h)| Some((l, h))).collect())
     }
@@ -248,10 +243,7 @@ impl Scaling {
 
     /// Bounds from a Box space, with `overrides` replacing the space's bounds where given.
     /// Errors name the first dimension left infinite (or degenerate, `low == high`).
-    pub fn from_space(
-        space: &BoxSpace,
-        overrides: Option<&BoundsSpec>,
-    ) -> Result<Self, ApproxError> {
+    pub fn from_space(space: &BoxSpace, overrides: Option<&BoundsSpec>) -> Result<Self, ApproxError> {
         let d = space.dim();
         if let Some(o) = overrides {
             if o.dims.len() != d {
@@ -328,17 +320,13 @@ fn example_bounds(space: &BoxSpace, missing: usize) -> String {
 }
 
 /// `(n+1)^d` or an error when it exceeds `limit`.
-pub(super) fn checked_pow(
-    base: usize,
-    d: usize,
-    limit: usize,
-    what: &str,
-) -> Result<usize, ApproxError> {
+pub(super) fn checked_pow(base: usize, d: usize, limit: usize, what: &str) -> Result<usize, ApproxError> {
     let mut n: usize = 1;
     for _ in 0..d {
-        n = n.checked_mul(base).filter(|&n| n <= limit).ok_or_else(|| {
-            ApproxError::Config(format!("{what} would have more than {limit} features"))
-        })?;
+        n = n
+            .checked_mul(base)
+            .filter(|&n| n <= limit)
+            .ok_or_else(|| ApproxError::Config(format!("{what} would have more than {limit} features")))?;
     }
     Ok(n)
 }

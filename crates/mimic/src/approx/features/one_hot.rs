@@ -31,11 +31,7 @@ impl Features for OneHot {
     fn is_sparse(&self) -> bool {
         true
     }
-    fn eval<'b>(
-        &self,
-        obs: &[f32],
-        buf: &'b mut FeatureBuf,
-    ) -> Result<FeatureVec<'b>, ApproxError> {
+    fn eval<'b>(&self, obs: &[f32], buf: &'b mut FeatureBuf) -> Result<FeatureVec<'b>, ApproxError> {
         let s = discrete_index(obs, self.n)?;
         buf.active.clear();
         buf.active.push(s);

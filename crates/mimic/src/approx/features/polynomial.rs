@@ -76,11 +76,7 @@ impl Features for Polynomial {
     fn is_sparse(&self) -> bool {
         false
     }
-    fn eval<'b>(
-        &self,
-        obs: &[f32],
-        buf: &'b mut FeatureBuf,
-    ) -> Result<FeatureVec<'b>, ApproxError> {
+    fn eval<'b>(&self, obs: &[f32], buf: &'b mut FeatureBuf) -> Result<FeatureVec<'b>, ApproxError> {
         self.scaling.scale_into(obs, &mut buf.scaled)?;
         let d = self.scaling.dim();
         buf.dense.resize(self.dim(), 0.0);

@@ -50,18 +50,11 @@ impl Rbf {
         }
         if let Some(s) = sigma {
             if !(s.is_finite() && s > 0.0) {
-                return Err(ApproxError::Config(format!(
-                    "rbf sigma must be a positive number, got {s}"
-                )));
+                return Err(ApproxError::Config(format!("rbf sigma must be a positive number, got {s}")));
             }
         }
         let d = scaling.dim();
-        let n = checked_pow(
-            per_dim,
-            d,
-            MAX_DENSE_FEATURES,
-            &format!("rbf:{per_dim} over {d} dimensions"),
-        )?;
+        let n = checked_pow(per_dim, d, MAX_DENSE_FEATURES, &format!("rbf:{per_dim} over {d} dimensions"))?;
         let spacing = 1.0 / (per_dim - 1) as f64;
         let mut centres = vec![0.0; n * d];
         for k in 0..n {
@@ -97,11 +90,7 @@ impl Features for Rbf {
     fn is_sparse(&self) -> bool {
         false
     }
-    fn eval<'b>(
-        &self,
-        obs: &[f32],
-        buf: &'b mut FeatureBuf,
-    ) -> Result<FeatureVec<'b>, ApproxError> {
+    fn eval<'b>(&self, obs: &[f32], buf: &'b mut FeatureBuf) -> Result<FeatureVec<'b>, ApproxError> {
         self.scaling.scale_into(obs, &mut buf.scaled)?;
         let d = self.scaling.dim();
         buf.dense.resize(self.dim(), 0.0);

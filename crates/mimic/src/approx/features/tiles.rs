@@ -116,11 +116,7 @@ impl Features for TileCoding {
     fn is_sparse(&self) -> bool {
         true
     }
-    fn eval<'b>(
-        &self,
-        obs: &[f32],
-        buf: &'b mut FeatureBuf,
-    ) -> Result<FeatureVec<'b>, ApproxError> {
+    fn eval<'b>(&self, obs: &[f32], buf: &'b mut FeatureBuf) -> Result<FeatureVec<'b>, ApproxError> {
         self.scaling.scale_into(obs, &mut buf.scaled)?;
         let t_count = self.tilings;
         // q_i = ⌊s_i · k_i · T⌋
