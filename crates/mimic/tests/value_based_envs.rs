@@ -163,3 +163,21 @@ fn q_learning_finds_the_optimal_path_on_deterministic_frozen_lake() {
     assert!((v[0] - star.v[0]).abs() < 1e-12, "{} vs {}", v[0], star.v[0]);
     assert_eq!(q.n_actions(), 4);
 }
+
+#[test]
+fn semi_gradient_sarsa_with_tiles_on_mountain_car() {
+    // S&B §10.1 (Figure 10.1–10.2): episodic semi-gradient Sarsa, 8 tilings of 8x8 tiles,
+    // α = 0.5/8, ε = 0 (zero initial values are optimistic for −1 rewards), γ = 1; here on
+    // Gymnasium's MountainCar-v0 with its 200-step time limit (truncation bootstraps). Seed 15.
+    let mut env = mimic::envs::make("MountainCar-v0").unwrap();
+    let space = env.spec().observation_space.clone();
+    let mut q = mimic::approx::build_q(&"tiles:8x8x8".parse().unwrap(), &space, 3, None).unwrap();
+    let cfg = ControlConfig { episodes: 300, ..ControlConfig::mountain_car_tiles() };
+    let log = sarsa::train(&cfg, &mut env, &mut *q, &mut rng(15), ignore).unwrap();
+    let first = log.returns[..10].iter().sum::<f64>() / 10.0;
+    let last = log.returns[250..].iter().sum::<f64>() / 50.0;
+    // Measured: the first 10 episodes all time out (−200), the last 50 average about −125
+    // (S&B Figure 10.2 shows about 120–150 steps per episode after a few hundred episodes).
+    assert_eq!(first, -200.0);
+    assert!(last > -160.0, "mean return of the last 50 episodes {last}");
+}
