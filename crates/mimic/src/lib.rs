@@ -17,4 +17,5 @@ pub mod approx;
 pub mod data;
 pub mod online;
 pub mod experts;
+pub mod schedule;
 pub mod eval;
