@@ -1,1 +1,3 @@
 //! Function approximators: tabular, linear in features, neural.
+
+pub mod policy;

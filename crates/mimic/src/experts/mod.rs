@@ -1,1 +1,269 @@
 //! Experts that label the states a learner visits.
+//!
+//! Interactive imitation learning assumes "we can query the expert π* at any time and any state
+//! during training" (lecture: Interactive Imitation Learning). An [`Expert`] answers that query:
+//! given the [`Simulator`] in the state the learner reached, it returns `a* = π*(s)`. It may read
+//! the full simulator state, which can hold more than the learner's observation (privileged
+//! information, as the MPC expert of Pan et al. 2018 uses expensive sensors the learner lacks), and
+//! it may plan on a snapshot of it.
+//!
+//! Experts, chosen by [`ExpertSpec`] strings and built by [`build_expert`]:
+//! - `heuristic`: the env's scripted controller ([`crate::envs::heuristic`]), on the observation;
+//! - `optimal`: the optimal policy of a tabular env by value iteration on its model ([`optimal`]);
+//! - `search[:DEPTH]`: exhaustive depth-limited lookahead over discrete action sequences on a
+//!   snapshot ([`search`]), the lecture's "expert brute-force algorithm";
+//! - `mpc[:cem|mppi]`: sampling model-predictive control on a snapshot, for continuous actions
+//!   ([`mpc`]);
+//! - `policy:RUN`: a trained mimic policy saved in a run folder ([`saved`]).
+//!
+//! Every expert built by [`build_expert`] is wrapped in [`Timed`], which measures the wall-clock
+//! time of each label ([`LabelStats`]): the point of learning from a slow expert is a policy that
+//! acts orders of magnitude faster.
+
+pub mod heuristic;
+pub mod mpc;
+pub mod optimal;
+pub mod saved;
+pub mod search;
+
+use std::path::PathBuf;
+use std::str::FromStr;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::{Action, EnvError, Simulator};
+use crate::rng::Rng;
+
+pub use heuristic::HeuristicExpert;
+pub use mpc::{MpcConfig, MpcExpert, MpcMethod};
+pub use optimal::OptimalExpert;
+pub use saved::PolicyExpert;
+pub use search::{SearchConfig, SearchExpert};
+
+/// An oracle `π*` that labels any state of a simulator.
+pub trait Expert: Send {
+    /// The expert's action `a* = π*(s)` for the simulator's current state; `obs` is the learner's
+    /// observation of it. The simulator is not changed (planners work on a copy). `rng` is for
+    /// stochastic experts (sampling planners); deterministic ones ignore it.
+    fn label(&mut self, sim: &dyn Simulator, obs: &[f32], rng: &mut Rng) -> Result<Action, ExpertError>;
+    /// Called at the start of each episode (planners drop their warm start). Default: nothing.
+    fn reset(&mut self) {}
+    /// A short name for reports, e.g. `search:12`.
+    fn name(&self) -> String;
+    /// Label timing, for experts that measure it ([`Timed`]). Default: `None`.
+    fn stats(&self) -> Option<LabelStats> {
+        None
+    }
+}
+
+impl<E: Expert + ?Sized> Expert for Box<E> {
+    fn label(&mut self, sim: &dyn Simulator, obs: &[f32], rng: &mut Rng) -> Result<Action, ExpertError> {
+        (**self).label(sim, obs, rng)
+    }
+    fn reset(&mut self) {
+        (**self).reset()
+    }
+    fn name(&self) -> String {
+        (**self).name()
+    }
+    fn stats(&self) -> Option<LabelStats> {
+        (**self).stats()
+    }
+}
+
+/// How many labels an expert gave and how long they took (wall clock).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LabelStats {
+    /// Labels given.
+    pub labels: u64,
+    /// Total seconds spent labelling.
+    pub total_secs: f64,
+}
+
+impl LabelStats {
+    /// Mean seconds per label (0 before the first).
+    pub fn mean_secs(&self) -> f64 {
+        if self.labels == 0 {
+            0.0
+        } else {
+            self.total_secs / self.labels as f64
+        }
+    }
+}
+
+/// Wraps an expert and measures each label's wall-clock time.
+pub struct Timed<E> {
+    inner: E,
+    stats: LabelStats,
+}
+
+impl<E: Expert> Timed<E> {
+    /// Measure `inner`.
+    pub fn new(inner: E) -> Self {
+        Self { inner, stats: LabelStats::default() }
+    }
+}
+
+impl<E: Expert> Expert for Timed<E> {
+    fn label(&mut self, sim: &dyn Simulator, obs: &[f32], rng: &mut Rng) -> Result<Action, ExpertError> {
+        let t = Instant::now();
+        let a = self.inner.label(sim, obs, rng);
+        self.stats.total_secs += t.elapsed().as_secs_f64();
+        self.stats.labels += 1;
+        a
+    }
+    fn reset(&mut self) {
+        self.inner.reset()
+    }
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+    fn stats(&self) -> Option<LabelStats> {
+        Some(self.stats)
+    }
+}
+
+/// Errors of experts: an expert that does not fit the env, or a failure while labelling.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ExpertError {
+    /// The expert cannot act in this environment (e.g. search on continuous actions).
+    #[error("expert '{expert}' does not fit {env}: {why}")]
+    Unfit {
+        /// the expert spec
+        expert: String,
+        /// env id
+        env: String,
+        /// why
+        why: String,
+    },
+    /// An expert string that does not parse.
+    #[error("unknown expert '{0}': expected heuristic, optimal, search[:DEPTH], mpc[:cem|mppi] or policy:RUN")]
+    Parse(String),
+    /// A saved policy that cannot be loaded.
+    #[error("cannot load expert policy from {path}: {why}")]
+    Load {
+        /// the run folder or file
+        path: PathBuf,
+        /// why
+        why: String,
+    },
+    /// The simulator failed while the expert planned on it.
+    #[error("simulator error while labelling: {0}")]
+    Env(#[from] EnvError),
+}
+
+/// Which expert to build: the parsed form of `heuristic`, `optimal`, `search[:DEPTH]`,
+/// `mpc[:cem|mppi]`, `policy:RUN`.
+///
+/// ```
+/// use mimic::experts::{ExpertSpec, MpcMethod};
+/// assert_eq!("search:8".parse::<ExpertSpec>().unwrap(), ExpertSpec::Search { depth: Some(8) });
+/// assert_eq!("mpc:mppi".parse::<ExpertSpec>().unwrap(), ExpertSpec::Mpc { method: MpcMethod::Mppi });
+/// assert_eq!("mpc".parse::<ExpertSpec>().unwrap(), ExpertSpec::Mpc { method: MpcMethod::Cem });
+/// assert!("search:x".parse::<ExpertSpec>().is_err());
+/// assert_eq!("search:8".parse::<ExpertSpec>().unwrap().to_string(), "search:8");
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum ExpertSpec {
+    /// The env's scripted controller.
+    Heuristic,
+    /// Value iteration on a tabular env's model.
+    Optimal,
+    /// Exhaustive lookahead; `None` = [`SearchConfig::default`]'s depth.
+    Search {
+        /// Lookahead depth in steps.
+        depth: Option<usize>,
+    },
+    /// Sampling MPC.
+    Mpc {
+        /// CEM (default) or MPPI.
+        method: MpcMethod,
+    },
+    /// A trained policy in a run folder (or a `policy.json` file).
+    Policy {
+        /// The run folder.
+        run: PathBuf,
+    },
+}
+
+impl FromStr for ExpertSpec {
+    type Err = ExpertError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let err = || ExpertError::Parse(s.to_string());
+        let (head, arg) = match s.split_once(':') {
+            Some((h, a)) => (h, Some(a)),
+            None => (s, None),
+        };
+        Ok(match (head, arg) {
+            ("heuristic", None) => ExpertSpec::Heuristic,
+            ("optimal", None) => ExpertSpec::Optimal,
+            ("search", None) => ExpertSpec::Search { depth: None },
+            ("search", Some(d)) => match d.parse::<usize>() {
+                Ok(d) if d >= 1 => ExpertSpec::Search { depth: Some(d) },
+                _ => return Err(err()),
+            },
+            ("mpc", None) | ("mpc", Some("cem")) => ExpertSpec::Mpc { method: MpcMethod::Cem },
+            ("mpc", Some("mppi")) => ExpertSpec::Mpc { method: MpcMethod::Mppi },
+            ("policy", Some(run)) if !run.is_empty() => ExpertSpec::Policy { run: PathBuf::from(run) },
+            _ => return Err(err()),
+        })
+    }
+}
+
+impl std::fmt::Display for ExpertSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ExpertSpec::Heuristic => write!(f, "heuristic"),
+            ExpertSpec::Optimal => write!(f, "optimal"),
+            ExpertSpec::Search { depth: None } => write!(f, "search"),
+            ExpertSpec::Search { depth: Some(d) } => write!(f, "search:{d}"),
+            ExpertSpec::Mpc { method: MpcMethod::Cem } => write!(f, "mpc:cem"),
+            ExpertSpec::Mpc { method: MpcMethod::Mppi } => write!(f, "mpc:mppi"),
+            ExpertSpec::Policy { run } => write!(f, "policy:{}", run.display()),
+        }
+    }
+}
+
+impl TryFrom<String> for ExpertSpec {
+    type Error = ExpertError;
+    fn try_from(s: String) -> Result<Self, Self::Error> {
+        s.parse()
+    }
+}
+
+impl From<ExpertSpec> for String {
+    fn from(s: ExpertSpec) -> String {
+        s.to_string()
+    }
+}
+
+/// Build the expert `spec` for the environment `env` (its id, spaces and, for `optimal`, its
+/// tabular model), with default planner settings, wrapped in [`Timed`].
+///
+/// Errors clearly when the expert does not fit: `heuristic` on an env without a scripted
+/// controller, `optimal` on an env without a tabular model, `search` on continuous actions,
+/// `mpc` on discrete actions, `policy:RUN` trained for another env.
+pub fn build_expert(spec: &ExpertSpec, env: &dyn Simulator) -> Result<Box<dyn Expert>, ExpertError> {
+    Ok(match spec {
+        ExpertSpec::Heuristic => Box::new(Timed::new(HeuristicExpert::new(env.spec())?)),
+        ExpertSpec::Optimal => Box::new(Timed::new(OptimalExpert::new(env, optimal::DEFAULT_GAMMA)?)),
+        ExpertSpec::Search { depth } => {
+            let mut cfg = SearchConfig::default();
+            if let Some(d) = depth {
+                cfg.depth = *d;
+            }
+            Box::new(Timed::new(SearchExpert::new(cfg, env)?))
+        }
+        ExpertSpec::Mpc { method } => {
+            let cfg = MpcConfig::for_env(&env.spec().id, *method);
+            Box::new(Timed::new(MpcExpert::new(cfg, env)?))
+        }
+        ExpertSpec::Policy { run } => Box::new(Timed::new(PolicyExpert::load(run, env.spec())?)),
+    })
+}
+
+pub(crate) fn unfit(expert: &str, env: &str, why: impl Into<String>) -> ExpertError {
+    ExpertError::Unfit { expert: expert.to_string(), env: env.to_string(), why: why.into() }
+}

@@ -1,0 +1,415 @@
+//! Behavior Cloning: imitation as supervised learning (empirical risk minimisation) on the
+//! expert's state-action pairs.
+//!
+//! Given demonstrations `D = {(s_i*, a_i*)}_{i=1}^M` with `s* ~ d^{π*}` and `a* = π*(s*)`, BC
+//! returns
+//!
+//! `π̂ = argmin_{π ∈ Π} Σ_i ℓ(π(s_i*), a_i*)`  (the lecture's ERM, "Recap: the Behavior Cloning
+//! algorithm")
+//!
+//! with `ℓ` the cross-entropy for discrete actions and the squared error or the Gaussian negative
+//! log-likelihood for continuous ones ([`Loss`]), `Π` linear or an MLP ([`PolicyClass`]). The
+//! minimisation is minibatch Adam over `epochs` passes, with an L2 penalty `λ‖θ‖²`, an optional
+//! held-out validation split and early stopping on the validation loss (the parameters of the best
+//! validation epoch are kept). Each epoch reports the training and validation loss and the action
+//! disagreement rate with the expert, the lecture's `ε = E_{s~d^{π*}} 1[π̂(s) ≠ π*(s)]`.
+//!
+//! BC's weakness is distribution shift: `ε` is measured on the expert's states, and one mistake
+//! can lead to states the data never contains, so the value loss can grow as `ε/(1−γ)²`
+//! (see [`crate::algos::dagger`] for the fix).
+//!
+//! Semantics follow `imitation`'s `bc.py` where they overlap (Adam, batch 32, maximum likelihood
+//! for discrete actions); differences: the continuous default is MSE (imitation: Gaussian NLL,
+//! available as [`Loss::GaussianNll`]) and there is no entropy bonus.
+
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+use crate::approx::policy::{Adam, Labels, LearnedPolicy, Loss, PolicyClass, PolicyError};
+use crate::env::{Action, EnvSpec, Space};
+use crate::rng::Rng;
+
+/// State-action pairs `(s, a*)` labelled by an expert, with the spaces they belong to.
+///
+/// Invariant (checked on every insertion): each observation has the observation space's flat
+/// length and each label lies in the action space.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Demos {
+    observation_space: Space,
+    action_space: Space,
+    obs: Vec<f32>,
+    labels: Labels,
+}
+
+impl Demos {
+    /// No pairs yet.
+    pub fn new(observation_space: &Space, action_space: &Space) -> Self {
+        Self {
+            observation_space: observation_space.clone(),
+            action_space: action_space.clone(),
+            obs: Vec::new(),
+            labels: Labels::for_space(action_space),
+        }
+    }
+
+    /// Empty demonstrations for an environment's spaces.
+    pub fn for_spec(spec: &EnvSpec) -> Self {
+        Self::new(&spec.observation_space, &spec.action_space)
+    }
+
+    /// From flat arrays: `obs` row-major (`len · obs_dim` numbers) and one label per row.
+    pub fn from_arrays(observation_space: &Space, action_space: &Space, obs: Vec<f32>, labels: Labels) -> Result<Self, BcError> {
+        let mut d = Self::new(observation_space, action_space);
+        let od = observation_space.flat_dim();
+        if obs.len() % od != 0 || obs.len() / od != labels.len() {
+            return Err(BcError::Demos(format!(
+                "{} observation numbers (dimension {od}) do not match {} labels",
+                obs.len(),
+                labels.len()
+            )));
+        }
+        for i in 0..labels.len() {
+            d.push(&obs[i * od..(i + 1) * od], &labels.get(i))?;
+        }
+        Ok(d)
+    }
+
+    /// Append one pair, checking it against the spaces.
+    pub fn push(&mut self, obs: &[f32], action: &Action) -> Result<(), BcError> {
+        if obs.len() != self.observation_space.flat_dim() {
+            return Err(BcError::Demos(format!(
+                "observation of length {} for observation space {}",
+                obs.len(),
+                self.observation_space
+            )));
+        }
+        if !self.action_space.contains(action) || !self.labels.push(action) {
+            return Err(BcError::Demos(format!("label {action:?} is not in the action space {}", self.action_space)));
+        }
+        self.obs.extend_from_slice(obs);
+        Ok(())
+    }
+
+    /// Append all pairs of `other` (same spaces required).
+    pub fn extend(&mut self, other: &Demos) -> Result<(), BcError> {
+        if other.observation_space != self.observation_space || other.action_space != self.action_space {
+            return Err(BcError::SpaceMismatch(format!(
+                "cannot merge demonstrations of spaces {} → {} into {} → {}",
+                other.observation_space, other.action_space, self.observation_space, self.action_space
+            )));
+        }
+        self.obs.extend_from_slice(&other.obs);
+        self.labels.extend(&other.labels);
+        Ok(())
+    }
+
+    /// Number of pairs.
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+    /// No pairs.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Observations, flat, row-major.
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+    /// Observation `i`.
+    pub fn obs_at(&self, i: usize) -> &[f32] {
+        let d = self.observation_space.flat_dim();
+        &self.obs[i * d..(i + 1) * d]
+    }
+    /// The expert's labels.
+    pub fn labels(&self) -> &Labels {
+        &self.labels
+    }
+    /// The observation space.
+    pub fn observation_space(&self) -> &Space {
+        &self.observation_space
+    }
+    /// The action space.
+    pub fn action_space(&self) -> &Space {
+        &self.action_space
+    }
+
+    /// An error naming both when the demonstrations' spaces are not the environment's.
+    pub fn check_spec(&self, spec: &EnvSpec) -> Result<(), BcError> {
+        if self.observation_space != spec.observation_space || self.action_space != spec.action_space {
+            return Err(BcError::SpaceMismatch(format!(
+                "demonstrations have observation space {} and action space {}, but {} has {} and {}",
+                self.observation_space, self.action_space, spec.id, spec.observation_space, spec.action_space
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Settings of behavior cloning.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BcConfig {
+    /// Policy class. Default: MLP with two hidden layers of 32 (imitation's `FeedForward32Policy`).
+    pub policy: PolicyClass,
+    /// Supervised loss. Default (`None`): cross-entropy for discrete actions, MSE for continuous.
+    pub loss: Option<Loss>,
+    /// Passes over the training data. Default 50 (early stopping usually ends sooner).
+    pub epochs: usize,
+    /// Minibatch size. Default 32 (imitation's `batch_size`).
+    pub batch_size: usize,
+    /// Adam step size. Default 1e-3 (imitation / PyTorch Adam default).
+    pub lr: f64,
+    /// L2 weight λ on ‖θ‖². Default 0 (imitation's `l2_weight`).
+    pub l2: f64,
+    /// Fraction of the pairs held out for validation (0 = none). Default 0.1.
+    pub validation_fraction: f64,
+    /// Stop after this many epochs without a lower validation loss (`None`: never). Default 10.
+    pub patience: Option<usize>,
+    /// Continuous actions disagree when a coordinate differs by more than this (action units).
+    /// Default 0.1.
+    pub disagreement_tol: f32,
+}
+
+impl Default for BcConfig {
+    fn default() -> Self {
+        Self {
+            policy: PolicyClass::mlp32(),
+            loss: None,
+            epochs: 50,
+            batch_size: 32,
+            lr: 1e-3,
+            l2: 0.0,
+            validation_fraction: 0.1,
+            patience: Some(10),
+            disagreement_tol: 0.1,
+        }
+    }
+}
+
+impl BcConfig {
+    /// A linear policy (softmax regression / linear regression), larger step size.
+    pub fn linear() -> Self {
+        Self { policy: PolicyClass::Linear, lr: 1e-2, ..Self::default() }
+    }
+
+    /// Tuned for CartPole-v1 with a 32×32 MLP.
+    pub fn cartpole() -> Self {
+        Self { epochs: 30, lr: 3e-3, batch_size: 64, ..Self::default() }
+    }
+
+    /// The loss this config uses on an action space.
+    pub fn loss_for(&self, action_space: &Space) -> Loss {
+        self.loss.unwrap_or(match action_space {
+            Space::Discrete(_) => Loss::CrossEntropy,
+            Space::Box(_) => Loss::Mse,
+        })
+    }
+
+    /// Reject nonsensical settings.
+    pub fn validate(&self) -> Result<(), BcError> {
+        let bad = |w: String| Err(BcError::Config(w));
+        if self.epochs == 0 {
+            return bad("epochs must be at least 1".into());
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size must be at least 1".into());
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return bad(format!("lr must be positive, got {}", self.lr));
+        }
+        if !(self.l2 >= 0.0 && self.l2.is_finite()) {
+            return bad(format!("l2 must be non-negative, got {}", self.l2));
+        }
+        if !(0.0..1.0).contains(&self.validation_fraction) {
+            return bad(format!("validation_fraction must be in [0, 1), got {}", self.validation_fraction));
+        }
+        if !(self.disagreement_tol >= 0.0) {
+            return bad(format!("disagreement_tol must be non-negative, got {}", self.disagreement_tol));
+        }
+        Ok(())
+    }
+}
+
+/// What one epoch of BC measured.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpochReport {
+    /// Epoch number, from 1.
+    pub epoch: usize,
+    /// Mean minibatch loss over the epoch (without the L2 term).
+    pub train_loss: f64,
+    /// Mean loss on the validation split, if there is one.
+    pub val_loss: Option<f64>,
+    /// Disagreement rate with the expert on the training split after the epoch.
+    pub train_disagreement: f64,
+    /// Disagreement rate on the validation split, if there is one.
+    pub val_disagreement: Option<f64>,
+}
+
+/// What a BC run measured.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BcReport {
+    /// One entry per epoch run.
+    pub epochs: Vec<EpochReport>,
+    /// The epoch whose parameters were returned (best validation loss, or the last).
+    pub best_epoch: usize,
+    /// Whether early stopping ended the run before `epochs`.
+    pub stopped_early: bool,
+    /// Pairs used for training.
+    pub n_train: usize,
+    /// Pairs held out for validation.
+    pub n_val: usize,
+}
+
+/// Errors of behavior cloning.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BcError {
+    /// No pairs to learn from.
+    #[error("behavior cloning needs at least one demonstration pair")]
+    Empty,
+    /// Malformed demonstrations.
+    #[error("bad demonstrations: {0}")]
+    Demos(String),
+    /// Spaces that do not match.
+    #[error("space mismatch: {0}")]
+    SpaceMismatch(String),
+    /// A bad config value.
+    #[error("bad BC config: {0}")]
+    Config(String),
+    /// The policy could not be built.
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+}
+
+/// Behavior cloning on `demos`: minibatch Adam on the loss of `cfg`, starting from `init`
+/// (warm start) or from a fresh policy drawn with `rng`. `on_epoch` sees each epoch's report.
+///
+/// Returns the policy of the best validation epoch (the last one without validation).
+///
+/// ```
+/// use mimic::algos::bc::{train, BcConfig, Demos};
+/// use mimic::approx::policy::Labels;
+/// use mimic::env::Space;
+/// // The expert plays action 1 exactly when x > 0.
+/// let xs: Vec<f32> = (0..200).map(|i| i as f32 / 100.0 - 1.0 + 0.005).collect();
+/// let ys: Vec<usize> = xs.iter().map(|&x| (x > 0.0) as usize).collect();
+/// let space = Space::flat_box(vec![-1.0], vec![1.0]);
+/// let demos = Demos::from_arrays(&space, &Space::discrete(2), xs, Labels::Discrete(ys)).unwrap();
+/// let cfg = BcConfig { epochs: 200, patience: None, validation_fraction: 0.0, ..BcConfig::linear() };
+/// let (mut pi, report) = train(&cfg, &demos, None, &mut mimic::rng::split(0, "bc"), |_| {}).unwrap();
+/// assert_eq!(report.epochs.last().unwrap().train_disagreement, 0.0);
+/// assert_eq!(pi.act_mode(&[0.3]), mimic::env::Action::Discrete(1));
+/// ```
+pub fn train(
+    cfg: &BcConfig,
+    demos: &Demos,
+    init: Option<LearnedPolicy>,
+    rng: &mut Rng,
+    mut on_epoch: impl FnMut(&EpochReport),
+) -> Result<(LearnedPolicy, BcReport), BcError> {
+    cfg.validate()?;
+    if demos.is_empty() {
+        return Err(BcError::Empty);
+    }
+    let loss = cfg.loss_for(demos.action_space());
+    let warm = init.is_some();
+    let mut policy = match init {
+        Some(p) => {
+            if p.observation_space() != demos.observation_space() || p.action_space() != demos.action_space() {
+                return Err(BcError::SpaceMismatch("warm-start policy and demonstrations have different spaces".into()));
+            }
+            p
+        }
+        None => LearnedPolicy::new(cfg.policy.clone(), loss, demos.observation_space(), demos.action_space(), rng)?,
+    };
+    let n = policy.check_batch(demos.obs(), demos.labels())?;
+
+    // Held-out validation split: a random `validation_fraction` of the pairs.
+    let mut order: Vec<usize> = (0..n).collect();
+    order.shuffle(rng);
+    let n_val = ((n as f64) * cfg.validation_fraction).floor() as usize;
+    let n_val = if n - n_val == 0 { 0 } else { n_val };
+    let (val_idx, train_idx) = order.split_at(n_val);
+    let (val_idx, mut train_idx) = (val_idx.to_vec(), train_idx.to_vec());
+
+    if !warm {
+        let od = demos.observation_space().flat_dim();
+        let train_obs: Vec<f32> = train_idx.iter().flat_map(|&i| demos.obs()[i * od..(i + 1) * od].iter().copied()).collect();
+        policy.fit_features(&train_obs);
+    }
+
+    let mut adam = Adam::new(cfg.lr as f32, policy.params().len());
+    let mut grad = vec![0.0f32; policy.params().len()];
+    let mut best: Option<(f64, usize, Vec<f32>)> = None;
+    let mut report = BcReport { epochs: Vec::new(), best_epoch: 0, stopped_early: false, n_train: train_idx.len(), n_val };
+    let (obs, labels) = (demos.obs(), demos.labels());
+    for epoch in 1..=cfg.epochs {
+        // One pass of minibatch Adam over a fresh permutation: θ ← Adam(θ, ∇[mean ℓ + λ‖θ‖²]).
+        train_idx.shuffle(rng);
+        let mut sum = 0.0;
+        let mut batches = 0usize;
+        for batch in train_idx.chunks(cfg.batch_size) {
+            let l = policy.loss_grad(obs, labels, batch, cfg.l2 as f32, &mut grad);
+            let params = policy.params_mut();
+            adam.step(params, &grad);
+            sum += l * batch.len() as f64;
+            batches += batch.len();
+        }
+        let train_loss = sum / batches.max(1) as f64;
+        let train_disagreement = policy.disagreement(obs, labels, Some(&train_idx), cfg.disagreement_tol);
+        let (val_loss, val_disagreement) = if n_val > 0 {
+            (
+                Some(policy.mean_loss(obs, labels, Some(&val_idx))),
+                Some(policy.disagreement(obs, labels, Some(&val_idx), cfg.disagreement_tol)),
+            )
+        } else {
+            (None, None)
+        };
+        let rep = EpochReport { epoch, train_loss, val_loss, train_disagreement, val_disagreement };
+        on_epoch(&rep);
+        report.epochs.push(rep);
+        // Early stopping on the held-out loss: keep θ of the best epoch.
+        if let Some(v) = val_loss {
+            if best.as_ref().is_none_or(|(b, _, _)| v < *b) {
+                best = Some((v, epoch, policy.params().to_vec()));
+            } else if let (Some(p), Some((_, be, _))) = (cfg.patience, &best) {
+                if epoch - be >= p {
+                    report.stopped_early = epoch < cfg.epochs;
+                    break;
+                }
+            }
+        }
+    }
+    report.best_epoch = report.epochs.len();
+    if let Some((_, be, params)) = best {
+        report.best_epoch = be;
+        policy.params_mut().copy_from_slice(&params);
+    }
+    Ok((policy, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn demos_reject_bad_pairs() {
+        let obs = Space::flat_box(vec![-1.0; 2], vec![1.0; 2]);
+        let mut d = Demos::new(&obs, &Space::discrete(2));
+        assert!(d.push(&[0.0, 0.0], &Action::Discrete(1)).is_ok());
+        assert!(d.push(&[0.0], &Action::Discrete(1)).is_err());
+        assert!(d.push(&[0.0, 0.0], &Action::Discrete(2)).is_err());
+        assert!(d.push(&[0.0, 0.0], &Action::continuous(&[0.1])).is_err());
+        assert_eq!(d.len(), 1);
+        let other = Demos::new(&obs, &Space::discrete(3));
+        assert!(matches!(d.extend(&other), Err(BcError::SpaceMismatch(_))));
+    }
+
+    #[test]
+    fn config_rejects_unknown_fields_and_bad_values() {
+        assert!(serde_json::from_str::<BcConfig>(r#"{"epoch": 3}"#).is_err());
+        let c: BcConfig = serde_json::from_str(r#"{"epochs": 3, "policy": {"type": "linear"}}"#).unwrap();
+        assert_eq!((c.epochs, c.policy), (3, PolicyClass::Linear));
+        assert!(BcConfig { validation_fraction: 1.0, ..BcConfig::default() }.validate().is_err());
+        assert!(BcConfig { batch_size: 0, ..BcConfig::default() }.validate().is_err());
+    }
+}

@@ -1,0 +1,803 @@
+//! Learnable policy classes for imitation: linear and multilayer-perceptron maps from an
+//! observation to an action distribution, with the losses behavior cloning minimises.
+//!
+//! A [`LearnedPolicy`] is `π_θ(a | s)` built from
+//! 1. features `φ(s)`: a one-hot vector for a `Discrete(n)` observation (so a linear policy is a
+//!    table), the standardised observation `(s − μ) / σ` for a `Box` (μ, σ from the training data);
+//! 2. a network `f_θ(φ)`: [`PolicyClass::Linear`] (`f = Wφ + b`) or [`PolicyClass::Mlp`] (tanh
+//!    hidden layers of configurable sizes, then a linear output layer);
+//! 3. a head: for `Discrete(n)` actions the logits of a categorical distribution
+//!    `π(a|s) = softmax(f(φ(s)))_a`; for `Box` actions the mean `μ(s) = f(φ(s))` of a diagonal
+//!    Gaussian with a state-independent `log σ` (as in Stable-Baselines3).
+//!
+//! The supervised losses of behavior cloning ([`Loss`]), per sample, averaged over a minibatch:
+//! - cross-entropy `−log softmax(f)_{a*}` (discrete: maximum likelihood of the expert's action);
+//! - mean squared error `(1/d) Σ_j (μ_j − a*_j)²` (continuous);
+//! - Gaussian negative log-likelihood `Σ_j [(a*_j − μ_j)² / (2σ_j²) + log σ_j + ½ log 2π]`
+//!   (continuous maximum likelihood, what `imitation`'s BC minimises).
+//!
+//! plus `λ‖θ‖²` (L2) over all parameters. Gradients are computed by hand (backpropagation through
+//! tanh layers) into a flat parameter vector, so that [`Adam`] updates one slice; nothing here
+//! allocates per sample.
+//!
+//! Acting is deterministic by default (the argmax or the mean, clipped to the action bounds), the
+//! decision rule of ERM; [`LearnedPolicy::set_stochastic`] makes [`Policy::act`] sample instead.
+
+use rand::Rng as _;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use crate::env::{Action, ActionVec, Space};
+use crate::policy::Policy;
+use crate::rng::Rng;
+
+/// Which function class the policy network belongs to.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PolicyClass {
+    /// `f(φ) = Wφ + b`: softmax (multinomial logistic) regression or linear regression.
+    Linear,
+    /// Tanh hidden layers of the given sizes, then a linear output layer.
+    Mlp {
+        /// Hidden layer widths, input side first (e.g. `[32, 32]`, imitation's FeedForward32).
+        hidden: Vec<usize>,
+    },
+}
+
+impl PolicyClass {
+    /// An MLP with two hidden layers of 32 units (imitation's `FeedForward32Policy`).
+    pub fn mlp32() -> Self {
+        PolicyClass::Mlp { hidden: vec![32, 32] }
+    }
+}
+
+/// The supervised loss that behavior cloning minimises.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Loss {
+    /// Cross-entropy of the expert's discrete action (discrete actions only).
+    CrossEntropy,
+    /// Mean squared error of the mean action (continuous actions only).
+    Mse,
+    /// Negative log-likelihood under a diagonal Gaussian (continuous actions only).
+    GaussianNll,
+}
+
+impl Loss {
+    /// Whether the loss fits an action space.
+    pub fn fits(self, space: &Space) -> bool {
+        matches!(
+            (self, space),
+            (Loss::CrossEntropy, Space::Discrete(_)) | (Loss::Mse | Loss::GaussianNll, Space::Box(_))
+        )
+    }
+}
+
+/// Expert labels for a batch of states: indices for discrete actions, flat vectors for continuous.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Labels {
+    /// One action index per sample.
+    Discrete(Vec<usize>),
+    /// `dim` numbers per sample, row-major.
+    Continuous {
+        /// Action dimension.
+        dim: usize,
+        /// `len · dim` numbers.
+        values: Vec<f32>,
+    },
+}
+
+impl Labels {
+    /// Empty labels of the kind an action space needs.
+    pub fn for_space(space: &Space) -> Self {
+        match space {
+            Space::Discrete(_) => Labels::Discrete(Vec::new()),
+            Space::Box(b) => Labels::Continuous { dim: b.dim(), values: Vec::new() },
+        }
+    }
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        match self {
+            Labels::Discrete(v) => v.len(),
+            Labels::Continuous { dim, values } => values.len() / (*dim).max(1),
+        }
+    }
+    /// No samples.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Sample `i` as an [`Action`].
+    pub fn get(&self, i: usize) -> Action {
+        match self {
+            Labels::Discrete(v) => Action::Discrete(v[i]),
+            Labels::Continuous { dim, values } => Action::continuous(&values[i * dim..(i + 1) * dim]),
+        }
+    }
+    /// Append an action; `false` (and nothing appended) when it is of the other kind or length.
+    pub fn push(&mut self, a: &Action) -> bool {
+        match (self, a) {
+            (Labels::Discrete(v), Action::Discrete(i)) => {
+                v.push(*i);
+                true
+            }
+            (Labels::Continuous { dim, values }, Action::Continuous(x)) if x.len() == *dim => {
+                values.extend_from_slice(x);
+                true
+            }
+            _ => false,
+        }
+    }
+    /// Append all samples of `other`; `false` when the kinds differ.
+    pub fn extend(&mut self, other: &Labels) -> bool {
+        match (self, other) {
+            (Labels::Discrete(v), Labels::Discrete(w)) => {
+                v.extend_from_slice(w);
+                true
+            }
+            (Labels::Continuous { dim, values }, Labels::Continuous { dim: d2, values: w }) if dim == d2 => {
+                values.extend_from_slice(w);
+                true
+            }
+            _ => false,
+        }
+    }
+    /// The samples at `idx`, in that order.
+    pub fn select(&self, idx: &[usize]) -> Labels {
+        match self {
+            Labels::Discrete(v) => Labels::Discrete(idx.iter().map(|&i| v[i]).collect()),
+            Labels::Continuous { dim, values } => Labels::Continuous {
+                dim: *dim,
+                values: idx.iter().flat_map(|&i| values[i * dim..(i + 1) * dim].iter().copied()).collect(),
+            },
+        }
+    }
+}
+
+/// Why a policy could not be built or used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PolicyError {
+    /// The loss does not fit the action space (e.g. cross-entropy on a `Box`).
+    #[error("loss {loss:?} does not fit the action space {space}")]
+    LossSpace {
+        /// the loss
+        loss: Loss,
+        /// the action space
+        space: Space,
+    },
+    /// A hidden layer of width 0.
+    #[error("MLP hidden layer {index} has width 0")]
+    EmptyLayer {
+        /// which layer
+        index: usize,
+    },
+    /// An observation or label batch of the wrong size.
+    #[error("{0}")]
+    Shape(String),
+    /// A saved policy that cannot be read.
+    #[error("{0}")]
+    Load(String),
+}
+
+/// How observations become network inputs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+enum Features {
+    /// `Discrete(n)` observation → one-hot of length n.
+    OneHot(usize),
+    /// `(s − mean) · inv_std`, per coordinate.
+    Standardize { mean: Vec<f32>, inv_std: Vec<f32> },
+}
+
+/// A learnable policy `π_θ(a|s)`: features, network and head (see the module docs).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct LearnedPolicy {
+    class: PolicyClass,
+    loss: Loss,
+    observation_space: Space,
+    action_space: Space,
+    /// Env id the policy was trained on, if known (checked when a run is loaded for another env).
+    env_id: Option<String>,
+    features: Features,
+    /// Layer sizes: input, hidden..., output.
+    sizes: Vec<usize>,
+    /// Flat parameters: per layer `W` (out × in, row-major) then `b` (out); then `log σ`
+    /// (Gaussian head only).
+    params: Vec<f32>,
+    stochastic: bool,
+    #[serde(skip)]
+    scratch: Scratch,
+}
+
+/// Per-layer activations and deltas, reused across samples.
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    acts: Vec<Vec<f32>>,
+    deltas: Vec<Vec<f32>>,
+}
+
+impl LearnedPolicy {
+    /// A freshly initialised policy: Glorot-uniform weights, zero biases, output layer scaled by
+    /// 0.1, `log σ = 0`; features standardise with mean 0 and std 1 until
+    /// [`fit_features`](Self::fit_features) is called.
+    pub fn new(
+        class: PolicyClass,
+        loss: Loss,
+        observation_space: &Space,
+        action_space: &Space,
+        rng: &mut Rng,
+    ) -> Result<Self, PolicyError> {
+        if !loss.fits(action_space) {
+            return Err(PolicyError::LossSpace { loss, space: action_space.clone() });
+        }
+        let features = match observation_space {
+            Space::Discrete(d) => Features::OneHot(d.n()),
+            Space::Box(b) => Features::Standardize { mean: vec![0.0; b.dim()], inv_std: vec![1.0; b.dim()] },
+        };
+        let n_in = match &features {
+            Features::OneHot(n) => *n,
+            Features::Standardize { mean, .. } => mean.len(),
+        };
+        let n_out = match action_space {
+            Space::Discrete(d) => d.n(),
+            Space::Box(b) => b.dim(),
+        };
+        let mut sizes = vec![n_in];
+        if let PolicyClass::Mlp { hidden } = &class {
+            if let Some(index) = hidden.iter().position(|&h| h == 0) {
+                return Err(PolicyError::EmptyLayer { index });
+            }
+            sizes.extend_from_slice(hidden);
+        }
+        sizes.push(n_out);
+        let mut params = Vec::new();
+        let layers = sizes.len() - 1;
+        for l in 0..layers {
+            let (i, o) = (sizes[l], sizes[l + 1]);
+            let limit = (6.0 / (i + o) as f64).sqrt() * if l + 1 == layers { 0.1 } else { 1.0 };
+            for _ in 0..i * o {
+                params.push(rng.random_range(-limit..=limit) as f32);
+            }
+            params.extend(std::iter::repeat_n(0.0, o));
+        }
+        if loss == Loss::GaussianNll {
+            params.extend(std::iter::repeat_n(0.0, n_out));
+        }
+        Ok(Self {
+            class,
+            loss,
+            observation_space: observation_space.clone(),
+            action_space: action_space.clone(),
+            env_id: None,
+            features,
+            sizes,
+            params,
+            stochastic: false,
+            scratch: Scratch::default(),
+        })
+    }
+
+    /// Set the standardisation of `Box` observations from data (`obs` flat, row-major):
+    /// per coordinate mean and `1 / max(std, 1e-6)`. No effect for one-hot features.
+    pub fn fit_features(&mut self, obs: &[f32]) {
+        if let Features::Standardize { mean, inv_std } = &mut self.features {
+            let d = mean.len();
+            let n = obs.len() / d.max(1);
+            if n == 0 {
+                return;
+            }
+            for j in 0..d {
+                let m = (0..n).map(|i| obs[i * d + j] as f64).sum::<f64>() / n as f64;
+                let v = (0..n).map(|i| (obs[i * d + j] as f64 - m).powi(2)).sum::<f64>() / n as f64;
+                mean[j] = m as f32;
+                inv_std[j] = (1.0 / v.sqrt().max(1e-6)) as f32;
+            }
+        }
+    }
+
+    /// The function class.
+    pub fn class(&self) -> &PolicyClass {
+        &self.class
+    }
+    /// The loss it is trained with.
+    pub fn loss(&self) -> Loss {
+        self.loss
+    }
+    /// Its observation space.
+    pub fn observation_space(&self) -> &Space {
+        &self.observation_space
+    }
+    /// Its action space.
+    pub fn action_space(&self) -> &Space {
+        &self.action_space
+    }
+    /// The env id recorded with it, if any.
+    pub fn env_id(&self) -> Option<&str> {
+        self.env_id.as_deref()
+    }
+    /// Record the env id it is trained for.
+    pub fn set_env_id(&mut self, id: impl Into<String>) {
+        self.env_id = Some(id.into());
+    }
+    /// Sample from the distribution in [`Policy::act`] instead of taking its mode.
+    pub fn set_stochastic(&mut self, stochastic: bool) {
+        self.stochastic = stochastic;
+    }
+    /// The flat parameter vector θ.
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+    /// Mutable θ (for optimisers).
+    pub fn params_mut(&mut self) -> &mut [f32] {
+        &mut self.params
+    }
+    /// Number of network outputs (actions for discrete, action dimension for continuous).
+    pub fn n_outputs(&self) -> usize {
+        *self.sizes.last().expect("at least two layer sizes")
+    }
+    /// Flat length of one observation.
+    pub fn obs_dim(&self) -> usize {
+        self.observation_space.flat_dim()
+    }
+
+    fn log_std(&self) -> &[f32] {
+        let n = self.n_outputs();
+        &self.params[self.params.len() - n..]
+    }
+
+    fn ensure_scratch(&mut self) {
+        if self.scratch.acts.len() != self.sizes.len() {
+            self.scratch.acts = self.sizes.iter().map(|&s| vec![0.0; s]).collect();
+            self.scratch.deltas = self.sizes.iter().map(|&s| vec![0.0; s]).collect();
+        }
+    }
+
+    /// Forward pass for one observation into the scratch activations; returns nothing, the
+    /// output is `scratch.acts.last()`.
+    fn forward(&mut self, obs: &[f32]) {
+        self.ensure_scratch();
+        let Scratch { acts, .. } = &mut self.scratch;
+        match &self.features {
+            Features::OneHot(n) => {
+                acts[0].iter_mut().for_each(|v| *v = 0.0);
+                let i = (obs[0].max(0.0) as usize).min(n - 1);
+                acts[0][i] = 1.0;
+            }
+            Features::Standardize { mean, inv_std } => {
+                for j in 0..mean.len() {
+                    acts[0][j] = (obs[j] - mean[j]) * inv_std[j];
+                }
+            }
+        }
+        let layers = self.sizes.len() - 1;
+        let mut off = 0;
+        for l in 0..layers {
+            let (ni, no) = (self.sizes[l], self.sizes[l + 1]);
+            let (w, b) = (&self.params[off..off + ni * no], &self.params[off + ni * no..off + ni * no + no]);
+            let (lo, hi) = acts.split_at_mut(l + 1);
+            let (x, y) = (&lo[l], &mut hi[0]);
+            for o in 0..no {
+                let row = &w[o * ni..(o + 1) * ni];
+                let mut s = b[o];
+                for k in 0..ni {
+                    s += row[k] * x[k];
+                }
+                y[o] = if l + 1 == layers { s } else { s.tanh() };
+            }
+            off += ni * no + no;
+        }
+    }
+
+    /// The network output `f_θ(φ(s))` (logits or mean) for one observation, into `out`.
+    pub fn output(&mut self, obs: &[f32], out: &mut [f32]) {
+        self.forward(obs);
+        out.copy_from_slice(self.scratch.acts.last().expect("output layer"));
+    }
+
+    /// The mode of `π(·|s)`: the argmax action (lowest index on ties) or the mean clipped to the
+    /// action bounds.
+    pub fn act_mode(&mut self, obs: &[f32]) -> Action {
+        self.forward(obs);
+        let out = self.scratch.acts.last().expect("output layer");
+        match &self.action_space {
+            Space::Discrete(_) => Action::Discrete(argmax(out)),
+            Space::Box(b) => {
+                let v: ActionVec = out.iter().zip(b.low().iter().zip(b.high())).map(|(x, (lo, hi))| x.clamp(*lo, *hi)).collect();
+                Action::Continuous(v)
+            }
+        }
+    }
+
+    /// A draw from `π(·|s)`: categorical on the softmax, or the Gaussian (σ = 1 for an MSE policy),
+    /// clipped to the bounds.
+    pub fn act_sample(&mut self, obs: &[f32], rng: &mut Rng) -> Action {
+        self.forward(obs);
+        let n = self.n_outputs();
+        let gaussian = self.loss == Loss::GaussianNll;
+        let out = self.scratch.acts.last().expect("output layer");
+        match &self.action_space {
+            Space::Discrete(_) => {
+                let m = out.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
+                let z: f64 = out.iter().map(|&x| (x as f64 - m).exp()).sum();
+                let mut u = rng.random::<f64>() * z;
+                for (i, &x) in out.iter().enumerate() {
+                    u -= (x as f64 - m).exp();
+                    if u < 0.0 {
+                        return Action::Discrete(i);
+                    }
+                }
+                Action::Discrete(n - 1)
+            }
+            Space::Box(b) => {
+                let ls = &self.params[self.params.len() - n..];
+                let v: ActionVec = (0..n)
+                    .map(|j| {
+                        let sigma = if gaussian { (ls[j] as f64).exp() } else { 1.0 };
+                        let e: f64 = StandardNormal.sample(rng);
+                        ((out[j] as f64 + sigma * e) as f32).clamp(b.low()[j], b.high()[j])
+                    })
+                    .collect();
+                Action::Continuous(v)
+            }
+        }
+    }
+
+    /// `log π(a|s)`. For an MSE-trained policy the Gaussian has σ = 1 (documented convention).
+    /// An action of the wrong kind gives `-∞`.
+    pub fn log_prob(&mut self, obs: &[f32], a: &Action) -> f64 {
+        self.forward(obs);
+        let n = self.n_outputs();
+        let out = self.scratch.acts.last().expect("output layer");
+        match a {
+            Action::Discrete(i) if self.action_space.n().is_some() && *i < n => log_softmax_at(out, *i),
+            Action::Continuous(x) if self.action_space.n().is_none() && x.len() == n => {
+                let ls = &self.params[self.params.len() - n..];
+                (0..n)
+                    .map(|j| {
+                        let log_sigma = if self.loss == Loss::GaussianNll { ls[j] as f64 } else { 0.0 };
+                        gaussian_log_density(x[j] as f64, out[j] as f64, log_sigma)
+                    })
+                    .sum()
+            }
+            _ => f64::NEG_INFINITY,
+        }
+    }
+
+    /// The per-sample loss of this policy on one `(s, a*)` pair (no L2 term).
+    fn sample_loss(&mut self, obs: &[f32], labels: &Labels, i: usize) -> f64 {
+        self.forward(obs);
+        let n = self.n_outputs();
+        let out = self.scratch.acts.last().expect("output layer");
+        match (self.loss, labels) {
+            (Loss::CrossEntropy, Labels::Discrete(y)) => -log_softmax_at(out, y[i]),
+            (Loss::Mse, Labels::Continuous { dim, values }) => {
+                let a = &values[i * dim..(i + 1) * dim];
+                (0..n).map(|j| (out[j] as f64 - a[j] as f64).powi(2)).sum::<f64>() / n as f64
+            }
+            (Loss::GaussianNll, Labels::Continuous { dim, values }) => {
+                let a = &values[i * dim..(i + 1) * dim];
+                let ls = self.log_std();
+                -(0..n).map(|j| gaussian_log_density(a[j] as f64, out[j] as f64, ls[j] as f64)).sum::<f64>()
+            }
+            _ => f64::NAN,
+        }
+    }
+
+    /// Check that `obs` (flat) and `labels` describe the same number of samples of this policy's
+    /// spaces.
+    pub fn check_batch(&self, obs: &[f32], labels: &Labels) -> Result<usize, PolicyError> {
+        let d = self.obs_dim();
+        if obs.len() % d != 0 {
+            return Err(PolicyError::Shape(format!("observation buffer of {} numbers is not a multiple of the observation dimension {d}", obs.len())));
+        }
+        let n = obs.len() / d;
+        if labels.len() != n {
+            return Err(PolicyError::Shape(format!("{n} observations but {} labels", labels.len())));
+        }
+        let ok = match (&self.action_space, labels) {
+            (Space::Discrete(s), Labels::Discrete(y)) => y.iter().all(|&a| a < s.n()),
+            (Space::Box(b), Labels::Continuous { dim, .. }) => *dim == b.dim(),
+            _ => false,
+        };
+        if !ok {
+            return Err(PolicyError::Shape(format!("labels do not fit the action space {}", self.action_space)));
+        }
+        Ok(n)
+    }
+
+    /// Mean loss (no L2 term) over the samples `idx` (all when `None`) of a batch.
+    pub fn mean_loss(&mut self, obs: &[f32], labels: &Labels, idx: Option<&[usize]>) -> f64 {
+        let d = self.obs_dim();
+        let n = labels.len();
+        let mut total = 0.0;
+        let mut count = 0usize;
+        let mut add = |p: &mut Self, i: usize| {
+            total += p.sample_loss(&obs[i * d..(i + 1) * d], labels, i);
+            count += 1;
+        };
+        match idx {
+            Some(ix) => ix.iter().for_each(|&i| add(self, i)),
+            None => (0..n).for_each(|i| add(self, i)),
+        }
+        if count == 0 {
+            f64::NAN
+        } else {
+            total / count as f64
+        }
+    }
+
+    /// The action disagreement rate with the expert (the lecture's ε): the fraction of samples
+    /// whose mode action differs from the label. Continuous actions disagree when some coordinate
+    /// differs by more than `tol` (absolute).
+    pub fn disagreement(&mut self, obs: &[f32], labels: &Labels, idx: Option<&[usize]>, tol: f32) -> f64 {
+        let d = self.obs_dim();
+        let all: Vec<usize>;
+        let ix = match idx {
+            Some(ix) => ix,
+            None => {
+                all = (0..labels.len()).collect();
+                &all
+            }
+        };
+        if ix.is_empty() {
+            return f64::NAN;
+        }
+        let mut wrong = 0usize;
+        for &i in ix {
+            let a = self.act_mode(&obs[i * d..(i + 1) * d]);
+            let bad = match (&a, labels) {
+                (Action::Discrete(x), Labels::Discrete(y)) => *x != y[i],
+                (Action::Continuous(x), Labels::Continuous { dim, values }) => {
+                    x.iter().zip(&values[i * dim..(i + 1) * dim]).any(|(p, q)| (p - q).abs() > tol)
+                }
+                _ => true,
+            };
+            wrong += bad as usize;
+        }
+        wrong as f64 / ix.len() as f64
+    }
+
+    /// The imitation reward of the lecture, `r(s, a*) = log π̂(a* | s)`, averaged over a batch: the
+    /// mean log-likelihood of the expert's actions (its negative is the cross-entropy loss).
+    pub fn mean_log_likelihood(&mut self, obs: &[f32], labels: &Labels) -> f64 {
+        let d = self.obs_dim();
+        let n = labels.len();
+        if n == 0 {
+            return f64::NAN;
+        }
+        (0..n).map(|i| self.log_prob(&obs[i * d..(i + 1) * d], &labels.get(i))).sum::<f64>() / n as f64
+    }
+
+    /// Add the gradient of the mean loss over `idx` plus `l2 · ‖θ‖²` into `grad` (zeroed here);
+    /// returns the mean loss (without the L2 term). Backpropagation through the tanh layers.
+    pub fn loss_grad(&mut self, obs: &[f32], labels: &Labels, idx: &[usize], l2: f32, grad: &mut [f32]) -> f64 {
+        grad.iter_mut().for_each(|g| *g = 0.0);
+        self.ensure_scratch();
+        let d = self.obs_dim();
+        let n_out = self.n_outputs();
+        let layers = self.sizes.len() - 1;
+        let inv_b = 1.0 / idx.len().max(1) as f32;
+        let n_params = self.params.len();
+        let mut total = 0.0;
+        for &i in idx {
+            let x = &obs[i * d..(i + 1) * d];
+            total += self.sample_loss(x, labels, i); // runs the forward pass
+            // δ_L = ∂ℓ/∂f at the output layer.
+            {
+                let out = &self.scratch.acts[layers];
+                let delta = &mut self.scratch.deltas[layers];
+                match (self.loss, labels) {
+                    (Loss::CrossEntropy, Labels::Discrete(y)) => {
+                        // ∂(−log softmax_y)/∂f_k = p_k − 1[k = y]
+                        let m = out.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+                        let z: f32 = out.iter().map(|&v| (v - m).exp()).sum();
+                        for k in 0..n_out {
+                            delta[k] = (out[k] - m).exp() / z - if k == y[i] { 1.0 } else { 0.0 };
+                        }
+                    }
+                    (Loss::Mse, Labels::Continuous { dim, values }) => {
+                        let a = &values[i * dim..(i + 1) * dim];
+                        for k in 0..n_out {
+                            delta[k] = 2.0 * (out[k] - a[k]) / n_out as f32;
+                        }
+                    }
+                    (Loss::GaussianNll, Labels::Continuous { dim, values }) => {
+                        let a = &values[i * dim..(i + 1) * dim];
+                        for k in 0..n_out {
+                            let ls = self.params[n_params - n_out + k];
+                            let inv_var = (-2.0 * ls).exp();
+                            let r = a[k] - out[k];
+                            delta[k] = -r * inv_var; // ∂/∂μ of (a−μ)²/(2σ²)
+                            // ∂/∂log σ of (a−μ)²/(2σ²) + log σ = 1 − (a−μ)²/σ²
+                            grad[n_params - n_out + k] += (1.0 - r * r * inv_var) * inv_b;
+                        }
+                    }
+                    _ => {}
+                }
+            }
+            // Backward through the layers: ∂ℓ/∂W_l = δ_l h_{l−1}ᵀ, δ_{l−1} = (W_lᵀ δ_l) ⊙ (1 − h²).
+            let mut off_end = n_params - if self.loss == Loss::GaussianNll { n_out } else { 0 };
+            for l in (0..layers).rev() {
+                let (ni, no) = (self.sizes[l], self.sizes[l + 1]);
+                let off = off_end - (ni * no + no);
+                let (acts, deltas) = (&self.scratch.acts, &mut self.scratch.deltas);
+                let (dlo, dhi) = deltas.split_at_mut(l + 1);
+                let delta = &dhi[0];
+                let h = &acts[l];
+                for o in 0..no {
+                    let g = delta[o] * inv_b;
+                    let row = &mut grad[off + o * ni..off + (o + 1) * ni];
+                    for k in 0..ni {
+                        row[k] += g * h[k];
+                    }
+                    grad[off + ni * no + o] += g;
+                }
+                if l > 0 {
+                    let w = &self.params[off..off + ni * no];
+                    let prev = &mut dlo[l];
+                    for k in 0..ni {
+                        let mut s = 0.0;
+                        for o in 0..no {
+                            s += w[o * ni + k] * delta[o];
+                        }
+                        prev[k] = s * (1.0 - h[k] * h[k]);
+                    }
+                }
+                off_end = off;
+            }
+        }
+        if l2 > 0.0 {
+            for (g, p) in grad.iter_mut().zip(&self.params) {
+                *g += 2.0 * l2 * p;
+            }
+        }
+        total / idx.len().max(1) as f64
+    }
+
+    /// Write the policy as JSON.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("a policy serialises")
+    }
+
+    /// Read a policy written by [`to_json`](Self::to_json), checking its invariants.
+    pub fn from_json(text: &str) -> Result<Self, PolicyError> {
+        let p: Self = serde_json::from_str(text).map_err(|e| PolicyError::Load(format!("not a mimic policy: {e}")))?;
+        let layers: usize = p.sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum();
+        let extra = if p.loss == Loss::GaussianNll { p.n_outputs() } else { 0 };
+        if p.sizes.len() < 2 || p.params.len() != layers + extra || !p.loss.fits(&p.action_space) {
+            return Err(PolicyError::Load("saved policy is inconsistent (sizes, parameters or loss)".into()));
+        }
+        Ok(p)
+    }
+}
+
+impl Policy for LearnedPolicy {
+    fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Action {
+        if self.stochastic {
+            self.act_sample(obs, rng)
+        } else {
+            self.act_mode(obs)
+        }
+    }
+    fn name(&self) -> String {
+        match &self.class {
+            PolicyClass::Linear => "learned:linear".into(),
+            PolicyClass::Mlp { hidden } => format!("learned:mlp{hidden:?}"),
+        }
+    }
+}
+
+/// Index of the largest value (lowest index on ties; NaN never wins).
+pub fn argmax(v: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, &x) in v.iter().enumerate() {
+        if x > v[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+fn log_softmax_at(out: &[f32], i: usize) -> f64 {
+    let m = out.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
+    let z: f64 = out.iter().map(|&x| (x as f64 - m).exp()).sum();
+    out[i] as f64 - m - z.ln()
+}
+
+fn gaussian_log_density(x: f64, mu: f64, log_sigma: f64) -> f64 {
+    let r = (x - mu) * (-log_sigma).exp();
+    -0.5 * r * r - log_sigma - 0.5 * (2.0 * std::f64::consts::PI).ln()
+}
+
+/// Adam (Kingma & Ba 2015) on a flat parameter vector:
+/// `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`, `θ ← θ − α · m̂ / (√v̂ + ε)` with bias-corrected
+/// `m̂ = m/(1−β₁ᵗ)`, `v̂ = v/(1−β₂ᵗ)`; β₁ = 0.9, β₂ = 0.999, ε = 1e-8 (PyTorch's defaults).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Adam {
+    lr: f32,
+    m: Vec<f32>,
+    v: Vec<f32>,
+    t: i32,
+}
+
+impl Adam {
+    /// Adam with step size `lr` for `n` parameters.
+    pub fn new(lr: f32, n: usize) -> Self {
+        Self { lr, m: vec![0.0; n], v: vec![0.0; n], t: 0 }
+    }
+    /// One update of `params` with gradient `grad`.
+    pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
+        const B1: f32 = 0.9;
+        const B2: f32 = 0.999;
+        const EPS: f32 = 1e-8;
+        self.t += 1;
+        let c1 = 1.0 - B1.powi(self.t);
+        let c2 = 1.0 - B2.powi(self.t);
+        for k in 0..params.len() {
+            self.m[k] = B1 * self.m[k] + (1.0 - B1) * grad[k];
+            self.v[k] = B2 * self.v[k] + (1.0 - B2) * grad[k] * grad[k];
+            params[k] -= self.lr * (self.m[k] / c1) / ((self.v[k] / c2).sqrt() + EPS);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn finite_difference_check(class: PolicyClass, loss: Loss, obs_space: Space, act_space: Space, labels: Labels) {
+        let mut rng = crate::rng::split(3, "test");
+        let mut p = LearnedPolicy::new(class, loss, &obs_space, &act_space, &mut rng).unwrap();
+        let n = labels.len();
+        let d = obs_space.flat_dim();
+        let obs: Vec<f32> = (0..n * d).map(|i| ((i * 7 % 5) as f32) * 0.3 - 0.5).collect();
+        if let Some(ls) = (loss == Loss::GaussianNll).then(|| p.params.len() - p.n_outputs()) {
+            p.params[ls] = 0.3;
+        }
+        let idx: Vec<usize> = (0..n).collect();
+        let mut g = vec![0.0; p.params.len()];
+        p.loss_grad(&obs, &labels, &idx, 0.01, &mut g);
+        for k in 0..p.params.len() {
+            let h = 1e-2f32;
+            let f = |p: &mut LearnedPolicy, v: f32| {
+                p.params[k] = v;
+                let l2: f64 = p.params.iter().map(|x| (*x as f64).powi(2)).sum::<f64>() * 0.01;
+                p.mean_loss(&obs, &labels, None) + l2
+            };
+            let x = p.params[k];
+            let num = (f(&mut p, x + h) - f(&mut p, x - h)) / (2.0 * h as f64);
+            p.params[k] = x;
+            assert!((num - g[k] as f64).abs() < 2e-3 * (1.0 + num.abs()), "param {k}: numeric {num} vs analytic {}", g[k]);
+        }
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let obs = Space::flat_box(vec![-5.0; 3], vec![5.0; 3]);
+        finite_difference_check(PolicyClass::Mlp { hidden: vec![4, 3] }, Loss::CrossEntropy, obs.clone(), Space::discrete(3), Labels::Discrete(vec![0, 2, 1, 2]));
+        let cont = Space::flat_box(vec![-2.0; 2], vec![2.0; 2]);
+        let y = Labels::Continuous { dim: 2, values: vec![0.5, -1.0, 1.5, 0.2, -0.3, 0.9] };
+        finite_difference_check(PolicyClass::Mlp { hidden: vec![5] }, Loss::Mse, obs.clone(), cont.clone(), y.clone());
+        finite_difference_check(PolicyClass::Mlp { hidden: vec![5] }, Loss::GaussianNll, obs.clone(), cont, y);
+        finite_difference_check(PolicyClass::Linear, Loss::CrossEntropy, Space::discrete(4), Space::discrete(2), Labels::Discrete(vec![1, 0, 1]));
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let mut rng = crate::rng::split(0, "t");
+        let obs = Space::flat_box(vec![-1.0], vec![1.0]);
+        assert!(matches!(
+            LearnedPolicy::new(PolicyClass::Linear, Loss::CrossEntropy, &obs, &Space::flat_box(vec![-1.0], vec![1.0]), &mut rng),
+            Err(PolicyError::LossSpace { .. })
+        ));
+        assert!(matches!(
+            LearnedPolicy::new(PolicyClass::Mlp { hidden: vec![3, 0] }, Loss::CrossEntropy, &obs, &Space::discrete(2), &mut rng),
+            Err(PolicyError::EmptyLayer { index: 1 })
+        ));
+        let p = LearnedPolicy::new(PolicyClass::Linear, Loss::CrossEntropy, &obs, &Space::discrete(2), &mut rng).unwrap();
+        assert!(p.check_batch(&[0.0, 0.5], &Labels::Discrete(vec![0, 2])).is_err());
+        assert!(p.check_batch(&[0.0, 0.5], &Labels::Discrete(vec![0])).is_err());
+        let back = LearnedPolicy::from_json(&p.to_json()).unwrap();
+        assert_eq!(back.params(), p.params());
+        assert!(LearnedPolicy::from_json("{}").is_err());
+    }
+}
