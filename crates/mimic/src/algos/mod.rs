@@ -3,3 +3,4 @@
 
 pub mod bc;
 pub mod dagger;
+pub mod dp;
