@@ -1,0 +1,145 @@
+//! The `search` expert: brute-force search, an exhaustive depth-limited lookahead over discrete
+//! action sequences on a snapshot of the true simulator (the lecture's "expert brute-force
+//! algorithm": slow, but it can label any state, and a learned classifier replaces it at
+//! inference).
+//!
+//! From the current state `s` (restored into a private copy of the simulator), every action
+//! sequence of length `depth` is tried by depth-first search. Each node computes two values of
+//! the remaining horizon `k`:
+//!
+//! - `V_max(s, k) = max_a [ r(s, a) + γ (1 − done) V_max(s', k − 1) ]`, the best return reachable
+//!   (the search's objective; `done` = terminated or truncated, nothing is added beyond an end);
+//! - `V_mean(s, k) = (1/|A|) Σ_a [ r(s, a) + γ (1 − done) V_mean(s', k − 1) ]`, the expected
+//!   return of uniformly random actions over the horizon.
+//!
+//! **Leaf evaluation:** `V(s, 0) = 0` for both (no learned or hand-made value at the horizon).
+//! The label is `argmax_a Q_max(s, a)`; actions whose `Q_max` ties (within 1e-9, e.g. every action
+//! of CartPole survives the whole horizon) are ranked by `Q_mean`, i.e. the expert prefers the
+//! state from which most continuations survive, then by the lowest index. This tie-break is what
+//! makes a short horizon balance CartPole instead of drifting to the edge of the track.
+//!
+//! **Memoization** (on by default): `(state bits, k)` → values, per label, so states reached by
+//! several sequences (tabular and grid envs) are expanded once. It assumes the future is a
+//! function of [`Simulator::state`] (true of deterministic envs; the snapshot also carries the env
+//! generator, so stochastic envs are searched on the one sampled future of the snapshot).
+//!
+//! Cost: up to `|A|^depth` steps per label (`2^10 ≈ 1000` for CartPole at depth 10).
+
+use std::collections::HashMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::{unfit, Expert, ExpertError};
+use crate::env::{Action, Simulator};
+use crate::rng::Rng;
+
+/// Settings of the search expert.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SearchConfig {
+    /// Lookahead depth in steps. Default 10 (enough for CartPole-v1 to reach 500).
+    pub depth: usize,
+    /// Discount of rewards within the horizon. Default 1.0 (the episode return).
+    pub gamma: f64,
+    /// Expand each `(state, remaining depth)` once per label. Default true.
+    pub memoize: bool,
+}
+
+impl Default for SearchConfig {
+    fn default() -> Self {
+        Self { depth: 10, gamma: 1.0, memoize: true }
+    }
+}
+
+/// Exhaustive depth-limited search on a copy of the simulator (see the module docs).
+pub struct SearchExpert {
+    cfg: SearchConfig,
+    n_actions: usize,
+    scratch: Box<dyn Simulator>,
+    obs: Vec<f32>,
+    memo: HashMap<(Vec<u64>, usize), (f64, f64)>,
+    /// Nodes expanded (steps simulated) in the last label.
+    last_nodes: usize,
+}
+
+impl SearchExpert {
+    /// A search expert for `env` (which it copies); an error for continuous actions or depth 0.
+    pub fn new(cfg: SearchConfig, env: &dyn Simulator) -> Result<Self, ExpertError> {
+        let spec = env.spec();
+        let n_actions = spec
+            .action_space
+            .n()
+            .ok_or_else(|| unfit("search", &spec.id, format!("search enumerates discrete actions, but the action space is {}", spec.action_space)))?;
+        if cfg.depth == 0 {
+            return Err(unfit("search", &spec.id, "depth must be at least 1"));
+        }
+        if !(cfg.gamma >= 0.0 && cfg.gamma <= 1.0) {
+            return Err(unfit("search", &spec.id, format!("gamma must be in [0, 1], got {}", cfg.gamma)));
+        }
+        Ok(Self {
+            cfg,
+            n_actions,
+            scratch: env.boxed_clone(),
+            obs: vec![0.0; spec.observation_space.flat_dim()],
+            memo: HashMap::new(),
+            last_nodes: 0,
+        })
+    }
+
+    /// Simulator steps taken by the last label.
+    pub fn last_nodes(&self) -> usize {
+        self.last_nodes
+    }
+
+    /// `(Q_max(s, a), Q_mean(s, a))` for every action at the scratch simulator's state.
+    fn q_values(&mut self, k: usize) -> Result<Vec<(f64, f64)>, ExpertError> {
+        let snap = self.scratch.snapshot();
+        let mut q = Vec::with_capacity(self.n_actions);
+        for a in 0..self.n_actions {
+            if a > 0 {
+                self.scratch.restore(&snap)?;
+            }
+            let step = self.scratch.step(&Action::Discrete(a), &mut self.obs)?;
+            self.last_nodes += 1;
+            let (vmax, vmean) = if step.done() || k == 1 { (0.0, 0.0) } else { self.value(k - 1)? };
+            q.push((step.reward + self.cfg.gamma * vmax, step.reward + self.cfg.gamma * vmean));
+        }
+        Ok(q)
+    }
+
+    /// `(V_max(s, k), V_mean(s, k))` at the scratch simulator's state.
+    fn value(&mut self, k: usize) -> Result<(f64, f64), ExpertError> {
+        let key = self.cfg.memoize.then(|| (self.scratch.state().iter().map(|x| x.to_bits()).collect::<Vec<u64>>(), k));
+        if let Some(v) = key.as_ref().and_then(|key| self.memo.get(key)) {
+            return Ok(*v);
+        }
+        let q = self.q_values(k)?;
+        let vmax = q.iter().map(|x| x.0).fold(f64::NEG_INFINITY, f64::max);
+        let vmean = q.iter().map(|x| x.1).sum::<f64>() / q.len() as f64;
+        if let Some(key) = key {
+            self.memo.insert(key, (vmax, vmean));
+        }
+        Ok((vmax, vmean))
+    }
+}
+
+impl Expert for SearchExpert {
+    fn label(&mut self, sim: &dyn Simulator, _obs: &[f32], _rng: &mut Rng) -> Result<Action, ExpertError> {
+        self.scratch.restore(&sim.snapshot())?;
+        self.memo.clear();
+        self.last_nodes = 0;
+        let q = self.q_values(self.cfg.depth)?;
+        // argmax Q_max; ties (1e-9) by Q_mean, then the lowest index.
+        let mut best = 0;
+        for a in 1..q.len() {
+            let (m, b) = (q[a], q[best]);
+            if m.0 > b.0 + 1e-9 || ((m.0 - b.0).abs() <= 1e-9 && m.1 > b.1) {
+                best = a;
+            }
+        }
+        Ok(Action::Discrete(best))
+    }
+    fn name(&self) -> String {
+        format!("search:{}", self.cfg.depth)
+    }
+}
