@@ -1,0 +1,707 @@
+//! DAgger (Dataset Aggregation; Ross, Gordon & Bagnell, AISTATS 2011): interactive imitation
+//! learning that trains on the states the learner itself visits.
+//!
+//! The lecture's algorithm, with the mixture policy of the paper:
+//!
+//! ```text
+//! D ← D_0 (expert demonstrations, or ∅);  π̂_1 ← BC(D_0) (or an untrained policy)
+//! for i = 1..N:
+//!     π_i = β_i π* + (1 − β_i) π̂_i          (per step: execute the expert's action w.p. β_i)
+//!     D_i = {(s, π*(s))} for every state s visited by rolling out π_i
+//!     D ← D ∪ D_i                             (aggregate)
+//!     π̂_{i+1} ← SL(D)                          (behavior cloning on all data)
+//! ```
+//!
+//! As in `imitation` (FIELD.md §2.5), β is the probability of executing the **expert's** action;
+//! the label stored is always the expert's action, whoever acted. The mixing coin is drawn from its
+//! own generator, `u ~ U[0, 1)`, and the expert acts when `u < β_i`. Schedules ([`BetaSchedule`]):
+//! constant, linear decay to 0 over K rounds (`imitation`'s `LinearBetaSchedule`: β_i =
+//! min(1, max(0, (K − (i−1))/K))), exponential `p^{i−1}`, and expert only in round 1.
+//!
+//! DAgger is Follow-the-Leader on the online losses `ℓ_i(π) = E_{s~d^{π_i}} ℓ(π(s), π*(s))`; each
+//! round records `ℓ_i(π̂_i)`, the loss of the policy that was current when `D_i` was collected,
+//! on that new data (before training on it): the online loss whose average regret the analysis
+//! bounds. Also recorded per round: labels used, dataset size, the learner's mean return over
+//! evaluation episodes (held-out seeds), the BC losses. [`DaggerTrainer`] runs one round at a
+//! time; its whole state (data, policies, generators) serialises after each round, and resuming
+//! from a saved state gives the same result as an uninterrupted run. A label budget
+//! ([`DaggerConfig::max_labels`]) ends the run cleanly: the round in progress stops collecting,
+//! trains on what it has, and is the last.
+
+use std::path::Path;
+
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+
+use super::bc::{self, BcConfig, BcError, BcReport, Demos};
+use crate::approx::policy::{LearnedPolicy, PolicyClass};
+use crate::env::{EnvError, EnvSpec, Simulator};
+use crate::experts::{Expert, ExpertError};
+use crate::policy::Policy;
+use crate::rng::{split, Rng};
+
+/// β_i, the probability of executing the expert's action in round `i` (from 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum BetaSchedule {
+    /// β_i = β for every round.
+    Constant {
+        /// the probability, in [0, 1]
+        beta: f64,
+    },
+    /// β_i = min(1, max(0, (K − (i − 1)) / K)): 1 in round 1, 0 from round K + 1
+    /// (`imitation`'s `LinearBetaSchedule(K)`, default K = 15).
+    Linear {
+        /// K, rounds to decay over (≥ 1)
+        rounds: usize,
+    },
+    /// β_i = p^{i−1} (`imitation`'s `ExponentialBetaSchedule(p)`).
+    Exponential {
+        /// p, in [0, 1]
+        p: f64,
+    },
+    /// β_i = 1[i = 1]: the expert acts in round 1 only (the lecture's plain DAgger).
+    FirstRoundOnly,
+}
+
+impl BetaSchedule {
+    /// β for round `i` (1-based).
+    ///
+    /// ```
+    /// use mimic::algos::dagger::BetaSchedule;
+    /// let s = BetaSchedule::Linear { rounds: 4 };
+    /// let b: Vec<f64> = (1..=6).map(|i| s.beta(i)).collect();
+    /// assert_eq!(b, [1.0, 0.75, 0.5, 0.25, 0.0, 0.0]);
+    /// assert_eq!(BetaSchedule::Exponential { p: 0.5 }.beta(3), 0.25);
+    /// assert_eq!(BetaSchedule::FirstRoundOnly.beta(2), 0.0);
+    /// ```
+    pub fn beta(&self, i: usize) -> f64 {
+        let r = i.saturating_sub(1) as f64;
+        match self {
+            BetaSchedule::Constant { beta } => *beta,
+            BetaSchedule::Linear { rounds } => ((*rounds as f64 - r) / *rounds as f64).clamp(0.0, 1.0),
+            BetaSchedule::Exponential { p } => p.powf(r),
+            BetaSchedule::FirstRoundOnly => (i == 1) as u8 as f64,
+        }
+    }
+
+    fn validate(&self) -> Result<(), DaggerError> {
+        let ok = match self {
+            BetaSchedule::Constant { beta } => (0.0..=1.0).contains(beta),
+            BetaSchedule::Linear { rounds } => *rounds >= 1,
+            BetaSchedule::Exponential { p } => (0.0..=1.0).contains(p),
+            BetaSchedule::FirstRoundOnly => true,
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(DaggerError::Config(format!("invalid beta schedule {self:?}")))
+        }
+    }
+}
+
+/// Settings of DAgger.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DaggerConfig {
+    /// N, the number of rounds. Default 10.
+    pub rounds: usize,
+    /// β schedule. Default `Linear { rounds: 15 }` (imitation's default).
+    pub beta: BetaSchedule,
+    /// A round collects at least this many episodes. Default 3 (imitation's
+    /// `rollout_round_min_episodes`).
+    pub min_episodes: usize,
+    /// ... and at least this many steps (labels). Default 500 (imitation's
+    /// `rollout_round_min_timesteps`).
+    pub min_steps: usize,
+    /// Train π̂_{i+1} starting from π̂_i's parameters (true, as imitation's trainer does) or from a
+    /// fresh initialisation (false). Default true.
+    pub warm_start: bool,
+    /// The supervised learner run on D each round. Default [`BcConfig::default`].
+    pub bc: BcConfig,
+    /// Evaluation episodes of the new learner after each round (0: none; the best policy is then
+    /// the one of lowest BC validation loss). Default 10.
+    pub eval_episodes: usize,
+    /// Evaluation episode k resets with seed `eval_seed + k` (held out: rollouts draw their seeds
+    /// from the run's generator). Default 1_000_000.
+    pub eval_seed: u64,
+    /// Stop once this many expert labels have been used in total (demonstrations included).
+    /// Default `None` (no budget).
+    pub max_labels: Option<usize>,
+    /// The learner samples from π̂ when it acts in rollouts (true, as imitation does) or takes its
+    /// mode (false). Evaluation always uses the mode. Default false.
+    pub stochastic_learner: bool,
+}
+
+impl Default for DaggerConfig {
+    fn default() -> Self {
+        Self {
+            rounds: 10,
+            beta: BetaSchedule::Linear { rounds: 15 },
+            min_episodes: 3,
+            min_steps: 500,
+            warm_start: true,
+            bc: BcConfig::default(),
+            eval_episodes: 10,
+            eval_seed: 1_000_000,
+            max_labels: None,
+            stochastic_learner: false,
+        }
+    }
+}
+
+impl DaggerConfig {
+    /// CartPole-v1 with its heuristic or search expert: linear policy, β linear over 4 rounds.
+    pub fn cartpole() -> Self {
+        Self {
+            rounds: 6,
+            beta: BetaSchedule::Linear { rounds: 4 },
+            min_episodes: 2,
+            min_steps: 500,
+            bc: BcConfig { epochs: 30, ..BcConfig::linear() },
+            eval_episodes: 10,
+            ..Self::default()
+        }
+    }
+
+    /// Tabular envs (FrozenLake): a linear policy on one-hot states is a table.
+    pub fn tabular() -> Self {
+        Self {
+            rounds: 8,
+            beta: BetaSchedule::Linear { rounds: 4 },
+            min_episodes: 20,
+            min_steps: 200,
+            bc: BcConfig { epochs: 100, lr: 0.05, validation_fraction: 0.0, patience: None, ..BcConfig::linear() },
+            eval_episodes: 100,
+            ..Self::default()
+        }
+    }
+
+    /// Pendulum-v1 with the MPC expert: a 64×64 MLP regressing the torque.
+    pub fn pendulum() -> Self {
+        Self {
+            rounds: 8,
+            beta: BetaSchedule::Linear { rounds: 4 },
+            min_episodes: 2,
+            min_steps: 400,
+            bc: BcConfig {
+                policy: PolicyClass::Mlp { hidden: vec![64, 64] },
+                epochs: 60,
+                lr: 2e-3,
+                batch_size: 64,
+                ..BcConfig::default()
+            },
+            eval_episodes: 10,
+            ..Self::default()
+        }
+    }
+
+    fn validate(&self) -> Result<(), DaggerError> {
+        if self.rounds == 0 {
+            return Err(DaggerError::Config("rounds must be at least 1".into()));
+        }
+        if self.min_episodes == 0 && self.min_steps == 0 {
+            return Err(DaggerError::Config("a round must collect at least one episode or step".into()));
+        }
+        self.beta.validate()?;
+        self.bc.validate()?;
+        Ok(())
+    }
+}
+
+/// What one DAgger round measured.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RoundReport {
+    /// Round number i, from 1.
+    pub round: usize,
+    /// β_i used in the rollouts.
+    pub beta: f64,
+    /// Episodes rolled out (the last may be cut by the label budget).
+    pub episodes: usize,
+    /// States visited and labelled this round, |D_i|.
+    pub new_labels: usize,
+    /// Fraction of steps on which the expert's action was executed.
+    pub expert_action_fraction: f64,
+    /// Expert labels used so far, demonstrations included.
+    pub labels_used: usize,
+    /// |D| after aggregation.
+    pub dataset_size: usize,
+    /// ℓ_i(π̂_i): mean loss of the policy current during the rollouts on the new data D_i
+    /// (`None` when the budget left no new data).
+    pub online_loss: Option<f64>,
+    /// Disagreement of π̂_i with the expert on D_i.
+    pub online_disagreement: Option<f64>,
+    /// Mean return of the rolled-out episodes (of π_i, the mixture).
+    pub rollout_return: Option<f64>,
+    /// Training loss on D of the returned BC epoch (`None` when D is empty).
+    pub train_loss: Option<f64>,
+    /// BC validation loss of the returned parameters, if there is a validation split.
+    pub val_loss: Option<f64>,
+    /// Mean return of π̂_{i+1} over the evaluation episodes (None if `eval_episodes = 0`).
+    pub eval_return: Option<f64>,
+    /// Mean seconds per expert label this round (when the expert measures it).
+    pub expert_secs_per_label: Option<f64>,
+    /// Whether the label budget ended the run in this round.
+    pub budget_exhausted: bool,
+}
+
+/// Errors of DAgger.
+#[derive(Debug, thiserror::Error)]
+pub enum DaggerError {
+    /// A bad config value.
+    #[error("bad DAgger config: {0}")]
+    Config(String),
+    /// The environment failed.
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    /// The expert failed or does not fit.
+    #[error(transparent)]
+    Expert(#[from] ExpertError),
+    /// Behavior cloning failed.
+    #[error(transparent)]
+    Bc(#[from] BcError),
+    /// The env is not the one the trainer was made for.
+    #[error("environment mismatch: {0}")]
+    EnvMismatch(String),
+    /// Saving or loading the state failed.
+    #[error("{path}: {why}")]
+    Io {
+        /// the file
+        path: std::path::PathBuf,
+        /// why
+        why: String,
+    },
+}
+
+/// Generators of one DAgger run, one per purpose.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+struct Streams {
+    /// The per-step coin of the mixture policy.
+    mix: Rng,
+    /// Episode seeds of the rollouts.
+    env: Rng,
+    /// BC initialisation, splits and minibatches.
+    train: Rng,
+    /// Stochastic experts (MPC sampling).
+    expert: Rng,
+    /// Stochastic learner actions.
+    learner: Rng,
+}
+
+/// A resumable DAgger run: call [`run_round`](Self::run_round) until it returns `None`; save
+/// between rounds with [`save`](Self::save), resume with [`load`](Self::load).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct DaggerTrainer {
+    cfg: DaggerConfig,
+    #[serde(with = "spec_serde")]
+    spec: EnvSpec,
+    rounds_done: usize,
+    data: Demos,
+    /// `D_i` is `data[round_ends[i−1]..round_ends[i]]`; `round_ends[0]` = |D_0|.
+    round_ends: Vec<usize>,
+    labels_used: usize,
+    policy: LearnedPolicy,
+    trained: bool,
+    round_policies: Vec<LearnedPolicy>,
+    best: Option<(f64, usize)>,
+    reports: Vec<RoundReport>,
+    streams: Streams,
+    finished: bool,
+}
+
+/// The policies and reports of a finished run.
+#[derive(Clone, Debug)]
+pub struct DaggerOutcome {
+    /// π̂_{N+1}, the last policy.
+    pub last: LearnedPolicy,
+    /// The round policy with the best held-out score (eval return, else lowest validation loss;
+    /// ties to the later round).
+    pub best: LearnedPolicy,
+    /// Round of the best policy.
+    pub best_round: usize,
+    /// One report per round.
+    pub reports: Vec<RoundReport>,
+}
+
+impl DaggerTrainer {
+    /// A new run for an env of `spec`: validates the config, draws the run's generators from
+    /// `rng`, and trains π̂_1 by BC on `demos` (`D_0`) if given (they count as labels used).
+    pub fn new(cfg: DaggerConfig, spec: &EnvSpec, demos: Option<&Demos>, rng: &mut Rng) -> Result<Self, DaggerError> {
+        cfg.validate()?;
+        let seed: u64 = rng.random();
+        let mut streams = Streams {
+            mix: split(seed, "dagger/mix"),
+            env: split(seed, "dagger/env"),
+            train: split(seed, "dagger/train"),
+            expert: split(seed, "dagger/expert"),
+            learner: split(seed, "dagger/learner"),
+        };
+        let mut data = Demos::for_spec(spec);
+        let loss = cfg.bc.loss_for(&spec.action_space);
+        let mut policy = LearnedPolicy::new(cfg.bc.policy.clone(), loss, &spec.observation_space, &spec.action_space, &mut streams.train)
+            .map_err(BcError::from)?;
+        policy.set_env_id(&spec.id);
+        let mut trained = false;
+        if let Some(d) = demos {
+            d.check_spec(spec)?;
+            data.extend(d)?;
+            if !d.is_empty() {
+                let (p, _) = bc::train(&cfg.bc, &data, None, &mut streams.train, |_| {})?;
+                policy = p;
+                policy.set_env_id(&spec.id);
+                trained = true;
+            }
+        }
+        let labels_used = data.len();
+        Ok(Self {
+            round_ends: vec![data.len()],
+            cfg,
+            spec: spec.clone(),
+            rounds_done: 0,
+            data,
+            labels_used,
+            policy,
+            trained,
+            round_policies: Vec::new(),
+            best: None,
+            reports: Vec::new(),
+            streams,
+            finished: false,
+        })
+    }
+
+    /// Whether all rounds ran or the label budget is spent.
+    pub fn is_finished(&self) -> bool {
+        self.finished || self.rounds_done >= self.cfg.rounds
+    }
+    /// Rounds finished.
+    pub fn rounds_done(&self) -> usize {
+        self.rounds_done
+    }
+    /// The config.
+    pub fn config(&self) -> &DaggerConfig {
+        &self.cfg
+    }
+    /// The current learner π̂ (π̂_{i+1} after round i).
+    pub fn policy(&self) -> &LearnedPolicy {
+        &self.policy
+    }
+    /// The aggregated dataset D.
+    pub fn data(&self) -> &Demos {
+        &self.data
+    }
+    /// D_i (`i = 0`: the initial demonstrations).
+    pub fn round_data(&self, i: usize) -> Option<Demos> {
+        let end = *self.round_ends.get(i)?;
+        let start = if i == 0 { 0 } else { self.round_ends[i - 1] };
+        let mut d = Demos::new(self.data.observation_space(), self.data.action_space());
+        for k in start..end {
+            d.push(self.data.obs_at(k), &self.data.labels().get(k)).expect("stored pairs are valid");
+        }
+        Some(d)
+    }
+    /// π̂_{i+1}, the policy trained at the end of round `i` (from 1).
+    pub fn round_policy(&self, i: usize) -> Option<&LearnedPolicy> {
+        self.round_policies.get(i.checked_sub(1)?)
+    }
+    /// Expert labels used so far.
+    pub fn labels_used(&self) -> usize {
+        self.labels_used
+    }
+    /// Reports of the rounds done.
+    pub fn reports(&self) -> &[RoundReport] {
+        &self.reports
+    }
+
+    /// Roll out `π_i` in `env`, label with `expert`, aggregate, retrain. Returns `None` when the
+    /// run is already finished.
+    pub fn run_round(&mut self, env: &mut dyn Simulator, expert: &mut dyn Expert) -> Result<Option<RoundReport>, DaggerError> {
+        if self.is_finished() {
+            return Ok(None);
+        }
+        if env.spec().observation_space != self.spec.observation_space || env.spec().action_space != self.spec.action_space {
+            return Err(DaggerError::EnvMismatch(format!("the trainer is for {}, the env given is {}", self.spec.id, env.spec().id)));
+        }
+        let i = self.rounds_done + 1;
+        let beta = self.cfg.beta.beta(i);
+        self.policy.set_stochastic(self.cfg.stochastic_learner);
+        let stats_before = expert.stats();
+
+        // π_i = β_i π* + (1 − β_i) π̂_i; D_i = {(s, π*(s))} over the visited states.
+        let mut new = Demos::for_spec(&self.spec);
+        let mut obs = vec![0.0f32; self.spec.observation_space.flat_dim()];
+        let (mut episodes, mut steps, mut expert_acts, mut budget_hit) = (0usize, 0usize, 0usize, false);
+        let mut returns = Vec::new();
+        'rollouts: while episodes < self.cfg.min_episodes || steps < self.cfg.min_steps {
+            let seed: u64 = self.streams.env.random();
+            env.reset(Some(seed), &mut obs)?;
+            expert.reset();
+            self.policy.reset();
+            let mut ret = 0.0;
+            let mut ep_steps = 0usize;
+            loop {
+                if self.cfg.max_labels.is_some_and(|m| self.labels_used >= m) {
+                    budget_hit = true;
+                    if ep_steps > 0 {
+                        returns.push(ret);
+                        episodes += 1;
+                    }
+                    break 'rollouts;
+                }
+                // The label is always the expert's action, whoever acts.
+                let a_star = expert.label(&*env, &obs, &mut self.streams.expert)?;
+                new.push(&obs, &a_star)?;
+                self.labels_used += 1;
+                let u: f64 = self.streams.mix.random();
+                let a = if u < beta {
+                    expert_acts += 1;
+                    a_star
+                } else {
+                    self.policy.act(&obs, &mut self.streams.learner)
+                };
+                let step = env.step(&a, &mut obs)?;
+                steps += 1;
+                ep_steps += 1;
+                ret += step.reward;
+                if step.done() {
+                    break;
+                }
+            }
+            returns.push(ret);
+            episodes += 1;
+        }
+
+        // The online loss ℓ_i(π̂_i) on the new data, before learning from it.
+        let (online_loss, online_disagreement) = if new.is_empty() {
+            (None, None)
+        } else {
+            (
+                Some(self.policy.mean_loss(new.obs(), new.labels(), None)),
+                Some(self.policy.disagreement(new.obs(), new.labels(), None, self.cfg.bc.disagreement_tol)),
+            )
+        };
+
+        // D ← D ∪ D_i; π̂_{i+1} ← BC(D).
+        self.data.extend(&new)?;
+        self.round_ends.push(self.data.len());
+        let mut train_loss = None;
+        let mut val_loss = None;
+        if !self.data.is_empty() {
+            let init = (self.cfg.warm_start && self.trained).then(|| self.policy.clone());
+            let (mut p, rep): (LearnedPolicy, BcReport) = bc::train(&self.cfg.bc, &self.data, init, &mut self.streams.train, |_| {})?;
+            p.set_env_id(&self.spec.id);
+            if let Some(e) = rep.epochs.get(rep.best_epoch.saturating_sub(1)) {
+                train_loss = Some(e.train_loss);
+                val_loss = e.val_loss;
+            }
+            self.policy = p;
+            self.trained = true;
+        }
+        self.policy.set_stochastic(false);
+
+        let eval_return = if self.cfg.eval_episodes > 0 {
+            let r = evaluate(env, &mut self.policy, self.cfg.eval_seed, self.cfg.eval_episodes)?;
+            Some(r.iter().sum::<f64>() / r.len() as f64)
+        } else {
+            None
+        };
+        // Best on held-out evaluation (or on validation loss): ties go to the later round, which
+        // was trained on more of the learner's own states.
+        let score = eval_return.or(val_loss.map(|v| -v)).or(train_loss.map(|v| -v)).unwrap_or(f64::NEG_INFINITY);
+        if self.best.is_none_or(|(b, _)| score >= b) {
+            self.best = Some((score, i));
+        }
+        self.round_policies.push(self.policy.clone());
+
+        let expert_secs_per_label = match (stats_before, expert.stats()) {
+            (Some(a), Some(b)) if b.labels > a.labels => Some((b.total_secs - a.total_secs) / (b.labels - a.labels) as f64),
+            _ => None,
+        };
+        let report = RoundReport {
+            round: i,
+            beta,
+            episodes,
+            new_labels: new.len(),
+            expert_action_fraction: if steps == 0 { 0.0 } else { expert_acts as f64 / steps as f64 },
+            labels_used: self.labels_used,
+            dataset_size: self.data.len(),
+            online_loss,
+            online_disagreement,
+            rollout_return: (!returns.is_empty()).then(|| returns.iter().sum::<f64>() / returns.len() as f64),
+            train_loss,
+            val_loss,
+            eval_return,
+            expert_secs_per_label,
+            budget_exhausted: budget_hit,
+        };
+        self.rounds_done = i;
+        self.finished = budget_hit;
+        self.reports.push(report.clone());
+        Ok(Some(report))
+    }
+
+    /// The last and the best policy, and the reports.
+    pub fn outcome(&self) -> DaggerOutcome {
+        let best_round = self.best.map(|(_, r)| r).unwrap_or(0);
+        DaggerOutcome {
+            last: self.policy.clone(),
+            best: self.round_policy(best_round).cloned().unwrap_or_else(|| self.policy.clone()),
+            best_round,
+            reports: self.reports.clone(),
+        }
+    }
+
+    /// Write the run to `dir`: `state.json` (everything needed to resume), `policy.json` (the last
+    /// policy, loadable as `policy:DIR`), `best_policy.json`, and per round `round-XXX.json` with
+    /// D_i and π̂_{i+1}.
+    pub fn save(&self, dir: &Path) -> Result<(), DaggerError> {
+        let io = |path: &Path, e: &dyn std::fmt::Display| DaggerError::Io { path: path.to_path_buf(), why: e.to_string() };
+        std::fs::create_dir_all(dir).map_err(|e| io(dir, &e))?;
+        let write = |name: &str, text: String| -> Result<(), DaggerError> {
+            let path = dir.join(name);
+            let tmp = dir.join(format!("{name}.tmp"));
+            std::fs::write(&tmp, text).map_err(|e| io(&tmp, &e))?;
+            std::fs::rename(&tmp, &path).map_err(|e| io(&path, &e))
+        };
+        for i in 1..=self.rounds_done {
+            let name = format!("round-{i:03}.json");
+            if dir.join(&name).exists() {
+                continue;
+            }
+            let round = serde_json::json!({
+                "round": i,
+                "report": self.reports[i - 1],
+                "data": self.round_data(i),
+                "policy": self.round_policies[i - 1],
+            });
+            write(&name, round.to_string())?;
+        }
+        write(crate::experts::saved::POLICY_FILE, self.policy.to_json())?;
+        write("best_policy.json", self.outcome().best.to_json())?;
+        write("state.json", serde_json::to_string(self).map_err(|e| io(dir, &e))?)
+    }
+
+    /// Resume from a directory written by [`save`](Self::save).
+    pub fn load(dir: &Path) -> Result<Self, DaggerError> {
+        let path = dir.join("state.json");
+        let text = std::fs::read_to_string(&path).map_err(|e| DaggerError::Io { path: path.clone(), why: e.to_string() })?;
+        serde_json::from_str(&text).map_err(|e| DaggerError::Io { path, why: format!("not a DAgger state: {e}") })
+    }
+}
+
+/// Run DAgger to the end: [`DaggerTrainer::new`], then rounds until finished, calling
+/// `on_round` after each (e.g. to save the trainer).
+pub fn train(
+    cfg: DaggerConfig,
+    env: &mut dyn Simulator,
+    expert: &mut dyn Expert,
+    demos: Option<&Demos>,
+    rng: &mut Rng,
+    mut on_round: impl FnMut(&RoundReport, &DaggerTrainer),
+) -> Result<DaggerOutcome, DaggerError> {
+    let spec = env.spec().clone();
+    let mut t = DaggerTrainer::new(cfg, &spec, demos, rng)?;
+    while let Some(r) = t.run_round(env, expert)? {
+        on_round(&r, &t);
+    }
+    Ok(t.outcome())
+}
+
+/// Returns of `episodes` episodes of `policy` in `env`, episode k reset with seed `seed + k`. The
+/// policy's generator is split from `seed` (used only by stochastic policies).
+pub fn evaluate(env: &mut dyn Simulator, policy: &mut dyn Policy, seed: u64, episodes: usize) -> Result<Vec<f64>, EnvError> {
+    let mut rng = split(seed, "evaluate");
+    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+    let mut out = Vec::with_capacity(episodes);
+    for k in 0..episodes {
+        env.reset(Some(seed.wrapping_add(k as u64)), &mut obs)?;
+        policy.reset();
+        let mut ret = 0.0;
+        loop {
+            let a = policy.act(&obs, &mut rng);
+            let s = env.step(&a, &mut obs)?;
+            ret += s.reward;
+            if s.done() {
+                break;
+            }
+        }
+        out.push(ret);
+    }
+    Ok(out)
+}
+
+/// Expert demonstrations for behavior cloning: `episodes` episodes of the expert acting alone
+/// (β = 1), episode k reset with seed `seed + k`, every visited state labelled. Returns the pairs
+/// and the episode returns. A `max_labels` budget stops collection mid-episode.
+pub fn collect_demos(
+    env: &mut dyn Simulator,
+    expert: &mut dyn Expert,
+    episodes: usize,
+    seed: u64,
+    max_labels: Option<usize>,
+    rng: &mut Rng,
+) -> Result<(Demos, Vec<f64>), DaggerError> {
+    let mut demos = Demos::for_spec(env.spec());
+    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+    let mut returns = Vec::new();
+    'episodes: for k in 0..episodes {
+        env.reset(Some(seed.wrapping_add(k as u64)), &mut obs)?;
+        expert.reset();
+        let mut ret = 0.0;
+        loop {
+            if max_labels.is_some_and(|m| demos.len() >= m) {
+                break 'episodes;
+            }
+            let a = expert.label(&*env, &obs, rng)?;
+            demos.push(&obs, &a)?;
+            let s = env.step(&a, &mut obs)?;
+            ret += s.reward;
+            if s.done() {
+                break;
+            }
+        }
+        returns.push(ret);
+    }
+    Ok((demos, returns))
+}
+
+/// JSON-safe serde for the trainer's [`EnvSpec`] (spaces with infinite bounds, see
+/// `approx::policy::space_serde`).
+mod spec_serde {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use crate::env::{EnvSpec, Space};
+
+    #[derive(Serialize, Deserialize)]
+    struct Repr {
+        id: String,
+        #[serde(with = "crate::approx::policy::space_serde")]
+        observation_space: Space,
+        #[serde(with = "crate::approx::policy::space_serde")]
+        action_space: Space,
+        max_episode_steps: Option<usize>,
+        reward_threshold: Option<f64>,
+    }
+
+    pub fn serialize<S: Serializer>(spec: &EnvSpec, s: S) -> Result<S::Ok, S::Error> {
+        Repr {
+            id: spec.id.clone(),
+            observation_space: spec.observation_space.clone(),
+            action_space: spec.action_space.clone(),
+            max_episode_steps: spec.max_episode_steps,
+            reward_threshold: spec.reward_threshold,
+        }
+        .serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<EnvSpec, D::Error> {
+        let r = Repr::deserialize(d)?;
+        Ok(EnvSpec {
+            id: r.id,
+            observation_space: r.observation_space,
+            action_space: r.action_space,
+            max_episode_steps: r.max_episode_steps,
+            reward_threshold: r.reward_threshold,
+        })
+    }
+}

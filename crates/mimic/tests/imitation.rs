@@ -1,0 +1,392 @@
+//! The imitation core: experts, behavior cloning, DAgger.
+//!
+//! Fast tests run by default. Learning tests that take longer than a few seconds run only with
+//! `MIMIC_SLOW=1` (`MIMIC_SLOW=1 cargo test -p mimic --test imitation -- --nocapture` prints the
+//! numbers); each states its seed and threshold.
+
+use std::time::Instant;
+
+use mimic::algos::bc::{self, BcConfig, BcError, Demos};
+use mimic::algos::dagger::{self, collect_demos, evaluate, BetaSchedule, DaggerConfig, DaggerError, DaggerTrainer, RoundReport};
+use mimic::approx::policy::{Labels, LearnedPolicy, Loss, PolicyClass};
+use mimic::env::{Action, Space};
+use mimic::envs::make;
+use mimic::experts::{build_expert, Expert, ExpertError, ExpertSpec};
+use mimic::policy::{Policy, RandomPolicy};
+use mimic::rng::split;
+
+fn slow() -> bool {
+    std::env::var("MIMIC_SLOW").is_ok()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+/// Reports without the wall-clock field, for bit-identity comparisons.
+fn untimed(r: &[RoundReport]) -> Vec<RoundReport> {
+    r.iter().map(|r| RoundReport { expert_secs_per_label: None, ..r.clone() }).collect()
+}
+
+#[test]
+fn bc_recovers_a_linear_expert_exactly_on_separable_data() {
+    // Expert: a = 1[2x − y + 0.3 > 0]; points within 0.05 of the boundary are dropped (margin), so
+    // the data are linearly separable and a linear softmax classifier can fit them with zero error.
+    let mut rng = split(11, "points");
+    let expert = |p: &[f32]| (2.0 * p[0] - p[1] + 0.3 > 0.0) as usize;
+    let mut sample = |n: usize| {
+        let mut obs = Vec::new();
+        let mut ys = Vec::new();
+        while ys.len() < n {
+            let p = [rand::Rng::random_range(&mut rng, -1.0f32..1.0), rand::Rng::random_range(&mut rng, -1.0f32..1.0)];
+            if (2.0 * p[0] - p[1] + 0.3).abs() / 5f32.sqrt() < 0.05 {
+                continue;
+            }
+            obs.extend_from_slice(&p);
+            ys.push(expert(&p));
+        }
+        (obs, ys)
+    };
+    let space = Space::flat_box(vec![-1.0; 2], vec![1.0; 2]);
+    let (obs, ys) = sample(400);
+    let (test_obs, test_ys) = sample(2000);
+    let demos = Demos::from_arrays(&space, &Space::discrete(2), obs, Labels::Discrete(ys)).unwrap();
+    let cfg = BcConfig { epochs: 300, lr: 0.05, validation_fraction: 0.0, patience: None, ..BcConfig::linear() };
+    let mut epochs = 0;
+    let (mut pi, report) = bc::train(&cfg, &demos, None, &mut split(0, "bc"), |_| epochs += 1).unwrap();
+    assert_eq!(epochs, 300);
+    assert_eq!(report.epochs.last().unwrap().train_disagreement, 0.0, "ε on the training data");
+    let test = Labels::Discrete(test_ys);
+    assert_eq!(pi.disagreement(&test_obs, &test, None, 0.0), 0.0, "ε on fresh points outside the margin");
+    // The imitation reward is the mean log-likelihood: minus the cross-entropy loss.
+    let ll = pi.mean_log_likelihood(demos.obs(), demos.labels());
+    let ce = pi.mean_loss(demos.obs(), demos.labels(), None);
+    assert!((ll + ce).abs() < 1e-9 && ll < 0.0 && ll > -0.1, "ll {ll}, ce {ce}");
+}
+
+#[test]
+fn bc_on_the_distribution_shift_mdp_never_sees_s2() {
+    // The expert (optimal: a1 at s0) never leaves s0 towards s2, so BC's data contain s0 and s1
+    // only: whatever the learner does at s2 is unconstrained by its training data.
+    let mut env = make("DistributionShift-v0").unwrap();
+    let mut expert = build_expert(&ExpertSpec::Optimal, &*env).unwrap();
+    let (demos, returns) = collect_demos(&mut *env, &mut *expert, 5, 0, None, &mut split(0, "e")).unwrap();
+    assert_eq!(demos.len(), 5 * 100);
+    assert!(returns.iter().all(|&r| r == 99.0), "{returns:?}");
+    let states: Vec<f32> = (0..demos.len()).map(|i| demos.obs_at(i)[0]).collect();
+    assert!(states.contains(&0.0) && states.contains(&1.0));
+    assert!(!states.contains(&2.0), "BC's data never contain s2");
+    assert_eq!(demos.labels().get(0), Action::Discrete(0), "the expert takes a1 at s0");
+}
+
+#[test]
+fn dagger_with_the_optimal_expert_matches_it_on_frozenlake_8x8() {
+    // Slippery FrozenLake 8x8, expert = value iteration (γ = 0.99). A linear policy on one-hot states
+    // is a table; DAgger labels every state the learner reaches, so the learned table agrees with π*
+    // wherever it matters and the success rate over the same 200 held-out seeds equals π*'s.
+    let mut env = make("FrozenLake8x8-v1").unwrap();
+    let mut expert = build_expert(&ExpertSpec::Optimal, &*env).unwrap();
+    let cfg = DaggerConfig::tabular();
+    let out = dagger::train(cfg, &mut *env, &mut *expert, None, &mut split(1, "dagger"), |_, _| {}).unwrap();
+    let seed = 777;
+    let mut learner = out.best.clone();
+    let learned = mean(&evaluate(&mut *env, &mut learner, seed, 200).unwrap());
+    let mut expert_env = make("FrozenLake8x8-v1").unwrap();
+    let mut obs = [0.0f32];
+    let mut expert_success = 0.0;
+    for k in 0..200u64 {
+        expert_env.reset(Some(seed + k), &mut obs).unwrap();
+        loop {
+            let a = expert.label(&*expert_env, &obs, &mut split(0, "x")).unwrap();
+            let s = expert_env.step(&a, &mut obs).unwrap();
+            expert_success += s.reward;
+            if s.done() {
+                break;
+            }
+        }
+    }
+    let expert_rate = expert_success / 200.0;
+    assert!(expert_rate > 0.5, "π* succeeds often on 8x8: {expert_rate}");
+    println!("FrozenLake8x8-v1: DAgger learner success {learned} (round {}), optimal {expert_rate}", out.best_round);
+    assert!(learned >= expert_rate, "DAgger learner {learned} vs optimal {expert_rate}");
+}
+
+#[test]
+fn dagger_runs_are_bit_identical_and_resume_exactly() {
+    // CartPole-v1 with the heuristic expert, 4 short rounds; same seed twice gives the same data,
+    // reports and parameters; stopping after round 2, saving, loading and continuing gives the same
+    // result as the uninterrupted run.
+    let cfg = DaggerConfig { rounds: 4, min_episodes: 1, min_steps: 200, eval_episodes: 2, bc: BcConfig { epochs: 5, ..BcConfig::linear() }, ..DaggerConfig::cartpole() };
+    let run = |stop_after: Option<usize>| {
+        let mut env = make("CartPole-v1").unwrap();
+        let mut expert = build_expert(&ExpertSpec::Heuristic, &*env).unwrap();
+        let spec = env.spec().clone();
+        let mut t = DaggerTrainer::new(cfg.clone(), &spec, None, &mut split(5, "run")).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        while t.run_round(&mut *env, &mut *expert).unwrap().is_some() {
+            if Some(t.rounds_done()) == stop_after {
+                t.save(dir.path()).unwrap();
+                t = DaggerTrainer::load(dir.path()).unwrap();
+            }
+        }
+        assert!(dir.path().join("round-002.json").exists() || stop_after.is_none());
+        t
+    };
+    let (a, b, c) = (run(None), run(None), run(Some(2)));
+    assert_eq!(a.policy().params(), b.policy().params());
+    assert_eq!(a.data(), b.data());
+    assert_eq!(untimed(a.reports()), untimed(b.reports()));
+    assert_eq!(a.policy().params(), c.policy().params(), "resume gives the uninterrupted result");
+    assert_eq!(a.data(), c.data());
+    assert_eq!(untimed(a.reports()), untimed(c.reports()));
+    // Per-round bookkeeping: sizes add up, labels are counted, β follows the schedule.
+    let r = a.reports();
+    assert_eq!(r.len(), 4);
+    assert_eq!(r.iter().map(|r| r.new_labels).sum::<usize>(), a.data().len());
+    assert_eq!(r[3].labels_used, a.data().len());
+    assert_eq!(r.iter().map(|r| r.beta).collect::<Vec<_>>(), [1.0, 0.75, 0.5, 0.25]);
+    assert_eq!(r[0].expert_action_fraction, 1.0);
+    assert!(r[0].online_loss.is_some_and(f64::is_finite) && r.iter().all(|r| r.eval_return.is_some()));
+    assert_eq!(a.round_data(2).unwrap().len(), r[1].new_labels);
+}
+
+#[test]
+fn label_budget_stops_dagger_cleanly() {
+    let mut env = make("CartPole-v1").unwrap();
+    let mut expert = build_expert(&ExpertSpec::Heuristic, &*env).unwrap();
+    let cfg = DaggerConfig { max_labels: Some(700), min_episodes: 1, eval_episodes: 1, bc: BcConfig { epochs: 2, ..BcConfig::linear() }, ..DaggerConfig::cartpole() };
+    let out = dagger::train(cfg, &mut *env, &mut *expert, None, &mut split(0, "b"), |_, _| {}).unwrap();
+    let last = out.reports.last().unwrap();
+    assert_eq!(last.labels_used, 700);
+    assert!(last.budget_exhausted && out.reports.len() == 2, "{:?}", out.reports);
+}
+
+#[test]
+fn beta_mixing_executes_the_expert_at_rate_beta() {
+    // β = 0.3 constant: about 30% of executed actions are the expert's (the coin has its own stream).
+    let mut env = make("CartPole-v1").unwrap();
+    let mut expert = build_expert(&ExpertSpec::Heuristic, &*env).unwrap();
+    let cfg = DaggerConfig {
+        rounds: 1,
+        beta: BetaSchedule::Constant { beta: 0.3 },
+        min_episodes: 1,
+        min_steps: 3000,
+        eval_episodes: 0,
+        bc: BcConfig { epochs: 1, ..BcConfig::linear() },
+        ..DaggerConfig::default()
+    };
+    let out = dagger::train(cfg, &mut *env, &mut *expert, None, &mut split(2, "m"), |_, _| {}).unwrap();
+    let f = out.reports[0].expert_action_fraction;
+    assert!((f - 0.3).abs() < 0.03, "expert fraction {f}");
+}
+
+#[test]
+fn search_expert_balances_cartpole() {
+    // Exhaustive depth-10 lookahead (1024 leaves, zero leaf value, random-continuation tie-break)
+    // keeps CartPole-v1 up for the full 500 steps on seeds 0 and 1.
+    let mut env = make("CartPole-v1").unwrap();
+    let mut expert = build_expert(&"search".parse().unwrap(), &*env).unwrap();
+    let (_, returns) = collect_demos(&mut *env, &mut *expert, 2, 0, None, &mut split(0, "s")).unwrap();
+    assert_eq!(returns, [500.0, 500.0]);
+    assert!(expert.stats().unwrap().labels == 1000);
+}
+
+#[test]
+fn experts_that_do_not_fit_are_clear_errors() {
+    let pendulum = make("Pendulum-v1").unwrap();
+    let cartpole = make("CartPole-v1").unwrap();
+    let frozen = make("FrozenLake-v1").unwrap();
+    let msg = |r: Result<Box<dyn Expert>, ExpertError>| r.err().expect("should not fit").to_string();
+    let m = msg(build_expert(&"search:4".parse().unwrap(), &*pendulum));
+    assert!(m.contains("search") && m.contains("Pendulum-v1") && m.contains("discrete"), "{m}");
+    let m = msg(build_expert(&"mpc".parse().unwrap(), &*cartpole));
+    assert!(m.contains("mpc") && m.contains("CartPole-v1") && m.contains("continuous"), "{m}");
+    let m = msg(build_expert(&ExpertSpec::Optimal, &*cartpole));
+    assert!(m.contains("tabular"), "{m}");
+    let m = msg(build_expert(&ExpertSpec::Heuristic, &*frozen));
+    assert!(m.contains("scripted"), "{m}");
+    assert!("search:0".parse::<ExpertSpec>().is_err() && "mpc:xyz".parse::<ExpertSpec>().is_err() && "policy:".parse::<ExpertSpec>().is_err());
+}
+
+#[test]
+fn demos_for_another_env_and_policy_runs_for_another_env_are_errors() {
+    // Demonstrations of CartPole given to a DAgger run on Acrobot: the spaces differ.
+    let mut cp = make("CartPole-v1").unwrap();
+    let mut expert = build_expert(&ExpertSpec::Heuristic, &*cp).unwrap();
+    let (demos, _) = collect_demos(&mut *cp, &mut *expert, 1, 0, Some(50), &mut split(0, "d")).unwrap();
+    let acrobot = make("Acrobot-v1").unwrap();
+    let err = DaggerTrainer::new(DaggerConfig::default(), acrobot.spec(), Some(&demos), &mut split(0, "x")).err().unwrap();
+    assert!(matches!(err, DaggerError::Bc(BcError::SpaceMismatch(_))), "{err}");
+    assert!(err.to_string().contains("Acrobot-v1"), "{err}");
+
+    // A DAgger run folder for CartPole used as `policy:RUN` on Acrobot and on MountainCar.
+    let cfg = DaggerConfig { rounds: 1, min_steps: 100, min_episodes: 1, eval_episodes: 1, bc: BcConfig { epochs: 2, ..BcConfig::linear() }, ..DaggerConfig::default() };
+    let spec = cp.spec().clone();
+    let mut t = DaggerTrainer::new(cfg, &spec, Some(&demos), &mut split(0, "y")).unwrap();
+    t.run_round(&mut *cp, &mut *expert).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    t.save(dir.path()).unwrap();
+    let spec_str = format!("policy:{}", dir.path().display());
+    let ok = build_expert(&spec_str.parse().unwrap(), &*cp);
+    assert!(ok.is_ok(), "the run loads for its own env");
+    for other in ["Acrobot-v1", "MountainCar-v0"] {
+        let env = make(other).unwrap();
+        let m = build_expert(&spec_str.parse().unwrap(), &*env).err().expect("another env").to_string();
+        assert!(m.contains("CartPole-v1") && m.contains(other), "{m}");
+    }
+    let missing = build_expert(&"policy:/nonexistent/run".parse().unwrap(), &*cp).err().unwrap().to_string();
+    assert!(missing.contains("/nonexistent/run"), "{missing}");
+}
+
+#[test]
+fn gaussian_and_mse_bc_fit_a_linear_continuous_expert() {
+    // a* = clip(0.5x − y, −2, 2) on the Pendulum action box: a linear regressor (MSE) and the
+    // Gaussian-NLL one both fit it to within 0.05.
+    let mut rng = split(4, "c");
+    let space = Space::flat_box(vec![-1.0; 2], vec![1.0; 2]);
+    let act = Space::flat_box(vec![-2.0], vec![2.0]);
+    let mut d = Demos::new(&space, &act);
+    for _ in 0..500 {
+        let p = [rand::Rng::random_range(&mut rng, -1.0f32..1.0), rand::Rng::random_range(&mut rng, -1.0f32..1.0)];
+        d.push(&p, &Action::continuous(&[0.5 * p[0] - p[1]])).unwrap();
+    }
+    for loss in [Loss::Mse, Loss::GaussianNll] {
+        let cfg = BcConfig { loss: Some(loss), epochs: 200, disagreement_tol: 0.05, ..BcConfig::linear() };
+        let (mut pi, rep) = bc::train(&cfg, &d, None, &mut split(0, "t"), |_| {}).unwrap();
+        assert_eq!(rep.epochs[rep.best_epoch - 1].val_disagreement, Some(0.0), "{loss:?}: {:?}", rep.epochs.last());
+        let a = pi.act_mode(&[0.4, 0.1]);
+        assert!((a.as_continuous().unwrap()[0] - 0.1).abs() < 0.05, "{loss:?}: {a:?}");
+    }
+}
+
+// ---------- slow tier: learning to the issue's thresholds, with the numbers printed ----------
+
+/// Labels BC needs (expert demonstrations, whole episodes) to reach `target` mean return over 20
+/// held-out episodes on CartPole-v1.
+fn bc_labels_to_reach(target: f64, cfg: &BcConfig) -> Option<(usize, f64)> {
+    let mut env = make("CartPole-v1").unwrap();
+    let mut expert = build_expert(&ExpertSpec::Heuristic, &*env).unwrap();
+    for episodes in [1, 2, 3, 4, 6, 8, 12, 16] {
+        let (demos, _) = collect_demos(&mut *env, &mut *expert, episodes, 0, None, &mut split(0, "e")).unwrap();
+        let (mut pi, _) = bc::train(cfg, &demos, None, &mut split(0, "bc"), |_| {}).unwrap();
+        let r = mean(&evaluate(&mut *env, &mut pi, 1_000_000, 20).unwrap());
+        if r >= target {
+            return Some((demos.len(), r));
+        }
+    }
+    None
+}
+
+#[test]
+fn slow_dagger_reaches_475_on_cartpole_with_the_heuristic_expert() {
+    // Slow tier (MIMIC_SLOW): seed 0, threshold 475 = Gymnasium's reward_threshold for CartPole-v1,
+    // over 20 held-out episodes (seeds 1_000_000..).
+    if !slow() {
+        return;
+    }
+    let mut env = make("CartPole-v1").unwrap();
+    let mut expert = build_expert(&ExpertSpec::Heuristic, &*env).unwrap();
+    let cfg = DaggerConfig { eval_episodes: 20, ..DaggerConfig::cartpole() };
+    let mut reached = None;
+    let out = dagger::train(cfg.clone(), &mut *env, &mut *expert, None, &mut split(0, "dagger"), |r, _| {
+        println!("DAgger round {}: beta {:.2} labels {} eval {:?} online loss {:.4?}", r.round, r.beta, r.labels_used, r.eval_return, r.online_loss);
+        if reached.is_none() && r.eval_return.is_some_and(|e| e >= 475.0) {
+            reached = Some(r.labels_used);
+        }
+    })
+    .unwrap();
+    let best = out.reports[out.best_round - 1].eval_return.unwrap();
+    assert!(best >= 475.0, "DAgger best eval {best}");
+    let bc = bc_labels_to_reach(475.0, &cfg.bc);
+    println!("labels to reach 475 on CartPole-v1: DAgger {reached:?}, BC {bc:?}");
+}
+
+/// Normalised score `(R − R_random) / (R_expert − R_random)` and the speed-up per step of a DAgger
+/// learner over its expert.
+fn learner_vs_expert(env_id: &str, spec: &str, cfg: DaggerConfig, expert_episodes: usize) -> (f64, f64, f64, f64) {
+    let mut env = make(env_id).unwrap();
+    let mut expert = build_expert(&spec.parse().unwrap(), &*env).unwrap();
+    let seed = 1_000_000;
+    // The expert's own return on the held-out seeds, and its time per label.
+    let mut expert_returns = Vec::new();
+    let mut obs = vec![0.0; env.spec().observation_space.flat_dim()];
+    let mut erng = split(9, "expert-eval");
+    for k in 0..expert_episodes as u64 {
+        env.reset(Some(seed + k), &mut obs).unwrap();
+        expert.reset();
+        let mut ret = 0.0;
+        loop {
+            let a = expert.label(&*env, &obs, &mut erng).unwrap();
+            let s = env.step(&a, &mut obs).unwrap();
+            ret += s.reward;
+            if s.done() {
+                break;
+            }
+        }
+        expert_returns.push(ret);
+    }
+    let expert_secs = expert.stats().unwrap().mean_secs();
+    let r_expert = mean(&expert_returns);
+    let mut random = RandomPolicy::new(env.spec().action_space.clone());
+    let r_random = mean(&evaluate(&mut *env, &mut random, seed, expert_episodes).unwrap());
+    let out = dagger::train(cfg, &mut *env, &mut *expert, None, &mut split(0, "dagger"), |r, _| {
+        println!("{env_id} {spec} round {}: beta {:.2} labels {} eval {:?}", r.round, r.beta, r.labels_used, r.eval_return);
+    })
+    .unwrap();
+    let mut learner = out.best;
+    let r_learner = mean(&evaluate(&mut *env, &mut learner, seed, expert_episodes).unwrap());
+    // Learner time per action: many forward passes on one observation.
+    env.reset(Some(seed), &mut obs).unwrap();
+    let n = 20_000;
+    let t = Instant::now();
+    let mut sink = 0usize;
+    for _ in 0..n {
+        sink += matches!(learner.act(&obs, &mut erng), Action::Discrete(1)) as usize;
+    }
+    let learner_secs = t.elapsed().as_secs_f64() / n as f64;
+    std::hint::black_box(sink);
+    let score = (r_learner - r_random) / (r_expert - r_random);
+    println!(
+        "{env_id} {spec}: expert {r_expert:.1} ({:.1} µs/label), random {r_random:.1}, learner {r_learner:.1} ({:.2} µs/action): normalised {score:.3}, speed-up {:.0}x",
+        expert_secs * 1e6,
+        learner_secs * 1e6,
+        expert_secs / learner_secs
+    );
+    (r_expert, score, expert_secs / learner_secs, r_learner)
+}
+
+#[test]
+fn slow_dagger_learns_the_search_expert_on_cartpole() {
+    // Slow tier: search:10 expert (500 on every seed), linear learner, seed 0, 10 held-out episodes.
+    // Thresholds from the issue: normalised score ≥ 0.9, ≥ 100× faster per step.
+    if !slow() {
+        return;
+    }
+    let (r_expert, score, speedup, _) = learner_vs_expert("CartPole-v1", "search", DaggerConfig::cartpole(), 10);
+    assert_eq!(r_expert, 500.0);
+    assert!(score >= 0.9, "normalised score {score}");
+    assert!(speedup >= 100.0, "speed-up {speedup}");
+}
+
+#[test]
+fn slow_dagger_learns_the_mpc_expert_on_pendulum() {
+    // Slow tier: CEM-MPC expert swings Pendulum-v1 up (mean return > −200 over 10 held-out
+    // episodes); a 64×64 MLP learner, seed 0, must reach ≥ 0.9 of the expert's normalised score
+    // and act ≥ 100× faster.
+    if !slow() {
+        return;
+    }
+    let (r_expert, score, speedup, _) = learner_vs_expert("Pendulum-v1", "mpc:cem", DaggerConfig::pendulum(), 10);
+    assert!(r_expert > -200.0, "MPC expert mean return {r_expert}");
+    assert!(score >= 0.9, "normalised score {score}");
+    assert!(speedup >= 100.0, "speed-up {speedup}");
+}
+
+#[test]
+fn policy_classes_have_the_expected_names_and_spaces() {
+    let mut rng = split(0, "p");
+    let obs = Space::flat_box(vec![-1.0; 4], vec![1.0; 4]);
+    let p = LearnedPolicy::new(PolicyClass::Mlp { hidden: vec![8] }, Loss::CrossEntropy, &obs, &Space::discrete(2), &mut rng).unwrap();
+    assert_eq!(p.name(), "learned:mlp[8]");
+    assert_eq!(p.params().len(), 4 * 8 + 8 + 8 * 2 + 2);
+}
