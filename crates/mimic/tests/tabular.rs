@@ -66,7 +66,8 @@ fn model_matches_gymnasium_p_exactly() {
                 }
             }
         }
-        let init: Vec<f64> = f["model"]["initial"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+        let init: Vec<f64> =
+            f["model"]["initial"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
         assert_eq!(mdp.initial_distribution(), init.as_slice(), "{id}");
     }
 }
@@ -153,8 +154,8 @@ fn policy_iteration_agrees_with_value_iteration() {
         }
         // VI's greedy policy is optimal too: its exact value equals V*
         let v_greedy = dp::evaluate_deterministic(&mdp, &vi.policy, gamma, &cfg).unwrap();
-        for s in 0..mdp.n_states() {
-            assert!((v_greedy[s] - vi.v[s]).abs() < 1e-8, "{id} γ={gamma} s={s}");
+        for (s, (g, v)) in v_greedy.iter().zip(&vi.v).enumerate() {
+            assert!((g - v).abs() < 1e-8, "{id} γ={gamma} s={s}");
         }
     }
 }
@@ -186,7 +187,17 @@ fn cliff_walking_optimal_undiscounted_return_is_minus_13() {
     let few = DpConfig { max_iters: 10_000, ..cfg.clone() };
     assert!(matches!(dp::policy_iteration(&mdp, 1.0, &few), Err(DpError::NoConvergence { .. })));
     // … while from a proper policy (go up, then right, then down) it finds −13 too
-    let proper: Vec<usize> = (0..48).map(|s| if s == 36 { 0 } else if s % 12 == 11 { 2 } else { 1 }).collect();
+    let proper: Vec<usize> = (0..48)
+        .map(|s| {
+            if s == 36 {
+                0
+            } else if s % 12 == 11 {
+                2
+            } else {
+                1
+            }
+        })
+        .collect();
     let pi = dp::policy_iteration_from(&mdp, 1.0, &proper, &cfg).unwrap();
     assert_eq!(pi.v[CliffWalking::START], -13.0);
 }
@@ -289,6 +300,28 @@ fn snapshot_restore_replays_the_same_future() {
     assert!(matches!(fl.restore(&bad), Err(EnvError::BadSnapshot { .. })));
 }
 
+/// Same seed, same run: two fresh envs, reset with seed 11 once and then with `None`.
+#[test]
+fn same_seed_same_run() {
+    let run = || {
+        let mut env = make("FrozenLake8x8-v1").unwrap();
+        let mut obs = [0.0f32];
+        env.reset(Some(11), &mut obs).unwrap();
+        let mut trace = Vec::new();
+        for t in 0..1000 {
+            let st = env.step(&Action::Discrete(t % 4), &mut obs).unwrap();
+            trace.push((obs[0], st.reward, st.terminated, st.truncated));
+            if st.done() {
+                env.reset(None, &mut obs).unwrap();
+            }
+        }
+        trace
+    };
+    let a = run();
+    assert_eq!(a, run());
+    assert!(a.iter().filter(|x| x.2 || x.3).count() > 3, "several episodes were played");
+}
+
 #[test]
 fn env_contract_errors() {
     for id in ["FrozenLake-v1", "CliffWalking-v1", "GridWorld-v0", "DistributionShift-v0"] {
@@ -299,8 +332,14 @@ fn env_contract_errors() {
         assert!(matches!(env.reset(Some(0), &mut [0.0, 0.0]), Err(EnvError::ObsBuffer { .. })), "{id}");
         env.reset(Some(0), &mut obs).unwrap();
         let n_a = env.spec().action_space.n().unwrap();
-        assert!(matches!(env.step(&Action::Discrete(n_a), &mut obs), Err(EnvError::InvalidAction { .. })), "{id}");
-        assert!(matches!(env.step(&Action::continuous(&[0.0]), &mut obs), Err(EnvError::InvalidAction { .. })));
+        assert!(
+            matches!(env.step(&Action::Discrete(n_a), &mut obs), Err(EnvError::InvalidAction { .. })),
+            "{id}"
+        );
+        assert!(matches!(
+            env.step(&Action::continuous(&[0.0]), &mut obs),
+            Err(EnvError::InvalidAction { .. })
+        ));
         assert!(env.spec().observation_space.contains_obs(&obs));
         assert!(!env.render_text().is_empty());
     }

@@ -45,7 +45,9 @@ impl Outcome {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TabularError {
     /// No states or no actions.
-    #[error("a tabular MDP needs at least one state and one action (got {n_states} states, {n_actions} actions)")]
+    #[error(
+        "a tabular MDP needs at least one state and one action (got {n_states} states, {n_actions} actions)"
+    )]
     Empty {
         /// states given
         n_states: usize,
@@ -89,7 +91,9 @@ pub enum TabularError {
         sum: f64,
     },
     /// A next state outside `0..n_states`.
-    #[error("state {state}, action {action}: next state {next_state} is out of range (n_states = {n_states})")]
+    #[error(
+        "state {state}, action {action}: next state {next_state} is out of range (n_states = {n_states})"
+    )]
     StateOutOfRange {
         /// state
         state: usize,
@@ -261,7 +265,12 @@ impl TabularMdp {
                 let mut sum = 0.0;
                 for (i, o) in list.iter().enumerate() {
                     if !(o.prob.is_finite() && (0.0..=1.0).contains(&o.prob)) {
-                        return Err(TabularError::BadProbability { state: s, action: a, index: i, prob: o.prob });
+                        return Err(TabularError::BadProbability {
+                            state: s,
+                            action: a,
+                            index: i,
+                            prob: o.prob,
+                        });
                     }
                     if o.next_state >= n_states {
                         return Err(TabularError::StateOutOfRange {
@@ -272,7 +281,12 @@ impl TabularMdp {
                         });
                     }
                     if !o.reward.is_finite() {
-                        return Err(TabularError::BadReward { state: s, action: a, index: i, reward: o.reward });
+                        return Err(TabularError::BadReward {
+                            state: s,
+                            action: a,
+                            index: i,
+                            reward: o.reward,
+                        });
                     }
                     sum += o.prob;
                 }
@@ -328,6 +342,10 @@ impl TabularMdp {
         assert!(s < self.n_states && a < self.n_actions, "(s, a) = ({s}, {a}) out of range");
         let k = s * self.n_actions + a;
         &self.outcomes[self.offsets[k]..self.offsets[k + 1]]
+    }
+    /// The outcome list of `(s, a)`, or `None` if `s` or `a` is out of range.
+    pub fn try_outcomes(&self, s: usize, a: usize) -> Option<&[Outcome]> {
+        (s < self.n_states && a < self.n_actions).then(|| self.outcomes(s, a))
     }
     /// The initial-state distribution.
     pub fn initial_distribution(&self) -> &[f64] {
@@ -453,6 +471,7 @@ mod tests {
         let mdp = TabularMdp::new(1, two_state(), vec![1.0, 0.0]).unwrap();
         assert_eq!((mdp.n_states(), mdp.n_actions()), (2, 1));
         assert_eq!(mdp.outcomes(0, 0).len(), 2);
+        assert!(mdp.try_outcomes(2, 0).is_none() && mdp.try_outcomes(0, 1).is_none());
         assert!((mdp.expected_reward(0, 0) - 1.75).abs() < 1e-15);
         assert_eq!(mdp.reward_matrix(), vec![1.75, 0.0]);
         assert_eq!(mdp.continuing_transitions(), vec![0.25, 0.0, 0.0, 0.0]);
@@ -463,10 +482,16 @@ mod tests {
     fn validation_errors() {
         let mut p = two_state();
         p[0][0][0].prob = 0.3;
-        assert!(matches!(TabularMdp::new(1, p, vec![1.0, 0.0]), Err(TabularError::NotNormalized { state: 0, action: 0, .. })));
+        assert!(matches!(
+            TabularMdp::new(1, p, vec![1.0, 0.0]),
+            Err(TabularError::NotNormalized { state: 0, action: 0, .. })
+        ));
         let mut p = two_state();
         p[1][0][0].next_state = 2;
-        assert!(matches!(TabularMdp::new(1, p, vec![1.0, 0.0]), Err(TabularError::StateOutOfRange { next_state: 2, .. })));
+        assert!(matches!(
+            TabularMdp::new(1, p, vec![1.0, 0.0]),
+            Err(TabularError::StateOutOfRange { next_state: 2, .. })
+        ));
         let mut p = two_state();
         p[1][0][0].prob = -0.0 - 1.0;
         assert!(matches!(TabularMdp::new(1, p, vec![1.0, 0.0]), Err(TabularError::BadProbability { .. })));
@@ -475,9 +500,15 @@ mod tests {
         assert!(matches!(TabularMdp::new(1, p, vec![1.0, 0.0]), Err(TabularError::BadReward { .. })));
         let mut p = two_state();
         p[1][0].clear();
-        assert!(matches!(TabularMdp::new(1, p, vec![1.0, 0.0]), Err(TabularError::NoOutcomes { state: 1, action: 0 })));
+        assert!(matches!(
+            TabularMdp::new(1, p, vec![1.0, 0.0]),
+            Err(TabularError::NoOutcomes { state: 1, action: 0 })
+        ));
         assert!(matches!(TabularMdp::new(2, two_state(), vec![1.0, 0.0]), Err(TabularError::Shape { .. })));
-        assert!(matches!(TabularMdp::new(1, two_state(), vec![0.5, 0.4]), Err(TabularError::BadInitial { .. })));
+        assert!(matches!(
+            TabularMdp::new(1, two_state(), vec![0.5, 0.4]),
+            Err(TabularError::BadInitial { .. })
+        ));
         assert!(matches!(TabularMdp::new(1, two_state(), vec![1.0]), Err(TabularError::BadInitial { .. })));
         assert!(matches!(TabularMdp::new(1, vec![], vec![]), Err(TabularError::Empty { .. })));
         // within 1e-9 is accepted
