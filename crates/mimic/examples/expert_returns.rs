@@ -31,6 +31,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let mean = returns.iter().sum::<f64>() / returns.len() as f64;
     let stats = expert.stats().unwrap_or_default();
-    println!("{id} {spec}: mean return {mean:.2} over {episodes} episodes; {:.1} µs per label", stats.mean_secs() * 1e6);
+    println!(
+        "{id} {spec}: mean return {mean:.2} over {episodes} episodes; {:.1} µs per label",
+        stats.mean_secs() * 1e6
+    );
     Ok(())
 }

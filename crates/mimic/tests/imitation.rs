@@ -7,7 +7,9 @@
 use std::time::Instant;
 
 use mimic::algos::bc::{self, BcConfig, BcError, Demos};
-use mimic::algos::dagger::{self, collect_demos, evaluate, BetaSchedule, DaggerConfig, DaggerError, DaggerTrainer, RoundReport};
+use mimic::algos::dagger::{
+    self, collect_demos, evaluate, BetaSchedule, DaggerConfig, DaggerError, DaggerTrainer, RoundReport,
+};
 use mimic::approx::policy::{Labels, LearnedPolicy, Loss, PolicyClass};
 use mimic::env::{Action, Space};
 use mimic::envs::make;
@@ -38,7 +40,10 @@ fn bc_recovers_a_linear_expert_exactly_on_separable_data() {
         let mut obs = Vec::new();
         let mut ys = Vec::new();
         while ys.len() < n {
-            let p = [rand::Rng::random_range(&mut rng, -1.0f32..1.0), rand::Rng::random_range(&mut rng, -1.0f32..1.0)];
+            let p = [
+                rand::Rng::random_range(&mut rng, -1.0f32..1.0),
+                rand::Rng::random_range(&mut rng, -1.0f32..1.0),
+            ];
             if (2.0 * p[0] - p[1] + 0.3).abs() / 5f32.sqrt() < 0.05 {
                 continue;
             }
@@ -51,7 +56,8 @@ fn bc_recovers_a_linear_expert_exactly_on_separable_data() {
     let (obs, ys) = sample(400);
     let (test_obs, test_ys) = sample(2000);
     let demos = Demos::from_arrays(&space, &Space::discrete(2), obs, Labels::Discrete(ys)).unwrap();
-    let cfg = BcConfig { epochs: 300, lr: 0.05, validation_fraction: 0.0, patience: None, ..BcConfig::linear() };
+    let cfg =
+        BcConfig { epochs: 300, lr: 0.05, validation_fraction: 0.0, patience: None, ..BcConfig::linear() };
     let mut epochs = 0;
     let (mut pi, report) = bc::train(&cfg, &demos, None, &mut split(0, "bc"), |_| epochs += 1).unwrap();
     assert_eq!(epochs, 300);
@@ -107,7 +113,10 @@ fn dagger_with_the_optimal_expert_matches_it_on_frozenlake_8x8() {
     }
     let expert_rate = expert_success / 200.0;
     assert!(expert_rate > 0.5, "π* succeeds often on 8x8: {expert_rate}");
-    println!("FrozenLake8x8-v1: DAgger learner success {learned} (round {}), optimal {expert_rate}", out.best_round);
+    println!(
+        "FrozenLake8x8-v1: DAgger learner success {learned} (round {}), optimal {expert_rate}",
+        out.best_round
+    );
     assert!(learned >= expert_rate, "DAgger learner {learned} vs optimal {expert_rate}");
 }
 
@@ -116,7 +125,14 @@ fn dagger_runs_are_bit_identical_and_resume_exactly() {
     // CartPole-v1 with the heuristic expert, 4 short rounds; same seed twice gives the same data,
     // reports and parameters; stopping after round 2, saving, loading and continuing gives the same
     // result as the uninterrupted run.
-    let cfg = DaggerConfig { rounds: 4, min_episodes: 1, min_steps: 200, eval_episodes: 2, bc: BcConfig { epochs: 5, ..BcConfig::linear() }, ..DaggerConfig::cartpole() };
+    let cfg = DaggerConfig {
+        rounds: 4,
+        min_episodes: 1,
+        min_steps: 200,
+        eval_episodes: 2,
+        bc: BcConfig { epochs: 5, ..BcConfig::linear() },
+        ..DaggerConfig::cartpole()
+    };
     let run = |stop_after: Option<usize>| {
         let mut env = make("CartPole-v1").unwrap();
         let mut expert = build_expert(&ExpertSpec::Heuristic, &*env).unwrap();
@@ -154,7 +170,13 @@ fn dagger_runs_are_bit_identical_and_resume_exactly() {
 fn label_budget_stops_dagger_cleanly() {
     let mut env = make("CartPole-v1").unwrap();
     let mut expert = build_expert(&ExpertSpec::Heuristic, &*env).unwrap();
-    let cfg = DaggerConfig { max_labels: Some(700), min_episodes: 1, eval_episodes: 1, bc: BcConfig { epochs: 2, ..BcConfig::linear() }, ..DaggerConfig::cartpole() };
+    let cfg = DaggerConfig {
+        max_labels: Some(700),
+        min_episodes: 1,
+        eval_episodes: 1,
+        bc: BcConfig { epochs: 2, ..BcConfig::linear() },
+        ..DaggerConfig::cartpole()
+    };
     let out = dagger::train(cfg, &mut *env, &mut *expert, None, &mut split(0, "b"), |_, _| {}).unwrap();
     let last = out.reports.last().unwrap();
     assert_eq!(last.labels_used, 700);
@@ -205,7 +227,11 @@ fn experts_that_do_not_fit_are_clear_errors() {
     assert!(m.contains("tabular"), "{m}");
     let m = msg(build_expert(&ExpertSpec::Heuristic, &*frozen));
     assert!(m.contains("scripted"), "{m}");
-    assert!("search:0".parse::<ExpertSpec>().is_err() && "mpc:xyz".parse::<ExpertSpec>().is_err() && "policy:".parse::<ExpertSpec>().is_err());
+    assert!(
+        "search:0".parse::<ExpertSpec>().is_err()
+            && "mpc:xyz".parse::<ExpertSpec>().is_err()
+            && "policy:".parse::<ExpertSpec>().is_err()
+    );
 }
 
 #[test]
@@ -215,12 +241,30 @@ fn demos_for_another_env_and_policy_runs_for_another_env_are_errors() {
     let mut expert = build_expert(&ExpertSpec::Heuristic, &*cp).unwrap();
     let (demos, _) = collect_demos(&mut *cp, &mut *expert, 1, 0, Some(50), &mut split(0, "d")).unwrap();
     let acrobot = make("Acrobot-v1").unwrap();
-    let err = DaggerTrainer::new(DaggerConfig::default(), acrobot.spec(), Some(&demos), &mut split(0, "x")).err().unwrap();
+    let err = DaggerTrainer::new(DaggerConfig::default(), acrobot.spec(), Some(&demos), &mut split(0, "x"))
+        .err()
+        .unwrap();
     assert!(matches!(err, DaggerError::Bc(BcError::SpaceMismatch(_))), "{err}");
     assert!(err.to_string().contains("Acrobot-v1"), "{err}");
 
+    // A recorded dataset of CartPole expert rollouts: fine for CartPole, an error for Acrobot.
+    let ds =
+        dagger::collect_dataset(&mut *cp, &mut *expert, "cartpole/heuristic-v0", 2, 0, &mut split(0, "c"))
+            .unwrap();
+    let from_ds = Demos::from_dataset_for(&ds, cp.spec()).unwrap();
+    assert_eq!(from_ds.len(), 1000);
+    let err = Demos::from_dataset_for(&ds, acrobot.spec()).err().unwrap().to_string();
+    assert!(err.contains("cartpole/heuristic-v0") && err.contains("Acrobot-v1"), "{err}");
+
     // A DAgger run folder for CartPole used as `policy:RUN` on Acrobot and on MountainCar.
-    let cfg = DaggerConfig { rounds: 1, min_steps: 100, min_episodes: 1, eval_episodes: 1, bc: BcConfig { epochs: 2, ..BcConfig::linear() }, ..DaggerConfig::default() };
+    let cfg = DaggerConfig {
+        rounds: 1,
+        min_steps: 100,
+        min_episodes: 1,
+        eval_episodes: 1,
+        bc: BcConfig { epochs: 2, ..BcConfig::linear() },
+        ..DaggerConfig::default()
+    };
     let spec = cp.spec().clone();
     let mut t = DaggerTrainer::new(cfg, &spec, Some(&demos), &mut split(0, "y")).unwrap();
     t.run_round(&mut *cp, &mut *expert).unwrap();
@@ -247,13 +291,21 @@ fn gaussian_and_mse_bc_fit_a_linear_continuous_expert() {
     let act = Space::flat_box(vec![-2.0], vec![2.0]);
     let mut d = Demos::new(&space, &act);
     for _ in 0..500 {
-        let p = [rand::Rng::random_range(&mut rng, -1.0f32..1.0), rand::Rng::random_range(&mut rng, -1.0f32..1.0)];
+        let p = [
+            rand::Rng::random_range(&mut rng, -1.0f32..1.0),
+            rand::Rng::random_range(&mut rng, -1.0f32..1.0),
+        ];
         d.push(&p, &Action::continuous(&[0.5 * p[0] - p[1]])).unwrap();
     }
     for loss in [Loss::Mse, Loss::GaussianNll] {
         let cfg = BcConfig { loss: Some(loss), epochs: 200, disagreement_tol: 0.05, ..BcConfig::linear() };
         let (mut pi, rep) = bc::train(&cfg, &d, None, &mut split(0, "t"), |_| {}).unwrap();
-        assert_eq!(rep.epochs[rep.best_epoch - 1].val_disagreement, Some(0.0), "{loss:?}: {:?}", rep.epochs.last());
+        assert_eq!(
+            rep.epochs[rep.best_epoch - 1].val_disagreement,
+            Some(0.0),
+            "{loss:?}: {:?}",
+            rep.epochs.last()
+        );
         let a = pi.act_mode(&[0.4, 0.1]);
         assert!((a.as_continuous().unwrap()[0] - 0.1).abs() < 0.05, "{loss:?}: {a:?}");
     }
@@ -267,7 +319,8 @@ fn bc_labels_to_reach(target: f64, cfg: &BcConfig) -> Option<(usize, f64)> {
     let mut env = make("CartPole-v1").unwrap();
     let mut expert = build_expert(&ExpertSpec::Heuristic, &*env).unwrap();
     for episodes in [1, 2, 3, 4, 6, 8, 12, 16] {
-        let (demos, _) = collect_demos(&mut *env, &mut *expert, episodes, 0, None, &mut split(0, "e")).unwrap();
+        let (demos, _) =
+            collect_demos(&mut *env, &mut *expert, episodes, 0, None, &mut split(0, "e")).unwrap();
         let (mut pi, _) = bc::train(cfg, &demos, None, &mut split(0, "bc"), |_| {}).unwrap();
         let r = mean(&evaluate(&mut *env, &mut pi, 1_000_000, 20).unwrap());
         if r >= target {
@@ -289,7 +342,10 @@ fn slow_dagger_reaches_475_on_cartpole_with_the_heuristic_expert() {
     let cfg = DaggerConfig { eval_episodes: 20, ..DaggerConfig::cartpole() };
     let mut reached = None;
     let out = dagger::train(cfg.clone(), &mut *env, &mut *expert, None, &mut split(0, "dagger"), |r, _| {
-        println!("DAgger round {}: beta {:.2} labels {} eval {:?} online loss {:.4?}", r.round, r.beta, r.labels_used, r.eval_return, r.online_loss);
+        println!(
+            "DAgger round {}: beta {:.2} labels {} eval {:?} online loss {:.4?}",
+            r.round, r.beta, r.labels_used, r.eval_return, r.online_loss
+        );
         if reached.is_none() && r.eval_return.is_some_and(|e| e >= 475.0) {
             reached = Some(r.labels_used);
         }
@@ -303,7 +359,12 @@ fn slow_dagger_reaches_475_on_cartpole_with_the_heuristic_expert() {
 
 /// Normalised score `(R − R_random) / (R_expert − R_random)` and the speed-up per step of a DAgger
 /// learner over its expert.
-fn learner_vs_expert(env_id: &str, spec: &str, cfg: DaggerConfig, expert_episodes: usize) -> (f64, f64, f64, f64) {
+fn learner_vs_expert(
+    env_id: &str,
+    spec: &str,
+    cfg: DaggerConfig,
+    expert_episodes: usize,
+) -> (f64, f64, f64, f64) {
     let mut env = make(env_id).unwrap();
     let mut expert = build_expert(&spec.parse().unwrap(), &*env).unwrap();
     let seed = 1_000_000;
@@ -330,7 +391,10 @@ fn learner_vs_expert(env_id: &str, spec: &str, cfg: DaggerConfig, expert_episode
     let mut random = RandomPolicy::new(env.spec().action_space.clone());
     let r_random = mean(&evaluate(&mut *env, &mut random, seed, expert_episodes).unwrap());
     let out = dagger::train(cfg, &mut *env, &mut *expert, None, &mut split(0, "dagger"), |r, _| {
-        println!("{env_id} {spec} round {}: beta {:.2} labels {} eval {:?}", r.round, r.beta, r.labels_used, r.eval_return);
+        println!(
+            "{env_id} {spec} round {}: beta {:.2} labels {} eval {:?}",
+            r.round, r.beta, r.labels_used, r.eval_return
+        );
     })
     .unwrap();
     let mut learner = out.best;
@@ -362,7 +426,8 @@ fn slow_dagger_learns_the_search_expert_on_cartpole() {
     if !slow() {
         return;
     }
-    let (r_expert, score, speedup, _) = learner_vs_expert("CartPole-v1", "search", DaggerConfig::cartpole(), 10);
+    let (r_expert, score, speedup, _) =
+        learner_vs_expert("CartPole-v1", "search", DaggerConfig::cartpole(), 10);
     assert_eq!(r_expert, 500.0);
     assert!(score >= 0.9, "normalised score {score}");
     assert!(speedup >= 100.0, "speed-up {speedup}");
@@ -376,7 +441,8 @@ fn slow_dagger_learns_the_mpc_expert_on_pendulum() {
     if !slow() {
         return;
     }
-    let (r_expert, score, speedup, _) = learner_vs_expert("Pendulum-v1", "mpc:cem", DaggerConfig::pendulum(), 10);
+    let (r_expert, score, speedup, _) =
+        learner_vs_expert("Pendulum-v1", "mpc:cem", DaggerConfig::pendulum(), 10);
     assert!(r_expert > -200.0, "MPC expert mean return {r_expert}");
     assert!(score >= 0.9, "normalised score {score}");
     assert!(speedup >= 100.0, "speed-up {speedup}");
@@ -386,7 +452,14 @@ fn slow_dagger_learns_the_mpc_expert_on_pendulum() {
 fn policy_classes_have_the_expected_names_and_spaces() {
     let mut rng = split(0, "p");
     let obs = Space::flat_box(vec![-1.0; 4], vec![1.0; 4]);
-    let p = LearnedPolicy::new(PolicyClass::Mlp { hidden: vec![8] }, Loss::CrossEntropy, &obs, &Space::discrete(2), &mut rng).unwrap();
+    let p = LearnedPolicy::new(
+        PolicyClass::Mlp { hidden: vec![8] },
+        Loss::CrossEntropy,
+        &obs,
+        &Space::discrete(2),
+        &mut rng,
+    )
+    .unwrap();
     assert_eq!(p.name(), "learned:mlp[8]");
     assert_eq!(p.params().len(), 4 * 8 + 8 + 8 * 2 + 2);
 }

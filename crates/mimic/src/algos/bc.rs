@@ -60,7 +60,12 @@ impl Demos {
     }
 
     /// From flat arrays: `obs` row-major (`len · obs_dim` numbers) and one label per row.
-    pub fn from_arrays(observation_space: &Space, action_space: &Space, obs: Vec<f32>, labels: Labels) -> Result<Self, BcError> {
+    pub fn from_arrays(
+        observation_space: &Space,
+        action_space: &Space,
+        obs: Vec<f32>,
+        labels: Labels,
+    ) -> Result<Self, BcError> {
         let mut d = Self::new(observation_space, action_space);
         let od = observation_space.flat_dim();
         if obs.len() % od != 0 || obs.len() / od != labels.len() {
@@ -86,7 +91,10 @@ impl Demos {
             )));
         }
         if !self.action_space.contains(action) || !self.labels.push(action) {
-            return Err(BcError::Demos(format!("label {action:?} is not in the action space {}", self.action_space)));
+            return Err(BcError::Demos(format!(
+                "label {action:?} is not in the action space {}",
+                self.action_space
+            )));
         }
         self.obs.extend_from_slice(obs);
         Ok(())
@@ -133,6 +141,34 @@ impl Demos {
     /// The action space.
     pub fn action_space(&self) -> &Space {
         &self.action_space
+    }
+
+    /// The `(s_t, a_t)` pairs of every step of a dataset's trajectories (the final observation of
+    /// each episode has no action and is left out), with the dataset's spaces.
+    pub fn from_dataset(dataset: &crate::data::Dataset) -> Result<Self, BcError> {
+        let meta = dataset.meta();
+        let mut d = Self::new(&meta.observation_space, &meta.action_space);
+        for traj in dataset.trajectories() {
+            for t in 0..traj.len() {
+                d.push(traj.obs(t), &traj.action(t))?;
+            }
+        }
+        Ok(d)
+    }
+
+    /// [`from_dataset`](Self::from_dataset), checked against the env the learner will act in:
+    /// an error naming both when the spaces differ.
+    pub fn from_dataset_for(dataset: &crate::data::Dataset, spec: &EnvSpec) -> Result<Self, BcError> {
+        let d = Self::from_dataset(dataset)?;
+        d.check_spec(spec).map_err(|e| match e {
+            BcError::SpaceMismatch(why) => BcError::SpaceMismatch(format!(
+                "dataset '{}' (env {}): {why}",
+                dataset.meta().dataset_id,
+                dataset.meta().env_id
+            )),
+            other => other,
+        })?;
+        Ok(d)
     }
 
     /// An error naming both when the demonstrations' spaces are not the environment's.
@@ -225,7 +261,7 @@ impl BcConfig {
         if !(0.0..1.0).contains(&self.validation_fraction) {
             return bad(format!("validation_fraction must be in [0, 1), got {}", self.validation_fraction));
         }
-        if !(self.disagreement_tol >= 0.0) {
+        if self.disagreement_tol.is_nan() || self.disagreement_tol < 0.0 {
             return bad(format!("disagreement_tol must be non-negative, got {}", self.disagreement_tol));
         }
         Ok(())
@@ -316,12 +352,21 @@ pub fn train(
     let warm = init.is_some();
     let mut policy = match init {
         Some(p) => {
-            if p.observation_space() != demos.observation_space() || p.action_space() != demos.action_space() {
-                return Err(BcError::SpaceMismatch("warm-start policy and demonstrations have different spaces".into()));
+            if p.observation_space() != demos.observation_space() || p.action_space() != demos.action_space()
+            {
+                return Err(BcError::SpaceMismatch(
+                    "warm-start policy and demonstrations have different spaces".into(),
+                ));
             }
             p
         }
-        None => LearnedPolicy::new(cfg.policy.clone(), loss, demos.observation_space(), demos.action_space(), rng)?,
+        None => LearnedPolicy::new(
+            cfg.policy.clone(),
+            loss,
+            demos.observation_space(),
+            demos.action_space(),
+            rng,
+        )?,
     };
     let n = policy.check_batch(demos.obs(), demos.labels())?;
 
@@ -335,14 +380,16 @@ pub fn train(
 
     if !warm {
         let od = demos.observation_space().flat_dim();
-        let train_obs: Vec<f32> = train_idx.iter().flat_map(|&i| demos.obs()[i * od..(i + 1) * od].iter().copied()).collect();
+        let train_obs: Vec<f32> =
+            train_idx.iter().flat_map(|&i| demos.obs()[i * od..(i + 1) * od].iter().copied()).collect();
         policy.fit_features(&train_obs);
     }
 
     let mut adam = Adam::new(cfg.lr as f32, policy.params().len());
     let mut grad = vec![0.0f32; policy.params().len()];
     let mut best: Option<(f64, usize, Vec<f32>)> = None;
-    let mut report = BcReport { epochs: Vec::new(), best_epoch: 0, stopped_early: false, n_train: train_idx.len(), n_val };
+    let mut report =
+        BcReport { epochs: Vec::new(), best_epoch: 0, stopped_early: false, n_train: train_idx.len(), n_val };
     let (obs, labels) = (demos.obs(), demos.labels());
     for epoch in 1..=cfg.epochs {
         // One pass of minibatch Adam over a fresh permutation: θ ← Adam(θ, ∇[mean ℓ + λ‖θ‖²]).

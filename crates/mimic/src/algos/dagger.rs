@@ -171,7 +171,13 @@ impl DaggerConfig {
             beta: BetaSchedule::Linear { rounds: 4 },
             min_episodes: 20,
             min_steps: 200,
-            bc: BcConfig { epochs: 100, lr: 0.05, validation_fraction: 0.0, patience: None, ..BcConfig::linear() },
+            bc: BcConfig {
+                epochs: 100,
+                lr: 0.05,
+                validation_fraction: 0.0,
+                patience: None,
+                ..BcConfig::linear()
+            },
             eval_episodes: 100,
             ..Self::default()
         }
@@ -253,10 +259,10 @@ pub enum DaggerError {
     Config(String),
     /// The environment failed.
     #[error(transparent)]
-    Env(#[from] EnvError),
+    Env(Box<EnvError>),
     /// The expert failed or does not fit.
     #[error(transparent)]
-    Expert(#[from] ExpertError),
+    Expert(Box<ExpertError>),
     /// Behavior cloning failed.
     #[error(transparent)]
     Bc(#[from] BcError),
@@ -271,6 +277,18 @@ pub enum DaggerError {
         /// why
         why: String,
     },
+}
+
+impl From<EnvError> for DaggerError {
+    fn from(e: EnvError) -> Self {
+        DaggerError::Env(Box::new(e))
+    }
+}
+
+impl From<ExpertError> for DaggerError {
+    fn from(e: ExpertError) -> Self {
+        DaggerError::Expert(Box::new(e))
+    }
 }
 
 /// Generators of one DAgger run, one per purpose.
@@ -326,7 +344,12 @@ pub struct DaggerOutcome {
 impl DaggerTrainer {
     /// A new run for an env of `spec`: validates the config, draws the run's generators from
     /// `rng`, and trains π̂_1 by BC on `demos` (`D_0`) if given (they count as labels used).
-    pub fn new(cfg: DaggerConfig, spec: &EnvSpec, demos: Option<&Demos>, rng: &mut Rng) -> Result<Self, DaggerError> {
+    pub fn new(
+        cfg: DaggerConfig,
+        spec: &EnvSpec,
+        demos: Option<&Demos>,
+        rng: &mut Rng,
+    ) -> Result<Self, DaggerError> {
         cfg.validate()?;
         let seed: u64 = rng.random();
         let mut streams = Streams {
@@ -338,8 +361,14 @@ impl DaggerTrainer {
         };
         let mut data = Demos::for_spec(spec);
         let loss = cfg.bc.loss_for(&spec.action_space);
-        let mut policy = LearnedPolicy::new(cfg.bc.policy.clone(), loss, &spec.observation_space, &spec.action_space, &mut streams.train)
-            .map_err(BcError::from)?;
+        let mut policy = LearnedPolicy::new(
+            cfg.bc.policy.clone(),
+            loss,
+            &spec.observation_space,
+            &spec.action_space,
+            &mut streams.train,
+        )
+        .map_err(BcError::from)?;
         policy.set_env_id(&spec.id);
         let mut trained = false;
         if let Some(d) = demos {
@@ -415,12 +444,22 @@ impl DaggerTrainer {
 
     /// Roll out `π_i` in `env`, label with `expert`, aggregate, retrain. Returns `None` when the
     /// run is already finished.
-    pub fn run_round(&mut self, env: &mut dyn Simulator, expert: &mut dyn Expert) -> Result<Option<RoundReport>, DaggerError> {
+    pub fn run_round(
+        &mut self,
+        env: &mut dyn Simulator,
+        expert: &mut dyn Expert,
+    ) -> Result<Option<RoundReport>, DaggerError> {
         if self.is_finished() {
             return Ok(None);
         }
-        if env.spec().observation_space != self.spec.observation_space || env.spec().action_space != self.spec.action_space {
-            return Err(DaggerError::EnvMismatch(format!("the trainer is for {}, the env given is {}", self.spec.id, env.spec().id)));
+        if env.spec().observation_space != self.spec.observation_space
+            || env.spec().action_space != self.spec.action_space
+        {
+            return Err(DaggerError::EnvMismatch(format!(
+                "the trainer is for {}, the env given is {}",
+                self.spec.id,
+                env.spec().id
+            )));
         }
         let i = self.rounds_done + 1;
         let beta = self.cfg.beta.beta(i);
@@ -488,7 +527,8 @@ impl DaggerTrainer {
         let mut val_loss = None;
         if !self.data.is_empty() {
             let init = (self.cfg.warm_start && self.trained).then(|| self.policy.clone());
-            let (mut p, rep): (LearnedPolicy, BcReport) = bc::train(&self.cfg.bc, &self.data, init, &mut self.streams.train, |_| {})?;
+            let (mut p, rep): (LearnedPolicy, BcReport) =
+                bc::train(&self.cfg.bc, &self.data, init, &mut self.streams.train, |_| {})?;
             p.set_env_id(&self.spec.id);
             if let Some(e) = rep.epochs.get(rep.best_epoch.saturating_sub(1)) {
                 train_loss = Some(e.train_loss);
@@ -507,14 +547,17 @@ impl DaggerTrainer {
         };
         // Best on held-out evaluation (or on validation loss): ties go to the later round, which
         // was trained on more of the learner's own states.
-        let score = eval_return.or(val_loss.map(|v| -v)).or(train_loss.map(|v| -v)).unwrap_or(f64::NEG_INFINITY);
+        let score =
+            eval_return.or(val_loss.map(|v| -v)).or(train_loss.map(|v| -v)).unwrap_or(f64::NEG_INFINITY);
         if self.best.is_none_or(|(b, _)| score >= b) {
             self.best = Some((score, i));
         }
         self.round_policies.push(self.policy.clone());
 
         let expert_secs_per_label = match (stats_before, expert.stats()) {
-            (Some(a), Some(b)) if b.labels > a.labels => Some((b.total_secs - a.total_secs) / (b.labels - a.labels) as f64),
+            (Some(a), Some(b)) if b.labels > a.labels => {
+                Some((b.total_secs - a.total_secs) / (b.labels - a.labels) as f64)
+            }
             _ => None,
         };
         let report = RoundReport {
@@ -555,7 +598,10 @@ impl DaggerTrainer {
     /// policy, loadable as `policy:DIR`), `best_policy.json`, and per round `round-XXX.json` with
     /// D_i and π̂_{i+1}.
     pub fn save(&self, dir: &Path) -> Result<(), DaggerError> {
-        let io = |path: &Path, e: &dyn std::fmt::Display| DaggerError::Io { path: path.to_path_buf(), why: e.to_string() };
+        let io = |path: &Path, e: &dyn std::fmt::Display| DaggerError::Io {
+            path: path.to_path_buf(),
+            why: e.to_string(),
+        };
         std::fs::create_dir_all(dir).map_err(|e| io(dir, &e))?;
         let write = |name: &str, text: String| -> Result<(), DaggerError> {
             let path = dir.join(name);
@@ -584,8 +630,10 @@ impl DaggerTrainer {
     /// Resume from a directory written by [`save`](Self::save).
     pub fn load(dir: &Path) -> Result<Self, DaggerError> {
         let path = dir.join("state.json");
-        let text = std::fs::read_to_string(&path).map_err(|e| DaggerError::Io { path: path.clone(), why: e.to_string() })?;
-        serde_json::from_str(&text).map_err(|e| DaggerError::Io { path, why: format!("not a DAgger state: {e}") })
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| DaggerError::Io { path: path.clone(), why: e.to_string() })?;
+        serde_json::from_str(&text)
+            .map_err(|e| DaggerError::Io { path, why: format!("not a DAgger state: {e}") })
     }
 }
 
@@ -609,7 +657,12 @@ pub fn train(
 
 /// Returns of `episodes` episodes of `policy` in `env`, episode k reset with seed `seed + k`. The
 /// policy's generator is split from `seed` (used only by stochastic policies).
-pub fn evaluate(env: &mut dyn Simulator, policy: &mut dyn Policy, seed: u64, episodes: usize) -> Result<Vec<f64>, EnvError> {
+pub fn evaluate(
+    env: &mut dyn Simulator,
+    policy: &mut dyn Policy,
+    seed: u64,
+    episodes: usize,
+) -> Result<Vec<f64>, DaggerError> {
     let mut rng = split(seed, "evaluate");
     let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
     let mut out = Vec::with_capacity(episodes);
@@ -663,6 +716,43 @@ pub fn collect_demos(
         returns.push(ret);
     }
     Ok((demos, returns))
+}
+
+/// Expert rollouts recorded as a [`Dataset`](crate::data::Dataset) (for `mimic collect`):
+/// `episodes` episodes of the expert acting alone, episode k reset with seed `seed + k`, stored
+/// with the env's spaces and `algorithm_name` = the expert's name.
+pub fn collect_dataset(
+    env: &mut dyn Simulator,
+    expert: &mut dyn Expert,
+    dataset_id: &str,
+    episodes: usize,
+    seed: u64,
+    rng: &mut Rng,
+) -> Result<crate::data::Dataset, DaggerError> {
+    use crate::data::{Dataset, DatasetMeta, TrajectoryBuilder};
+    let spec = env.spec().clone();
+    let data_err =
+        |e: &dyn std::fmt::Display| DaggerError::Io { path: dataset_id.into(), why: e.to_string() };
+    let mut builder = TrajectoryBuilder::new(&spec.observation_space, &spec.action_space);
+    let mut obs = vec![0.0f32; spec.observation_space.flat_dim()];
+    let mut trajectories = Vec::with_capacity(episodes);
+    for k in 0..episodes {
+        let s = seed.wrapping_add(k as u64);
+        env.reset(Some(s), &mut obs)?;
+        expert.reset();
+        builder.start(&obs, Some(s)).map_err(|e| data_err(&e))?;
+        loop {
+            let a = expert.label(&*env, &obs, rng)?;
+            let step = env.step(&a, &mut obs)?;
+            builder.push(&a, step.reward, &obs).map_err(|e| data_err(&e))?;
+            if step.done() {
+                trajectories.push(builder.finish(step.terminated, step.truncated).map_err(|e| data_err(&e))?);
+                break;
+            }
+        }
+    }
+    let meta = DatasetMeta::new(dataset_id, &spec).with_algorithm(expert.name());
+    Dataset::new(meta, trajectories).map_err(|e| data_err(&e))
 }
 
 /// JSON-safe serde for the trainer's [`EnvSpec`] (spaces with infinite bounds, see

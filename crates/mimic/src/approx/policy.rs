@@ -403,7 +403,11 @@ impl LearnedPolicy {
         match &self.action_space {
             Space::Discrete(_) => Action::Discrete(argmax(out)),
             Space::Box(b) => {
-                let v: ActionVec = out.iter().zip(b.low().iter().zip(b.high())).map(|(x, (lo, hi))| x.clamp(*lo, *hi)).collect();
+                let v: ActionVec = out
+                    .iter()
+                    .zip(b.low().iter().zip(b.high()))
+                    .map(|(x, (lo, hi))| x.clamp(*lo, *hi))
+                    .collect();
                 Action::Continuous(v)
             }
         }
@@ -489,7 +493,10 @@ impl LearnedPolicy {
     pub fn check_batch(&self, obs: &[f32], labels: &Labels) -> Result<usize, PolicyError> {
         let d = self.obs_dim();
         if obs.len() % d != 0 {
-            return Err(PolicyError::Shape(format!("observation buffer of {} numbers is not a multiple of the observation dimension {d}", obs.len())));
+            return Err(PolicyError::Shape(format!(
+                "observation buffer of {} numbers is not a multiple of the observation dimension {d}",
+                obs.len()
+            )));
         }
         let n = obs.len() / d;
         if labels.len() != n {
@@ -501,7 +508,10 @@ impl LearnedPolicy {
             _ => false,
         };
         if !ok {
-            return Err(PolicyError::Shape(format!("labels do not fit the action space {}", self.action_space)));
+            return Err(PolicyError::Shape(format!(
+                "labels do not fit the action space {}",
+                self.action_space
+            )));
         }
         Ok(n)
     }
@@ -571,7 +581,14 @@ impl LearnedPolicy {
 
     /// Add the gradient of the mean loss over `idx` plus `l2 · ‖θ‖²` into `grad` (zeroed here);
     /// returns the mean loss (without the L2 term). Backpropagation through the tanh layers.
-    pub fn loss_grad(&mut self, obs: &[f32], labels: &Labels, idx: &[usize], l2: f32, grad: &mut [f32]) -> f64 {
+    pub fn loss_grad(
+        &mut self,
+        obs: &[f32],
+        labels: &Labels,
+        idx: &[usize],
+        l2: f32,
+        grad: &mut [f32],
+    ) -> f64 {
         grad.iter_mut().for_each(|g| *g = 0.0);
         self.ensure_scratch();
         let d = self.obs_dim();
@@ -583,7 +600,7 @@ impl LearnedPolicy {
         for &i in idx {
             let x = &obs[i * d..(i + 1) * d];
             total += self.sample_loss(x, labels, i); // runs the forward pass
-            // δ_L = ∂ℓ/∂f at the output layer.
+                                                     // δ_L = ∂ℓ/∂f at the output layer.
             {
                 let out = &self.scratch.acts[layers];
                 let delta = &mut self.scratch.deltas[layers];
@@ -609,7 +626,7 @@ impl LearnedPolicy {
                             let inv_var = (-2.0 * ls).exp();
                             let r = a[k] - out[k];
                             delta[k] = -r * inv_var; // ∂/∂μ of (a−μ)²/(2σ²)
-                            // ∂/∂log σ of (a−μ)²/(2σ²) + log σ = 1 − (a−μ)²/σ²
+                                                     // ∂/∂log σ of (a−μ)²/(2σ²) + log σ = 1 − (a−μ)²/σ²
                             grad[n_params - n_out + k] += (1.0 - r * r * inv_var) * inv_b;
                         }
                     }
@@ -662,7 +679,8 @@ impl LearnedPolicy {
 
     /// Read a policy written by [`to_json`](Self::to_json), checking its invariants.
     pub fn from_json(text: &str) -> Result<Self, PolicyError> {
-        let p: Self = serde_json::from_str(text).map_err(|e| PolicyError::Load(format!("not a mimic policy: {e}")))?;
+        let p: Self =
+            serde_json::from_str(text).map_err(|e| PolicyError::Load(format!("not a mimic policy: {e}")))?;
         let layers: usize = p.sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum();
         let extra = if p.loss == Loss::GaussianNll { p.n_outputs() } else { 0 };
         if p.sizes.len() < 2 || p.params.len() != layers + extra || !p.loss.fits(&p.action_space) {
@@ -746,7 +764,14 @@ impl Adam {
 mod tests {
     use super::*;
 
-    fn finite_difference_check(class: PolicyClass, loss: Loss, obs_space: Space, act_space: Space, labels: Labels) {
+    #[allow(clippy::needless_range_loop)]
+    fn finite_difference_check(
+        class: PolicyClass,
+        loss: Loss,
+        obs_space: Space,
+        act_space: Space,
+        labels: Labels,
+    ) {
         let mut rng = crate::rng::split(3, "test");
         let mut p = LearnedPolicy::new(class, loss, &obs_space, &act_space, &mut rng).unwrap();
         let n = labels.len();
@@ -768,19 +793,47 @@ mod tests {
             let x = p.params[k];
             let num = (f(&mut p, x + h) - f(&mut p, x - h)) / (2.0 * h as f64);
             p.params[k] = x;
-            assert!((num - g[k] as f64).abs() < 2e-3 * (1.0 + num.abs()), "param {k}: numeric {num} vs analytic {}", g[k]);
+            assert!(
+                (num - g[k] as f64).abs() < 2e-3 * (1.0 + num.abs()),
+                "param {k}: numeric {num} vs analytic {}",
+                g[k]
+            );
         }
     }
 
     #[test]
     fn gradients_match_finite_differences() {
         let obs = Space::flat_box(vec![-5.0; 3], vec![5.0; 3]);
-        finite_difference_check(PolicyClass::Mlp { hidden: vec![4, 3] }, Loss::CrossEntropy, obs.clone(), Space::discrete(3), Labels::Discrete(vec![0, 2, 1, 2]));
+        finite_difference_check(
+            PolicyClass::Mlp { hidden: vec![4, 3] },
+            Loss::CrossEntropy,
+            obs.clone(),
+            Space::discrete(3),
+            Labels::Discrete(vec![0, 2, 1, 2]),
+        );
         let cont = Space::flat_box(vec![-2.0; 2], vec![2.0; 2]);
         let y = Labels::Continuous { dim: 2, values: vec![0.5, -1.0, 1.5, 0.2, -0.3, 0.9] };
-        finite_difference_check(PolicyClass::Mlp { hidden: vec![5] }, Loss::Mse, obs.clone(), cont.clone(), y.clone());
-        finite_difference_check(PolicyClass::Mlp { hidden: vec![5] }, Loss::GaussianNll, obs.clone(), cont, y);
-        finite_difference_check(PolicyClass::Linear, Loss::CrossEntropy, Space::discrete(4), Space::discrete(2), Labels::Discrete(vec![1, 0, 1]));
+        finite_difference_check(
+            PolicyClass::Mlp { hidden: vec![5] },
+            Loss::Mse,
+            obs.clone(),
+            cont.clone(),
+            y.clone(),
+        );
+        finite_difference_check(
+            PolicyClass::Mlp { hidden: vec![5] },
+            Loss::GaussianNll,
+            obs.clone(),
+            cont,
+            y,
+        );
+        finite_difference_check(
+            PolicyClass::Linear,
+            Loss::CrossEntropy,
+            Space::discrete(4),
+            Space::discrete(2),
+            Labels::Discrete(vec![1, 0, 1]),
+        );
     }
 
     #[test]
@@ -788,14 +841,28 @@ mod tests {
         let mut rng = crate::rng::split(0, "t");
         let obs = Space::flat_box(vec![-1.0], vec![1.0]);
         assert!(matches!(
-            LearnedPolicy::new(PolicyClass::Linear, Loss::CrossEntropy, &obs, &Space::flat_box(vec![-1.0], vec![1.0]), &mut rng),
+            LearnedPolicy::new(
+                PolicyClass::Linear,
+                Loss::CrossEntropy,
+                &obs,
+                &Space::flat_box(vec![-1.0], vec![1.0]),
+                &mut rng
+            ),
             Err(PolicyError::LossSpace { .. })
         ));
         assert!(matches!(
-            LearnedPolicy::new(PolicyClass::Mlp { hidden: vec![3, 0] }, Loss::CrossEntropy, &obs, &Space::discrete(2), &mut rng),
+            LearnedPolicy::new(
+                PolicyClass::Mlp { hidden: vec![3, 0] },
+                Loss::CrossEntropy,
+                &obs,
+                &Space::discrete(2),
+                &mut rng
+            ),
             Err(PolicyError::EmptyLayer { index: 1 })
         ));
-        let p = LearnedPolicy::new(PolicyClass::Linear, Loss::CrossEntropy, &obs, &Space::discrete(2), &mut rng).unwrap();
+        let p =
+            LearnedPolicy::new(PolicyClass::Linear, Loss::CrossEntropy, &obs, &Space::discrete(2), &mut rng)
+                .unwrap();
         assert!(p.check_batch(&[0.0, 0.5], &Labels::Discrete(vec![0, 2])).is_err());
         assert!(p.check_batch(&[0.0, 0.5], &Labels::Discrete(vec![0])).is_err());
         let back = LearnedPolicy::from_json(&p.to_json()).unwrap();
@@ -843,9 +910,15 @@ pub(crate) mod space_serde {
     #[derive(Serialize, Deserialize)]
     #[serde(tag = "type", rename_all = "lowercase")]
     enum Repr {
-        Discrete { n: usize },
+        Discrete {
+            n: usize,
+        },
         #[serde(rename = "box")]
-        Box { low: Vec<Num>, high: Vec<Num>, shape: Vec<usize> },
+        Box {
+            low: Vec<Num>,
+            high: Vec<Num>,
+            shape: Vec<usize>,
+        },
     }
 
     /// Serialize a space.
@@ -861,7 +934,9 @@ pub(crate) mod space_serde {
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Space, D::Error> {
         use serde::de::Error;
         match Repr::deserialize(d)? {
-            Repr::Discrete { n } => crate::env::Discrete::new(n).map(Space::Discrete).map_err(D::Error::custom),
+            Repr::Discrete { n } => {
+                crate::env::Discrete::new(n).map(Space::Discrete).map_err(D::Error::custom)
+            }
             Repr::Box { low, high, shape } => {
                 BoxSpace::new(dec(low)?, dec(high)?, shape).map(Space::Box).map_err(D::Error::custom)
             }

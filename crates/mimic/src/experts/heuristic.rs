@@ -34,7 +34,11 @@ impl Expert for HeuristicExpert {
     fn label(&mut self, sim: &dyn Simulator, obs: &[f32], rng: &mut Rng) -> Result<Action, ExpertError> {
         let a = self.policy.act(obs, rng);
         if !self.action_space.contains(&a) {
-            return Err(unfit(&self.name(), &sim.spec().id, format!("it returned {a:?}, outside {}", self.action_space)));
+            return Err(unfit(
+                &self.name(),
+                &sim.spec().id,
+                format!("it returned {a:?}, outside {}", self.action_space),
+            ));
         }
         Ok(a)
     }

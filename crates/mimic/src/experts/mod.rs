@@ -138,7 +138,9 @@ pub enum ExpertError {
         why: String,
     },
     /// An expert string that does not parse.
-    #[error("unknown expert '{0}': expected heuristic, optimal, search[:DEPTH], mpc[:cem|mppi] or policy:RUN")]
+    #[error(
+        "unknown expert '{0}': expected heuristic, optimal, search[:DEPTH], mpc[:cem|mppi] or policy:RUN"
+    )]
     Parse(String),
     /// A saved policy that cannot be loaded.
     #[error("cannot load expert policy from {path}: {why}")]
@@ -150,7 +152,13 @@ pub enum ExpertError {
     },
     /// The simulator failed while the expert planned on it.
     #[error("simulator error while labelling: {0}")]
-    Env(#[from] EnvError),
+    Env(Box<EnvError>),
+}
+
+impl From<EnvError> for ExpertError {
+    fn from(e: EnvError) -> Self {
+        ExpertError::Env(Box::new(e))
+    }
 }
 
 /// Which expert to build: the parsed form of `heuristic`, `optimal`, `search[:DEPTH]`,

@@ -118,13 +118,31 @@ impl MpcExpert {
         let name = format!("mpc:{:?}", cfg.method).to_lowercase();
         let b = match &spec.action_space {
             Space::Box(b) if b.is_bounded() => b.clone(),
-            other => return Err(unfit(&name, &spec.id, format!("mpc plans bounded continuous actions, but the action space is {other}"))),
+            other => {
+                return Err(unfit(
+                    &name,
+                    &spec.id,
+                    format!("mpc plans bounded continuous actions, but the action space is {other}"),
+                ))
+            }
         };
         if cfg.horizon == 0 || cfg.samples < 2 || cfg.iterations == 0 {
-            return Err(unfit(&name, &spec.id, "horizon and iterations must be at least 1 and samples at least 2"));
+            return Err(unfit(
+                &name,
+                &spec.id,
+                "horizon and iterations must be at least 1 and samples at least 2",
+            ));
         }
-        if !(cfg.elite_frac > 0.0 && cfg.elite_frac <= 1.0) || !(cfg.temperature > 0.0) || !(cfg.init_std > 0.0) || !(cfg.min_std >= 0.0) {
-            return Err(unfit(&name, &spec.id, "elite_frac must be in (0, 1], temperature and init_std positive, min_std non-negative"));
+        let valid = (cfg.elite_frac > 0.0 && cfg.elite_frac <= 1.0)
+            && cfg.temperature > 0.0
+            && cfg.init_std > 0.0
+            && cfg.min_std >= 0.0;
+        if !valid {
+            return Err(unfit(
+                &name,
+                &spec.id,
+                "elite_frac must be in (0, 1], temperature and init_std positive, min_std non-negative",
+            ));
         }
         let n = cfg.horizon * b.dim();
         Ok(Self {
@@ -197,7 +215,8 @@ impl Expert for MpcExpert {
                 for i in 0..len {
                     let e: f64 = StandardNormal.sample(rng);
                     let j = i % d;
-                    self.samples[k * len + i] = (self.mean[i] + self.std[i] * e).clamp(self.low[j] as f64, self.high[j] as f64);
+                    self.samples[k * len + i] =
+                        (self.mean[i] + self.std[i] * e).clamp(self.low[j] as f64, self.high[j] as f64);
                 }
             }
             for k in 0..=n {
@@ -210,10 +229,14 @@ impl Expert for MpcExpert {
                     let mut order: Vec<usize> = (0..=n).collect();
                     order.sort_by(|&a, &b| self.returns[b].total_cmp(&self.returns[a]).then(a.cmp(&b)));
                     let elites = &order[..n_elite];
-                    let min_std: Vec<f64> = (0..d).map(|j| self.cfg.min_std * 0.5 * (self.high[j] - self.low[j]) as f64).collect();
+                    let min_std: Vec<f64> = (0..d)
+                        .map(|j| self.cfg.min_std * 0.5 * (self.high[j] - self.low[j]) as f64)
+                        .collect();
                     for i in 0..len {
-                        let m = elites.iter().map(|&k| self.samples[k * len + i]).sum::<f64>() / n_elite as f64;
-                        let v = elites.iter().map(|&k| (self.samples[k * len + i] - m).powi(2)).sum::<f64>() / n_elite as f64;
+                        let m =
+                            elites.iter().map(|&k| self.samples[k * len + i]).sum::<f64>() / n_elite as f64;
+                        let v = elites.iter().map(|&k| (self.samples[k * len + i] - m).powi(2)).sum::<f64>()
+                            / n_elite as f64;
                         self.mean[i] = m;
                         self.std[i] = v.sqrt().max(min_std[i % d]);
                     }

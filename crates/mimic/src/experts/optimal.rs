@@ -27,8 +27,11 @@ impl OptimalExpert {
     /// Solve `env`'s model with discount `gamma`; an error when it has no tabular model.
     pub fn new(env: &dyn Simulator, gamma: f64) -> Result<Self, ExpertError> {
         let id = &env.spec().id;
-        let mdp = env.tabular().ok_or_else(|| unfit("optimal", id, "it has no tabular model (optimal needs one)"))?;
-        let sol = value_iteration(mdp, gamma, &DpConfig::default()).map_err(|e| unfit("optimal", id, e.to_string()))?;
+        let mdp = env
+            .tabular()
+            .ok_or_else(|| unfit("optimal", id, "it has no tabular model (optimal needs one)"))?;
+        let sol = value_iteration(mdp, gamma, &DpConfig::default())
+            .map_err(|e| unfit("optimal", id, e.to_string()))?;
         Ok(Self { policy: sol.policy, gamma })
     }
 
@@ -42,7 +45,11 @@ impl Expert for OptimalExpert {
     fn label(&mut self, sim: &dyn Simulator, _obs: &[f32], _rng: &mut Rng) -> Result<Action, ExpertError> {
         let s = sim.state().first().copied().unwrap_or(f64::NAN);
         if !(s >= 0.0 && (s as usize) < self.policy.len() && s.fract() == 0.0) {
-            return Err(unfit(&self.name(), &sim.spec().id, format!("state {s} is not an index below {}", self.policy.len())));
+            return Err(unfit(
+                &self.name(),
+                &sim.spec().id,
+                format!("state {s} is not an index below {}", self.policy.len()),
+            ));
         }
         Ok(Action::Discrete(self.policy[s as usize]))
     }

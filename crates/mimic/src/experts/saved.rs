@@ -46,7 +46,9 @@ impl PolicyExpert {
                 return Err(err(format!("the policy was trained on {id}, not {}", spec.id)));
             }
         }
-        if policy.observation_space() != &spec.observation_space || policy.action_space() != &spec.action_space {
+        if policy.observation_space() != &spec.observation_space
+            || policy.action_space() != &spec.action_space
+        {
             return Err(err(format!(
                 "the policy's spaces {} → {} are not {}'s {} → {}",
                 policy.observation_space(),

@@ -66,10 +66,13 @@ impl SearchExpert {
     /// A search expert for `env` (which it copies); an error for continuous actions or depth 0.
     pub fn new(cfg: SearchConfig, env: &dyn Simulator) -> Result<Self, ExpertError> {
         let spec = env.spec();
-        let n_actions = spec
-            .action_space
-            .n()
-            .ok_or_else(|| unfit("search", &spec.id, format!("search enumerates discrete actions, but the action space is {}", spec.action_space)))?;
+        let n_actions = spec.action_space.n().ok_or_else(|| {
+            unfit(
+                "search",
+                &spec.id,
+                format!("search enumerates discrete actions, but the action space is {}", spec.action_space),
+            )
+        })?;
         if cfg.depth == 0 {
             return Err(unfit("search", &spec.id, "depth must be at least 1"));
         }
@@ -109,7 +112,10 @@ impl SearchExpert {
 
     /// `(V_max(s, k), V_mean(s, k))` at the scratch simulator's state.
     fn value(&mut self, k: usize) -> Result<(f64, f64), ExpertError> {
-        let key = self.cfg.memoize.then(|| (self.scratch.state().iter().map(|x| x.to_bits()).collect::<Vec<u64>>(), k));
+        let key = self
+            .cfg
+            .memoize
+            .then(|| (self.scratch.state().iter().map(|x| x.to_bits()).collect::<Vec<u64>>(), k));
         if let Some(v) = key.as_ref().and_then(|key| self.memo.get(key)) {
             return Ok(*v);
         }
