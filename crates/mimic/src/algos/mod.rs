@@ -1,7 +1,9 @@
 //! Algorithms, one file each. They take a config and explicit generators, and never name a
 //! concrete environment.
 
+pub mod bc;
 pub mod common;
+pub mod dagger;
 pub mod dp;
 pub mod expected_sarsa;
 pub mod lstd;

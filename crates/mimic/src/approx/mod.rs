@@ -47,6 +47,7 @@
 //! assert!((q.q(&obs, 1).unwrap() - (before + 0.5 * delta)).abs() < 1e-12);
 //! ```
 
+pub mod policy;
 pub mod features;
 mod linear;
 mod tabular;
