@@ -3,6 +3,7 @@
 mod cmd;
 mod output;
 mod plot;
+mod progress;
 
 use clap::{Parser, Subcommand};
 

@@ -69,6 +69,54 @@ impl RunDir {
     pub fn root(&self) -> &Path {
         &self.root
     }
+    /// Write `value` as TOML (e.g. the resolved config) atomically.
+    pub fn write_toml<T: serde::Serialize>(&self, name: &str, value: &T) -> Result<PathBuf> {
+        let text = toml::to_string_pretty(value).with_context(|| format!("cannot encode {name} as TOML"))?;
+        self.write(name, text.as_bytes())
+    }
+    /// Read a TOML file of the folder, naming the file on errors.
+    pub fn read_toml<T: serde::de::DeserializeOwned>(&self, name: &str) -> Result<T> {
+        let p = self.path(name);
+        let text = fs::read_to_string(&p).with_context(|| format!("cannot read {}", p.display()))?;
+        toml::from_str(&text).with_context(|| format!("{} is not a valid {name}", p.display()))
+    }
+    /// The run's header (`run.toml`): which command made it, so `mimic eval --run` knows how to load it.
+    pub fn write_info(&self, info: &RunInfo) -> Result<PathBuf> {
+        self.write_toml("run.toml", info)
+    }
+    /// Read `run.toml`.
+    pub fn info(&self) -> Result<RunInfo> {
+        self.read_toml("run.toml")
+    }
+}
+
+/// `run.toml` in every run folder: what made it.
+#[derive(serde::Serialize, serde::Deserialize, Debug, Clone, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RunInfo {
+    /// The algorithm (`dqn`, `fqi`, `online-q`, `sarsa`, `q-learning`, `expected-sarsa`, `bc`, `dagger`).
+    pub algo: String,
+    /// Environment id.
+    pub env: String,
+    /// The run's seed.
+    pub seed: u64,
+    /// mimic version that wrote it.
+    pub mimic_version: String,
+    /// The command line that made it.
+    pub command: String,
+}
+
+impl RunInfo {
+    /// A header for this process's command line.
+    pub fn new(algo: &str, env: &str, seed: u64) -> Self {
+        Self {
+            algo: algo.to_string(),
+            env: env.to_string(),
+            seed,
+            mimic_version: env!("CARGO_PKG_VERSION").to_string(),
+            command: std::env::args().collect::<Vec<_>>().join(" "),
+        }
+    }
 }
 
 /// A CSV table built in memory and written atomically.

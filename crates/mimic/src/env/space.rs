@@ -40,7 +40,9 @@ impl Discrete {
 /// `Box(low, high, shape)`: the `f32` vectors with `low[i] <= x[i] <= high[i]` (bounds may be infinite).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BoxSpace {
+    #[serde(with = "bounds_serde")]
     low: Vec<f32>,
+    #[serde(with = "bounds_serde")]
     high: Vec<f32>,
     shape: Vec<usize>,
 }
@@ -226,4 +228,60 @@ pub enum SpaceError {
         /// the upper bound
         high: f32,
     },
+}
+
+/// Box bounds in JSON and TOML: finite values as numbers, infinite ones as the strings `"inf"` and
+/// `"-inf"` (JSON has no infinity; `"Infinity"`, `"-Infinity"` and numbers are accepted on input).
+mod bounds_serde {
+    use serde::de::Error as _;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(untagged)]
+    enum Bound {
+        Num(f64),
+        Text(String),
+    }
+
+    pub fn serialize<S: Serializer>(v: &[f32], s: S) -> Result<S::Ok, S::Error> {
+        let out: Vec<Bound> = v
+            .iter()
+            .map(|&x| match x {
+                x if x == f32::INFINITY => Bound::Text("inf".into()),
+                x if x == f32::NEG_INFINITY => Bound::Text("-inf".into()),
+                x => Bound::Num(x as f64),
+            })
+            .collect();
+        out.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<f32>, D::Error> {
+        Vec::<Bound>::deserialize(d)?
+            .into_iter()
+            .map(|b| match b {
+                Bound::Num(x) => Ok(x as f32),
+                Bound::Text(t) => match t.as_str() {
+                    "inf" | "Infinity" | "+inf" => Ok(f32::INFINITY),
+                    "-inf" | "-Infinity" => Ok(f32::NEG_INFINITY),
+                    other => Err(D::Error::custom(format!("bad Box bound '{other}': expected a number, \"inf\" or \"-inf\""))),
+                },
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn infinite_bounds_round_trip_through_json() {
+        let s = Space::flat_box(vec![-4.8, f32::NEG_INFINITY], vec![4.8, f32::INFINITY]);
+        let j = serde_json::to_string(&s).unwrap();
+        assert!(j.contains("\"-inf\"") && j.contains("\"inf\""), "{j}");
+        let back: Space = serde_json::from_str(&j).unwrap();
+        assert_eq!(back, s);
+        let bad = j.replace("\"inf\"", "\"lots\"");
+        assert!(serde_json::from_str::<Space>(&bad).unwrap_err().to_string().contains("lots"));
+    }
 }
