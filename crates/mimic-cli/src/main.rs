@@ -1,6 +1,7 @@
 //! `mimic`: imitation learning and value-based RL from the command line.
 
 mod cmd;
+mod config;
 mod output;
 mod plot;
 mod progress;
@@ -25,6 +26,12 @@ enum Command {
     Inspect(cmd::inspect::Args),
     /// Solve a tabular environment exactly (value or policy iteration).
     Solve(cmd::solve::Args),
+    /// Record expert demonstrations as Minari-layout Parquet.
+    Collect(cmd::imitate::CollectArgs),
+    /// Behavior Cloning from demonstrations.
+    Bc(cmd::imitate::BcArgs),
+    /// DAgger with an expert that labels the states the learner visits.
+    Dagger(cmd::imitate::DaggerArgs),
     /// The main job on built-in defaults (see README).
     Demo(cmd::demo::Args),
 }
@@ -36,6 +43,9 @@ fn main() {
         Command::Rollout(a) => cmd::rollout::run(a),
         Command::Inspect(a) => cmd::inspect::run(a),
         Command::Solve(a) => cmd::solve::run(a),
+        Command::Collect(a) => cmd::imitate::collect(a),
+        Command::Bc(a) => cmd::imitate::bc(a),
+        Command::Dagger(a) => cmd::imitate::dagger(a),
         Command::Demo(a) => cmd::demo::run(a),
     };
     if let Err(e) = result {

@@ -64,6 +64,35 @@ pub enum BetaSchedule {
     FirstRoundOnly,
 }
 
+impl std::str::FromStr for BetaSchedule {
+    type Err = DaggerError;
+    /// `const:B`, `linear:K`, `exp:P` or `first` (β_i = 1[i = 1]).
+    ///
+    /// ```
+    /// use mimic::algos::dagger::BetaSchedule;
+    /// assert_eq!("linear:5".parse::<BetaSchedule>().unwrap(), BetaSchedule::Linear { rounds: 5 });
+    /// assert_eq!("exp:0.7".parse::<BetaSchedule>().unwrap(), BetaSchedule::Exponential { p: 0.7 });
+    /// assert!("linear:x".parse::<BetaSchedule>().is_err());
+    /// ```
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || {
+            DaggerError::Config(format!(
+                "bad beta schedule '{s}': expected const:B (0 ≤ B ≤ 1), linear:K (K ≥ 1 rounds), exp:P (0 ≤ P ≤ 1) or first"
+            ))
+        };
+        let (kind, arg) = s.split_once(':').unwrap_or((s, ""));
+        let sched = match kind {
+            "const" | "constant" => BetaSchedule::Constant { beta: arg.parse().map_err(|_| bad())? },
+            "linear" => BetaSchedule::Linear { rounds: arg.parse().map_err(|_| bad())? },
+            "exp" | "exponential" => BetaSchedule::Exponential { p: arg.parse().map_err(|_| bad())? },
+            "first" if arg.is_empty() => BetaSchedule::FirstRoundOnly,
+            _ => return Err(bad()),
+        };
+        sched.validate().map_err(|_| bad())?;
+        Ok(sched)
+    }
+}
+
 impl BetaSchedule {
     /// β for round `i` (1-based).
     ///

@@ -690,6 +690,52 @@ impl LearnedPolicy {
     }
 }
 
+/// Key of the policy description in a safetensors file's metadata.
+pub const SAFETENSORS_KEY: &str = "mimic_policy";
+
+impl LearnedPolicy {
+    /// The policy as a safetensors file: one `params` tensor (f32, little-endian; the flat layout
+    /// documented on the struct) and, in the metadata under [`SAFETENSORS_KEY`], the JSON of
+    /// everything else (class, loss, spaces, env id, feature scaling, layer sizes), plus
+    /// `mimic_version`, so the file describes itself.
+    pub fn to_safetensors(&self) -> Result<Vec<u8>, PolicyError> {
+        let mut header = self.clone();
+        header.params = Vec::new();
+        let desc = serde_json::to_string(&header).map_err(|e| PolicyError::Load(e.to_string()))?;
+        let bytes: Vec<u8> = self.params.iter().flat_map(|p| p.to_le_bytes()).collect();
+        let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![self.params.len()], &bytes)
+            .map_err(|e| PolicyError::Load(e.to_string()))?;
+        let meta = std::collections::HashMap::from([
+            (SAFETENSORS_KEY.to_string(), desc),
+            ("mimic_version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+        ]);
+        safetensors::serialize([("params", view)], Some(meta)).map_err(|e| PolicyError::Load(e.to_string()))
+    }
+
+    /// Read a policy written by [`to_safetensors`](Self::to_safetensors), checking its invariants.
+    pub fn from_safetensors(bytes: &[u8]) -> Result<Self, PolicyError> {
+        let bad = |w: String| PolicyError::Load(format!("not a mimic policy file: {w}"));
+        let (_, meta) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| bad(e.to_string()))?;
+        let desc = meta
+            .metadata()
+            .as_ref()
+            .and_then(|m| m.get(SAFETENSORS_KEY))
+            .ok_or_else(|| bad(format!("no '{SAFETENSORS_KEY}' entry in the metadata")))?
+            .clone();
+        let tensors = safetensors::SafeTensors::deserialize(bytes).map_err(|e| bad(e.to_string()))?;
+        let t = tensors.tensor("params").map_err(|e| bad(e.to_string()))?;
+        if t.dtype() != safetensors::Dtype::F32 {
+            return Err(bad(format!("params has dtype {:?}, expected F32", t.dtype())));
+        }
+        let params: Vec<f32> =
+            t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+        let mut p: Self = serde_json::from_str(&desc).map_err(|e| bad(e.to_string()))?;
+        p.params = params;
+        // Same invariant checks as JSON loading.
+        Self::from_json(&p.to_json())
+    }
+}
+
 impl Policy for LearnedPolicy {
     fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Action {
         if self.stochastic {
@@ -763,6 +809,29 @@ impl Adam {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn safetensors_round_trip_keeps_the_policy_and_rejects_garbage() {
+        let mut rng = crate::rng::split(5, "test");
+        let obs = Space::flat_box(vec![-1.0, f32::NEG_INFINITY], vec![1.0, f32::INFINITY]);
+        let mut p = LearnedPolicy::new(
+            PolicyClass::Mlp { hidden: vec![8] },
+            Loss::GaussianNll,
+            &obs,
+            &Space::flat_box(vec![-2.0], vec![2.0]),
+            &mut rng,
+        )
+        .unwrap();
+        p.set_env_id("Pendulum-v1");
+        let bytes = p.to_safetensors().unwrap();
+        let mut q = LearnedPolicy::from_safetensors(&bytes).unwrap();
+        assert_eq!(q.params(), p.params());
+        assert_eq!(q.env_id(), Some("Pendulum-v1"));
+        assert_eq!(q.observation_space(), &obs);
+        assert_eq!(q.act_mode(&[0.3, 2.0]), p.act_mode(&[0.3, 2.0]));
+        assert!(LearnedPolicy::from_safetensors(b"not a safetensors file").is_err());
+        assert!(LearnedPolicy::from_safetensors(&bytes[..bytes.len() - 4]).is_err());
+    }
 
     #[allow(clippy::needless_range_loop)]
     fn finite_difference_check(
