@@ -19,6 +19,7 @@
 //! | `CliffWalkingSlippery-v1` | `is_slippery=True` (as Gymnasium) | none (as Gymnasium) |
 //! | `GridWorld-v0` | [`GridWorld::DEFAULT_MAP`], slip 0.1, step cost 0.01 | 100 |
 //! | `DistributionShift-v0` | the lecture's 3-state MDP | 100 |
+//! | `Tightrope-v0` | [`Tightrope`]: hidden gusts, a privileged expert (not a `TabularEnv`: the observation hides part of the state) | 100 |
 //!
 //! Environments without a time limit in Gymnasium (CliffWalking) are returned by
 //! [`crate::envs::make`] without a [`TimeLimit`], and check the call order themselves (`step`
@@ -29,11 +30,13 @@ mod cliff_walking;
 mod distribution_shift;
 mod frozen_lake;
 mod gridworld;
+mod tightrope;
 
 pub use cliff_walking::CliffWalking;
 pub use distribution_shift::DistributionShift;
 pub use frozen_lake::FrozenLake;
 pub use gridworld::GridWorld;
+pub use tightrope::Tightrope;
 
 use std::sync::Arc;
 
@@ -91,6 +94,11 @@ pub(super) const ENTRIES: &[Registered] = &[
         id: "DistributionShift-v0",
         description: "The lecture's 3-state MDP where behavior cloning's error compounds",
         make: || Box::new(TimeLimit::new(DistributionShift::new(), DistributionShift::TIME_LIMIT)),
+    },
+    Registered {
+        id: "Tightrope-v0",
+        description: "A rope with hidden gusts where one mistake leaves the expert's states (compounding error)",
+        make: || Box::new(TimeLimit::new(Tightrope::v0(), Tightrope::TIME_LIMIT)),
     },
 ];
 
