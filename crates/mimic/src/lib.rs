@@ -17,3 +17,4 @@ pub mod approx;
 pub mod data;
 pub mod online;
 pub mod experts;
+pub mod experiments;

@@ -1,0 +1,146 @@
+//! The lecture's claims, checked: distribution shift (exact and Monte-Carlo), compounding error
+//! (BC's O(εT²) against DAgger's O(εT)) and DAgger's no-regret.
+//!
+//! Fast tier: reduced grids with fixed seeds (seconds). Slow tier (`MIMIC_SLOW=1`): the
+//! compounding-error experiment at its default settings, with the exponent thresholds of the
+//! issue (BC above 1.6, DAgger below 1.3).
+
+use mimic::env::check::{check_env, CheckConfig};
+use mimic::envs::toytext::Tightrope;
+use mimic::experiments::compounding_error::{self, CompoundingErrorConfig};
+use mimic::experiments::dagger_regret::{self, DaggerRegretConfig};
+use mimic::experiments::distribution_shift::{self, DistributionShiftConfig};
+
+fn slow() -> bool {
+    std::env::var("MIMIC_SLOW").is_ok_and(|v| v == "1")
+}
+
+#[test]
+fn distribution_shift_exact_numbers_are_the_lecture_s() {
+    let cfg = DistributionShiftConfig::quick();
+    let r = distribution_shift::run(&cfg, &mut |_, _| {}).unwrap();
+    assert_eq!(r.cells.len(), 4);
+    for c in &r.cells {
+        let (e, g) = (c.epsilon, c.gamma);
+        // E_{s∼d^{π*}_{s0}} 1(π̂(s) ≠ π*(s)) = ε
+        assert!((c.error_exact - e).abs() < 1e-9, "ε={e} γ={g}: error {}", c.error_exact);
+        // V^{π̂}(s0) = γ/(1−γ) − εγ/(1−γ)², V* = γ/(1−γ), gap = εγ/(1−γ)²
+        assert!((c.value_exact - (g / (1.0 - g) - e * g / (1.0 - g).powi(2))).abs() < 1e-9, "{c:?}");
+        assert!((c.v_star - g / (1.0 - g)).abs() < 1e-9, "{c:?}");
+        assert!((c.gap_exact - e * g / (1.0 - g).powi(2)).abs() < 1e-9, "{c:?}");
+    }
+}
+
+#[test]
+fn distribution_shift_monte_carlo_agrees_within_its_interval() {
+    // Seed 0 of the quick grid; the intervals are 99% (z = 2.576), so each check is a 1% event:
+    // the fixed seed makes the outcome deterministic.
+    let cfg = DistributionShiftConfig { seed: 0, ..DistributionShiftConfig::quick() };
+    let r = distribution_shift::run(&cfg, &mut |_, _| {}).unwrap();
+    for c in &r.cells {
+        assert!(c.error_in_ci, "error: exact {} not in {:?} (ε={}, γ={})", c.error_exact, c.error_ci, c.epsilon, c.gamma);
+        assert!(c.value_in_ci, "value: exact {} not in {:?} (ε={}, γ={})", c.value_exact, c.value_ci, c.epsilon, c.gamma);
+        // The intervals are not vacuous: narrower than the quantity's whole range.
+        assert!(c.error_ci[1] - c.error_ci[0] < 0.1, "{c:?}");
+        assert!(c.value_ci[1] - c.value_ci[0] < 0.5 * c.v_star, "{c:?}");
+    }
+    // Same seed, same numbers.
+    assert_eq!(r, distribution_shift::run(&cfg, &mut |_, _| {}).unwrap());
+}
+
+#[test]
+fn behavior_cloning_never_sees_s2() {
+    let r = distribution_shift::run(&DistributionShiftConfig::quick(), &mut |_, _| {}).unwrap();
+    let cfg = &r.config;
+    assert_eq!(r.bc.state_counts, vec![cfg.bc_episodes, cfg.bc_episodes * (cfg.bc_horizon - 1), 0]);
+    // On the states it saw, BC is the expert; its training error is 0.
+    assert_eq!(&r.bc.policy[..2], &r.bc.expert[..2]);
+    assert_eq!(r.bc.train_error, 0.0);
+}
+
+#[test]
+fn tightrope_satisfies_the_env_contract() {
+    for seed in [0, 1] {
+        check_env(&|| mimic::envs::make("Tightrope-v0").unwrap(), &CheckConfig { seed, ..CheckConfig::default() })
+            .unwrap_or_else(|e| panic!("{e}"));
+        // With frequent gusts (and falls) too.
+        check_env(
+            &|| Box::new(mimic::env::TimeLimit::new(Tightrope::new(3, 0.3).unwrap(), 50)),
+            &CheckConfig { seed, ..CheckConfig::default() },
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+    }
+}
+
+#[test]
+fn tightrope_exact_cost_matches_rollouts() {
+    use mimic::env::{Action, Env};
+    // A policy that stays everywhere except one step left at +1; 4000 rollouts of 60 steps,
+    // ε = 0.05: the exact cost must lie within 4 standard errors of the rollouts' mean.
+    let rope = Tightrope::new(4, 0.05).unwrap();
+    let mut policy = vec![Tightrope::STAY; rope.n_positions()];
+    policy[rope.centre() + 1] = Tightrope::LEFT;
+    let (t, n) = (60, 4000);
+    let exact = rope.expected_cost(&policy, t).unwrap();
+    let mut env = rope.clone();
+    let mut obs = [0.0f32];
+    let mut costs = Vec::with_capacity(n);
+    for k in 0..n {
+        env.reset(Some(k as u64), &mut obs).unwrap();
+        let mut c = 0.0;
+        for _ in 0..t {
+            c -= env.step(&Action::Discrete(policy[obs[0] as usize]), &mut obs).unwrap().reward;
+        }
+        costs.push(c);
+    }
+    let (m, s) = mimic::experiments::mean_std(&costs);
+    assert!((m - exact).abs() < 4.0 * s / (n as f64).sqrt(), "exact {exact}, rollouts {m} ± {s}");
+}
+
+#[test]
+fn compounding_error_quick_bc_is_worse_and_grows_faster() {
+    let cfg = CompoundingErrorConfig::quick();
+    let r = compounding_error::run(&cfg, &mut |_, _| {}).unwrap();
+    for row in &r.rows {
+        // Same labels for both learners, and BC's supervised error is about ε.
+        assert!(row.labels <= cfg.labels && row.labels > cfg.labels / 2, "{row:?}");
+        assert!((row.bc_train_error - cfg.gust_prob).abs() < 3.0 * cfg.gust_prob, "{row:?}");
+        assert!(row.bc_gap.0 > row.dagger_gap.0, "T = {}: BC {:?} DAgger {:?}", row.horizon, row.bc_gap, row.dagger_gap);
+    }
+    // Even at this scale the exponents separate (seed 0, 3 seeds, T = 10..100, ε = 0.005).
+    assert!(r.bc_exponent() > 1.6, "BC exponent {}", r.bc_exponent());
+    assert!(r.dagger_exponent() < 1.3, "DAgger exponent {}", r.dagger_exponent());
+    assert_eq!(r, compounding_error::run(&cfg, &mut |_, _| {}).unwrap(), "same seed, same result");
+}
+
+#[test]
+fn compounding_error_default_exponents() {
+    if !slow() {
+        eprintln!("skipped: set MIMIC_SLOW=1 for the default-scale compounding-error run");
+        return;
+    }
+    let r = compounding_error::run(&CompoundingErrorConfig::default(), &mut |_, _| {}).unwrap();
+    for row in &r.rows {
+        eprintln!("T={} BC {:?} DAgger {:?}", row.horizon, row.bc_gap, row.dagger_gap);
+    }
+    eprintln!("BC {:?}\nDAgger {:?}", r.bc_fit, r.dagger_fit);
+    // The issue's thresholds: quadratic (above 1.6) against linear (below 1.3).
+    assert!(r.bc_exponent() > 1.6, "BC exponent {}", r.bc_exponent());
+    assert!(r.dagger_exponent() < 1.3, "DAgger exponent {}", r.dagger_exponent());
+}
+
+#[test]
+fn dagger_average_regret_vanishes_and_bc_s_does_not() {
+    let cfg = DaggerRegretConfig::quick();
+    let r = dagger_regret::run(&cfg, &mut |_, _| {}).unwrap();
+    for run in &r.runs {
+        assert_eq!(run.avg_regret.len(), cfg.dagger.rounds);
+        // Follow-the-Leader on Tightrope: after the first round that sees the off-centre cells, the
+        // learner plays the hindsight-optimal policy; the average regret falls toward 0.
+        let last = *run.avg_regret.last().unwrap();
+        assert!(last < 0.05, "DAgger average regret after {} rounds: {last}", cfg.dagger.rounds);
+        assert!(last <= run.avg_regret[0] + 1e-12, "{:?}", run.avg_regret);
+        // BC keeps playing "stay" off the centre, where the expert says "left".
+        assert!(*run.bc_avg_regret.last().unwrap() > last, "{:?} vs {:?}", run.bc_avg_regret, run.avg_regret);
+    }
+}
