@@ -26,6 +26,8 @@ enum Command {
     Solve(cmd::solve::Args),
     /// The main job on built-in defaults (see README).
     Demo(cmd::demo::Args),
+    /// Run one of the lecture's experiments (distribution-shift, compounding-error, dagger-regret).
+    Experiment(cmd::experiment::Args),
 }
 
 fn main() {
@@ -36,6 +38,7 @@ fn main() {
         Command::Inspect(a) => cmd::inspect::run(a),
         Command::Solve(a) => cmd::solve::run(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Experiment(a) => cmd::experiment::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

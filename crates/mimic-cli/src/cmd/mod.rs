@@ -2,6 +2,7 @@
 
 pub mod demo;
 pub mod envs;
+pub mod experiment;
 pub mod inspect;
 pub mod rollout;
 pub mod solve;

@@ -1,0 +1,556 @@
+//! `mimic experiment NAME`: the lecture's claims as runnable experiments (see docs/experiments.md).
+//!
+//! Each experiment writes `results.md` (the table with mean ± std over seeds, and the exact
+//! command), `results.csv` and its plots (PNG and SVG) into `--out`, and shows a progress bar on
+//! stderr. `--json` prints one JSON summary object on stdout.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use mimic::experiments::compounding_error::{self, CompoundingErrorConfig};
+use mimic::experiments::dagger_regret::{self, DaggerRegretConfig};
+use mimic::experiments::distribution_shift::{self, DistributionShiftConfig};
+use serde_json::json;
+
+use crate::output::{mean_std, Csv, RunDir};
+use crate::plot::{write_plot, Chart, Scale, Series};
+
+/// Which experiment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Name {
+    /// The lecture's three-state MDP: supervised error ε, value gap εγ/(1−γ)², exact and Monte-Carlo.
+    DistributionShift,
+    /// BC's O(εT²) against DAgger's O(εT) on Tightrope-v0, with fitted exponents.
+    CompoundingError,
+    /// DAgger as online learning: average regret per round, next to BC.
+    DaggerRegret,
+}
+
+impl Name {
+    fn slug(self) -> &'static str {
+        match self {
+            Name::DistributionShift => "distribution-shift",
+            Name::CompoundingError => "compounding-error",
+            Name::DaggerRegret => "dagger-regret",
+        }
+    }
+}
+
+/// Arguments of `mimic experiment`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The experiment to run.
+    #[arg(value_enum)]
+    name: Name,
+    /// Output folder (default: results/NAME).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Seeds (default: 5 Monte-Carlo repetitions for distribution-shift, 20 for
+    /// compounding-error, 10 for dagger-regret).
+    #[arg(long)]
+    seeds: Option<usize>,
+    /// First seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Environment for dagger-regret (Tightrope-v0 or a tabular env).
+    #[arg(long)]
+    env: Option<String>,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Overwrite a non-empty output folder.
+    #[arg(long)]
+    force: bool,
+}
+
+fn progress_bar(total: usize, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(total as u64);
+    pb.set_style(
+        ProgressStyle::with_template("{msg:>20} [{bar:40}] {pos}/{len} ({elapsed})")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    pb.set_message(what.to_string());
+    pb
+}
+
+/// The command line as it was typed (for `results.md`).
+fn command_line() -> String {
+    let mut parts = vec!["mimic".to_string()];
+    parts.extend(std::env::args().skip(1).map(|a| {
+        if a.contains(' ') {
+            format!("'{a}'")
+        } else {
+            a
+        }
+    }));
+    parts.join(" ")
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(args.name.slug()));
+    if args.env.is_some() && args.name != Name::DaggerRegret {
+        bail!("--env is only for dagger-regret");
+    }
+    if args.seeds == Some(0) {
+        bail!("--seeds must be at least 1");
+    }
+    let dir = RunDir::create(&out, args.force)?;
+    match args.name {
+        Name::DistributionShift => distribution_shift_cmd(&args, &dir),
+        Name::CompoundingError => compounding_error_cmd(&args, &dir),
+        Name::DaggerRegret => dagger_regret_cmd(&args, &dir),
+    }
+}
+
+fn ms(xs: &[f64]) -> (f64, f64) {
+    mean_std(xs)
+}
+
+fn pm(x: (f64, f64), digits: usize) -> String {
+    format!("{:.d$} ± {:.d$}", x.0, x.1, d = digits)
+}
+
+fn finish(args: &Args, dir: &RunDir, md: String, csv: Csv, summary: serde_json::Value) -> Result<()> {
+    dir.write("results.md", md.as_bytes())?;
+    dir.write("results.csv", csv.as_str().as_bytes())?;
+    if args.json {
+        super::print_json(&summary)?;
+    } else {
+        println!("{md}");
+        eprintln!("wrote {}/results.md, results.csv and plots", dir.root().display());
+    }
+    Ok(())
+}
+
+fn distribution_shift_cmd(args: &Args, dir: &RunDir) -> Result<()> {
+    let seeds = args.seeds.unwrap_or(5);
+    let base = DistributionShiftConfig::default();
+    let n_cells = base.cells().len();
+    let pb = progress_bar(seeds * (n_cells + 1), "distribution-shift");
+    let mut results = Vec::with_capacity(seeds);
+    for k in 0..seeds {
+        let cfg = DistributionShiftConfig { seed: args.seed + k as u64, ..base.clone() };
+        let done_before = k * (n_cells + 1);
+        results.push(distribution_shift::run(&cfg, &mut |d, _| pb.set_position((done_before + d) as u64))?);
+    }
+    pb.finish_and_clear();
+    let first = &results[0];
+    let mut csv = Csv::new(&[
+        "epsilon",
+        "gamma",
+        "lecture_gap",
+        "error_exact",
+        "error_mc_mean",
+        "error_mc_std",
+        "error_ci_coverage",
+        "value_exact",
+        "value_lecture",
+        "value_mc_mean",
+        "value_mc_std",
+        "value_ci_coverage",
+        "gap_exact",
+        "gap_mc_mean",
+        "gap_mc_std",
+        "seeds",
+    ]);
+    let mut md = String::new();
+    writeln!(md, "# Distribution shift: supervised error ε, value gap εγ/(1−γ)²\n")?;
+    writeln!(md, "Command: `{}`\n", command_line())?;
+    writeln!(
+        md,
+        "The lecture's three-state MDP (`DistributionShift-v0`) and its cloned policy π̂ (a1 at s0 with \
+         probability 1 − ε/(1−γ), a2 at s1 and s2). *Exact*: linear solves for d^π*_s0 and V^π̂. \
+         *MC*: {} samples per cell and seed — the error from states drawn from d^π*_s0 by geometric \
+         stopping, the value from discounted returns of rollouts truncated at γ^H/(1−γ) ≤ 1e-9; \
+         mean ± std over {seeds} seeds, and in how many seeds the 99% interval (Wilson for the \
+         error, normal for the value) contains the exact number.\n",
+        first.config.episodes
+    )?;
+    writeln!(
+        md,
+        "| ε | γ | εγ/(1−γ)² | error exact | error MC | in CI | V^π̂(s0) exact | lecture γ/(1−γ) − εγ/(1−γ)² | V^π̂(s0) MC | in CI | gap exact | gap MC |"
+    )?;
+    writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|")?;
+    let (mut exact_pts, mut mc_pts, mut mc_band, mut lecture_pts) = (vec![], vec![], vec![], vec![]);
+    let (mut err_exact_pts, mut err_mc_pts, mut err_band) = (vec![], vec![], vec![]);
+    let (mut worst_err, mut worst_val) = (0.0f64, 0.0f64);
+    let (mut cover_e, mut cover_v, mut cover_n) = (0usize, 0usize, 0usize);
+    for (i, c) in first.cells.iter().enumerate() {
+        let cells: Vec<_> = results.iter().map(|r| &r.cells[i]).collect();
+        let err_mc = ms(&cells.iter().map(|c| c.error_mc).collect::<Vec<_>>());
+        let val_mc = ms(&cells.iter().map(|c| c.value_mc).collect::<Vec<_>>());
+        let gap_mc = ms(&cells.iter().map(|c| c.gap_mc).collect::<Vec<_>>());
+        let ce = cells.iter().filter(|c| c.error_in_ci).count();
+        let cv = cells.iter().filter(|c| c.value_in_ci).count();
+        (cover_e, cover_v, cover_n) = (cover_e + ce, cover_v + cv, cover_n + seeds);
+        worst_err = worst_err.max((c.error_exact - c.epsilon).abs());
+        worst_val = worst_val.max((c.value_exact - c.value_lecture).abs());
+        writeln!(
+            md,
+            "| {} | {} | {:.4} | {:.6} | {} | {ce}/{seeds} | {:.4} | {:.4} | {} | {cv}/{seeds} | {:.4} | {} |",
+            c.epsilon,
+            c.gamma,
+            c.gap_lecture,
+            c.error_exact,
+            pm(err_mc, 5),
+            c.value_exact,
+            c.value_lecture,
+            pm(val_mc, 3),
+            c.gap_exact,
+            pm(gap_mc, 3)
+        )?;
+        csv.row(&[
+            c.epsilon.to_string(),
+            c.gamma.to_string(),
+            c.gap_lecture.to_string(),
+            c.error_exact.to_string(),
+            err_mc.0.to_string(),
+            err_mc.1.to_string(),
+            format!("{}", ce as f64 / seeds as f64),
+            c.value_exact.to_string(),
+            c.value_lecture.to_string(),
+            val_mc.0.to_string(),
+            val_mc.1.to_string(),
+            format!("{}", cv as f64 / seeds as f64),
+            c.gap_exact.to_string(),
+            gap_mc.0.to_string(),
+            gap_mc.1.to_string(),
+            seeds.to_string(),
+        ]);
+        exact_pts.push((c.gap_lecture, c.gap_exact));
+        lecture_pts.push((c.gap_lecture, c.gap_lecture));
+        mc_pts.push((c.gap_lecture, gap_mc.0));
+        mc_band.push(gap_mc.1);
+        err_exact_pts.push((c.epsilon, c.error_exact));
+        err_mc_pts.push((c.epsilon, err_mc.0));
+        err_band.push(err_mc.1);
+    }
+    let bc = &first.bc;
+    writeln!(
+        md,
+        "\nLargest |error exact − ε| = {worst_err:.1e}; largest |V^π̂ exact − lecture| = {worst_val:.1e}. \
+         The 99% intervals contained the exact error in {cover_e}/{cover_n} and the exact value in \
+         {cover_v}/{cover_n} (cell, seed) pairs.\n"
+    )?;
+    writeln!(
+        md,
+        "**Real BC** (tabular ERM on {} expert episodes of {} steps): training samples per state \
+         s0 / s1 / s2 = {} / {} / **{}** — s2 never appears in BC's data. Learned policy {:?} (a1 = 0, \
+         a2 = 1), expert {:?}, training error {}: BC copies the expert where it has data, and its \
+         action at s2 is only the class's fallback, never checked against the expert.\n",
+        first.config.bc_episodes,
+        first.config.bc_horizon,
+        bc.state_counts[0],
+        bc.state_counts[1],
+        bc.state_counts[2],
+        bc.policy,
+        bc.expert,
+        bc.train_error
+    )?;
+    writeln!(md, "![value gap](value_gap.png)\n\n![supervised error](supervised_error.png)")?;
+    // Sort by the x value so that lines read left to right.
+    let sort = |pts: &mut Vec<(f64, f64)>, band: Option<&mut Vec<f64>>| {
+        let mut idx: Vec<usize> = (0..pts.len()).collect();
+        idx.sort_by(|&a, &b| pts[a].0.total_cmp(&pts[b].0));
+        let p2: Vec<_> = idx.iter().map(|&i| pts[i]).collect();
+        if let Some(b) = band {
+            let b2: Vec<_> = idx.iter().map(|&i| b[i]).collect();
+            *b = b2;
+        }
+        *pts = p2;
+    };
+    sort(&mut exact_pts, None);
+    sort(&mut lecture_pts, None);
+    sort(&mut mc_pts, Some(&mut mc_band));
+    write_plot(
+        &dir.path("value_gap"),
+        &Chart {
+            title: "Distribution shift: value gap of the cloned policy",
+            x_label: "lecture's bound εγ/(1−γ)² (reward units)",
+            y_label: "V*(s0) − V^π̂(s0) (reward units)",
+            x_scale: Scale::Log,
+            y_scale: Scale::Log,
+        },
+        &[
+            Series::line("exact (policy evaluation)", exact_pts),
+            Series { band: Some(mc_band), ..Series::line(format!("Monte-Carlo, mean ± std over {seeds} seeds"), mc_pts) },
+            Series { dashed: true, ..Series::line("y = εγ/(1−γ)² (lecture)", lecture_pts) },
+        ],
+    )?;
+    sort(&mut err_exact_pts, None);
+    sort(&mut err_mc_pts, Some(&mut err_band));
+    let eps_line = err_exact_pts.iter().map(|&(e, _)| (e, e)).collect();
+    write_plot(
+        &dir.path("supervised_error"),
+        &Chart {
+            title: "Supervised error of π̂ under the expert's distribution d^π*_s0",
+            x_label: "ε",
+            y_label: "E_{s∼d^π*} P(π̂(s) ≠ π*(s))",
+            x_scale: Scale::Log,
+            y_scale: Scale::Log,
+        },
+        &[
+            Series::line("exact (all γ)", err_exact_pts),
+            Series { band: Some(err_band), ..Series::line(format!("Monte-Carlo, mean ± std over {seeds} seeds"), err_mc_pts) },
+            Series { dashed: true, ..Series::line("y = ε (lecture)", eps_line) },
+        ],
+    )?;
+    let summary = json!({
+        "experiment": "distribution-shift",
+        "cells": first.cells.len(),
+        "seeds": seeds,
+        "max_abs_error_minus_epsilon": worst_err,
+        "max_abs_value_minus_lecture": worst_val,
+        "error_ci_coverage": cover_e as f64 / cover_n as f64,
+        "value_ci_coverage": cover_v as f64 / cover_n as f64,
+        "bc_state_counts": bc.state_counts,
+        "out": dir.root(),
+    });
+    finish(args, dir, md, csv, summary)
+}
+
+fn compounding_error_cmd(args: &Args, dir: &RunDir) -> Result<()> {
+    let cfg = CompoundingErrorConfig {
+        seeds: args.seeds.unwrap_or(CompoundingErrorConfig::default().seeds),
+        seed: args.seed,
+        ..CompoundingErrorConfig::default()
+    };
+    let pb = progress_bar(cfg.horizons.len() * cfg.seeds, "compounding-error");
+    let r = compounding_error::run(&cfg, &mut |d, _| pb.set_position(d as u64))?;
+    pb.finish_and_clear();
+    let mut md = String::new();
+    writeln!(md, "# Compounding error: BC's O(εT²) against DAgger's O(εT)\n")?;
+    writeln!(md, "Command: `{}`\n", command_line())?;
+    writeln!(
+        md,
+        "`Tightrope-v0` (half-width {}, gust probability ε = {}); learner: tabular ERM over the \
+         position; {} expert labels per learner and horizon (DAgger: round 0 from the expert + {} \
+         rounds); cost J = expected steps off the centre in T steps, computed exactly; \
+         gap = J(π̂) − J(π*), mean ± std over {} seeds.\n",
+        cfg.half_width, cfg.gust_prob, cfg.labels, cfg.dagger_rounds, cfg.seeds
+    )?;
+    writeln!(md, "| T | labels | BC train error | BC gap | DAgger gap | εT²/2 | εT |")?;
+    writeln!(md, "|---|---|---|---|---|---|---|")?;
+    let mut csv = Csv::new(&[
+        "horizon",
+        "labels",
+        "bc_train_error",
+        "bc_gap_mean",
+        "bc_gap_std",
+        "dagger_gap_mean",
+        "dagger_gap_std",
+        "eps_t2",
+        "eps_t",
+        "seeds",
+    ]);
+    let (mut bc_pts, mut bc_band, mut dg_pts, mut dg_band, mut bc_fit_pts, mut dg_fit_pts) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
+    for row in &r.rows {
+        writeln!(
+            md,
+            "| {} | {} | {:.5} | {} | {} | {:.4} | {:.4} |",
+            row.horizon,
+            row.labels,
+            row.bc_train_error,
+            pm(row.bc_gap, 4),
+            pm(row.dagger_gap, 4),
+            row.eps_t2 / 2.0,
+            row.eps_t
+        )?;
+        csv.row(&[
+            row.horizon.to_string(),
+            row.labels.to_string(),
+            row.bc_train_error.to_string(),
+            row.bc_gap.0.to_string(),
+            row.bc_gap.1.to_string(),
+            row.dagger_gap.0.to_string(),
+            row.dagger_gap.1.to_string(),
+            row.eps_t2.to_string(),
+            row.eps_t.to_string(),
+            cfg.seeds.to_string(),
+        ]);
+        let t = row.horizon as f64;
+        bc_pts.push((t, row.bc_gap.0));
+        bc_band.push(row.bc_gap.1);
+        dg_pts.push((t, row.dagger_gap.0));
+        dg_band.push(row.dagger_gap.1);
+        bc_fit_pts.push((t, (r.bc_fit.intercept + r.bc_fit.slope * t.ln()).exp()));
+        dg_fit_pts.push((t, (r.dagger_fit.intercept + r.dagger_fit.slope * t.ln()).exp()));
+    }
+    let (b, d) = (&r.bc_fit, &r.dagger_fit);
+    writeln!(
+        md,
+        "\nFitted exponents (least squares of ln gap on ln T over all {} (seed, T) points, 95% interval): \
+         **BC {:.3} [{:.3}, {:.3}]**, **DAgger {:.3} [{:.3}, {:.3}]**. The gaps are exact expectations, \
+         so the seeds differ only in the data each learner saw; the intervals measure how far the \
+         points are from a straight line (BC bends below T² once εT approaches 1).\n",
+        b.n, b.slope, b.slope_lo, b.slope_hi, d.slope, d.slope_lo, d.slope_hi
+    )?;
+    writeln!(md, "![cost gap against horizon](gap_vs_horizon.png)")?;
+    write_plot(
+        &dir.path("gap_vs_horizon"),
+        &Chart {
+            title: "Compounding error on Tightrope-v0",
+            x_label: "horizon T (steps)",
+            y_label: "cost gap J(π̂) − J(π*) (steps off the centre)",
+            x_scale: Scale::Log,
+            y_scale: Scale::Log,
+        },
+        &[
+            Series { band: Some(bc_band), ..Series::line("BC (mean ± std)", bc_pts) },
+            Series { band: Some(dg_band), ..Series::line("DAgger (mean ± std)", dg_pts) },
+            Series { dashed: true, ..Series::line(format!("BC fit ∝ T^{:.2}", b.slope), bc_fit_pts) },
+            Series { dashed: true, ..Series::line(format!("DAgger fit ∝ T^{:.2}", d.slope), dg_fit_pts) },
+        ],
+    )?;
+    let summary = json!({
+        "experiment": "compounding-error",
+        "bc_exponent": r.bc_exponent(),
+        "bc_exponent_ci": [b.slope_lo, b.slope_hi],
+        "dagger_exponent": r.dagger_exponent(),
+        "dagger_exponent_ci": [d.slope_lo, d.slope_hi],
+        "horizons": cfg.horizons,
+        "bc_gap_mean": r.rows.iter().map(|x| x.bc_gap.0).collect::<Vec<_>>(),
+        "dagger_gap_mean": r.rows.iter().map(|x| x.dagger_gap.0).collect::<Vec<_>>(),
+        "seeds": cfg.seeds,
+        "out": dir.root(),
+    });
+    finish(args, dir, md, csv, summary)
+}
+
+fn dagger_regret_cmd(args: &Args, dir: &RunDir) -> Result<()> {
+    let base = DaggerRegretConfig::default();
+    let mut cfg = DaggerRegretConfig {
+        env: args.env.clone().unwrap_or(base.env.clone()),
+        seeds: args.seeds.unwrap_or(base.seeds),
+        ..base
+    };
+    cfg.dagger.seed = args.seed;
+    let pb = progress_bar(cfg.seeds, "dagger-regret");
+    let r = dagger_regret::run(&cfg, &mut |d, _| pb.set_position(d as u64))?;
+    pb.finish_and_clear();
+    let n = cfg.dagger.rounds;
+    let col = |f: &dyn Fn(&dagger_regret::DaggerRun) -> &Vec<f64>, i: usize| -> (f64, f64) {
+        ms(&r.runs.iter().map(|run| f(run)[i]).collect::<Vec<_>>())
+    };
+    let mut md = String::new();
+    writeln!(md, "# DAgger as online learning: average regret per round on {}\n", cfg.env)?;
+    writeln!(md, "Command: `{}`\n", command_line())?;
+    writeln!(
+        md,
+        "Tabular ERM learner; round 0 = {e} expert episodes, then {n} rounds of {e} episodes of \
+         π̂_i (ERM on all earlier rounds), labelled by the expert. Online loss ℓ_i(π̂_i) = 0-1 loss \
+         of π̂_i on round i's new data; average regret after n rounds = (1/n)Σ ℓ_i(π̂_i) − \
+         min_π (1/n)Σ ℓ_i(π) (the best tabular policy in hindsight). BC plays its policy (ERM on \
+         round 0) in every round. Mean ± std over {} seeds.\n",
+        cfg.seeds,
+        e = cfg.dagger.episodes_per_round
+    )?;
+    writeln!(md, "| round | DAgger ℓ_i(π̂_i) | DAgger avg regret | DAgger return | BC ℓ_i(π_BC) | BC avg regret | BC return |")?;
+    writeln!(md, "|---|---|---|---|---|---|---|")?;
+    let mut csv = Csv::new(&[
+        "round",
+        "dagger_online_loss_mean",
+        "dagger_online_loss_std",
+        "dagger_avg_regret_mean",
+        "dagger_avg_regret_std",
+        "dagger_return_mean",
+        "bc_online_loss_mean",
+        "bc_avg_regret_mean",
+        "bc_avg_regret_std",
+        "bc_return_mean",
+        "seeds",
+    ]);
+    let (mut dg, mut dg_band, mut bcp, mut bc_band, mut dl, mut bl) = (vec![], vec![], vec![], vec![], vec![], vec![]);
+    for i in 0..n {
+        let l = col(&|x| &x.online_loss, i);
+        let rg = col(&|x| &x.avg_regret, i);
+        let ret = col(&|x| &x.round_return, i);
+        let bl_i = col(&|x| &x.bc_online_loss, i);
+        let brg = col(&|x| &x.bc_avg_regret, i);
+        let bret = col(&|x| &x.bc_round_return, i);
+        writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            i + 1,
+            pm(l, 4),
+            pm(rg, 4),
+            pm(ret, 2),
+            pm(bl_i, 4),
+            pm(brg, 4),
+            pm(bret, 2)
+        )?;
+        csv.row(&[
+            (i + 1).to_string(),
+            l.0.to_string(),
+            l.1.to_string(),
+            rg.0.to_string(),
+            rg.1.to_string(),
+            ret.0.to_string(),
+            bl_i.0.to_string(),
+            brg.0.to_string(),
+            brg.1.to_string(),
+            bret.0.to_string(),
+            cfg.seeds.to_string(),
+        ]);
+        let x = (i + 1) as f64;
+        dg.push((x, rg.0));
+        dg_band.push(rg.1);
+        bcp.push((x, brg.0));
+        bc_band.push(brg.1);
+        dl.push((x, l.0));
+        bl.push((x, bl_i.0));
+    }
+    let expert_ret = ms(&r.runs.iter().map(|x| x.expert_return).collect::<Vec<_>>());
+    let bc_train = ms(&r.runs.iter().map(|x| x.bc_train_error).collect::<Vec<_>>());
+    let hind = ms(&r.runs.iter().map(|x| x.hindsight_loss).collect::<Vec<_>>());
+    writeln!(
+        md,
+        "\nExpert return {}; BC's training error (on the expert's states) {}; DAgger's best policy in \
+         hindsight has average loss {} over the {n} rounds.\n",
+        pm(expert_ret, 2),
+        pm(bc_train, 4),
+        pm(hind, 4)
+    )?;
+    writeln!(md, "![average regret](avg_regret.png)\n\n![online loss](online_loss.png)")?;
+    write_plot(
+        &dir.path("avg_regret"),
+        &Chart {
+            title: &format!("Average regret per round on {}", cfg.env),
+            x_label: "round n",
+            y_label: "average regret R_n / n (0-1 loss)",
+            x_scale: Scale::Linear,
+            y_scale: Scale::Linear,
+        },
+        &[
+            Series { band: Some(dg_band), ..Series::line("DAgger (mean ± std)", dg) },
+            Series { band: Some(bc_band), ..Series::line("BC, never updated (mean ± std)", bcp) },
+        ],
+    )?;
+    write_plot(
+        &dir.path("online_loss"),
+        &Chart {
+            title: &format!("Online loss on each round's new data, {}", cfg.env),
+            x_label: "round i",
+            y_label: "ℓ_i(π̂_i): 0-1 loss on the states π̂_i visits",
+            x_scale: Scale::Linear,
+            y_scale: Scale::Linear,
+        },
+        &[Series::line("DAgger π̂_i", dl), Series::line("BC π_BC", bl)],
+    )?;
+    let last = |f: &dyn Fn(&dagger_regret::DaggerRun) -> &Vec<f64>| col(f, n - 1).0;
+    let summary = json!({
+        "experiment": "dagger-regret",
+        "env": cfg.env,
+        "rounds": n,
+        "seeds": cfg.seeds,
+        "dagger_avg_regret_final": last(&|x| &x.avg_regret),
+        "bc_avg_regret_final": last(&|x| &x.bc_avg_regret),
+        "dagger_avg_regret": r.runs.iter().map(|x| x.avg_regret.clone()).collect::<Vec<_>>(),
+        "out": dir.root(),
+    });
+    finish(args, dir, md, csv, summary)
+}
