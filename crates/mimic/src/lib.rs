@@ -17,5 +17,6 @@ pub mod approx;
 pub mod data;
 pub mod online;
 pub mod experts;
+pub mod schedule;
 pub mod eval;
 pub mod experiments;
