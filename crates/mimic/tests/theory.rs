@@ -130,6 +130,24 @@ fn compounding_error_default_exponents() {
 }
 
 #[test]
+fn ftrl_average_regret_is_below_its_bound() {
+    use mimic::online::experiment::{ftrl_regret, FtrlRegretConfig};
+    // Quick grid (T = 10, 100, 1000; 3 seeds; seed 0): every game's regret below the theory's
+    // bound, so the average regret R_T/T is below bound/T, and it falls with T.
+    let r = ftrl_regret(&FtrlRegretConfig::quick()).unwrap();
+    for row in &r.rows {
+        let t = row.horizon as f64;
+        assert!(row.max_regret <= row.bound, "{row:?}");
+        assert!(row.average_regret.mean <= row.bound / t, "{row:?}");
+    }
+    for w in r.rows.windows(2) {
+        if (w[0].learner, w[0].adversary) == (w[1].learner, w[1].adversary) {
+            assert!(w[1].average_regret.mean < w[0].average_regret.mean, "{:?} then {:?}", w[0], w[1]);
+        }
+    }
+}
+
+#[test]
 fn dagger_average_regret_vanishes_and_bc_s_does_not() {
     let cfg = DaggerRegretConfig::quick();
     let r = dagger_regret::run(&cfg, &mut |_, _| {}).unwrap();

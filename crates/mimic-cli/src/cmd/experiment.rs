@@ -8,7 +8,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use mimic::experiments::compounding_error::{self, CompoundingErrorConfig};
 use mimic::experiments::dagger_regret::{self, DaggerRegretConfig};
 use mimic::experiments::distribution_shift::{self, DistributionShiftConfig};
@@ -24,6 +24,8 @@ pub enum Name {
     DistributionShift,
     /// BC's O(εT²) against DAgger's O(εT) on Tightrope-v0, with fitted exponents.
     CompoundingError,
+    /// FTRL and OGD against each adversary: regret and regret/√T against T, with the bounds.
+    FtrlRegret,
     /// DAgger as online learning: average regret per round, next to BC.
     DaggerRegret,
 }
@@ -33,6 +35,7 @@ impl Name {
         match self {
             Name::DistributionShift => "distribution-shift",
             Name::CompoundingError => "compounding-error",
+            Name::FtrlRegret => "ftrl-regret",
             Name::DaggerRegret => "dagger-regret",
         }
     }
@@ -48,7 +51,7 @@ pub struct Args {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Seeds (default: 5 Monte-Carlo repetitions for distribution-shift, 20 for
-    /// compounding-error, 10 for dagger-regret).
+    /// compounding-error, 5 games for ftrl-regret, 10 for dagger-regret).
     #[arg(long)]
     seeds: Option<usize>,
     /// First seed.
@@ -66,13 +69,8 @@ pub struct Args {
 }
 
 fn progress_bar(total: usize, what: &str) -> ProgressBar {
-    let pb = ProgressBar::new(total as u64);
-    pb.set_style(
-        ProgressStyle::with_template("{msg:>20} [{bar:40}] {pos}/{len} ({elapsed})")
-            .expect("a valid template")
-            .progress_chars("=> "),
-    );
-    pb.set_message(what.to_string());
+    let pb = crate::progress::bar(total as u64, what);
+    pb.set_message(String::new());
     pb
 }
 
@@ -101,6 +99,7 @@ pub fn run(args: Args) -> Result<()> {
     match args.name {
         Name::DistributionShift => distribution_shift_cmd(&args, &dir),
         Name::CompoundingError => compounding_error_cmd(&args, &dir),
+        Name::FtrlRegret => ftrl_regret_cmd(&args, &dir),
         Name::DaggerRegret => dagger_regret_cmd(&args, &dir),
     }
 }
@@ -550,6 +549,142 @@ fn dagger_regret_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         "dagger_avg_regret_final": last(&|x| &x.avg_regret),
         "bc_avg_regret_final": last(&|x| &x.bc_avg_regret),
         "dagger_avg_regret": r.runs.iter().map(|x| x.avg_regret.clone()).collect::<Vec<_>>(),
+        "out": dir.root(),
+    });
+    finish(args, dir, md, csv, summary)
+}
+
+fn ftrl_regret_cmd(args: &Args, dir: &RunDir) -> Result<()> {
+    use mimic::online::experiment::{ftrl_regret, FtrlRegretConfig, LearnerKind};
+    let cfg = FtrlRegretConfig {
+        n_seeds: args.seeds.unwrap_or(FtrlRegretConfig::default().n_seeds),
+        seed: args.seed,
+        ..FtrlRegretConfig::standard()
+    };
+    // ftrl_regret runs as one call: the bar shows the games to play, finished at once.
+    let games = cfg.learners.len() * cfg.adversaries.len() * cfg.horizons.len();
+    let pb = progress_bar(games, "ftrl-regret");
+    let r = ftrl_regret(&cfg)?;
+    pb.set_position(games as u64);
+    pb.finish_and_clear();
+    let name = |l: LearnerKind| if l == LearnerKind::Ftrl { "FTRL" } else { "OGD" };
+    let adv = |a| serde_json::to_value(a).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
+    let mut md = String::new();
+    writeln!(md, "# FTRL and OGD are no-regret: R_T = O(√T)\n")?;
+    writeln!(md, "Command: `{}`\n", command_line())?;
+    writeln!(
+        md,
+        "Online linear regression with squared loss in d = {}, decisions in the ball ‖θ‖ ≤ {}, inputs \
+         ‖x‖ ≤ {}, labels |y| ≤ {}; R_T = Σ_t ℓ_t(θ_t) − min_θ Σ_t ℓ_t(θ); bounds: FTRL λD² + TG²/(2λ) \
+         (λ tuned to T), OGD 3DG√T. Mean ± std over {} games per cell.\n",
+        cfg.dim, cfg.radius, cfg.x_max, cfg.y_max, cfg.n_seeds
+    )?;
+    writeln!(md, "| learner | adversary | T | R_T | R_T/√T | R_T/T | bound | bound/T |")?;
+    writeln!(md, "|---|---|---|---|---|---|---|---|")?;
+    let mut csv = Csv::new(&[
+        "learner",
+        "adversary",
+        "horizon",
+        "regret_mean",
+        "regret_std",
+        "regret_over_sqrt_t_mean",
+        "regret_over_sqrt_t_std",
+        "average_regret_mean",
+        "max_regret",
+        "bound",
+        "seeds",
+    ]);
+    let mut below = true;
+    for row in &r.rows {
+        let t = row.horizon as f64;
+        below &= row.max_regret <= row.bound;
+        writeln!(
+            md,
+            "| {} | {} | {} | {:.3} ± {:.3} | {:.4} ± {:.4} | {:.5} | {:.2} | {:.5} |",
+            name(row.learner),
+            adv(row.adversary),
+            row.horizon,
+            row.regret.mean,
+            row.regret.std,
+            row.regret_over_sqrt_t.mean,
+            row.regret_over_sqrt_t.std,
+            row.average_regret.mean,
+            row.bound,
+            row.bound / t
+        )?;
+        csv.row(&[
+            name(row.learner).to_string(),
+            adv(row.adversary),
+            row.horizon.to_string(),
+            row.regret.mean.to_string(),
+            row.regret.std.to_string(),
+            row.regret_over_sqrt_t.mean.to_string(),
+            row.regret_over_sqrt_t.std.to_string(),
+            row.average_regret.mean.to_string(),
+            row.max_regret.to_string(),
+            row.bound.to_string(),
+            cfg.n_seeds.to_string(),
+        ]);
+    }
+    writeln!(
+        md,
+        "\nEvery game's regret is {} its bound.\n\n![regret](regret.png)\n\n![regret over sqrt T](regret_over_sqrt_t.png)",
+        if below { "below" } else { "NOT always below" }
+    )?;
+    let mut regret_series = Vec::new();
+    let mut scaled_series = Vec::new();
+    for &l in &cfg.learners {
+        for &a in &cfg.adversaries {
+            let rows: Vec<_> = r.rows.iter().filter(|x| x.learner == l && x.adversary == a).collect();
+            let label = format!("{} vs {}", name(l), adv(a));
+            regret_series.push(Series {
+                band: Some(rows.iter().map(|x| x.regret.std).collect()),
+                ..Series::line(label.clone(), rows.iter().map(|x| (x.horizon as f64, x.regret.mean.max(1e-6))).collect())
+            });
+            scaled_series.push(Series {
+                band: Some(rows.iter().map(|x| x.regret_over_sqrt_t.std).collect()),
+                ..Series::line(label, rows.iter().map(|x| (x.horizon as f64, x.regret_over_sqrt_t.mean)).collect())
+            });
+        }
+        let rows: Vec<_> = r.rows.iter().filter(|x| x.learner == l && x.adversary == cfg.adversaries[0]).collect();
+        regret_series.push(Series {
+            dashed: true,
+            ..Series::line(format!("{} bound", name(l)), rows.iter().map(|x| (x.horizon as f64, x.bound)).collect())
+        });
+        scaled_series.push(Series {
+            dashed: true,
+            ..Series::line(
+                format!("{} bound / √T", name(l)),
+                rows.iter().map(|x| (x.horizon as f64, x.bound / (x.horizon as f64).sqrt())).collect(),
+            )
+        });
+    }
+    write_plot(
+        &dir.path("regret"),
+        &Chart {
+            title: "Regret of FTRL and OGD against three adversaries",
+            x_label: "horizon T (rounds)",
+            y_label: "regret R_T (squared-loss units)",
+            x_scale: Scale::Log,
+            y_scale: Scale::Log,
+        },
+        &regret_series,
+    )?;
+    write_plot(
+        &dir.path("regret_over_sqrt_t"),
+        &Chart {
+            title: "Regret / √T: flat or falling means O(√T)",
+            x_label: "horizon T (rounds)",
+            y_label: "R_T / √T",
+            x_scale: Scale::Log,
+            y_scale: Scale::Linear,
+        },
+        &scaled_series,
+    )?;
+    let summary = json!({
+        "experiment": "ftrl-regret",
+        "all_below_bound": below,
+        "rows": r.rows,
         "out": dir.root(),
     });
     finish(args, dir, md, csv, summary)

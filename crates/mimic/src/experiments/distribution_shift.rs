@@ -141,7 +141,7 @@ pub struct Cell {
     pub value_mc_std: f64,
     /// Normal interval of the Monte-Carlo value, `[low, high]`.
     pub value_ci: [f64; 2],
-    /// Whether `value_exact` lies in `value_ci`.
+    /// Whether `value_exact` lies in `value_ci`, widened by `truncation_tol` (the truncation bias).
     pub value_in_ci: bool,
     /// Exact value gap `V*(s0) − V^{π̂}(s0)`.
     pub gap_exact: f64,
@@ -289,7 +289,8 @@ fn run_cell(cfg: &DistributionShiftConfig, index: usize, epsilon: f64, gamma: f6
         value_mc,
         value_mc_std,
         value_ci: [value_mc - half, value_mc + half],
-        value_in_ci: (value_exact - value_mc).abs() <= half,
+        // The truncated returns fall short of the infinite sum by at most γ^H/(1−γ) ≤ truncation_tol.
+        value_in_ci: (value_exact - value_mc).abs() <= half + cfg.truncation_tol,
         gap_exact: v_star - value_exact,
         gap_lecture: epsilon * gamma / (1.0 - gamma).powi(2),
         gap_mc: v_star - value_mc,
