@@ -38,8 +38,16 @@ fn distribution_shift_monte_carlo_agrees_within_its_interval() {
     let cfg = DistributionShiftConfig { seed: 0, ..DistributionShiftConfig::quick() };
     let r = distribution_shift::run(&cfg, &mut |_, _| {}).unwrap();
     for c in &r.cells {
-        assert!(c.error_in_ci, "error: exact {} not in {:?} (ε={}, γ={})", c.error_exact, c.error_ci, c.epsilon, c.gamma);
-        assert!(c.value_in_ci, "value: exact {} not in {:?} (ε={}, γ={})", c.value_exact, c.value_ci, c.epsilon, c.gamma);
+        assert!(
+            c.error_in_ci,
+            "error: exact {} not in {:?} (ε={}, γ={})",
+            c.error_exact, c.error_ci, c.epsilon, c.gamma
+        );
+        assert!(
+            c.value_in_ci,
+            "value: exact {} not in {:?} (ε={}, γ={})",
+            c.value_exact, c.value_ci, c.epsilon, c.gamma
+        );
         // The intervals are not vacuous: narrower than the quantity's whole range.
         assert!(c.error_ci[1] - c.error_ci[0] < 0.1, "{c:?}");
         assert!(c.value_ci[1] - c.value_ci[0] < 0.5 * c.v_star, "{c:?}");
@@ -61,8 +69,11 @@ fn behavior_cloning_never_sees_s2() {
 #[test]
 fn tightrope_satisfies_the_env_contract() {
     for seed in [0, 1] {
-        check_env(&|| mimic::envs::make("Tightrope-v0").unwrap(), &CheckConfig { seed, ..CheckConfig::default() })
-            .unwrap_or_else(|e| panic!("{e}"));
+        check_env(
+            &|| mimic::envs::make("Tightrope-v0").unwrap(),
+            &CheckConfig { seed, ..CheckConfig::default() },
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
         // With frequent gusts (and falls) too.
         check_env(
             &|| Box::new(mimic::env::TimeLimit::new(Tightrope::new(3, 0.3).unwrap(), 50)),
@@ -105,7 +116,13 @@ fn compounding_error_quick_bc_is_worse_and_grows_faster() {
         // Same labels for both learners, and BC's supervised error is about ε.
         assert!(row.labels <= cfg.labels && row.labels > cfg.labels / 2, "{row:?}");
         assert!((row.bc_train_error - cfg.gust_prob).abs() < 3.0 * cfg.gust_prob, "{row:?}");
-        assert!(row.bc_gap.0 > row.dagger_gap.0, "T = {}: BC {:?} DAgger {:?}", row.horizon, row.bc_gap, row.dagger_gap);
+        assert!(
+            row.bc_gap.0 > row.dagger_gap.0,
+            "T = {}: BC {:?} DAgger {:?}",
+            row.horizon,
+            row.bc_gap,
+            row.dagger_gap
+        );
     }
     // Even at this scale the exponents separate (seed 0, 3 seeds, T = 10..100, ε = 0.005).
     assert!(r.bc_exponent() > 1.6, "BC exponent {}", r.bc_exponent());

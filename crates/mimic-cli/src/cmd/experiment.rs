@@ -77,13 +77,7 @@ fn progress_bar(total: usize, what: &str) -> ProgressBar {
 /// The command line as it was typed (for `results.md`).
 fn command_line() -> String {
     let mut parts = vec!["mimic".to_string()];
-    parts.extend(std::env::args().skip(1).map(|a| {
-        if a.contains(' ') {
-            format!("'{a}'")
-        } else {
-            a
-        }
-    }));
+    parts.extend(std::env::args().skip(1).map(|a| if a.contains(' ') { format!("'{a}'") } else { a }));
     parts.join(" ")
 }
 
@@ -275,7 +269,10 @@ fn distribution_shift_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         },
         &[
             Series::line("exact (policy evaluation)", exact_pts),
-            Series { band: Some(mc_band), ..Series::line(format!("Monte-Carlo, mean ± std over {seeds} seeds"), mc_pts) },
+            Series {
+                band: Some(mc_band),
+                ..Series::line(format!("Monte-Carlo, mean ± std over {seeds} seeds"), mc_pts)
+            },
             Series { dashed: true, ..Series::line("y = εγ/(1−γ)² (lecture)", lecture_pts) },
         ],
     )?;
@@ -293,7 +290,10 @@ fn distribution_shift_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         },
         &[
             Series::line("exact (all γ)", err_exact_pts),
-            Series { band: Some(err_band), ..Series::line(format!("Monte-Carlo, mean ± std over {seeds} seeds"), err_mc_pts) },
+            Series {
+                band: Some(err_band),
+                ..Series::line(format!("Monte-Carlo, mean ± std over {seeds} seeds"), err_mc_pts)
+            },
             Series { dashed: true, ..Series::line("y = ε (lecture)", eps_line) },
         ],
     )?;
@@ -463,7 +463,8 @@ fn dagger_regret_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         "bc_return_mean",
         "seeds",
     ]);
-    let (mut dg, mut dg_band, mut bcp, mut bc_band, mut dl, mut bl) = (vec![], vec![], vec![], vec![], vec![], vec![]);
+    let (mut dg, mut dg_band, mut bcp, mut bc_band, mut dl, mut bl) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
     for i in 0..n {
         let l = col(&|x| &x.online_loss, i);
         let rg = col(&|x| &x.avg_regret, i);
@@ -568,7 +569,8 @@ fn ftrl_regret_cmd(args: &Args, dir: &RunDir) -> Result<()> {
     pb.set_position(games as u64);
     pb.finish_and_clear();
     let name = |l: LearnerKind| if l == LearnerKind::Ftrl { "FTRL" } else { "OGD" };
-    let adv = |a| serde_json::to_value(a).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
+    let adv =
+        |a| serde_json::to_value(a).ok().and_then(|v| v.as_str().map(str::to_string)).unwrap_or_default();
     let mut md = String::new();
     writeln!(md, "# FTRL and OGD are no-regret: R_T = O(√T)\n")?;
     writeln!(md, "Command: `{}`\n", command_line())?;
@@ -639,17 +641,27 @@ fn ftrl_regret_cmd(args: &Args, dir: &RunDir) -> Result<()> {
             let label = format!("{} vs {}", name(l), adv(a));
             regret_series.push(Series {
                 band: Some(rows.iter().map(|x| x.regret.std).collect()),
-                ..Series::line(label.clone(), rows.iter().map(|x| (x.horizon as f64, x.regret.mean.max(1e-6))).collect())
+                ..Series::line(
+                    label.clone(),
+                    rows.iter().map(|x| (x.horizon as f64, x.regret.mean.max(1e-6))).collect(),
+                )
             });
             scaled_series.push(Series {
                 band: Some(rows.iter().map(|x| x.regret_over_sqrt_t.std).collect()),
-                ..Series::line(label, rows.iter().map(|x| (x.horizon as f64, x.regret_over_sqrt_t.mean)).collect())
+                ..Series::line(
+                    label,
+                    rows.iter().map(|x| (x.horizon as f64, x.regret_over_sqrt_t.mean)).collect(),
+                )
             });
         }
-        let rows: Vec<_> = r.rows.iter().filter(|x| x.learner == l && x.adversary == cfg.adversaries[0]).collect();
+        let rows: Vec<_> =
+            r.rows.iter().filter(|x| x.learner == l && x.adversary == cfg.adversaries[0]).collect();
         regret_series.push(Series {
             dashed: true,
-            ..Series::line(format!("{} bound", name(l)), rows.iter().map(|x| (x.horizon as f64, x.bound)).collect())
+            ..Series::line(
+                format!("{} bound", name(l)),
+                rows.iter().map(|x| (x.horizon as f64, x.bound)).collect(),
+            )
         });
         scaled_series.push(Series {
             dashed: true,

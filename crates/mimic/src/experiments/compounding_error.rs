@@ -62,7 +62,14 @@ impl Default for CompoundingErrorConfig {
 impl CompoundingErrorConfig {
     /// A reduced run for the fast tests: three horizons over a decade, 3 seeds, ε = 0.005.
     pub fn quick() -> Self {
-        Self { horizons: vec![10, 30, 100], labels: 4_000, dagger_rounds: 4, seeds: 3, gust_prob: 5e-3, ..Self::default() }
+        Self {
+            horizons: vec![10, 30, 100],
+            labels: 4_000,
+            dagger_rounds: 4,
+            seeds: 3,
+            gust_prob: 5e-3,
+            ..Self::default()
+        }
     }
 
     fn check(&self) -> Result<(), ExperimentError> {
@@ -71,7 +78,10 @@ impl CompoundingErrorConfig {
             return bad(format!("need at least two positive horizons, got {:?}", self.horizons));
         }
         if self.seeds == 0 || self.dagger_rounds == 0 {
-            return bad(format!("seeds {} and dagger_rounds {} must be positive", self.seeds, self.dagger_rounds));
+            return bad(format!(
+                "seeds {} and dagger_rounds {} must be positive",
+                self.seeds, self.dagger_rounds
+            ));
         }
         let t_max = *self.horizons.iter().max().expect("non-empty");
         if self.labels < (self.dagger_rounds + 1) * t_max {
@@ -138,9 +148,13 @@ impl CompoundingErrorResult {
 
 /// Fit `ln y = c + k ln x` on the points with `y > 0`.
 fn log_log_fit(points: &[(f64, f64)], what: &str) -> Result<LineFit, ExperimentError> {
-    let (x, y): (Vec<f64>, Vec<f64>) = points.iter().filter(|p| p.1 > 0.0).map(|&(t, g)| (t.ln(), g.ln())).unzip();
+    let (x, y): (Vec<f64>, Vec<f64>) =
+        points.iter().filter(|p| p.1 > 0.0).map(|&(t, g)| (t.ln(), g.ln())).unzip();
     fit_line(&x, &y).ok_or_else(|| {
-        ExperimentError::Config(format!("{what}: too few positive gaps at distinct horizons for a fit ({})", x.len()))
+        ExperimentError::Config(format!(
+            "{what}: too few positive gaps at distinct horizons for a fit ({})",
+            x.len()
+        ))
     })
 }
 
@@ -165,7 +179,8 @@ pub fn run(
         for k in 0..cfg.seeds {
             let seed = cfg.seed.wrapping_add(k as u64).wrapping_mul(7919).wrapping_add(t as u64);
             // DAgger: round 0 (m expert episodes) + R rounds of m episodes.
-            let dc = DaggerConfig { rounds: cfg.dagger_rounds, episodes_per_round: m, expert_gamma: 0.99, seed };
+            let dc =
+                DaggerConfig { rounds: cfg.dagger_rounds, episodes_per_round: m, expert_gamma: 0.99, seed };
             let run = run_dagger(&mut env, &expert, &dc)?;
             // BC: the same number of labels, all from the expert: (R+1)·m expert episodes.
             let mut seeds = crate::rng::split(seed, "compounding-error/bc");

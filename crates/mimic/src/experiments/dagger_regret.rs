@@ -167,7 +167,11 @@ fn average_regrets(rounds: &[TabularErm], played: &[Vec<usize>]) -> (Vec<f64>, V
 /// DAgger (Ross, Gordon & Bagnell 2011, Algorithm 3.1 with β_1 = 1, β_i = 0 after), recording the
 /// online-learning quantities of the module docs; BC is run alongside on the same number of
 /// rollouts per round.
-pub fn run_dagger(env: &mut dyn Simulator, expert: &Expert, cfg: &DaggerConfig) -> Result<DaggerRun, ExperimentError> {
+pub fn run_dagger(
+    env: &mut dyn Simulator,
+    expert: &Expert,
+    cfg: &DaggerConfig,
+) -> Result<DaggerRun, ExperimentError> {
     let spec = env.spec().clone();
     if spec.observation_space.n().is_none() || spec.action_space.n().is_none() {
         return Err(ExperimentError::Config(format!(
@@ -253,7 +257,11 @@ impl Default for DaggerRegretConfig {
 impl DaggerRegretConfig {
     /// A small run for tests.
     pub fn quick() -> Self {
-        Self { dagger: DaggerConfig { rounds: 8, episodes_per_round: 20, ..DaggerConfig::default() }, seeds: 3, ..Self::default() }
+        Self {
+            dagger: DaggerConfig { rounds: 8, episodes_per_round: 20, ..DaggerConfig::default() },
+            seeds: 3,
+            ..Self::default()
+        }
     }
 }
 
@@ -270,7 +278,10 @@ pub struct DaggerRegretResult {
 }
 
 /// Run DAgger (and BC beside it) for every seed. `progress(done, total)` after each seed.
-pub fn run(cfg: &DaggerRegretConfig, progress: &mut dyn FnMut(usize, usize)) -> Result<DaggerRegretResult, ExperimentError> {
+pub fn run(
+    cfg: &DaggerRegretConfig,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<DaggerRegretResult, ExperimentError> {
     if cfg.seeds == 0 {
         return Err(ExperimentError::Config("seeds must be positive".into()));
     }

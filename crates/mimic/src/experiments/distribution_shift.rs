@@ -100,7 +100,10 @@ impl DistributionShiftConfig {
             return bad(format!("truncation_tol {} is not in (0, 1)", self.truncation_tol));
         }
         if self.bc_episodes == 0 || self.bc_horizon == 0 {
-            return bad(format!("bc_episodes {} and bc_horizon {} must be positive", self.bc_episodes, self.bc_horizon));
+            return bad(format!(
+                "bc_episodes {} and bc_horizon {} must be positive",
+                self.bc_episodes, self.bc_horizon
+            ));
         }
         Ok(())
     }
@@ -219,12 +222,18 @@ fn sample_action(row: &[f64], rng: &mut crate::rng::Rng) -> usize {
 }
 
 /// One cell: exact numbers and Monte-Carlo estimates.
-fn run_cell(cfg: &DistributionShiftConfig, index: usize, epsilon: f64, gamma: f64) -> Result<Cell, ExperimentError> {
+fn run_cell(
+    cfg: &DistributionShiftConfig,
+    index: usize,
+    epsilon: f64,
+    gamma: f64,
+) -> Result<Cell, ExperimentError> {
     let env0 = DistributionShift::new();
     let mdp = env0.mdp().clone();
     let na = mdp.n_actions();
-    let pi_hat = DistributionShift::bc_policy(epsilon, gamma)
-        .ok_or_else(|| ExperimentError::Config(format!("no lecture policy for ε = {epsilon}, γ = {gamma}")))?;
+    let pi_hat = DistributionShift::bc_policy(epsilon, gamma).ok_or_else(|| {
+        ExperimentError::Config(format!("no lecture policy for ε = {epsilon}, γ = {gamma}"))
+    })?;
     let dp = DpConfig::default();
 
     // (a) E_{s∼d^{π*}_{s0}} E_{a∼π̂(·|s)} 1(a ≠ π*(s)), exactly.
@@ -332,7 +341,9 @@ pub fn run(
         let vs = value_iteration(&mdp, g, &DpConfig::default())?.v;
         let ve = evaluate_deterministic(&mdp, &EXPERT, g, &DpConfig::default())?;
         if vs.iter().zip(&ve).any(|(a, b)| (a - b).abs() > 1e-6 * (1.0 + a.abs())) {
-            return Err(ExperimentError::Config(format!("the expert is not optimal at γ = {g}: {ve:?} vs {vs:?}")));
+            return Err(ExperimentError::Config(format!(
+                "the expert is not optimal at γ = {g}: {ve:?} vs {vs:?}"
+            )));
         }
     }
     let cells_todo = cfg.cells();
@@ -366,7 +377,11 @@ mod tests {
     fn bad_config_is_an_error() {
         let cfg = DistributionShiftConfig { gammas: vec![1.0], ..DistributionShiftConfig::quick() };
         assert!(matches!(run(&cfg, &mut |_, _| {}), Err(ExperimentError::Config(_))));
-        let cfg = DistributionShiftConfig { epsilons: vec![0.6], gammas: vec![0.5], ..DistributionShiftConfig::quick() };
+        let cfg = DistributionShiftConfig {
+            epsilons: vec![0.6],
+            gammas: vec![0.5],
+            ..DistributionShiftConfig::quick()
+        };
         assert!(run(&cfg, &mut |_, _| {}).is_err());
     }
 }

@@ -207,15 +207,23 @@ pub fn fit_line(x: &[f64], y: &[f64]) -> Option<LineFit> {
     let sse: f64 = x.iter().zip(y).map(|(a, b)| (b - intercept - slope * a).powi(2)).sum();
     let slope_se = (sse / (nf - 2.0) / sxx).sqrt();
     let t = t975(n - 2);
-    Some(LineFit { slope, intercept, slope_se, slope_lo: slope - t * slope_se, slope_hi: slope + t * slope_se, n })
+    Some(LineFit {
+        slope,
+        intercept,
+        slope_se,
+        slope_lo: slope - t * slope_se,
+        slope_hi: slope + t * slope_se,
+        n,
+    })
 }
 
 /// The 97.5% quantile of Student's t with `df` degrees of freedom (table to 30, then the
 /// normal's 1.96 plus the first correction term `(z³ + z)/(4 df)`).
 fn t975(df: usize) -> f64 {
     const T: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
-        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
+        2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
+        2.045, 2.042,
     ];
     match df {
         0 => f64::INFINITY,
@@ -292,7 +300,8 @@ mod tests {
     #[test]
     fn line_fit_interval_covers_a_noisy_slope() {
         let x: Vec<f64> = (0..20).map(|i| i as f64).collect();
-        let y: Vec<f64> = x.iter().map(|v| 1.5 * v + if (*v as usize) % 2 == 0 { 0.3 } else { -0.3 }).collect();
+        let y: Vec<f64> =
+            x.iter().map(|v| 1.5 * v + if (*v as usize) % 2 == 0 { 0.3 } else { -0.3 }).collect();
         let f = fit_line(&x, &y).unwrap();
         assert!(f.slope_lo < 1.5 && 1.5 < f.slope_hi, "{f:?}");
         assert!(fit_line(&[1.0, 1.0, 1.0], &[1.0, 2.0, 3.0]).is_none());

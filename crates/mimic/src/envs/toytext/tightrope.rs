@@ -237,7 +237,10 @@ impl Env for Tightrope {
         check_obs_buffer(&self.spec, obs)?;
         check_action(&self.spec, action)?;
         if !self.started {
-            return Err(EnvError::NeedsReset { env: self.spec.id.clone(), what: "step() called before reset()" });
+            return Err(EnvError::NeedsReset {
+                env: self.spec.id.clone(),
+                what: "step() called before reset()",
+            });
         }
         let a = action.as_discrete().expect("checked against a Discrete space");
         // x' = clamp(x + (a − 1) + g, −K, K); fallen (|x| = K) is absorbing.
