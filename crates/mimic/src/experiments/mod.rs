@@ -27,12 +27,18 @@ pub enum ExperimentError {
     /// A configuration value out of its range.
     #[error("config: {0}")]
     Config(String),
-    /// The environment failed.
+    /// The environment failed (boxed: `EnvError` is large).
     #[error(transparent)]
-    Env(#[from] crate::env::EnvError),
+    Env(Box<crate::env::EnvError>),
     /// Dynamic programming failed.
     #[error(transparent)]
     Dp(#[from] crate::algos::dp::DpError),
+}
+
+impl From<crate::env::EnvError> for ExperimentError {
+    fn from(e: crate::env::EnvError) -> Self {
+        ExperimentError::Env(Box::new(e))
+    }
 }
 
 /// The tabular policy class over `Discrete(n_obs)` observations, trained by ERM of the 0-1 loss.

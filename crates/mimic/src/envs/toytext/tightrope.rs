@@ -194,10 +194,10 @@ impl Tightrope {
         let mut w = vec![0.0; n];
         let mut v = [vec![0.0; n], vec![0.0; n]];
         for _ in 0..horizon {
-            for g in 0..2u8 {
-                for i in 0..n {
-                    let x = i as i64 - k;
-                    v[g as usize][i] = (0..3)
+            for (g, vg) in v.iter_mut().enumerate() {
+                for (i, vgi) in vg.iter_mut().enumerate() {
+                    let (x, g) = (i as i64 - k, g as u8);
+                    *vgi = (0..3)
                         .map(|a| {
                             let x2 = self.next_x(x, a, g);
                             (x2 != 0) as u8 as f64 + w[(x2 + k) as usize]
@@ -205,8 +205,8 @@ impl Tightrope {
                         .fold(f64::INFINITY, f64::min);
                 }
             }
-            for i in 0..n {
-                w[i] = (1.0 - eps) * v[0][i] + eps * v[1][i];
+            for (i, wi) in w.iter_mut().enumerate() {
+                *wi = (1.0 - eps) * v[0][i] + eps * v[1][i];
             }
         }
         w[self.centre()]
