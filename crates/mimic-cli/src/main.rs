@@ -34,6 +34,8 @@ enum Command {
     Dagger(cmd::imitate::DaggerArgs),
     /// The main job on built-in defaults (see README).
     Demo(cmd::demo::Args),
+    /// Run one of the lecture's experiments (distribution-shift, compounding-error, dagger-regret).
+    Experiment(cmd::experiment::Args),
 }
 
 fn main() {
@@ -47,6 +49,7 @@ fn main() {
         Command::Bc(a) => cmd::imitate::bc(a),
         Command::Dagger(a) => cmd::imitate::dagger(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Experiment(a) => cmd::experiment::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -19,3 +19,4 @@ pub mod online;
 pub mod experts;
 pub mod schedule;
 pub mod eval;
+pub mod experiments;
