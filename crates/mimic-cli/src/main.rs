@@ -27,6 +27,12 @@ enum Command {
     Solve(cmd::solve::Args),
     /// The main job on built-in defaults (see README).
     Demo(cmd::demo::Args),
+    /// Train an agent into a run folder (sarsa, q-learning, expected-sarsa).
+    Train(cmd::train::Args),
+    /// Estimate the state values of a fixed policy (mc, td, lstd); exact comparison on tabular envs.
+    Predict(cmd::predict::Args),
+    /// Evaluate the policy of a run folder.
+    Eval(cmd::eval::Args),
 }
 
 fn main() {
@@ -37,6 +43,9 @@ fn main() {
         Command::Inspect(a) => cmd::inspect::run(a),
         Command::Solve(a) => cmd::solve::run(a),
         Command::Demo(a) => cmd::demo::run(a),
+        Command::Train(a) => cmd::train::run(a),
+        Command::Predict(a) => cmd::predict::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

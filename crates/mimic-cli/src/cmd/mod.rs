@@ -2,9 +2,12 @@
 
 pub mod demo;
 pub mod envs;
+pub mod eval;
 pub mod inspect;
+pub mod predict;
 pub mod rollout;
 pub mod solve;
+pub mod train;
 
 use anyhow::Result;
 use serde::Serialize;

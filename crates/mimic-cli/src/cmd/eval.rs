@@ -1,0 +1,55 @@
+//! `mimic eval --run DIR`: evaluate the policy a run folder holds, whatever made it.
+//!
+//! The run's `run.toml` names the algorithm (`RunInfo.algo`); each kind of run has its own loader
+//! and evaluator. Value-based runs (`sarsa`, `q-learning`, `expected-sarsa`) act greedily in their
+//! learned Q function. Other kinds (dqn, bc, dagger, ...) are added here as arms of the match.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Result};
+
+use crate::output::RunDir;
+
+/// Arguments of `mimic eval`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The run folder (made by `mimic train ... --out DIR`).
+    #[arg(long)]
+    run: PathBuf,
+    /// Evaluation episodes.
+    #[arg(long, default_value_t = 100)]
+    episodes: usize,
+    /// Seed of the first episode's reset; episode k resets with seed + k. Default: the run's seed
+    /// + 1000000 (episodes not seen in training).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The run kinds `mimic eval` knows.
+const KNOWN: &str = "sarsa, q-learning, expected-sarsa";
+
+pub fn run(args: Args) -> Result<()> {
+    let dir = RunDir::open(&args.run)?;
+    let info = dir.info()?;
+    let seed = args.seed.unwrap_or(info.seed.wrapping_add(1_000_000));
+    match info.algo.as_str() {
+        a if super::train::value::Method::from_name(a).is_some() => {
+            let r = super::train::value::evaluate(
+                &info,
+                &super::train::value::EvalArgs { run: &dir, episodes: args.episodes, seed },
+            )?;
+            if args.json {
+                return super::print_json(&r);
+            }
+            r.print();
+            Ok(())
+        }
+        other => bail!(
+            "run {} was made by '{other}', which `mimic eval` cannot evaluate; it evaluates runs of: {KNOWN}",
+            args.run.display()
+        ),
+    }
+}

@@ -1,0 +1,640 @@
+//! `mimic train sarsa|q-learning|expected-sarsa`: classical value-based control with a tabular or
+//! linear approximator (`mimic::algos::{sarsa, q_learning, expected_sarsa}`), into a run folder.
+//!
+//! The run folder gets `run.toml` (RunInfo), `config.toml` (the resolved
+//! `mimic::algos::common::ControlConfig`), `metrics.csv` (per episode: episode, return, length,
+//! terminated, ε, α), `weights.safetensors` (the approximator's parameters as one f64 tensor `q`,
+//! with the approximator spec, bounds, number of actions, observation space and env in the
+//! metadata, checked on load) and `curve.png`/`curve.svg` (the learning curve). At the end the
+//! greedy policy is run once from `reset(seed)`; on a tabular env with a grid layout its path and
+//! its policy are drawn on the map.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use mimic::algos::common::{ControlConfig, EpisodeStats, TrainLog};
+use mimic::algos::{expected_sarsa, q_learning, sarsa};
+use mimic::approx::{build_q, BoundsSpec, FeatureSpec, QFunction};
+use mimic::env::tabular::{GridLayout, TabularMdp};
+use mimic::env::{Action, Env, EnvSpec, Space};
+use serde::Serialize;
+
+use crate::output::{mean_std, Csv, RunDir, RunInfo};
+use crate::plot::{write_plot, Chart, Scale, Series};
+
+/// The keys of `ControlConfig` (for `--config` and `--set`).
+pub const CONTROL_FIELDS: &[&str] = &["episodes", "gamma", "alpha", "epsilon", "clock", "seed"];
+
+/// The presets `--preset` names.
+const PRESETS: &str = "default, cliff-walking, mountain-car-tiles";
+
+/// Name of the weights file in a run folder.
+pub const WEIGHTS_FILE: &str = "weights.safetensors";
+
+/// The `format` entry of the weights' metadata.
+const WEIGHTS_FORMAT: &str = "mimic.qfunction.v1";
+
+/// Which TD control algorithm.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// `mimic::algos::sarsa`
+    Sarsa,
+    /// `mimic::algos::q_learning`
+    QLearning,
+    /// `mimic::algos::expected_sarsa`
+    ExpectedSarsa,
+}
+
+impl Method {
+    /// The name in `run.toml` and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Sarsa => "sarsa",
+            Method::QLearning => "q-learning",
+            Method::ExpectedSarsa => "expected-sarsa",
+        }
+    }
+
+    /// The method a `run.toml` names, if it is one of these.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Method::Sarsa, Method::QLearning, Method::ExpectedSarsa].into_iter().find(|m| m.name() == name)
+    }
+
+    fn train(
+        self,
+        cfg: &ControlConfig,
+        env: &mut dyn Env,
+        q: &mut dyn QFunction,
+        rng: &mut mimic::rng::Rng,
+        on_episode: impl FnMut(&EpisodeStats),
+    ) -> Result<TrainLog, mimic::algos::AlgoError> {
+        match self {
+            Method::Sarsa => sarsa::train(cfg, env, q, rng, on_episode),
+            Method::QLearning => q_learning::train(cfg, env, q, rng, on_episode),
+            Method::ExpectedSarsa => expected_sarsa::train(cfg, env, q, rng, on_episode),
+        }
+    }
+}
+
+/// Arguments of `mimic train sarsa|q-learning|expected-sarsa`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Environment id (see `mimic envs`); its action space must be Discrete.
+    #[arg(long)]
+    env: String,
+    /// Approximator: tabular, tiles:TILINGSxK1x...xKd[:HASH], fourier:ORDER[:scaled], poly:DEGREE,
+    /// rbf:N[:sigma=S][:norm].
+    #[arg(long, default_value = "tabular")]
+    approx: String,
+    /// Observation bounds for scaling Box features, one entry per dimension, LOW:HIGH or _ (keep
+    /// the space's bound), e.g. `_,-3:3,_,-3.5:3.5` for CartPole.
+    #[arg(long)]
+    bounds: Option<String>,
+    /// Episodes (the config's `episodes`).
+    #[arg(long)]
+    episodes: Option<usize>,
+    /// Seed: the env's first reset (the config's `seed`) and the exploration generator.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// The run folder to create.
+    #[arg(long)]
+    out: PathBuf,
+    /// Base config: default, cliff-walking (S&B Example 6.6) or mountain-car-tiles (S&B §10.1).
+    /// Default: cliff-walking on CliffWalking envs, mountain-car-tiles on MountainCar-v0 with
+    /// tiles, else default (ControlConfig::default()).
+    #[arg(long)]
+    preset: Option<String>,
+    /// A TOML file of ControlConfig keys (episodes, gamma, alpha, epsilon, clock, seed) laid over
+    /// the preset.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one config key, e.g. `--set alpha=const:0.5 --set gamma=0.9` (after --config).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Replace an existing non-empty run folder.
+    #[arg(long)]
+    force: bool,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Serialize)]
+struct Report {
+    algo: String,
+    env: String,
+    approx: String,
+    q: String,
+    episodes: usize,
+    seed: u64,
+    steps: u64,
+    seconds: f64,
+    steps_per_second: f64,
+    mean_return_last_100: f64,
+    std_return_last_100: f64,
+    mean_length_last_100: f64,
+    final_greedy_return: f64,
+    final_greedy_length: usize,
+    /// how the greedy episode ended: terminated, truncated, or capped (step cap, no time limit)
+    final_greedy_end: String,
+    /// states of the greedy episode, start first (tabular envs)
+    path: Option<Vec<usize>>,
+    path_map: Option<String>,
+    policy_map: Option<String>,
+    out: String,
+}
+
+/// The preset `name` names.
+fn preset(name: &str) -> Result<ControlConfig> {
+    Ok(match name {
+        "default" => ControlConfig::default(),
+        "cliff-walking" => ControlConfig::cliff_walking(),
+        "mountain-car-tiles" => ControlConfig::mountain_car_tiles(),
+        other => bail!("unknown preset '{other}'; presets: {PRESETS}"),
+    })
+}
+
+/// The preset used when `--preset` is not given.
+fn auto_preset(env: &str, spec: &FeatureSpec) -> &'static str {
+    if env.starts_with("CliffWalking") {
+        "cliff-walking"
+    } else if env == "MountainCar-v0" && matches!(spec, FeatureSpec::Tiles { .. }) {
+        "mountain-car-tiles"
+    } else {
+        "default"
+    }
+}
+
+/// A library approximator error, with the flag that fixes a bounds problem.
+pub fn with_flag(e: mimic::approx::ApproxError) -> anyhow::Error {
+    match e {
+        mimic::approx::ApproxError::Bounds(_) => anyhow::anyhow!("{e}; pass the bounds with --bounds"),
+        e => e.into(),
+    }
+}
+
+/// The number of discrete actions, or an error saying what would work.
+pub fn n_actions(spec: &EnvSpec) -> Result<usize> {
+    match &spec.action_space {
+        Space::Discrete(d) => Ok(d.n()),
+        other => bail!(
+            "{} has action space {other}; Sarsa, Q-learning and Expected Sarsa need a Discrete action \
+             space (e.g. MountainCar-v0 instead of MountainCarContinuous-v0, or CartPole-v1)",
+            spec.id
+        ),
+    }
+}
+
+pub fn run(method: Method, args: Args) -> Result<()> {
+    // Check everything before touching the run folder.
+    let mut env = super::super::make_env(&args.env)?;
+    let spec_env = env.spec().clone();
+    let approx: FeatureSpec = args.approx.parse()?;
+    let bounds: Option<BoundsSpec> = args.bounds.as_deref().map(str::parse).transpose()?;
+    let n = n_actions(&spec_env)?;
+    let mut q = build_q(&approx, &spec_env.observation_space, n, bounds.as_ref()).map_err(with_flag)?;
+    let preset_name = args.preset.clone().unwrap_or_else(|| auto_preset(&args.env, &approx).to_string());
+    let mut flags: Vec<(&str, String)> = Vec::new();
+    if let Some(e) = args.episodes {
+        flags.push(("episodes", e.to_string()));
+    }
+    if let Some(s) = args.seed {
+        flags.push(("seed", s.to_string()));
+    }
+    let cfg: ControlConfig =
+        super::resolve_config(&preset(&preset_name)?, CONTROL_FIELDS, args.config.as_deref(), &flags, &args.set)?;
+
+    // A run of zero episodes checks the config (γ, schedules) and the env's actions against q.
+    let check = ControlConfig { episodes: 0, ..cfg.clone() };
+    method.train(&check, &mut *env, &mut *q, &mut mimic::rng::split(0, "check"), |_| {})?;
+
+    let run = RunDir::create(&args.out, args.force)?;
+    run.write_info(&RunInfo::new(method.name(), &args.env, cfg.seed))?;
+    run.write_toml("config.toml", &cfg)?;
+
+    // Train, one progress tick per episode with the running mean return of the last 100.
+    let pb = crate::progress::bar(cfg.episodes as u64, "episodes");
+    let mut episodes: Vec<EpisodeStats> = Vec::with_capacity(cfg.episodes);
+    let mut rng = mimic::rng::split(cfg.seed, &format!("train:{}", method.name()));
+    let started = Instant::now();
+    let log = method
+        .train(&cfg, &mut *env, &mut *q, &mut rng, |s| {
+            episodes.push(*s);
+            let tail = &episodes[episodes.len().saturating_sub(100)..];
+            let avg = tail.iter().map(|e| e.ret).sum::<f64>() / tail.len() as f64;
+            pb.set_message(format!("return {:.1} (mean of last {} {avg:.1})", s.ret, tail.len()));
+            pb.inc(1);
+        })
+        .with_context(|| format!("training {} on {}", method.name(), args.env))?;
+    pb.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+
+    // metrics.csv
+    let mut csv = Csv::new(&["episode", "return", "length", "terminated", "epsilon", "alpha"]);
+    for e in &episodes {
+        csv.row(&[
+            e.episode.to_string(),
+            e.ret.to_string(),
+            e.length.to_string(),
+            e.terminated.to_string(),
+            e.epsilon.to_string(),
+            e.alpha.to_string(),
+        ]);
+    }
+    run.write("metrics.csv", csv.as_str().as_bytes())?;
+    // weights.safetensors
+    let bytes = weights_bytes(&*q, &approx, bounds.as_ref(), &spec_env, method.name())?;
+    run.write(WEIGHTS_FILE, &bytes)?;
+    // curve.png / curve.svg
+    plot_curve(&run.path("curve"), &format!("{} on {} ({approx})", method.name(), args.env), &log.returns)?;
+
+    // The final greedy policy, once from reset(seed), on a fresh env.
+    let mut eval_env = super::super::make_env(&args.env)?;
+    let tabular = eval_env.tabular().cloned();
+    let mut path = tabular.as_ref().map(|_| Vec::new());
+    let g = greedy_episode(&mut *eval_env, &mut *q, Some(cfg.seed), step_cap(&spec_env, tabular.as_ref()), path.as_mut())?;
+    let (policy_map, path_map) = match &tabular {
+        Some(mdp) => {
+            let policy = greedy_policy(&mut *q, mdp.n_states())?;
+            (mdp.render_policy(&policy), path.as_deref().and_then(|p| render_path(mdp, &policy, p)))
+        }
+        None => (None, None),
+    };
+
+    let tail = &log.returns[log.returns.len().saturating_sub(100)..];
+    let tail_len: Vec<f64> = log.lengths[log.lengths.len().saturating_sub(100)..].iter().map(|&l| l as f64).collect();
+    let (m, s) = mean_std(tail);
+    let report = Report {
+        algo: method.name().into(),
+        env: args.env.clone(),
+        approx: approx.to_string(),
+        q: q.name(),
+        episodes: log.returns.len(),
+        seed: cfg.seed,
+        steps: log.steps,
+        seconds,
+        steps_per_second: log.steps as f64 / seconds.max(1e-9),
+        mean_return_last_100: m,
+        std_return_last_100: s,
+        mean_length_last_100: mean_std(&tail_len).0,
+        final_greedy_return: g.ret,
+        final_greedy_length: g.length,
+        final_greedy_end: g.end.into(),
+        path,
+        path_map,
+        policy_map,
+        out: run.root().display().to_string(),
+    };
+    if args.json {
+        return super::super::print_json(&report);
+    }
+    println!(
+        "{} on {} with {} ({}): {} episodes, {} steps in {:.3} s ({:.0} steps/s)",
+        report.algo, report.env, report.approx, report.q, report.episodes, report.steps, report.seconds, report.steps_per_second
+    );
+    println!(
+        "last {} episodes: return {:.2} ± {:.2}, length {:.1}",
+        tail.len(),
+        report.mean_return_last_100,
+        report.std_return_last_100,
+        report.mean_length_last_100
+    );
+    println!(
+        "greedy policy from reset(seed={}): return {}, {} steps ({})",
+        report.seed, report.final_greedy_return, report.final_greedy_length, report.final_greedy_end
+    );
+    if let Some(m) = &report.path_map {
+        println!("greedy path:\n{m}");
+    }
+    if let Some(m) = &report.policy_map {
+        println!("greedy policy:\n{m}");
+    }
+    println!("wrote {}/{{run.toml, config.toml, metrics.csv, {WEIGHTS_FILE}, curve.png, curve.svg}}", report.out);
+    Ok(())
+}
+
+/// The learning curve: return per episode and its moving average over 100 episodes.
+fn plot_curve(stem: &Path, title: &str, returns: &[f64]) -> Result<()> {
+    let raw: Vec<(f64, f64)> = returns.iter().enumerate().map(|(i, &r)| (i as f64, r)).collect();
+    let window = 100.min(returns.len().max(1));
+    let mut sum = 0.0;
+    let mut avg = Vec::with_capacity(returns.len());
+    for (i, &r) in returns.iter().enumerate() {
+        sum += r;
+        if i >= window {
+            sum -= returns[i - window];
+        }
+        avg.push((i as f64, sum / (i + 1).min(window) as f64));
+    }
+    let chart = Chart { title, x_label: "episode", y_label: "return (undiscounted)", x_scale: Scale::Linear, y_scale: Scale::Linear };
+    write_plot(
+        stem,
+        &chart,
+        &[Series::line("return per episode", raw), Series::line(format!("moving average ({window} episodes)"), avg)],
+    )
+}
+
+/// How many steps a greedy episode may take: the env's time limit, else (no time limit, e.g.
+/// CliffWalking) 4 × the number of states for a tabular env (a greedy policy that does not reach
+/// a terminal state by then loops), else 10000.
+pub fn step_cap(spec: &EnvSpec, mdp: Option<&TabularMdp>) -> usize {
+    spec.max_episode_steps.unwrap_or_else(|| mdp.map(|m| 4 * m.n_states()).unwrap_or(10_000))
+}
+
+/// One greedy episode.
+pub struct Greedy {
+    /// Undiscounted return.
+    pub ret: f64,
+    /// Steps.
+    pub length: usize,
+    /// `terminated`, `truncated` (time limit) or `capped` (step cap).
+    pub end: &'static str,
+}
+
+/// Run `argmax_a q̂(s, a)` from `reset(seed)` for at most `cap` steps; push the visited state
+/// indices (Discrete observations) into `path`.
+pub fn greedy_episode(
+    env: &mut dyn Env,
+    q: &mut dyn QFunction,
+    seed: Option<u64>,
+    cap: usize,
+    mut path: Option<&mut Vec<usize>>,
+) -> Result<Greedy> {
+    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+    env.reset(seed, &mut obs)?;
+    let (mut ret, mut length) = (0.0, 0);
+    loop {
+        if let Some(p) = path.as_deref_mut() {
+            p.push(obs[0] as usize);
+        }
+        if length == cap {
+            return Ok(Greedy { ret, length, end: "capped" });
+        }
+        let a = q.greedy(&obs)?;
+        let step = env.step(&Action::Discrete(a), &mut obs)?;
+        ret += step.reward;
+        length += 1;
+        if step.done() {
+            if let Some(p) = path.as_deref_mut() {
+                p.push(obs[0] as usize);
+            }
+            return Ok(Greedy { ret, length, end: if step.terminated { "terminated" } else { "truncated" } });
+        }
+    }
+}
+
+/// The greedy action of every state of a tabular env.
+pub fn greedy_policy(q: &mut dyn QFunction, n_states: usize) -> Result<Vec<usize>> {
+    (0..n_states).map(|s| Ok(q.greedy(&[s as f32])?)).collect()
+}
+
+/// The map with the greedy action's arrow on every state the path leaves from; other cells show
+/// their own character (`.`, `S`, `C`, `G`, `H`, ...).
+pub fn render_path(mdp: &TabularMdp, policy: &[usize], path: &[usize]) -> Option<String> {
+    let layout: &GridLayout = mdp.layout()?;
+    let mut on = vec![false; mdp.n_states()];
+    // every state of the path but the last is left by the greedy action
+    for &s in &path[..path.len().saturating_sub(1)] {
+        *on.get_mut(s)? = true;
+    }
+    let mut out = String::new();
+    for r in 0..layout.rows() {
+        for c in 0..layout.cols() {
+            let s = r * layout.cols() + c;
+            let ch = layout.cells()[s];
+            out.push(if on[s] && !GridLayout::MARKED.contains(&ch) { layout.arrows()[policy[s]] } else { ch });
+        }
+        out.push('\n');
+    }
+    Some(out)
+}
+
+/// The weights file: the parameters as one f64 tensor `q` with a self-describing header.
+pub fn weights_bytes(
+    q: &dyn QFunction,
+    approx: &FeatureSpec,
+    bounds: Option<&BoundsSpec>,
+    env: &EnvSpec,
+    algo: &str,
+) -> Result<Vec<u8>> {
+    let n_actions = q.n_actions();
+    let params = q.params();
+    let (shape, layout) = match approx {
+        FeatureSpec::Tabular => (vec![params.len() / n_actions, n_actions], "state-major [n_states, n_actions]"),
+        _ => (vec![n_actions, params.len() / n_actions], "action-major [n_actions, n_features]"),
+    };
+    let data: Vec<u8> = params.iter().flat_map(|x| x.to_le_bytes()).collect();
+    let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F64, shape, &data)?;
+    let meta: HashMap<String, String> = [
+        ("format", WEIGHTS_FORMAT.to_string()),
+        ("approx", approx.to_string()),
+        ("bounds", bounds.map(|b| b.to_string()).unwrap_or_default()),
+        ("n_actions", n_actions.to_string()),
+        ("observation_space", env.observation_space.to_string()),
+        ("env", env.id.clone()),
+        ("algo", algo.to_string()),
+        ("layout", layout.to_string()),
+        ("q", q.name()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let raw = safetensors::serialize([("q", view)], Some(meta))?;
+    deterministic_header(&raw)
+}
+
+/// The same safetensors file with its JSON header's keys sorted (safetensors writes the metadata
+/// map in hash order, which differs between processes): same run, same bytes.
+fn deterministic_header(raw: &[u8]) -> Result<Vec<u8>> {
+    use std::collections::BTreeMap;
+    let n = u64::from_le_bytes(raw[..8].try_into().expect("8-byte length")) as usize;
+    let mut header: BTreeMap<String, serde_json::Value> = serde_json::from_slice(&raw[8..8 + n])?;
+    if let Some(m) = header.remove("__metadata__") {
+        let sorted: BTreeMap<String, String> = serde_json::from_value(m)?;
+        header.insert("__metadata__".into(), serde_json::to_value(sorted)?);
+    }
+    let mut h = serde_json::to_vec(&header)?;
+    // The data must start 8-byte aligned; safetensors pads the header with spaces.
+    while h.len() % 8 != 0 {
+        h.push(b' ');
+    }
+    let mut out = Vec::with_capacity(8 + h.len() + raw.len() - 8 - n);
+    out.extend_from_slice(&(h.len() as u64).to_le_bytes());
+    out.extend_from_slice(&h);
+    out.extend_from_slice(&raw[8 + n..]);
+    Ok(out)
+}
+
+/// Read `weights.safetensors` back into a Q function for `env`, checking the metadata (format,
+/// approximator, observation space, number of actions) and the tensor's dtype and shape.
+pub fn load_weights(path: &Path, env: &EnvSpec) -> Result<(Box<dyn QFunction>, FeatureSpec)> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let what = path.display();
+    let st = safetensors::SafeTensors::deserialize(&bytes).with_context(|| format!("{what} is not a safetensors file"))?;
+    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)?;
+    let meta = header.metadata().as_ref().with_context(|| format!("{what} has no metadata; it was not written by mimic train"))?;
+    let get = |k: &str| meta.get(k).with_context(|| format!("{what}: metadata has no '{k}' entry"));
+    if get("format")? != WEIGHTS_FORMAT {
+        bail!("{what}: format '{}' is not {WEIGHTS_FORMAT}", get("format")?);
+    }
+    let approx: FeatureSpec = get("approx")?.parse().with_context(|| format!("{what}: metadata 'approx'"))?;
+    let bounds: Option<BoundsSpec> = match get("bounds")?.as_str() {
+        "" => None,
+        b => Some(b.parse().with_context(|| format!("{what}: metadata 'bounds'"))?),
+    };
+    let space = get("observation_space")?;
+    if *space != env.observation_space.to_string() {
+        bail!("{what} was trained on observation space {space}, but {} has {}", env.id, env.observation_space);
+    }
+    let n: usize = get("n_actions")?.parse().with_context(|| format!("{what}: metadata 'n_actions'"))?;
+    if n != n_actions(env)? {
+        bail!("{what} has {n} actions, but {} has {}", env.id, env.action_space);
+    }
+    let mut q = build_q(&approx, &env.observation_space, n, bounds.as_ref())?;
+    let t = st.tensor("q").with_context(|| format!("{what} has no tensor 'q'"))?;
+    let want = q.params().len();
+    if t.dtype() != safetensors::Dtype::F64 || t.shape().iter().product::<usize>() != want || t.shape().len() != 2 {
+        bail!(
+            "{what}: tensor 'q' is {:?} {:?}, expected F64 with {want} entries for {approx} and {n} actions",
+            t.dtype(),
+            t.shape()
+        );
+    }
+    for (w, b) in q.params_mut().iter_mut().zip(t.data().chunks_exact(8)) {
+        *w = f64::from_le_bytes(b.try_into().expect("8-byte chunk"));
+    }
+    Ok((q, approx))
+}
+
+/// Arguments `mimic eval` passes on.
+pub struct EvalArgs<'a> {
+    /// The run folder.
+    pub run: &'a RunDir,
+    /// Episodes.
+    pub episodes: usize,
+    /// First reset seed (episode k: seed + k).
+    pub seed: u64,
+}
+
+/// What `mimic eval` reports for a value-based run.
+#[derive(Serialize)]
+pub struct EvalReport {
+    algo: String,
+    env: String,
+    approx: String,
+    episodes: usize,
+    seed: u64,
+    mean_return: f64,
+    std_return: f64,
+    min_return: f64,
+    max_return: f64,
+    mean_length: f64,
+    terminated: usize,
+    truncated: usize,
+    capped: usize,
+    policy_map: Option<String>,
+}
+
+/// Evaluate the greedy policy of a value-based run: `episodes` episodes, episode k reset with
+/// `seed + k`.
+pub fn evaluate(info: &RunInfo, args: &EvalArgs) -> Result<EvalReport> {
+    let mut env = super::super::make_env(&info.env)?;
+    let spec = env.spec().clone();
+    let (mut q, approx) = load_weights(&args.run.path(WEIGHTS_FILE), &spec)?;
+    let tabular = env.tabular().cloned();
+    let cap = step_cap(&spec, tabular.as_ref());
+    let (mut returns, mut lengths) = (Vec::with_capacity(args.episodes), Vec::with_capacity(args.episodes));
+    let (mut terminated, mut truncated, mut capped) = (0, 0, 0);
+    for k in 0..args.episodes {
+        let g = greedy_episode(&mut *env, &mut *q, Some(args.seed.wrapping_add(k as u64)), cap, None)?;
+        match g.end {
+            "terminated" => terminated += 1,
+            "truncated" => truncated += 1,
+            _ => capped += 1,
+        }
+        returns.push(g.ret);
+        lengths.push(g.length as f64);
+    }
+    let stats = mimic::eval::ReturnStats::from_returns(&returns, &lengths).context("--episodes 0: nothing to evaluate")?;
+    let policy_map = match &tabular {
+        Some(mdp) => mdp.render_policy(&greedy_policy(&mut *q, mdp.n_states())?),
+        None => None,
+    };
+    Ok(EvalReport {
+        algo: info.algo.clone(),
+        env: info.env.clone(),
+        approx: approx.to_string(),
+        episodes: stats.episodes,
+        seed: args.seed,
+        mean_return: stats.mean_return,
+        std_return: stats.std_return,
+        min_return: stats.min_return,
+        max_return: stats.max_return,
+        mean_length: stats.mean_length,
+        terminated,
+        truncated,
+        capped,
+        policy_map,
+    })
+}
+
+impl EvalReport {
+    /// The text form.
+    pub fn print(&self) {
+        println!(
+            "{} on {} with {}: greedy policy over {} episodes (seeds {}..): return {:.2} ± {:.2} (min {:.2}, max {:.2}), length {:.1}",
+            self.algo, self.env, self.approx, self.episodes, self.seed, self.mean_return, self.std_return, self.min_return, self.max_return, self.mean_length
+        );
+        println!("episodes terminated {}, truncated {}, capped {}", self.terminated, self.truncated, self.capped);
+        if let Some(m) = &self.policy_map {
+            println!("greedy policy:\n{m}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weights_round_trip_and_are_checked_on_load() {
+        let env = mimic::envs::make("MountainCar-v0").unwrap();
+        let spec = env.spec().clone();
+        let approx: FeatureSpec = "tiles:4x3x5".parse().unwrap();
+        let mut q = build_q(&approx, &spec.observation_space, 3, None).unwrap();
+        for (i, w) in q.params_mut().iter_mut().enumerate() {
+            *w = i as f64 * 0.25 - 3.0;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join(WEIGHTS_FILE);
+        std::fs::write(&p, weights_bytes(&*q, &approx, None, &spec, "sarsa").unwrap()).unwrap();
+        let (back, a) = load_weights(&p, &spec).unwrap();
+        assert_eq!(a, approx);
+        assert_eq!(back.params(), q.params());
+        // The same file for another env is refused with the reason.
+        let cp = mimic::envs::make("CartPole-v1").unwrap();
+        let e = load_weights(&p, cp.spec()).err().unwrap().to_string();
+        assert!(e.contains("observation space") && e.contains("CartPole-v1"), "{e}");
+        // A file without mimic's metadata is refused.
+        let data = vec![0u8; 8];
+        let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F64, vec![1], &data).unwrap();
+        std::fs::write(&p, safetensors::serialize([("q", view)], None).unwrap()).unwrap();
+        let e = load_weights(&p, &spec).err().unwrap().to_string();
+        assert!(e.contains("no metadata"), "{e}");
+    }
+
+    #[test]
+    fn path_is_drawn_on_the_map() {
+        let env = mimic::envs::make("FrozenLakeNotSlippery-v1").unwrap();
+        let mdp = env.tabular().unwrap();
+        // right, right, down, down, down, right from S
+        let mut policy = vec![0; 16];
+        for (s, a) in [(0, 2), (1, 2), (2, 1), (6, 1), (10, 1), (14, 2)] {
+            policy[s] = a;
+        }
+        let map = render_path(mdp, &policy, &[0, 1, 2, 6, 10, 14, 15]).unwrap();
+        assert_eq!(map, "→→↓F\nFH↓H\nFF↓H\nHF→G\n");
+    }
+}
