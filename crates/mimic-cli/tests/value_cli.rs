@@ -5,7 +5,11 @@ use std::path::Path;
 use std::process::{Command, Output};
 
 fn mimic(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mimic")).env("MIMIC_NO_PROGRESS", "1").args(args).output().expect("run mimic")
+    Command::new(env!("CARGO_BIN_EXE_mimic"))
+        .env("MIMIC_NO_PROGRESS", "1")
+        .args(args)
+        .output()
+        .expect("run mimic")
 }
 
 fn ok_json(args: &[&str]) -> serde_json::Value {
@@ -59,11 +63,16 @@ fn cliff_walking_sarsa_takes_the_safe_path_and_q_learning_the_cliff_edge() {
     assert!(pq[1..pq.len() - 1].iter().all(|&st| row(st) == 2), "Q-learning path {pq:?}");
     assert_eq!(q["final_greedy_return"], -13.0);
     // Sarsa's path leaves row 2 at once (24, above S) and comes back only above the goal (35).
-    assert!(ps.iter().all(|st| !(25..=34).contains(st)), "Sarsa path runs along the cliff: {ps:?}\n{}", sarsa["path_map"]);
+    assert!(
+        ps.iter().all(|st| !(25..=34).contains(st)),
+        "Sarsa path runs along the cliff: {ps:?}\n{}",
+        sarsa["path_map"]
+    );
     let gs = sarsa["final_greedy_return"].as_f64().unwrap();
     assert!((-19.0..-13.0).contains(&gs), "Sarsa greedy return {gs}");
     // Sarsa's online returns are better (S&B Figure 6.4).
-    let (os, oq) = (sarsa["mean_return_last_100"].as_f64().unwrap(), q["mean_return_last_100"].as_f64().unwrap());
+    let (os, oq) =
+        (sarsa["mean_return_last_100"].as_f64().unwrap(), q["mean_return_last_100"].as_f64().unwrap());
     assert!(os > oq, "online returns: Sarsa {os}, Q-learning {oq}");
     // The maps are drawn: the Q-learning path fills row 2 with arrows.
     let map = q["path_map"].as_str().unwrap();
@@ -74,7 +83,8 @@ fn cliff_walking_sarsa_takes_the_safe_path_and_q_learning_the_cliff_edge() {
     let e = ok_json(&["eval", "--run", s(&dir.path().join("q-learning")), "--episodes", "5", "--json"]);
     assert_eq!(e["mean_return"], -13.0);
     assert_eq!(e["terminated"], 5);
-    let e = ok_json(&["eval", "--run", s(&dir.path().join("sarsa")), "--episodes", "3", "--seed", "7", "--json"]);
+    let e =
+        ok_json(&["eval", "--run", s(&dir.path().join("sarsa")), "--episodes", "3", "--seed", "7", "--json"]);
     assert_eq!(e["mean_return"].as_f64().unwrap(), gs);
     assert_eq!(e["algo"], "sarsa");
 }
@@ -86,14 +96,25 @@ fn run_folder_contents_and_same_seed_same_run() {
     let base = ["train", "expected-sarsa", "--env", "FrozenLake-v1", "--episodes", "50", "--seed", "3"];
     for run in [&a, &b] {
         let mut args = base.to_vec();
-        args.extend(["--set", "gamma=0.95", "--set", "epsilon=linear:1.0:0.1:500", "--out", s(run), "--json"]);
+        args.extend([
+            "--set",
+            "gamma=0.95",
+            "--set",
+            "epsilon=linear:1.0:0.1:500",
+            "--out",
+            s(run),
+            "--json",
+        ]);
         let v = ok_json(&args);
         assert_eq!(v["episodes"], 50);
         assert_eq!(v["seed"], 3);
     }
     let metrics = std::fs::read_to_string(a.join("metrics.csv")).unwrap();
     assert_eq!(metrics, std::fs::read_to_string(b.join("metrics.csv")).unwrap(), "same seed, same run");
-    assert_eq!(std::fs::read(a.join("weights.safetensors")).unwrap(), std::fs::read(b.join("weights.safetensors")).unwrap());
+    assert_eq!(
+        std::fs::read(a.join("weights.safetensors")).unwrap(),
+        std::fs::read(b.join("weights.safetensors")).unwrap()
+    );
     let lines: Vec<&str> = metrics.lines().collect();
     assert_eq!(lines[0], "episode,return,length,terminated,epsilon,alpha");
     assert_eq!(lines.len(), 51);
@@ -108,7 +129,17 @@ fn run_folder_contents_and_same_seed_same_run() {
     assert_eq!(info["env"].as_str(), Some("FrozenLake-v1"));
     // config.toml as --config reproduces the run.
     let c = dir.path().join("c");
-    ok_json(&["train", "expected-sarsa", "--env", "FrozenLake-v1", "--config", s(&a.join("config.toml")), "--out", s(&c), "--json"]);
+    ok_json(&[
+        "train",
+        "expected-sarsa",
+        "--env",
+        "FrozenLake-v1",
+        "--config",
+        s(&a.join("config.toml")),
+        "--out",
+        s(&c),
+        "--json",
+    ]);
     assert_eq!(std::fs::read_to_string(c.join("metrics.csv")).unwrap(), metrics);
     // A non-empty run folder is not replaced without --force.
     let mut again = base.to_vec();
@@ -125,21 +156,56 @@ fn tile_coded_sarsa_on_mountain_car_trains_saves_and_evaluates() {
     // safetensors file and back; the greedy policy of episode 0 replays as in training.
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("mc");
-    let v = ok_json(&["train", "sarsa", "--env", "MountainCar-v0", "--approx", "tiles:8x8x8", "--episodes", "20", "--out", s(&run), "--json"]);
+    let v = ok_json(&[
+        "train",
+        "sarsa",
+        "--env",
+        "MountainCar-v0",
+        "--approx",
+        "tiles:8x8x8",
+        "--episodes",
+        "20",
+        "--out",
+        s(&run),
+        "--json",
+    ]);
     assert_eq!(v["q"], "linear(tiles:8x8x8, 3 actions)");
     assert!(v["path"].is_null() && v["policy_map"].is_null());
     assert_eq!(v["steps"].as_u64().unwrap(), 20 * 200, "the first 20 episodes all time out");
-    let cfg: toml::Table = toml::from_str(&std::fs::read_to_string(run.join("config.toml")).unwrap()).unwrap();
+    let cfg: toml::Table =
+        toml::from_str(&std::fs::read_to_string(run.join("config.toml")).unwrap()).unwrap();
     assert_eq!(cfg["alpha"]["value"].as_float(), Some(0.5 / 8.0), "the mountain-car-tiles preset");
     let e = ok_json(&["eval", "--run", s(&run), "--episodes", "1", "--seed", "0", "--json"]);
     assert_eq!(e["mean_return"], v["final_greedy_return"]);
     assert_eq!(e["approx"], "tiles:8x8x8");
     // Fourier features on CartPole need bounds for the unbounded velocities.
-    let e = err_text(&["train", "q-learning", "--env", "CartPole-v1", "--approx", "fourier:3", "--out", s(&dir.path().join("cp"))]);
+    let e = err_text(&[
+        "train",
+        "q-learning",
+        "--env",
+        "CartPole-v1",
+        "--approx",
+        "fourier:3",
+        "--out",
+        s(&dir.path().join("cp")),
+    ]);
     assert!(e.contains("bound") && e.contains("--bounds"), "{e}");
     let v = ok_json(&[
-        "train", "q-learning", "--env", "CartPole-v1", "--approx", "fourier:2", "--bounds", "_,-3:3,_,-3.5:3.5",
-        "--episodes", "5", "--set", "alpha=const:0.001", "--out", s(&dir.path().join("cp")), "--json",
+        "train",
+        "q-learning",
+        "--env",
+        "CartPole-v1",
+        "--approx",
+        "fourier:2",
+        "--bounds",
+        "_,-3:3,_,-3.5:3.5",
+        "--episodes",
+        "5",
+        "--set",
+        "alpha=const:0.001",
+        "--out",
+        s(&dir.path().join("cp")),
+        "--json",
     ]);
     assert_eq!(v["episodes"], 5);
     let e = ok_json(&["eval", "--run", s(&dir.path().join("cp")), "--episodes", "2", "--json"]);
@@ -156,7 +222,10 @@ fn bad_input_is_a_clear_error_and_creates_no_run_folder() {
     };
     // An approximator that cannot apply: why, and what would work.
     let e = train("sarsa", "CliffWalking-v0", "tiles:8x8x8");
-    assert!(e.contains("cannot be used with observation space Discrete(48)") && e.contains("use tabular"), "{e}");
+    assert!(
+        e.contains("cannot be used with observation space Discrete(48)") && e.contains("use tabular"),
+        "{e}"
+    );
     let e = train("sarsa", "MountainCar-v0", "tabular");
     assert!(e.contains("tabular needs a Discrete observation space") && e.contains("tiles:"), "{e}");
     let e = train("q-learning", "MountainCar-v0", "tiles:8x8x8x8");
@@ -170,12 +239,34 @@ fn bad_input_is_a_clear_error_and_creates_no_run_folder() {
     assert!(e.contains("tiles:TILINGSxK1x...xKd"), "{e}");
     let e = train("sarsa", "MountainCar-v0", "linear");
     assert!(e.contains("unknown approximator 'linear'") && e.contains("tabular, tiles:"), "{e}");
-    let e = err_text(&["train", "sarsa", "--env", "MountainCar-v0", "--approx", "rbf:4", "--bounds", "0:1,x", "--out", o]);
+    let e = err_text(&[
+        "train",
+        "sarsa",
+        "--env",
+        "MountainCar-v0",
+        "--approx",
+        "rbf:4",
+        "--bounds",
+        "0:1,x",
+        "--out",
+        o,
+    ]);
     assert!(e.contains("'x'") && e.contains("LOW:HIGH"), "{e}");
     // Config keys.
     let e = err_text(&["train", "sarsa", "--env", "CliffWalking-v0", "--set", "epsilom=0.2", "--out", o]);
     assert!(e.contains("'epsilom'") && e.contains("episodes, gamma, alpha, epsilon, clock, seed"), "{e}");
-    let e = err_text(&["train", "sarsa", "--env", "CliffWalking-v0", "--set", "gamma=2", "--episodes", "1", "--out", o]);
+    let e = err_text(&[
+        "train",
+        "sarsa",
+        "--env",
+        "CliffWalking-v0",
+        "--set",
+        "gamma=2",
+        "--episodes",
+        "1",
+        "--out",
+        o,
+    ]);
     assert!(e.contains("gamma = 2"), "{e}");
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "alpha = 0.1\nlearning_rate = 3\n").unwrap();
@@ -187,14 +278,36 @@ fn bad_input_is_a_clear_error_and_creates_no_run_folder() {
     // predict: the same messages.
     let e = err_text(&["predict", "td", "--env", "FrozenLake-v1", "--approx", "poly:2"]);
     assert!(e.contains("use tabular for Discrete spaces"), "{e}");
-    let e = err_text(&["predict", "mc", "--env", "MountainCar-v0", "--policy", "heuristic", "--approx", "tiles:4x4x4"]);
+    let e = err_text(&[
+        "predict",
+        "mc",
+        "--env",
+        "MountainCar-v0",
+        "--policy",
+        "heuristic",
+        "--approx",
+        "tiles:4x4x4",
+    ]);
     assert!(e.contains("give an alpha schedule"), "{e}");
-    let e = err_text(&["predict", "td", "--env", "MountainCar-v0", "--policy", "optimal", "--approx", "tiles:4x4x4"]);
+    let e = err_text(&[
+        "predict",
+        "td",
+        "--env",
+        "MountainCar-v0",
+        "--policy",
+        "optimal",
+        "--approx",
+        "tiles:4x4x4",
+    ]);
     assert!(e.contains("needs a tabular environment"), "{e}");
     // eval: a run kind it does not know, and a folder that is not a run.
     let run = dir.path().join("dqn");
     std::fs::create_dir(&run).unwrap();
-    std::fs::write(&run.join("run.toml"), "algo = \"dqn\"\nenv = \"CartPole-v1\"\nseed = 0\nmimic_version = \"0.1.0\"\ncommand = \"x\"\n").unwrap();
+    std::fs::write(
+        run.join("run.toml"),
+        "algo = \"dqn\"\nenv = \"CartPole-v1\"\nseed = 0\nmimic_version = \"0.1.0\"\ncommand = \"x\"\n",
+    )
+    .unwrap();
     let e = err_text(&["eval", "--run", s(&run)]);
     assert!(e.contains("'dqn'") && e.contains("sarsa, q-learning, expected-sarsa"), "{e}");
     let e = err_text(&["eval", "--run", s(&dir.path().join("nothing"))]);
@@ -205,7 +318,17 @@ fn bad_input_is_a_clear_error_and_creates_no_run_folder() {
 fn predict_matches_policy_evaluation_on_tabular_envs() {
     // Known answer: first-visit MC of the deterministic optimal policy on CliffWalking (γ = 1)
     // sees the exact returns, so V = V^π = −13, −12, ..., −1 along the path, error 0.
-    let v = ok_json(&["predict", "mc", "--env", "CliffWalking-v0", "--policy", "optimal", "--episodes", "3", "--json"]);
+    let v = ok_json(&[
+        "predict",
+        "mc",
+        "--env",
+        "CliffWalking-v0",
+        "--policy",
+        "optimal",
+        "--episodes",
+        "3",
+        "--json",
+    ]);
     assert_eq!(v["max_abs_error"], 0.0);
     assert_eq!(v["states_compared"], 13);
     assert_eq!((v["v_start"].as_f64(), v["v_pi_start"].as_f64()), (Some(-13.0), Some(-13.0)));
@@ -217,7 +340,8 @@ fn predict_matches_policy_evaluation_on_tabular_envs() {
         ("lstd", vec!["ridge=1e-3"]),
         ("mc", vec![]),
     ] {
-        let mut args = vec!["predict", method, "--env", "FrozenLake-v1", "--episodes", "20000", "--set", "gamma=0.9"];
+        let mut args =
+            vec!["predict", method, "--env", "FrozenLake-v1", "--episodes", "20000", "--set", "gamma=0.9"];
         for s in &sets {
             args.extend(["--set", s]);
         }
@@ -229,7 +353,21 @@ fn predict_matches_policy_evaluation_on_tabular_envs() {
         assert_eq!(v["v"].as_array().unwrap().len(), 16);
     }
     // Box envs have no exact answer: v̂ of the first observation is reported.
-    let v = ok_json(&["predict", "lstd", "--env", "MountainCar-v0", "--policy", "heuristic", "--approx", "tiles:4x4x4", "--episodes", "20", "--set", "ridge=1", "--json"]);
+    let v = ok_json(&[
+        "predict",
+        "lstd",
+        "--env",
+        "MountainCar-v0",
+        "--policy",
+        "heuristic",
+        "--approx",
+        "tiles:4x4x4",
+        "--episodes",
+        "20",
+        "--set",
+        "ridge=1",
+        "--json",
+    ]);
     assert!(v["max_abs_error"].is_null());
     let (vs, ret) = (v["v_start"].as_f64().unwrap(), v["mean_return"].as_f64().unwrap());
     assert!(vs < -50.0 && ret < -50.0, "v̂ {vs}, mean return {ret}");

@@ -18,7 +18,14 @@ fn slow() -> bool {
 
 /// Train with the generators `mimic train` uses (reset seed = seed, exploration
 /// `split(seed, "train:ALGO")`), so each seed is reproducible from the CLI.
-fn train(env: &str, algo: &str, approx: &str, bounds: Option<&str>, cfg: &ControlConfig, seed: u64) -> TrainLog {
+fn train(
+    env: &str,
+    algo: &str,
+    approx: &str,
+    bounds: Option<&str>,
+    cfg: &ControlConfig,
+    seed: u64,
+) -> TrainLog {
     let mut env = mimic::envs::make(env).unwrap();
     let spec: FeatureSpec = approx.parse().unwrap();
     let bounds: Option<BoundsSpec> = bounds.map(|b| b.parse().unwrap());
@@ -34,7 +41,13 @@ fn train(env: &str, algo: &str, approx: &str, bounds: Option<&str>, cfg: &Contro
 }
 
 /// Mean episode length of the last 100 episodes, per seed 0..5.
-fn last_100_lengths(env: &str, algo: &str, approx: &str, bounds: Option<&str>, cfg: &ControlConfig) -> Vec<f64> {
+fn last_100_lengths(
+    env: &str,
+    algo: &str,
+    approx: &str,
+    bounds: Option<&str>,
+    cfg: &ControlConfig,
+) -> Vec<f64> {
     (0..5)
         .map(|seed| {
             let log = train(env, algo, approx, bounds, cfg, seed);
@@ -58,13 +71,20 @@ fn mountain_car_tile_coded_sarsa_over_five_seeds() {
     // the mean episode length of the last 100 episodes under 200 steps (every episode of an
     // untrained agent times out at 200), on each of seeds 0-4. Measured: 144.0 ± 1.6 (per seed
     // 144.9, 146.2, 142.7, 141.9, 144.5); the bound 170 is far above that and far below 200.
-    let cfg = ControlConfig { alpha: ScheduleConfig::constant(0.1 / 8.0), ..ControlConfig::mountain_car_tiles() };
+    let cfg =
+        ControlConfig { alpha: ScheduleConfig::constant(0.1 / 8.0), ..ControlConfig::mountain_car_tiles() };
     let lengths = last_100_lengths("MountainCar-v0", "sarsa", "tiles:8x8x8", None, &cfg);
     eprintln!("tile-coded Sarsa, α = 0.1/8: {lengths:?}");
     assert!(lengths.iter().all(|&l| l < 170.0), "{lengths:?}");
     assert!(mean(&lengths) < 200.0);
     // S&B's α = 0.5/8 learns faster: measured 120.5 ± 5.3.
-    let lengths = last_100_lengths("MountainCar-v0", "sarsa", "tiles:8x8x8", None, &ControlConfig::mountain_car_tiles());
+    let lengths = last_100_lengths(
+        "MountainCar-v0",
+        "sarsa",
+        "tiles:8x8x8",
+        None,
+        &ControlConfig::mountain_car_tiles(),
+    );
     eprintln!("tile-coded Sarsa, α = 0.5/8: {lengths:?}");
     assert!(lengths.iter().all(|&l| l < 150.0), "{lengths:?}");
 }

@@ -154,11 +154,13 @@ pub fn run(args: Args) -> Result<()> {
     }
     let (cfg, gamma, seed) = match args.method {
         Method::Mc => {
-            let c: McConfig = super::train::resolve_config(&McConfig::default(), MC_FIELDS, file, &flags, &args.set)?;
+            let c: McConfig =
+                super::train::resolve_config(&McConfig::default(), MC_FIELDS, file, &flags, &args.set)?;
             (Cfg::Mc(c.clone()), c.gamma, c.seed)
         }
         Method::Td => {
-            let c: TdConfig = super::train::resolve_config(&TdConfig::default(), TD_FIELDS, file, &flags, &args.set)?;
+            let c: TdConfig =
+                super::train::resolve_config(&TdConfig::default(), TD_FIELDS, file, &flags, &args.set)?;
             (Cfg::Td(c.clone()), c.gamma, c.seed)
         }
         Method::Lstd => {
@@ -177,10 +179,13 @@ pub fn run(args: Args) -> Result<()> {
     let mut policy: Box<dyn Policy> = match (args.policy.as_str(), &tabular, &pi_table) {
         ("optimal", Some(mdp), Some(pi)) => {
             let na = mdp.n_actions();
-            let actions: Vec<usize> = (0..mdp.n_states()).map(|s| (0..na).find(|&a| pi[s * na + a] == 1.0).unwrap_or(0)).collect();
+            let actions: Vec<usize> =
+                (0..mdp.n_states()).map(|s| (0..na).find(|&a| pi[s * na + a] == 1.0).unwrap_or(0)).collect();
             Box::new(FnPolicy::new("optimal", move |obs: &[f32]| Action::Discrete(actions[obs[0] as usize])))
         }
-        ("optimal", None, _) => bail!("--policy optimal needs a tabular environment (it solves the MDP); {} is not one", args.env),
+        ("optimal", None, _) => {
+            bail!("--policy optimal needs a tabular environment (it solves the MDP); {} is not one", args.env)
+        }
         (name, _, _) => super::rollout::build_policy(name, &args.env, &spec.action_space)
             .map_err(|e| anyhow::anyhow!("{e}; also: optimal (tabular envs)"))?,
     };
@@ -208,7 +213,8 @@ pub fn run(args: Args) -> Result<()> {
             (v, log)
         }
         Cfg::Lstd(c) => {
-            let features = build_features(&approx, &spec.observation_space, bounds.as_ref()).map_err(with_flag)?;
+            let features =
+                build_features(&approx, &spec.observation_space, bounds.as_ref()).map_err(with_flag)?;
             let (w, log) = lstd::predict(c, &mut *env, &mut *policy, &*features, &mut rng, tick)?;
             let mut v: Box<dyn ValueFunction> = match approx {
                 FeatureSpec::Tabular => Box::new(TabularV::new(w.len(), 0.0)?),
@@ -225,16 +231,22 @@ pub fn run(args: Args) -> Result<()> {
     env.reset(Some(seed), &mut obs)?;
     let v_start = v.value(&obs)?;
     let episodes = log.returns.len();
-    let mean_return = if episodes == 0 { f64::NAN } else { log.returns.iter().sum::<f64>() / episodes as f64 };
+    let mean_return =
+        if episodes == 0 { f64::NAN } else { log.returns.iter().sum::<f64>() / episodes as f64 };
 
     // Against dynamic programming on a tabular env.
-    let (mut v_pi_start, mut max_abs_error, mut states_compared, mut v_all, mut v_pi) = (None, None, None, None, None);
+    let (mut v_pi_start, mut max_abs_error, mut states_compared, mut v_all, mut v_pi) =
+        (None, None, None, None, None);
     if let (Some(mdp), Some(pi)) = (&tabular, &pi_table) {
         let exact = policy_evaluation(mdp, pi, gamma, &DpConfig::default())
             .with_context(|| format!("exact policy evaluation of {} at γ = {gamma}", args.policy))?;
-        let learned: Vec<f64> = (0..mdp.n_states()).map(|s| v.value(&[s as f32])).collect::<Result<_, _>>()?;
+        let learned: Vec<f64> =
+            (0..mdp.n_states()).map(|s| v.value(&[s as f32])).collect::<Result<_, _>>()?;
         let acted = acted_states(mdp, pi);
-        let err = (0..mdp.n_states()).filter(|&s| acted[s]).map(|s| (learned[s] - exact[s]).abs()).fold(0.0, f64::max);
+        let err = (0..mdp.n_states())
+            .filter(|&s| acted[s])
+            .map(|s| (learned[s] - exact[s]).abs())
+            .fold(0.0, f64::max);
         v_pi_start = Some(mdp.initial_distribution().iter().zip(&exact).map(|(p, v)| p * v).sum());
         max_abs_error = Some(err);
         states_compared = Some(acted.iter().filter(|&&a| a).count());
@@ -264,7 +276,14 @@ pub fn run(args: Args) -> Result<()> {
     }
     println!(
         "{} prediction of the {} policy on {} with {} (γ = {}): {} episodes, {} steps, mean return {:.4}",
-        report.method, report.policy, report.env, report.approx, report.gamma, report.episodes, report.steps, report.mean_return
+        report.method,
+        report.policy,
+        report.env,
+        report.approx,
+        report.gamma,
+        report.episodes,
+        report.steps,
+        report.mean_return
     );
     println!("v̂(first reset observation) = {:.6}", report.v_start);
     if let (Some(vs), Some(e), Some(k)) = (report.v_pi_start, report.max_abs_error, report.states_compared) {

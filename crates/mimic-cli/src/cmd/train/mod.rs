@@ -65,7 +65,8 @@ pub fn resolve_config<T: Serialize + DeserializeOwned>(
         Ok(())
     };
     if let Some(path) = file {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read config {}", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
         let t: toml::Table =
             toml::from_str(&text).with_context(|| format!("{} is not a TOML table", path.display()))?;
         for (k, v) in t {
@@ -148,7 +149,8 @@ mod tests {
         k.sort();
         f.sort();
         assert_eq!(k, f);
-        let mc = mimic::algos::mc::McConfig { alpha: Some(ScheduleConfig::constant(0.1)), ..Default::default() };
+        let mc =
+            mimic::algos::mc::McConfig { alpha: Some(ScheduleConfig::constant(0.1)), ..Default::default() };
         for (k, f) in [
             (keys(&mc), crate::cmd::predict::MC_FIELDS),
             (keys(&mimic::algos::td::TdConfig::default()), crate::cmd::predict::TD_FIELDS),

@@ -203,8 +203,13 @@ pub fn run(method: Method, args: Args) -> Result<()> {
     if let Some(s) = args.seed {
         flags.push(("seed", s.to_string()));
     }
-    let cfg: ControlConfig =
-        super::resolve_config(&preset(&preset_name)?, CONTROL_FIELDS, args.config.as_deref(), &flags, &args.set)?;
+    let cfg: ControlConfig = super::resolve_config(
+        &preset(&preset_name)?,
+        CONTROL_FIELDS,
+        args.config.as_deref(),
+        &flags,
+        &args.set,
+    )?;
 
     // A run of zero episodes checks the config (γ, schedules) and the env's actions against q.
     let check = ControlConfig { episodes: 0, ..cfg.clone() };
@@ -254,7 +259,13 @@ pub fn run(method: Method, args: Args) -> Result<()> {
     let mut eval_env = super::super::make_env(&args.env)?;
     let tabular = eval_env.tabular().cloned();
     let mut path = tabular.as_ref().map(|_| Vec::new());
-    let g = greedy_episode(&mut *eval_env, &mut *q, Some(cfg.seed), step_cap(&spec_env, tabular.as_ref()), path.as_mut())?;
+    let g = greedy_episode(
+        &mut *eval_env,
+        &mut *q,
+        Some(cfg.seed),
+        step_cap(&spec_env, tabular.as_ref()),
+        path.as_mut(),
+    )?;
     let (policy_map, path_map) = match &tabular {
         Some(mdp) => {
             let policy = greedy_policy(&mut *q, mdp.n_states())?;
@@ -264,7 +275,8 @@ pub fn run(method: Method, args: Args) -> Result<()> {
     };
 
     let tail = &log.returns[log.returns.len().saturating_sub(100)..];
-    let tail_len: Vec<f64> = log.lengths[log.lengths.len().saturating_sub(100)..].iter().map(|&l| l as f64).collect();
+    let tail_len: Vec<f64> =
+        log.lengths[log.lengths.len().saturating_sub(100)..].iter().map(|&l| l as f64).collect();
     let (m, s) = mean_std(tail);
     let report = Report {
         algo: method.name().into(),
@@ -292,7 +304,14 @@ pub fn run(method: Method, args: Args) -> Result<()> {
     }
     println!(
         "{} on {} with {} ({}): {} episodes, {} steps in {:.3} s ({:.0} steps/s)",
-        report.algo, report.env, report.approx, report.q, report.episodes, report.steps, report.seconds, report.steps_per_second
+        report.algo,
+        report.env,
+        report.approx,
+        report.q,
+        report.episodes,
+        report.steps,
+        report.seconds,
+        report.steps_per_second
     );
     println!(
         "last {} episodes: return {:.2} ± {:.2}, length {:.1}",
@@ -311,7 +330,10 @@ pub fn run(method: Method, args: Args) -> Result<()> {
     if let Some(m) = &report.policy_map {
         println!("greedy policy:\n{m}");
     }
-    println!("wrote {}/{{run.toml, config.toml, metrics.csv, {WEIGHTS_FILE}, curve.png, curve.svg}}", report.out);
+    println!(
+        "wrote {}/{{run.toml, config.toml, metrics.csv, {WEIGHTS_FILE}, curve.png, curve.svg}}",
+        report.out
+    );
     Ok(())
 }
 
@@ -328,11 +350,20 @@ fn plot_curve(stem: &Path, title: &str, returns: &[f64]) -> Result<()> {
         }
         avg.push((i as f64, sum / (i + 1).min(window) as f64));
     }
-    let chart = Chart { title, x_label: "episode", y_label: "return (undiscounted)", x_scale: Scale::Linear, y_scale: Scale::Linear };
+    let chart = Chart {
+        title,
+        x_label: "episode",
+        y_label: "return (undiscounted)",
+        x_scale: Scale::Linear,
+        y_scale: Scale::Linear,
+    };
     write_plot(
         stem,
         &chart,
-        &[Series::line("return per episode", raw), Series::line(format!("moving average ({window} episodes)"), avg)],
+        &[
+            Series::line("return per episode", raw),
+            Series::line(format!("moving average ({window} episodes)"), avg),
+        ],
     )
 }
 
@@ -404,7 +435,11 @@ pub fn render_path(mdp: &TabularMdp, policy: &[usize], path: &[usize]) -> Option
         for c in 0..layout.cols() {
             let s = r * layout.cols() + c;
             let ch = layout.cells()[s];
-            out.push(if on[s] && !GridLayout::MARKED.contains(&ch) { layout.arrows()[policy[s]] } else { ch });
+            out.push(if on[s] && !GridLayout::MARKED.contains(&ch) {
+                layout.arrows()[policy[s]]
+            } else {
+                ch
+            });
         }
         out.push('\n');
     }
@@ -422,7 +457,9 @@ pub fn weights_bytes(
     let n_actions = q.n_actions();
     let params = q.params();
     let (shape, layout) = match approx {
-        FeatureSpec::Tabular => (vec![params.len() / n_actions, n_actions], "state-major [n_states, n_actions]"),
+        FeatureSpec::Tabular => {
+            (vec![params.len() / n_actions, n_actions], "state-major [n_states, n_actions]")
+        }
         _ => (vec![n_actions, params.len() / n_actions], "action-major [n_actions, n_features]"),
     };
     let data: Vec<u8> = params.iter().flat_map(|x| x.to_le_bytes()).collect();
@@ -472,9 +509,13 @@ fn deterministic_header(raw: &[u8]) -> Result<Vec<u8>> {
 pub fn load_weights(path: &Path, env: &EnvSpec) -> Result<(Box<dyn QFunction>, FeatureSpec)> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
     let what = path.display();
-    let st = safetensors::SafeTensors::deserialize(&bytes).with_context(|| format!("{what} is not a safetensors file"))?;
+    let st = safetensors::SafeTensors::deserialize(&bytes)
+        .with_context(|| format!("{what} is not a safetensors file"))?;
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)?;
-    let meta = header.metadata().as_ref().with_context(|| format!("{what} has no metadata; it was not written by mimic train"))?;
+    let meta = header
+        .metadata()
+        .as_ref()
+        .with_context(|| format!("{what} has no metadata; it was not written by mimic train"))?;
     let get = |k: &str| meta.get(k).with_context(|| format!("{what}: metadata has no '{k}' entry"));
     if get("format")? != WEIGHTS_FORMAT {
         bail!("{what}: format '{}' is not {WEIGHTS_FORMAT}", get("format")?);
@@ -486,7 +527,11 @@ pub fn load_weights(path: &Path, env: &EnvSpec) -> Result<(Box<dyn QFunction>, F
     };
     let space = get("observation_space")?;
     if *space != env.observation_space.to_string() {
-        bail!("{what} was trained on observation space {space}, but {} has {}", env.id, env.observation_space);
+        bail!(
+            "{what} was trained on observation space {space}, but {} has {}",
+            env.id,
+            env.observation_space
+        );
     }
     let n: usize = get("n_actions")?.parse().with_context(|| format!("{what}: metadata 'n_actions'"))?;
     if n != n_actions(env)? {
@@ -495,7 +540,10 @@ pub fn load_weights(path: &Path, env: &EnvSpec) -> Result<(Box<dyn QFunction>, F
     let mut q = build_q(&approx, &env.observation_space, n, bounds.as_ref())?;
     let t = st.tensor("q").with_context(|| format!("{what} has no tensor 'q'"))?;
     let want = q.params().len();
-    if t.dtype() != safetensors::Dtype::F64 || t.shape().iter().product::<usize>() != want || t.shape().len() != 2 {
+    if t.dtype() != safetensors::Dtype::F64
+        || t.shape().iter().product::<usize>() != want
+        || t.shape().len() != 2
+    {
         bail!(
             "{what}: tensor 'q' is {:?} {:?}, expected F64 with {want} entries for {approx} and {n} actions",
             t.dtype(),
@@ -557,7 +605,8 @@ pub fn evaluate(info: &RunInfo, args: &EvalArgs) -> Result<EvalReport> {
         returns.push(g.ret);
         lengths.push(g.length as f64);
     }
-    let stats = mimic::eval::ReturnStats::from_returns(&returns, &lengths).context("--episodes 0: nothing to evaluate")?;
+    let stats = mimic::eval::ReturnStats::from_returns(&returns, &lengths)
+        .context("--episodes 0: nothing to evaluate")?;
     let policy_map = match &tabular {
         Some(mdp) => mdp.render_policy(&greedy_policy(&mut *q, mdp.n_states())?),
         None => None,
@@ -587,7 +636,10 @@ impl EvalReport {
             "{} on {} with {}: greedy policy over {} episodes (seeds {}..): return {:.2} ± {:.2} (min {:.2}, max {:.2}), length {:.1}",
             self.algo, self.env, self.approx, self.episodes, self.seed, self.mean_return, self.std_return, self.min_return, self.max_return, self.mean_length
         );
-        println!("episodes terminated {}, truncated {}, capped {}", self.terminated, self.truncated, self.capped);
+        println!(
+            "episodes terminated {}, truncated {}, capped {}",
+            self.terminated, self.truncated, self.capped
+        );
         if let Some(m) = &self.policy_map {
             println!("greedy policy:\n{m}");
         }
