@@ -36,6 +36,12 @@ enum Command {
     Demo(cmd::demo::Args),
     /// Run one of the lecture's experiments (distribution-shift, compounding-error, dagger-regret).
     Experiment(cmd::experiment::Args),
+    /// Train an agent into a run folder (sarsa, q-learning, expected-sarsa).
+    Train(cmd::train::Args),
+    /// Estimate the state values of a fixed policy (mc, td, lstd); exact comparison on tabular envs.
+    Predict(cmd::predict::Args),
+    /// Evaluate the policy of a run folder.
+    Eval(cmd::eval::Args),
 }
 
 fn main() {
@@ -50,6 +56,9 @@ fn main() {
         Command::Dagger(a) => cmd::imitate::dagger(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Experiment(a) => cmd::experiment::run(a),
+        Command::Train(a) => cmd::train::run(a),
+        Command::Predict(a) => cmd::predict::run(a),
+        Command::Eval(a) => cmd::eval::run(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -2,11 +2,14 @@
 
 pub mod demo;
 pub mod envs;
+pub mod eval;
 pub mod experiment;
 pub mod imitate;
 pub mod inspect;
+pub mod predict;
 pub mod rollout;
 pub mod solve;
+pub mod train;
 
 use anyhow::Result;
 use serde::Serialize;
