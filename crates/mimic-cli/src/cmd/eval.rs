@@ -23,13 +23,17 @@ pub struct Args {
     /// + 1000000 (episodes not seen in training).
     #[arg(long)]
     seed: Option<u64>,
+    /// Expert demonstrations: also report the mean log-likelihood log π̂(a*|s) of their actions
+    /// (the imitation reward) and the disagreement (BC and DAgger runs).
+    #[arg(long)]
+    demos: Option<PathBuf>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
 }
 
 /// The run kinds `mimic eval` knows.
-const KNOWN: &str = "sarsa, q-learning, expected-sarsa";
+const KNOWN: &str = "sarsa, q-learning, expected-sarsa, bc, dagger";
 
 pub fn run(args: Args) -> Result<()> {
     let dir = RunDir::open(&args.run)?;
@@ -45,6 +49,20 @@ pub fn run(args: Args) -> Result<()> {
                 return super::print_json(&r);
             }
             r.print();
+            Ok(())
+        }
+        "bc" | "dagger" => {
+            let r = super::imitate::eval_run(dir.root(), &info.env, args.episodes, seed, args.demos.as_deref())?;
+            if args.json {
+                return super::print_json(&r);
+            }
+            println!(
+                "{} run on {}: return {:.2} ± {:.2} over {} episodes",
+                info.algo, info.env, r.mean_return, r.std_return, args.episodes
+            );
+            if let (Some(ll), Some(d)) = (r.mean_log_likelihood, r.disagreement) {
+                println!("on the demonstrations: mean log π̂(a*|s) = {ll:.4}, disagreement {d:.4}");
+            }
             Ok(())
         }
         other => bail!(
