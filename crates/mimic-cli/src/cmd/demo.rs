@@ -32,10 +32,10 @@ pub struct Args {
     #[arg(long, default_value = "heuristic")]
     expert: String,
     /// DAgger rounds; BC gets the same label budget after each.
-    #[arg(long, default_value_t = 6)]
+    #[arg(long, default_value_t = 5)]
     rounds: usize,
-    /// Expert labels collected per round.
-    #[arg(long, default_value_t = 250)]
+    /// Expert labels collected per round (at least one episode is collected per round).
+    #[arg(long, default_value_t = 500)]
     labels_per_round: usize,
     /// Learner class: `mlp` (32×32, imitation's default) or `linear`.
     #[arg(long, default_value = "mlp")]
@@ -135,6 +135,9 @@ pub fn run(args: Args) -> Result<()> {
     let pb = crate::progress::bar(args.rounds as u64, "rounds");
     let mut rows = Vec::new();
     while let Some(r) = trainer.run_round(&mut *env, &mut *expert)? {
+        if r.new_labels == 0 {
+            break; // the label budget is spent
+        }
         let labels = r.labels_used;
         // BC on the first `labels` expert labels.
         let mut prefix = Demos::for_spec(&spec);
