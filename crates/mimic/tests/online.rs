@@ -540,9 +540,14 @@ fn bad_input_gives_errors_not_panics() {
     assert!(play(&mut o, &mut Adaptive::new(2, bounds11()).unwrap(), 0, &mut split(0, "t0")).is_err());
 }
 
+/// The standard (default-scale) experiment: every game's worst regret under its bound. Slow tier
+/// (`MIMIC_SLOW=1`, run with `--release -- --nocapture` to see the table); `mimic experiment
+/// ftrl-regret` prints the same table.
 #[test]
-#[ignore = "prints the standard experiment's table; run with --release -- --ignored --nocapture"]
-fn print_standard_experiment() {
+fn standard_experiment_stays_under_the_bounds() {
+    if std::env::var("MIMIC_SLOW").is_err() {
+        return;
+    }
     let t0 = std::time::Instant::now();
     let res = ftrl_regret(&FtrlRegretConfig::standard()).unwrap();
     let dt = t0.elapsed();
