@@ -35,9 +35,7 @@ use crate::rng::Rng;
 /// length and each label lies in the action space.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Demos {
-    #[serde(with = "crate::approx::policy::space_serde")]
     observation_space: Space,
-    #[serde(with = "crate::approx::policy::space_serde")]
     action_space: Space,
     obs: Vec<f32>,
     labels: Labels,

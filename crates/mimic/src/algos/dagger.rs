@@ -340,7 +340,6 @@ struct Streams {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct DaggerTrainer {
     cfg: DaggerConfig,
-    #[serde(with = "spec_serde")]
     spec: EnvSpec,
     rounds_done: usize,
     data: Demos,
@@ -784,43 +783,3 @@ pub fn collect_dataset(
     Dataset::new(meta, trajectories).map_err(|e| data_err(&e))
 }
 
-/// JSON-safe serde for the trainer's [`EnvSpec`] (spaces with infinite bounds, see
-/// `approx::policy::space_serde`).
-mod spec_serde {
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-    use crate::env::{EnvSpec, Space};
-
-    #[derive(Serialize, Deserialize)]
-    struct Repr {
-        id: String,
-        #[serde(with = "crate::approx::policy::space_serde")]
-        observation_space: Space,
-        #[serde(with = "crate::approx::policy::space_serde")]
-        action_space: Space,
-        max_episode_steps: Option<usize>,
-        reward_threshold: Option<f64>,
-    }
-
-    pub fn serialize<S: Serializer>(spec: &EnvSpec, s: S) -> Result<S::Ok, S::Error> {
-        Repr {
-            id: spec.id.clone(),
-            observation_space: spec.observation_space.clone(),
-            action_space: spec.action_space.clone(),
-            max_episode_steps: spec.max_episode_steps,
-            reward_threshold: spec.reward_threshold,
-        }
-        .serialize(s)
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<EnvSpec, D::Error> {
-        let r = Repr::deserialize(d)?;
-        Ok(EnvSpec {
-            id: r.id,
-            observation_space: r.observation_space,
-            action_space: r.action_space,
-            max_episode_steps: r.max_episode_steps,
-            reward_threshold: r.reward_threshold,
-        })
-    }
-}

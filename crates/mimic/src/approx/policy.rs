@@ -193,9 +193,7 @@ enum Features {
 pub struct LearnedPolicy {
     class: PolicyClass,
     loss: Loss,
-    #[serde(with = "space_serde")]
     observation_space: Space,
-    #[serde(with = "space_serde")]
     action_space: Space,
     /// Env id the policy was trained on, if known (checked when a run is loaded for another env).
     env_id: Option<String>,
@@ -940,75 +938,3 @@ mod tests {
     }
 }
 
-/// JSON-safe serde for [`Space`] fields: JSON has no infinities (serde_json writes them as
-/// `null`, which then fails to read back), so unbounded `Box` coordinates are written as the
-/// strings `"inf"` / `"-inf"`. Used by the policy and demonstration files of imitation runs.
-pub(crate) mod space_serde {
-    use serde::{Deserialize, Deserializer, Serialize, Serializer};
-
-    use crate::env::{BoxSpace, Space};
-
-    #[derive(Serialize, Deserialize)]
-    #[serde(untagged)]
-    enum Num {
-        F(f32),
-        S(String),
-    }
-
-    fn enc(v: &[f32]) -> Vec<Num> {
-        v.iter()
-            .map(|&x| match x {
-                f32::INFINITY => Num::S("inf".into()),
-                f32::NEG_INFINITY => Num::S("-inf".into()),
-                x => Num::F(x),
-            })
-            .collect()
-    }
-
-    fn dec<E: serde::de::Error>(v: Vec<Num>) -> Result<Vec<f32>, E> {
-        v.into_iter()
-            .map(|n| match n {
-                Num::F(x) => Ok(x),
-                Num::S(s) if s == "inf" => Ok(f32::INFINITY),
-                Num::S(s) if s == "-inf" => Ok(f32::NEG_INFINITY),
-                Num::S(s) => Err(E::custom(format!("bad bound {s:?}"))),
-            })
-            .collect()
-    }
-
-    #[derive(Serialize, Deserialize)]
-    #[serde(tag = "type", rename_all = "lowercase")]
-    enum Repr {
-        Discrete {
-            n: usize,
-        },
-        #[serde(rename = "box")]
-        Box {
-            low: Vec<Num>,
-            high: Vec<Num>,
-            shape: Vec<usize>,
-        },
-    }
-
-    /// Serialize a space.
-    pub fn serialize<S: Serializer>(space: &Space, s: S) -> Result<S::Ok, S::Error> {
-        match space {
-            Space::Discrete(d) => Repr::Discrete { n: d.n() },
-            Space::Box(b) => Repr::Box { low: enc(b.low()), high: enc(b.high()), shape: b.shape().to_vec() },
-        }
-        .serialize(s)
-    }
-
-    /// Deserialize a space, checking it with its constructor.
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Space, D::Error> {
-        use serde::de::Error;
-        match Repr::deserialize(d)? {
-            Repr::Discrete { n } => {
-                crate::env::Discrete::new(n).map(Space::Discrete).map_err(D::Error::custom)
-            }
-            Repr::Box { low, high, shape } => {
-                BoxSpace::new(dec(low)?, dec(high)?, shape).map(Space::Box).map_err(D::Error::custom)
-            }
-        }
-    }
-}

@@ -13,6 +13,7 @@ use super::Action;
 
 /// `Discrete(n)`: the integers `0..n`.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "DiscreteRepr")]
 pub struct Discrete {
     n: usize,
 }
@@ -39,6 +40,7 @@ impl Discrete {
 
 /// `Box(low, high, shape)`: the `f32` vectors with `low[i] <= x[i] <= high[i]` (bounds may be infinite).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "BoxRepr")]
 pub struct BoxSpace {
     #[serde(with = "bounds_serde")]
     low: Vec<f32>,
@@ -83,6 +85,38 @@ impl BoxSpace {
     /// True when every bound is finite.
     pub fn is_bounded(&self) -> bool {
         self.low.iter().chain(&self.high).all(|v| v.is_finite())
+    }
+}
+
+/// What deserialization reads before the constructor checks it.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DiscreteRepr {
+    n: usize,
+}
+
+impl TryFrom<DiscreteRepr> for Discrete {
+    type Error = SpaceError;
+    fn try_from(r: DiscreteRepr) -> Result<Self, SpaceError> {
+        Discrete::new(r.n)
+    }
+}
+
+/// What deserialization reads before the constructor checks it.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BoxRepr {
+    #[serde(with = "bounds_serde")]
+    low: Vec<f32>,
+    #[serde(with = "bounds_serde")]
+    high: Vec<f32>,
+    shape: Vec<usize>,
+}
+
+impl TryFrom<BoxRepr> for BoxSpace {
+    type Error = SpaceError;
+    fn try_from(r: BoxRepr) -> Result<Self, SpaceError> {
+        BoxSpace::new(r.low, r.high, r.shape)
     }
 }
 
@@ -283,5 +317,9 @@ mod tests {
         assert_eq!(back, s);
         let bad = j.replace("\"inf\"", "\"lots\"");
         assert!(serde_json::from_str::<Space>(&bad).unwrap_err().to_string().contains("lots"));
+        // Deserialization checks the constructor's invariants.
+        assert!(serde_json::from_str::<Space>(r#"{"type":"discrete","n":0}"#).is_err());
+        let inverted = r#"{"type":"box","low":[1.0],"high":[0.0],"shape":[1]}"#;
+        assert!(serde_json::from_str::<Space>(inverted).is_err());
     }
 }
