@@ -1,1 +1,3 @@
 //! Trajectories, datasets and their Parquet (Minari) storage.
+
+pub mod replay;

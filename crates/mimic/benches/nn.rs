@@ -1,0 +1,57 @@
+//! Neural-network speed: one DQN gradient step (batch 64, [256, 256], Adam, Huber, clipping) and
+//! single-observation action selection on a CartPole-sized network (4 inputs, 2 actions).
+//!
+//! `cargo bench -p mimic --bench nn`. Throughput is reported in FLOP (2 per multiply-add; the
+//! gradient step counts the target-network forward, the online forward and backward ≈ 2× forward),
+//! so criterion's "elem/s" is FLOP/s, to compare with one core's peak (~32 GFLOP/s, PEERS.md).
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use mimic::approx::nn::{Activation, Loss, Mlp, MlpSpec, Model, ObsEncoder, OptimizerConfig, QNet, QNetwork};
+use mimic::approx::regressor::Regressor;
+
+fn net(hidden: Vec<usize>) -> QNet<Mlp> {
+    let spec = MlpSpec { input: 4, hidden, output: 2, activation: Activation::Relu };
+    let m = Mlp::new(spec, &mut mimic::rng::split(0, "init")).unwrap();
+    let mut reg = Regressor::new(m, Loss::Huber, OptimizerConfig::adam(), 1e-3).unwrap();
+    reg.set_max_grad_norm(Some(10.0)).unwrap();
+    QNet::new(ObsEncoder::Identity { dim: 4 }, reg).unwrap()
+}
+
+fn bench(c: &mut Criterion) {
+    let b = 64;
+    let obs: Vec<f32> = (0..b * 4).map(|i| ((i * 7919) % 200) as f32 / 100.0 - 1.0).collect();
+    let actions: Vec<usize> = (0..b).map(|i| i % 2).collect();
+    let targets: Vec<f32> = (0..b).map(|i| (i % 5) as f32).collect();
+
+    let mut g = c.benchmark_group("dqn_gradient_step");
+    for hidden in [vec![256, 256], vec![64, 64]] {
+        let mut q = net(hidden.clone());
+        let target = q.model().clone();
+        let fwd = q.model().mlp_spec().forward_flops() as u64;
+        g.throughput(Throughput::Elements(fwd * b as u64 * 4));
+        let mut next_q = Vec::new();
+        g.bench_function(BenchmarkId::new("batch64", format!("{hidden:?}")), |bch| {
+            bch.iter(|| {
+                // target forward on s', then the online train step (forward + backward + Adam).
+                target.predict(&obs, b, &mut next_q).unwrap();
+                q.train_step(&obs, b, &actions, &targets).unwrap()
+            })
+        });
+    }
+    g.finish();
+
+    let mut g = c.benchmark_group("act_single_observation");
+    for hidden in [vec![256, 256], vec![64, 64]] {
+        let q = net(hidden.clone());
+        let o = [0.01f32, -0.2, 0.03, 0.1];
+        g.bench_function(BenchmarkId::new("plain_loop", format!("{hidden:?}")), |bch| bch.iter(|| q.greedy_action(std::hint::black_box(&o))));
+        let mut out = Vec::new();
+        g.bench_function(BenchmarkId::new("burn_batch1", format!("{hidden:?}")), |bch| {
+            bch.iter(|| q.q_values_batch(std::hint::black_box(&o), 1, &mut out).unwrap())
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

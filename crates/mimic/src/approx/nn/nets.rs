@@ -1,0 +1,281 @@
+//! The two traits algorithms use, [`QNetwork`] and [`PolicyNetwork`], and their implementations
+//! on any [`Model`]: [`QNet`] and [`PolicyNet`].
+//!
+//! Observations go through an [`ObsEncoder`] first: a `Discrete(n)` observation (one number holding
+//! the index) becomes a one-hot vector of length `n`, as SB3's `preprocess_obs` does; `Box`
+//! observations pass through.
+
+use serde::{Deserialize, Serialize};
+use smallvec::SmallVec;
+
+use super::{check_len, Model, NnError, Targets};
+use crate::approx::regressor::{Regressor, StepReport};
+use crate::env::{Action, ActionVec, Space};
+
+/// Observation preprocessing in front of a network.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ObsEncoder {
+    /// Flat `Box` observations, unchanged.
+    Identity {
+        /// observation width
+        dim: usize,
+    },
+    /// `Discrete(n)` index → one-hot of length `n` (an out-of-range index gives all zeros).
+    OneHot {
+        /// number of states
+        n: usize,
+    },
+}
+
+impl ObsEncoder {
+    /// The encoder SB3 would use for a space.
+    pub fn for_space(space: &Space) -> Self {
+        match space {
+            Space::Discrete(d) => ObsEncoder::OneHot { n: d.n() },
+            Space::Box(b) => ObsEncoder::Identity { dim: b.dim() },
+        }
+    }
+    /// Width of a raw (flat) observation.
+    pub fn obs_dim(&self) -> usize {
+        match self {
+            ObsEncoder::Identity { dim } => *dim,
+            ObsEncoder::OneHot { .. } => 1,
+        }
+    }
+    /// Width of an encoded observation (the network's input).
+    pub fn feature_dim(&self) -> usize {
+        match self {
+            ObsEncoder::Identity { dim } => *dim,
+            ObsEncoder::OneHot { n } => *n,
+        }
+    }
+    /// Encode one observation into `out` (length `feature_dim()`).
+    pub fn encode(&self, obs: &[f32], out: &mut [f32]) {
+        match self {
+            ObsEncoder::Identity { .. } => out.copy_from_slice(obs),
+            ObsEncoder::OneHot { n } => {
+                out.fill(0.0);
+                let i = obs[0];
+                if i >= 0.0 && (i as usize) < *n {
+                    out[i as usize] = 1.0;
+                }
+            }
+        }
+    }
+    /// Encode `n` observations into `out` (resized to `n × feature_dim()`).
+    pub fn encode_batch(&self, obs: &[f32], n: usize, out: &mut Vec<f32>) -> Result<(), NnError> {
+        check_len("observation batch", obs.len(), n * self.obs_dim())?;
+        let f = self.feature_dim();
+        out.resize(n * f, 0.0);
+        for (o, e) in obs.chunks_exact(self.obs_dim()).zip(out.chunks_exact_mut(f)) {
+            self.encode(o, e);
+        }
+        Ok(())
+    }
+}
+
+/// An action-value function `Q(s, ·)` over a discrete action set.
+pub trait QNetwork: Send {
+    /// Flat observation width.
+    fn obs_dim(&self) -> usize;
+    /// Number of actions.
+    fn n_actions(&self) -> usize;
+    /// `Q(obs, ·)` for one observation (cheap: no framework call), into `out` (`n_actions`).
+    fn q_values(&self, obs: &[f32], out: &mut [f32]);
+    /// `Q(s, ·)` for a batch of `n` observations, into `out` (`n × n_actions`).
+    fn q_values_batch(&self, obs: &[f32], n: usize, out: &mut Vec<f32>) -> Result<(), NnError>;
+    /// One gradient step on the loss between `Q(s_i, a_i)` and the fixed targets `y_i`.
+    fn train_step(&mut self, obs: &[f32], n: usize, actions: &[usize], targets: &[f32]) -> Result<StepReport, NnError>;
+    /// `argmax_a Q(obs, a)` (first maximum on ties, as `torch.argmax`).
+    fn greedy_action(&self, obs: &[f32]) -> usize {
+        let mut q: SmallVec<[f32; 32]> = SmallVec::from_elem(0.0, self.n_actions());
+        self.q_values(obs, &mut q);
+        argmax(&q)
+    }
+}
+
+/// A policy network: logits (discrete actions) or `[μ, log σ]` / `μ` (continuous actions).
+pub trait PolicyNetwork: Send {
+    /// Flat observation width.
+    fn obs_dim(&self) -> usize;
+    /// The action space it acts in.
+    fn action_space(&self) -> &Space;
+    /// Raw outputs for a batch (`n × output_dim`).
+    fn forward_batch(&self, obs: &[f32], n: usize, out: &mut Vec<f32>) -> Result<(), NnError>;
+    /// The deterministic action for one observation: the most likely class, or the mean clipped
+    /// to the box.
+    fn act(&self, obs: &[f32]) -> Action;
+    /// One gradient step on a batch (classes for discrete actions, values for continuous).
+    fn train_step(&mut self, obs: &[f32], n: usize, targets: &Targets<'_>) -> Result<StepReport, NnError>;
+}
+
+/// Index of the first maximum.
+pub(crate) fn argmax(q: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, &v) in q.iter().enumerate() {
+        if v > q[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+/// A [`QNetwork`] on a [`Regressor`] over any [`Model`], with an [`ObsEncoder`] in front.
+#[derive(Clone, Debug)]
+pub struct QNet<M> {
+    encoder: ObsEncoder,
+    reg: Regressor<M>,
+    enc_buf: Vec<f32>,
+}
+
+impl<M: Model> QNet<M> {
+    /// Check that the model takes the encoder's features and wrap it.
+    pub fn new(encoder: ObsEncoder, reg: Regressor<M>) -> Result<Self, NnError> {
+        check_len("network input width", reg.model().input_dim(), encoder.feature_dim())?;
+        Ok(Self { encoder, reg, enc_buf: Vec::new() })
+    }
+    /// The encoder.
+    pub fn encoder(&self) -> &ObsEncoder {
+        &self.encoder
+    }
+    /// The regressor (model, loss, optimizer).
+    pub fn regressor(&self) -> &Regressor<M> {
+        &self.reg
+    }
+    /// The regressor, mutable.
+    pub fn regressor_mut(&mut self) -> &mut Regressor<M> {
+        &mut self.reg
+    }
+    /// The model.
+    pub fn model(&self) -> &M {
+        self.reg.model()
+    }
+}
+
+/// `Q(obs, ·)` of a bare model behind an encoder, without allocating for small inputs.
+pub(crate) fn model_q_one<M: Model + ?Sized>(enc: &ObsEncoder, m: &M, obs: &[f32], out: &mut [f32]) {
+    match enc {
+        ObsEncoder::Identity { .. } => m.predict_one(obs, out),
+        ObsEncoder::OneHot { n } => {
+            let mut f: SmallVec<[f32; 256]> = SmallVec::from_elem(0.0, *n);
+            enc.encode(obs, &mut f);
+            m.predict_one(&f, out)
+        }
+    }
+}
+
+impl<M: Model> QNetwork for QNet<M> {
+    fn obs_dim(&self) -> usize {
+        self.encoder.obs_dim()
+    }
+    fn n_actions(&self) -> usize {
+        self.reg.model().output_dim()
+    }
+    fn q_values(&self, obs: &[f32], out: &mut [f32]) {
+        model_q_one(&self.encoder, self.reg.model(), obs, out)
+    }
+    fn q_values_batch(&self, obs: &[f32], n: usize, out: &mut Vec<f32>) -> Result<(), NnError> {
+        match self.encoder {
+            ObsEncoder::Identity { .. } => self.reg.model().predict(obs, n, out),
+            ObsEncoder::OneHot { .. } => {
+                let mut f = Vec::new();
+                self.encoder.encode_batch(obs, n, &mut f)?;
+                self.reg.model().predict(&f, n, out)
+            }
+        }
+    }
+    fn train_step(&mut self, obs: &[f32], n: usize, actions: &[usize], targets: &[f32]) -> Result<StepReport, NnError> {
+        let t = Targets::Selected { index: actions, value: targets };
+        match self.encoder {
+            ObsEncoder::Identity { .. } => self.reg.train_step(obs, n, &t),
+            ObsEncoder::OneHot { .. } => {
+                let mut buf = std::mem::take(&mut self.enc_buf);
+                self.encoder.encode_batch(obs, n, &mut buf)?;
+                let r = self.reg.train_step(&buf, n, &t);
+                self.enc_buf = buf;
+                r
+            }
+        }
+    }
+}
+
+/// A [`PolicyNetwork`] on a [`Regressor`] over any [`Model`].
+#[derive(Clone, Debug)]
+pub struct PolicyNet<M> {
+    encoder: ObsEncoder,
+    action_space: Space,
+    reg: Regressor<M>,
+    enc_buf: Vec<f32>,
+}
+
+impl<M: Model> PolicyNet<M> {
+    /// Check widths: `n` logits for `Discrete(n)`; `k` means, or `2k` outputs `[μ, log σ]`, for a
+    /// `k`-dimensional box.
+    pub fn new(encoder: ObsEncoder, action_space: Space, reg: Regressor<M>) -> Result<Self, NnError> {
+        check_len("network input width", reg.model().input_dim(), encoder.feature_dim())?;
+        let out = reg.model().output_dim();
+        match &action_space {
+            Space::Discrete(d) => check_len("policy logits", out, d.n())?,
+            Space::Box(b) => {
+                if out != b.dim() && out != 2 * b.dim() {
+                    return Err(NnError::Shape { what: "policy outputs (k means or 2k [mean, log_std])", got: out, expected: b.dim() });
+                }
+            }
+        }
+        Ok(Self { encoder, action_space, reg, enc_buf: Vec::new() })
+    }
+    /// The regressor (model, loss, optimizer).
+    pub fn regressor(&self) -> &Regressor<M> {
+        &self.reg
+    }
+    /// The regressor, mutable.
+    pub fn regressor_mut(&mut self) -> &mut Regressor<M> {
+        &mut self.reg
+    }
+    /// The encoder.
+    pub fn encoder(&self) -> &ObsEncoder {
+        &self.encoder
+    }
+}
+
+impl<M: Model> PolicyNetwork for PolicyNet<M> {
+    fn obs_dim(&self) -> usize {
+        self.encoder.obs_dim()
+    }
+    fn action_space(&self) -> &Space {
+        &self.action_space
+    }
+    fn forward_batch(&self, obs: &[f32], n: usize, out: &mut Vec<f32>) -> Result<(), NnError> {
+        let mut f = Vec::new();
+        self.encoder.encode_batch(obs, n, &mut f)?;
+        self.reg.model().predict(&f, n, out)
+    }
+    fn act(&self, obs: &[f32]) -> Action {
+        let mut y: SmallVec<[f32; 32]> = SmallVec::from_elem(0.0, self.reg.model().output_dim());
+        model_q_one(&self.encoder, self.reg.model(), obs, &mut y);
+        match &self.action_space {
+            Space::Discrete(_) => Action::Discrete(argmax(&y)),
+            Space::Box(b) => {
+                let v: ActionVec = y[..b.dim()].iter().zip(b.low().iter().zip(b.high())).map(|(&m, (&lo, &hi))| m.clamp(lo, hi)).collect();
+                Action::Continuous(v)
+            }
+        }
+    }
+    fn train_step(&mut self, obs: &[f32], n: usize, targets: &Targets<'_>) -> Result<StepReport, NnError> {
+        let mut buf = std::mem::take(&mut self.enc_buf);
+        self.encoder.encode_batch(obs, n, &mut buf)?;
+        let r = self.reg.train_step(&buf, n, targets);
+        self.enc_buf = buf;
+        r
+    }
+}
+
+impl<M: Model> crate::policy::Policy for PolicyNet<M> {
+    fn act(&mut self, obs: &[f32], _rng: &mut crate::rng::Rng) -> Action {
+        PolicyNetwork::act(self, obs)
+    }
+    fn name(&self) -> String {
+        "policy-net".into()
+    }
+}

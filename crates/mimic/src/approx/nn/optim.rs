@@ -1,0 +1,328 @@
+//! First-order optimizers on a flat parameter vector, with PyTorch's update equations.
+//!
+//! - Adam (Kingma & Ba 2015, as `torch.optim.Adam`): `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`,
+//!   `θ ← θ − (lr / (1−β₁ᵗ)) · m / (√v / √(1−β₂ᵗ) + ε)`; `weight_decay` adds `λθ` to `g` (L2).
+//! - AdamW (Loshchilov & Hutter 2019, `torch.optim.AdamW`): the same, but decoupled decay
+//!   `θ ← θ(1 − lr·λ)` before the step.
+//! - RMSProp (Tieleman & Hinton 2012, `torch.optim.RMSprop`): `v ← αv + (1−α)g²`,
+//!   `θ ← θ − lr · g / (√v + ε)` (centered: `√(v − ḡ²)`; with momentum `b ← μb + g/(√v+ε)`,
+//!   `θ ← θ − lr·b`).
+//!
+//! [`clip_grad_norm`] rescales a gradient to a maximal global L2 norm, as
+//! `torch.nn.utils.clip_grad_norm_` (SB3's `max_grad_norm`).
+
+use serde::{Deserialize, Serialize};
+
+use super::NnError;
+
+fn d_beta1() -> f32 {
+    0.9
+}
+fn d_beta2() -> f32 {
+    0.999
+}
+fn d_eps() -> f32 {
+    1e-8
+}
+fn d_alpha() -> f32 {
+    0.99
+}
+fn d_wd_adamw() -> f32 {
+    0.01
+}
+
+/// Which optimizer, with its constants (defaults are PyTorch's).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+pub enum OptimizerConfig {
+    /// `torch.optim.Adam`.
+    Adam {
+        /// β₁, first-moment decay (PyTorch default 0.9).
+        #[serde(default = "d_beta1")]
+        beta1: f32,
+        /// β₂, second-moment decay (PyTorch default 0.999).
+        #[serde(default = "d_beta2")]
+        beta2: f32,
+        /// ε added to the denominator (PyTorch default 1e-8; SB3's DQN keeps it).
+        #[serde(default = "d_eps")]
+        eps: f32,
+        /// L2 penalty λ added to the gradient (default 0).
+        #[serde(default)]
+        weight_decay: f32,
+    },
+    /// `torch.optim.AdamW`.
+    AdamW {
+        /// β₁ (0.9).
+        #[serde(default = "d_beta1")]
+        beta1: f32,
+        /// β₂ (0.999).
+        #[serde(default = "d_beta2")]
+        beta2: f32,
+        /// ε (1e-8).
+        #[serde(default = "d_eps")]
+        eps: f32,
+        /// Decoupled weight decay λ (PyTorch default 0.01).
+        #[serde(default = "d_wd_adamw")]
+        weight_decay: f32,
+    },
+    /// `torch.optim.SGD` without momentum: `θ ← θ − lr·g` (the lecture's plain gradient step).
+    Sgd {},
+    /// `torch.optim.RMSprop`.
+    RmsProp {
+        /// Smoothing constant α (PyTorch default 0.99; the DQN paper used 0.95).
+        #[serde(default = "d_alpha")]
+        alpha: f32,
+        /// ε (PyTorch default 1e-8; the DQN paper's "min squared gradient" was 0.01).
+        #[serde(default = "d_eps")]
+        eps: f32,
+        /// Momentum μ (default 0).
+        #[serde(default)]
+        momentum: f32,
+        /// Centered variant (default false).
+        #[serde(default)]
+        centered: bool,
+        /// L2 penalty λ added to the gradient (default 0).
+        #[serde(default)]
+        weight_decay: f32,
+    },
+}
+
+impl Default for OptimizerConfig {
+    fn default() -> Self {
+        OptimizerConfig::adam()
+    }
+}
+
+impl OptimizerConfig {
+    /// Adam with PyTorch's defaults.
+    pub fn adam() -> Self {
+        OptimizerConfig::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 }
+    }
+    /// AdamW with PyTorch's defaults.
+    pub fn adamw() -> Self {
+        OptimizerConfig::AdamW { beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 0.01 }
+    }
+    /// RMSProp with PyTorch's defaults.
+    pub fn rmsprop() -> Self {
+        OptimizerConfig::RmsProp { alpha: 0.99, eps: 1e-8, momentum: 0.0, centered: false, weight_decay: 0.0 }
+    }
+    /// The name (`adam`, `adamw`, `rmsprop`).
+    pub fn name(&self) -> &'static str {
+        match self {
+            OptimizerConfig::Adam { .. } => "adam",
+            OptimizerConfig::AdamW { .. } => "adamw",
+            OptimizerConfig::RmsProp { .. } => "rmsprop",
+            OptimizerConfig::Sgd {} => "sgd",
+        }
+    }
+    /// Check the constants.
+    pub fn validate(&self) -> Result<(), NnError> {
+        let unit = |name: &'static str, v: f32| {
+            if (0.0..1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(NnError::Config { name, value: v.to_string(), why: "must be in [0, 1)" })
+            }
+        };
+        let pos = |name: &'static str, v: f32| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(NnError::Config { name, value: v.to_string(), why: "must be positive" })
+            }
+        };
+        let nonneg = |name: &'static str, v: f32| {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(NnError::Config { name, value: v.to_string(), why: "must be >= 0" })
+            }
+        };
+        match *self {
+            OptimizerConfig::Adam { beta1, beta2, eps, weight_decay }
+            | OptimizerConfig::AdamW { beta1, beta2, eps, weight_decay } => {
+                unit("beta1", beta1)?;
+                unit("beta2", beta2)?;
+                pos("eps", eps)?;
+                nonneg("weight_decay", weight_decay)
+            }
+            OptimizerConfig::RmsProp { alpha, eps, momentum, weight_decay, .. } => {
+                unit("alpha", alpha)?;
+                pos("eps", eps)?;
+                unit("momentum", momentum)?;
+                nonneg("weight_decay", weight_decay)
+            }
+            OptimizerConfig::Sgd {} => Ok(()),
+        }
+    }
+}
+
+/// An optimizer's moment buffers and step count (what a checkpoint must carry).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OptimizerState {
+    /// Steps taken (`t` in Adam's bias correction).
+    pub step: u64,
+    /// First moment (Adam), momentum buffer (RMSProp), or empty.
+    pub m: Vec<f32>,
+    /// Second moment / squared-gradient average.
+    pub v: Vec<f32>,
+    /// Gradient average (centered RMSProp), or empty.
+    pub g: Vec<f32>,
+}
+
+/// An optimizer bound to a parameter count.
+#[derive(Clone, Debug)]
+pub struct Optimizer {
+    config: OptimizerConfig,
+    state: OptimizerState,
+    n_params: usize,
+}
+
+impl Optimizer {
+    /// A fresh optimizer for `n_params` parameters.
+    pub fn new(config: OptimizerConfig, n_params: usize) -> Result<Self, NnError> {
+        config.validate()?;
+        let (m, g) = match config {
+            OptimizerConfig::RmsProp { momentum, centered, .. } => (
+                if momentum > 0.0 { vec![0.0; n_params] } else { Vec::new() },
+                if centered { vec![0.0; n_params] } else { Vec::new() },
+            ),
+            OptimizerConfig::Sgd {} => (Vec::new(), Vec::new()),
+            _ => (vec![0.0; n_params], Vec::new()),
+        };
+        let v = if matches!(config, OptimizerConfig::Sgd {}) { Vec::new() } else { vec![0.0; n_params] };
+        Ok(Self { config, state: OptimizerState { step: 0, m, v, g }, n_params })
+    }
+    /// The configuration.
+    pub fn config(&self) -> &OptimizerConfig {
+        &self.config
+    }
+    /// The state (for checkpoints).
+    pub fn state(&self) -> &OptimizerState {
+        &self.state
+    }
+    /// Replace the state (from a checkpoint); the buffer lengths must fit.
+    pub fn set_state(&mut self, state: OptimizerState) -> Result<(), NnError> {
+        let fresh = Optimizer::new(self.config.clone(), self.n_params)?;
+        super::check_len("optimizer first moment", state.m.len(), fresh.state.m.len())?;
+        super::check_len("optimizer second moment", state.v.len(), fresh.state.v.len())?;
+        super::check_len("optimizer gradient average", state.g.len(), fresh.state.g.len())?;
+        self.state = state;
+        Ok(())
+    }
+
+    /// One update of `params` with gradient `grad` and learning rate `lr`.
+    pub fn step(&mut self, lr: f32, params: &mut [f32], grad: &[f32]) {
+        let s = &mut self.state;
+        s.step += 1;
+        match self.config {
+            OptimizerConfig::Sgd {} => {
+                for (p, &g) in params.iter_mut().zip(grad) {
+                    *p -= lr * g;
+                }
+            }
+            OptimizerConfig::Adam { beta1, beta2, eps, weight_decay }
+            | OptimizerConfig::AdamW { beta1, beta2, eps, weight_decay } => {
+                let decoupled = matches!(self.config, OptimizerConfig::AdamW { .. });
+                let t = s.step as i32;
+                let bc1 = 1.0 - beta1.powi(t);
+                let bc2_sqrt = (1.0 - beta2.powi(t)).sqrt();
+                let step_size = lr / bc1;
+                for (((p, &g0), m), v) in params.iter_mut().zip(grad).zip(s.m.iter_mut()).zip(s.v.iter_mut()) {
+                    let g = if decoupled {
+                        *p *= 1.0 - lr * weight_decay;
+                        g0
+                    } else {
+                        g0 + weight_decay * *p
+                    };
+                    *m = beta1 * *m + (1.0 - beta1) * g;
+                    *v = beta2 * *v + (1.0 - beta2) * g * g;
+                    let denom = v.sqrt() / bc2_sqrt + eps;
+                    *p -= step_size * *m / denom;
+                }
+            }
+            OptimizerConfig::RmsProp { alpha, eps, momentum, centered, weight_decay } => {
+                for i in 0..params.len() {
+                    let g = grad[i] + weight_decay * params[i];
+                    s.v[i] = alpha * s.v[i] + (1.0 - alpha) * g * g;
+                    let avg = if centered {
+                        s.g[i] = alpha * s.g[i] + (1.0 - alpha) * g;
+                        (s.v[i] - s.g[i] * s.g[i]).sqrt() + eps
+                    } else {
+                        s.v[i].sqrt() + eps
+                    };
+                    if momentum > 0.0 {
+                        s.m[i] = momentum * s.m[i] + g / avg;
+                        params[i] -= lr * s.m[i];
+                    } else {
+                        params[i] -= lr * g / avg;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Rescale `grad` so that its global L2 norm is at most `max_norm`; returns the norm before
+/// clipping. As `torch.nn.utils.clip_grad_norm_`: factor `min(1, max_norm / (norm + 1e-6))`.
+///
+/// ```
+/// let mut g = [3.0f32, 4.0];
+/// let norm = mimic::approx::nn::clip_grad_norm(&mut g, 1.0);
+/// assert_eq!(norm, 5.0);
+/// assert!((g[0] - 0.6).abs() < 1e-6 && (g[1] - 0.8).abs() < 1e-6);
+/// ```
+pub fn clip_grad_norm(grad: &mut [f32], max_norm: f32) -> f32 {
+    let norm = grad.iter().map(|&g| (g as f64) * (g as f64)).sum::<f64>().sqrt() as f32;
+    let coef = max_norm / (norm + 1e-6);
+    if coef < 1.0 {
+        grad.iter_mut().for_each(|g| *g *= coef);
+    }
+    norm
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Golden numbers: `torch.optim.Adam([p], lr=0.1)` on p = [1.0, -2.0] with gradients
+    /// [0.5, -1.0] then [0.2, 0.3]. Adam's first step moves each coordinate by lr·sign(g) (up to ε):
+    /// p₁ = [0.9, -1.9]; second step computed by hand from the equations in the module docs.
+    #[test]
+    fn adam_matches_the_equations() {
+        let mut opt = Optimizer::new(OptimizerConfig::adam(), 2).unwrap();
+        let mut p = [1.0f32, -2.0];
+        opt.step(0.1, &mut p, &[0.5, -1.0]);
+        assert!((p[0] - 0.9).abs() < 1e-6 && (p[1] + 1.9).abs() < 1e-6, "{p:?}");
+        opt.step(0.1, &mut p, &[0.2, 0.3]);
+        let expect = |p1: f64, g1: f64, g2: f64| {
+            let (b1, b2) = (0.9f64, 0.999f64);
+            let m = b1 * (1.0 - b1) * g1 + (1.0 - b1) * g2;
+            let v = b2 * (1.0 - b2) * g1 * g1 + (1.0 - b2) * g2 * g2;
+            p1 - 0.1 / (1.0 - b1 * b1) * m / (v.sqrt() / (1.0 - b2 * b2).sqrt() + 1e-8)
+        };
+        assert!((p[0] as f64 - expect(0.9, 0.5, 0.2)).abs() < 1e-5);
+        assert!((p[1] as f64 - expect(-1.9, -1.0, 0.3)).abs() < 1e-5);
+    }
+
+    #[test]
+    fn optimizers_minimise_a_quadratic() {
+        for cfg in [OptimizerConfig::Sgd {}, OptimizerConfig::adam(), OptimizerConfig::adamw(), OptimizerConfig::rmsprop(),
+            OptimizerConfig::RmsProp { alpha: 0.95, eps: 0.01, momentum: 0.9, centered: true, weight_decay: 0.0 }]
+        {
+            let mut opt = Optimizer::new(cfg.clone(), 2).unwrap();
+            let mut p = [3.0f32, -2.0];
+            for _ in 0..2000 {
+                let g = [2.0 * (p[0] - 1.0), 2.0 * (p[1] + 1.0)];
+                opt.step(0.01, &mut p, &g);
+            }
+            assert!((p[0] - 1.0).abs() < 0.05 && (p[1] + 1.0).abs() < 0.05, "{cfg:?}: {p:?}");
+        }
+    }
+
+    #[test]
+    fn bad_constants_are_errors() {
+        let e = Optimizer::new(OptimizerConfig::Adam { beta1: 1.5, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 }, 1);
+        assert!(e.unwrap_err().to_string().contains("beta1"));
+    }
+}

@@ -1,0 +1,368 @@
+//! Supervised regression by minibatch gradient descent, shared by fitted Q-iteration, DQN and
+//! behavior cloning.
+//!
+//! A [`Regressor`] is a [`Model`] (an [`Mlp`](crate::approx::nn::Mlp) on burn, or a
+//! [`LinearModel`](crate::approx::nn::LinearModel)) with a loss and an optimizer. It fits
+//! `θ ← argmin_θ (1/n) Σ_i ℓ(f_θ(x_i), t_i) + λ‖θ‖²` (the L2 term is imitation's `l2_weight`) by
+//! [`Regressor::fit`]: epochs of shuffled minibatches, an optional held-out validation fraction and
+//! early stopping on it. Targets are [`Targets`]: classes (cross-entropy, discrete BC), values (MSE,
+//! Huber or Gaussian NLL, continuous BC) or one selected output per row (FQI's
+//! `½Σ‖Q_φ(s_i, a_i) − y_i‖²`). [`Regressor::train_step`] is one gradient step on one batch (DQN).
+
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+use crate::approx::nn::{clip_grad_norm, Loss, LossValue, Model, NnError, Optimizer, OptimizerConfig, Targets};
+use crate::rng::Rng;
+
+/// How [`Regressor::fit`] runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FitConfig {
+    /// Passes over the training rows (default 10).
+    pub epochs: usize,
+    /// Rows per gradient step (default 32, imitation's BC default).
+    pub batch_size: usize,
+    /// Step size (default 1e-3, Adam's usual).
+    pub learning_rate: f32,
+    /// L2 weight λ on `‖θ‖²` (default 0; imitation's `l2_weight`).
+    pub l2: f32,
+    /// Fraction of rows held out for validation, in `[0, 1)` (default 0: none).
+    pub validation_fraction: f64,
+    /// Stop after this many epochs without a better validation loss and restore the best
+    /// parameters (default none: run every epoch). Needs `validation_fraction > 0`.
+    pub patience: Option<usize>,
+    /// Shuffle rows each epoch with the caller's generator (default true).
+    pub shuffle: bool,
+}
+
+impl Default for FitConfig {
+    fn default() -> Self {
+        Self { epochs: 10, batch_size: 32, learning_rate: 1e-3, l2: 0.0, validation_fraction: 0.0, patience: None, shuffle: true }
+    }
+}
+
+/// One epoch of [`Regressor::fit`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpochReport {
+    /// Epoch number, from 1.
+    pub epoch: usize,
+    /// Mean training loss over the epoch's batches (without the L2 term).
+    pub train_loss: f32,
+    /// Loss on the validation rows after the epoch, if any were held out.
+    pub validation_loss: Option<f32>,
+}
+
+/// What [`Regressor::fit`] did.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FitReport {
+    /// Every epoch run.
+    pub epochs: Vec<EpochReport>,
+    /// True when early stopping ended the fit (best parameters restored).
+    pub stopped_early: bool,
+    /// Gradient steps taken.
+    pub gradient_steps: usize,
+}
+
+/// One gradient step's numbers.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StepReport {
+    /// Batch loss before the step.
+    pub loss: f32,
+    /// Mean of the outputs the loss used (DQN's mean Q).
+    pub mean_output: f32,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f32,
+}
+
+/// A model, a loss and an optimizer (see the module docs).
+#[derive(Clone, Debug)]
+pub struct Regressor<M> {
+    model: M,
+    loss: Loss,
+    optimizer: Optimizer,
+    learning_rate: f32,
+    max_grad_norm: Option<f32>,
+    l2: f32,
+    grad: Vec<f32>,
+}
+
+impl<M: Model> Regressor<M> {
+    /// Wrap `model` with `loss` and a fresh optimizer stepping with `learning_rate`.
+    pub fn new(model: M, loss: Loss, optimizer: OptimizerConfig, learning_rate: f32) -> Result<Self, NnError> {
+        check_lr(learning_rate)?;
+        let n = model.params().len();
+        Ok(Self { model, loss, optimizer: Optimizer::new(optimizer, n)?, learning_rate, max_grad_norm: None, l2: 0.0, grad: vec![0.0; n] })
+    }
+    /// Clip the global gradient norm at `max` (SB3's `max_grad_norm`); `None` disables clipping.
+    pub fn set_max_grad_norm(&mut self, max: Option<f32>) -> Result<(), NnError> {
+        if let Some(m) = max {
+            if !(m > 0.0) {
+                return Err(NnError::Config { name: "max_grad_norm", value: m.to_string(), why: "must be positive" });
+            }
+        }
+        self.max_grad_norm = max;
+        Ok(())
+    }
+    /// Set the step size.
+    pub fn set_learning_rate(&mut self, lr: f32) -> Result<(), NnError> {
+        check_lr(lr)?;
+        self.learning_rate = lr;
+        Ok(())
+    }
+    /// The step size.
+    pub fn learning_rate(&self) -> f32 {
+        self.learning_rate
+    }
+    /// The loss.
+    pub fn loss_kind(&self) -> Loss {
+        self.loss
+    }
+    /// The model.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+    /// The model, mutable (e.g. to load parameters).
+    pub fn model_mut(&mut self) -> &mut M {
+        &mut self.model
+    }
+    /// The model, consuming the regressor.
+    pub fn into_model(self) -> M {
+        self.model
+    }
+    /// The optimizer (its state goes into checkpoints).
+    pub fn optimizer(&self) -> &Optimizer {
+        &self.optimizer
+    }
+    /// The optimizer, mutable (to restore its state).
+    pub fn optimizer_mut(&mut self) -> &mut Optimizer {
+        &mut self.optimizer
+    }
+
+    /// One gradient step on a batch of `n` rows. On a NaN or infinite loss or gradient, returns
+    /// [`NnError::NonFinite`] and leaves the parameters and optimizer untouched.
+    pub fn train_step(&mut self, x: &[f32], n: usize, targets: &Targets<'_>) -> Result<StepReport, NnError> {
+        let LossValue { loss, mean_output } = self.model.loss_grad(x, n, targets, self.loss, &mut self.grad)?;
+        if self.l2 > 0.0 {
+            for (g, &p) in self.grad.iter_mut().zip(self.model.params()) {
+                *g += 2.0 * self.l2 * p;
+            }
+        }
+        let grad_norm = match self.max_grad_norm {
+            Some(m) => clip_grad_norm(&mut self.grad, m),
+            None => self.grad.iter().map(|&g| (g as f64).powi(2)).sum::<f64>().sqrt() as f32,
+        };
+        if !grad_norm.is_finite() {
+            return Err(NnError::NonFinite { loss: grad_norm });
+        }
+        self.optimizer.step(self.learning_rate, self.model.params_mut(), &self.grad);
+        Ok(StepReport { loss, mean_output, grad_norm })
+    }
+
+    /// The loss on a batch, without a step.
+    pub fn evaluate(&self, x: &[f32], n: usize, targets: &Targets<'_>) -> Result<f32, NnError> {
+        let mut g = vec![0.0; self.model.params().len()];
+        Ok(self.model.loss_grad(x, n, targets, self.loss, &mut g)?.loss)
+    }
+
+    /// Fit on `n` rows by minibatch epochs (see [`FitConfig`]); `on_epoch` sees each epoch.
+    pub fn fit(
+        &mut self,
+        x: &[f32],
+        n: usize,
+        targets: &Targets<'_>,
+        cfg: &FitConfig,
+        rng: &mut Rng,
+        mut on_epoch: impl FnMut(&EpochReport),
+    ) -> Result<FitReport, NnError> {
+        validate_fit(cfg)?;
+        let d_in = self.model.input_dim();
+        crate::approx::nn::check_len("input rows", x.len(), n * d_in)?;
+        self.loss.check(targets, n, self.model.output_dim())?;
+        self.set_learning_rate(cfg.learning_rate)?;
+        self.l2 = cfg.l2;
+        let mut order: Vec<usize> = (0..n).collect();
+        if cfg.shuffle {
+            order.shuffle(rng);
+        }
+        let n_val = ((n as f64) * cfg.validation_fraction).floor() as usize;
+        let (val_rows, train_rows) = order.split_at(n_val);
+        let (val_rows, mut train_rows) = (val_rows.to_vec(), train_rows.to_vec());
+        if train_rows.is_empty() {
+            return Err(NnError::Config { name: "validation_fraction", value: cfg.validation_fraction.to_string(), why: "leaves no training rows" });
+        }
+        let mut val = Gathered::new(targets, d_in, n);
+        if n_val > 0 {
+            val.gather(x, targets, &val_rows, d_in);
+        }
+        let mut batch = Gathered::new(targets, d_in, cfg.batch_size);
+        let mut report = FitReport { epochs: Vec::new(), stopped_early: false, gradient_steps: 0 };
+        let mut best: Option<(f32, Vec<f32>)> = None;
+        let mut since_best = 0;
+        for epoch in 1..=cfg.epochs {
+            if cfg.shuffle && epoch > 1 {
+                train_rows.shuffle(rng);
+            }
+            let (mut sum, mut count) = (0.0f64, 0usize);
+            for rows in train_rows.chunks(cfg.batch_size) {
+                batch.gather(x, targets, rows, d_in);
+                let s = self.train_step(&batch.x, rows.len(), &batch.targets())?;
+                sum += s.loss as f64 * rows.len() as f64;
+                count += rows.len();
+                report.gradient_steps += 1;
+            }
+            let validation_loss = if n_val > 0 { Some(self.evaluate(&val.x, n_val, &val.targets())?) } else { None };
+            let e = EpochReport { epoch, train_loss: (sum / count as f64) as f32, validation_loss };
+            on_epoch(&e);
+            report.epochs.push(e);
+            if let (Some(v), Some(patience)) = (validation_loss, cfg.patience) {
+                if best.as_ref().is_none_or(|(b, _)| v < *b) {
+                    best = Some((v, self.model.params().to_vec()));
+                    since_best = 0;
+                } else {
+                    since_best += 1;
+                    if since_best >= patience {
+                        report.stopped_early = true;
+                        break;
+                    }
+                }
+            }
+        }
+        if let Some((_, p)) = best.filter(|_| report.stopped_early) {
+            self.model.params_mut().copy_from_slice(&p);
+        }
+        Ok(report)
+    }
+}
+
+fn check_lr(lr: f32) -> Result<(), NnError> {
+    if lr > 0.0 && lr.is_finite() {
+        Ok(())
+    } else {
+        Err(NnError::Config { name: "learning_rate", value: lr.to_string(), why: "must be positive and finite" })
+    }
+}
+
+fn validate_fit(cfg: &FitConfig) -> Result<(), NnError> {
+    if cfg.batch_size == 0 {
+        return Err(NnError::Config { name: "batch_size", value: "0".into(), why: "must be at least 1" });
+    }
+    if !(0.0..1.0).contains(&cfg.validation_fraction) {
+        return Err(NnError::Config { name: "validation_fraction", value: cfg.validation_fraction.to_string(), why: "must be in [0, 1)" });
+    }
+    if cfg.patience.is_some() && cfg.validation_fraction == 0.0 {
+        return Err(NnError::Config { name: "patience", value: format!("{:?}", cfg.patience), why: "early stopping needs validation_fraction > 0" });
+    }
+    if !(cfg.l2 >= 0.0) {
+        return Err(NnError::Config { name: "l2", value: cfg.l2.to_string(), why: "must be >= 0" });
+    }
+    Ok(())
+}
+
+/// Rows gathered into contiguous buffers (allocated once per fit, reused per batch).
+struct Gathered {
+    x: Vec<f32>,
+    classes: Vec<usize>,
+    values: Vec<f32>,
+    kind: u8,
+}
+
+impl Gathered {
+    fn new(t: &Targets<'_>, d_in: usize, rows: usize) -> Self {
+        let kind = match t {
+            Targets::Classes(_) => 0,
+            Targets::Values(_) => 1,
+            Targets::Selected { .. } => 2,
+        };
+        Self { x: Vec::with_capacity(rows * d_in), classes: Vec::with_capacity(rows), values: Vec::new(), kind }
+    }
+    fn gather(&mut self, x: &[f32], t: &Targets<'_>, rows: &[usize], d_in: usize) {
+        self.x.clear();
+        self.classes.clear();
+        self.values.clear();
+        for &r in rows {
+            self.x.extend_from_slice(&x[r * d_in..(r + 1) * d_in]);
+        }
+        match t {
+            Targets::Classes(c) => self.classes.extend(rows.iter().map(|&r| c[r])),
+            Targets::Values(v) => {
+                let n = x.len() / d_in.max(1);
+                let w = v.len() / n.max(1);
+                for &r in rows {
+                    self.values.extend_from_slice(&v[r * w..(r + 1) * w]);
+                }
+            }
+            Targets::Selected { index, value } => {
+                self.classes.extend(rows.iter().map(|&r| index[r]));
+                self.values.extend(rows.iter().map(|&r| value[r]));
+            }
+        }
+    }
+    fn targets(&self) -> Targets<'_> {
+        match self.kind {
+            0 => Targets::Classes(&self.classes),
+            1 => Targets::Values(&self.values),
+            _ => Targets::Selected { index: &self.classes, value: &self.values },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::approx::nn::{Activation, LinearModel, Mlp, MlpSpec};
+
+    #[test]
+    fn linear_regression_recovers_the_coefficients() {
+        // y = 2 x0 − x1 + 0.5, exactly representable.
+        let mut rng = crate::rng::split(0, "data");
+        let xs: Vec<f32> = (0..400).map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0).collect();
+        let ys: Vec<f32> = xs.chunks(2).map(|p| 2.0 * p[0] - p[1] + 0.5).collect();
+        let mut reg = Regressor::new(LinearModel::zeros(2, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), 0.05).unwrap();
+        let cfg = FitConfig { epochs: 200, batch_size: 50, learning_rate: 0.05, ..FitConfig::default() };
+        reg.fit(&xs, 200, &Targets::Values(&ys), &cfg, &mut rng, |_| {}).unwrap();
+        let p = reg.model().params();
+        assert!((p[0] - 2.0).abs() < 1e-2 && (p[1] + 1.0).abs() < 1e-2 && (p[2] - 0.5).abs() < 1e-2, "{p:?}");
+    }
+
+    #[test]
+    fn mlp_classifier_learns_xor_with_validation_reports() {
+        let mut rng = crate::rng::split(3, "init");
+        let spec = MlpSpec { input: 2, hidden: vec![16], output: 2, activation: Activation::Tanh };
+        let mut reg = Regressor::new(Mlp::new(spec, &mut rng).unwrap(), Loss::CrossEntropy, OptimizerConfig::adam(), 1e-2).unwrap();
+        let mut x = Vec::new();
+        let mut c = Vec::new();
+        for i in 0..200 {
+            let (a, b) = ((i % 2) as f32, ((i / 2) % 2) as f32);
+            x.extend([a, b]);
+            c.push(((a as usize) ^ (b as usize)) as usize);
+        }
+        let cfg = FitConfig { epochs: 60, batch_size: 20, learning_rate: 1e-2, validation_fraction: 0.2, ..FitConfig::default() };
+        let mut seen = 0;
+        let r = reg.fit(&x, 200, &Targets::Classes(&c), &cfg, &mut rng, |e| {
+            seen += 1;
+            assert!(e.validation_loss.is_some());
+        }).unwrap();
+        assert_eq!(seen, 60);
+        assert!(r.epochs.last().unwrap().validation_loss.unwrap() < 0.05, "{:?}", r.epochs.last());
+    }
+
+    #[test]
+    fn bad_fit_settings_are_errors() {
+        let mut reg = Regressor::new(LinearModel::zeros(1, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), 0.1).unwrap();
+        let mut rng = crate::rng::split(0, "x");
+        let cfg = FitConfig { patience: Some(2), ..FitConfig::default() };
+        let e = reg.fit(&[1.0], 1, &Targets::Values(&[1.0]), &cfg, &mut rng, |_| {}).unwrap_err();
+        assert!(e.to_string().contains("patience"), "{e}");
+        assert!(Regressor::new(LinearModel::zeros(1, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), -1.0).is_err());
+    }
+
+    #[test]
+    fn nan_loss_leaves_parameters_unchanged() {
+        let mut reg = Regressor::new(LinearModel::zeros(1, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), 0.1).unwrap();
+        let before = reg.model().params().to_vec();
+        let e = reg.train_step(&[1.0], 1, &Targets::Values(&[f32::NAN])).unwrap_err();
+        assert!(matches!(e, NnError::NonFinite { .. }));
+        assert_eq!(reg.model().params(), &before[..]);
+    }
+}
