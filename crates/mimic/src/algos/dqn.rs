@@ -124,8 +124,8 @@ fn bad(key: &str, why: impl Into<String>) -> DqnError {
 /// defaults. An unknown key is an error listing the valid ones.
 pub fn apply_overrides<T: Serialize + DeserializeOwned>(cfg: &T, overrides: &[(String, String)]) -> Result<T, DqnError> {
     let mut v = serde_json::to_value(cfg).map_err(|e| bad("config", e.to_string()))?;
-    let obj = v.as_object_mut().ok_or_else(|| bad("config", "not a table"))?;
     for (key, value) in overrides {
+        let obj = v.as_object_mut().ok_or_else(|| bad("config", "not a table"))?;
         if !obj.contains_key(key) {
             let mut valid: Vec<&str> = obj.keys().map(|k| k.as_str()).collect();
             valid.sort();
@@ -138,8 +138,8 @@ pub fn apply_overrides<T: Serialize + DeserializeOwned>(cfg: &T, overrides: &[(S
             }
         }
         obj.insert(key.clone(), parsed);
+        // Check each override on its own, so that the error names the key at fault.
         serde_json::from_value::<T>(v.clone()).map_err(|e| bad(key, format!("'{value}': {e}")))?;
-        return apply_overrides(&serde_json::from_value::<T>(v).map_err(|e| bad(key, e.to_string()))?, &overrides[1..]);
     }
     serde_json::from_value(v).map_err(|e| bad("config", e.to_string()))
 }

@@ -281,9 +281,6 @@ impl TensorWriter {
     pub(crate) fn f32(&mut self, name: &str, shape: Vec<usize>, v: &[f32]) {
         self.entries.push((name.into(), Dtype::F32, shape, v.iter().flat_map(|x| x.to_le_bytes()).collect()));
     }
-    pub(crate) fn f64(&mut self, name: &str, v: &[f64]) {
-        self.entries.push((name.into(), Dtype::F64, vec![v.len()], v.iter().flat_map(|x| x.to_le_bytes()).collect()));
-    }
     pub(crate) fn u32(&mut self, name: &str, v: &[u32]) {
         self.entries.push((name.into(), Dtype::U32, vec![v.len()], v.iter().flat_map(|x| x.to_le_bytes()).collect()));
     }
@@ -335,9 +332,6 @@ impl<'a> TensorReader<'a> {
     }
     pub(crate) fn f32_any(&self, name: &str) -> Result<Vec<f32>, NnError> {
         Ok(self.raw(name, Dtype::F32, None)?.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
-    }
-    pub(crate) fn f64(&self, name: &str) -> Result<Vec<f64>, NnError> {
-        Ok(self.raw(name, Dtype::F64, None)?.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect())
     }
     pub(crate) fn u32(&self, name: &str) -> Result<Vec<u32>, NnError> {
         Ok(self.raw(name, Dtype::U32, None)?.chunks_exact(4).map(|c| u32::from_le_bytes(c.try_into().unwrap())).collect())

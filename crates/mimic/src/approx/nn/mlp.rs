@@ -197,7 +197,7 @@ impl Mlp {
 }
 
 fn to_vec(t: Tensor<2>) -> Result<Vec<f32>, NnError> {
-    t.into_data().into_vec::<f32>().map_err(|e| NnError::File(format!("reading a tensor back from burn failed: {e:?}")))
+    t.into_data().try_into_vec::<f32>().map_err(|e| NnError::File(format!("reading a tensor back from burn failed: {e:?}")))
 }
 
 impl Model for Mlp {
