@@ -1,5 +1,18 @@
 //! Algorithms, one file each. They take a config and explicit generators, and never name a
 //! concrete environment.
+
+pub mod bc;
+pub mod common;
+pub mod dagger;
+pub mod dp;
 pub mod dqn;
+pub mod expected_sarsa;
 pub mod fqi;
+pub mod lstd;
+pub mod mc;
 pub mod online_q;
+pub mod q_learning;
+pub mod sarsa;
+pub mod td;
+
+pub use common::AlgoError;
