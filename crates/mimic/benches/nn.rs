@@ -44,7 +44,9 @@ fn bench(c: &mut Criterion) {
     for hidden in [vec![256, 256], vec![64, 64]] {
         let q = net(hidden.clone());
         let o = [0.01f32, -0.2, 0.03, 0.1];
-        g.bench_function(BenchmarkId::new("plain_loop", format!("{hidden:?}")), |bch| bch.iter(|| q.greedy_action(std::hint::black_box(&o))));
+        g.bench_function(BenchmarkId::new("plain_loop", format!("{hidden:?}")), |bch| {
+            bch.iter(|| q.greedy_action(std::hint::black_box(&o)))
+        });
         let mut out = Vec::new();
         g.bench_function(BenchmarkId::new("burn_batch1", format!("{hidden:?}")), |bch| {
             bch.iter(|| q.q_values_batch(std::hint::black_box(&o), 1, &mut out).unwrap())

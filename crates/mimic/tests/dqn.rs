@@ -117,7 +117,13 @@ fn q_table(q: &dyn QNetwork) -> Vec<[f32; 2]> {
 fn assert_q_star(q: &dyn QNetwork, tol: f32, what: &str) {
     for (s, row) in q_table(q).iter().enumerate() {
         for a in 0..2 {
-            assert!((row[a] - q_star(s, a)).abs() < tol, "{what}: Q({s},{a}) = {} but Q* = {}; table {:?}", row[a], q_star(s, a), q_table(q));
+            assert!(
+                (row[a] - q_star(s, a)).abs() < tol,
+                "{what}: Q({s},{a}) = {} but Q* = {}; table {:?}",
+                row[a],
+                q_star(s, a),
+                q_table(q)
+            );
         }
     }
 }
@@ -165,7 +171,8 @@ fn fqi_with_a_linear_head_reaches_q_star_exactly() {
     // A 6-step limit truncates most random episodes: FQI must still reach the untruncated Q*.
     let mut env = Chain::new(6);
     let mut rng = mimic::rng::split(0, "collect");
-    let data = collect_transitions(&mut env, &mut RandomPolicy::new(Space::discrete(2)), 2000, 0, &mut rng).unwrap();
+    let data =
+        collect_transitions(&mut env, &mut RandomPolicy::new(Space::discrete(2)), 2000, 0, &mut rng).unwrap();
     assert!(data.truncated.iter().filter(|&&t| t).count() > 50, "the data should hold truncations");
     let cfg = FqiConfig {
         iterations: 12,
@@ -173,7 +180,13 @@ fn fqi_with_a_linear_head_reaches_q_star_exactly() {
         net_arch: None,
         optimizer: OptimizerConfig::Sgd {},
         // Full-batch gradient descent to the exact least-squares fit each iteration.
-        fit: FitConfig { epochs: 300, batch_size: 2000, learning_rate: 0.5, shuffle: false, ..FitConfig::default() },
+        fit: FitConfig {
+            epochs: 300,
+            batch_size: 2000,
+            learning_rate: 0.5,
+            shuffle: false,
+            ..FitConfig::default()
+        },
         ..FqiConfig::default()
     };
     let mut q = cfg.q_network(&env.spec().clone(), &mut rng).unwrap();
@@ -195,8 +208,8 @@ fn dqn_with_a_linear_head_learns_q_star() {
     })
     .unwrap();
     assert!(truncations > 20, "episodes should be truncated often ({truncations})");
-    assert_eq!(dqn.timesteps(), 6000);
-    // Tolerance: SGD on sampled minibatches settles within a few 1e-3 of the fixed point.
+    assert_eq!(dqn.timesteps(), 6000); // train_freq 1: no rollout passes the end
+                                       // Tolerance: SGD on sampled minibatches settles within a few 1e-3 of the fixed point.
     assert_q_star(dqn.q_network(), 0.02, "DQN");
     let eval = dqn.evaluate(&mut Chain::new(6), 3, 0).unwrap();
     assert_eq!(eval.returns, vec![1.0; 3]);
@@ -205,7 +218,13 @@ fn dqn_with_a_linear_head_learns_q_star() {
 
 #[test]
 fn double_dqn_and_vector_envs_also_learn_q_star() {
-    let cfg = DqnConfig { double_dqn: true, n_envs: 3, total_timesteps: 9000, target_update_interval: 300, ..chain_cfg() };
+    let cfg = DqnConfig {
+        double_dqn: true,
+        n_envs: 3,
+        total_timesteps: 9000,
+        target_update_interval: 300,
+        ..chain_cfg()
+    };
     let mut dqn = Dqn::new(cfg, vec![Chain::new(6), Chain::new(6), Chain::new(6)]).unwrap();
     dqn.train(|_| {}).unwrap();
     assert_q_star(dqn.q_network(), 0.03, "double DQN, 3 envs");
@@ -213,14 +232,31 @@ fn double_dqn_and_vector_envs_also_learn_q_star() {
 
 #[test]
 fn online_q_iteration_learns_q_star_on_the_chain() {
-    let cfg = OnlineQConfig { total_timesteps: 20_000, learning_rate: 0.1, gamma: GAMMA, net_arch: None, exploration_final_eps: 0.5, exploration_fraction: 0.1, ..OnlineQConfig::default() };
+    let cfg = OnlineQConfig {
+        total_timesteps: 20_000,
+        learning_rate: 0.1,
+        gamma: GAMMA,
+        net_arch: None,
+        exploration_final_eps: 0.5,
+        exploration_fraction: 0.1,
+        ..OnlineQConfig::default()
+    };
     let q = online_q_iteration(&mut Chain::new(6), &cfg, |_| {}).unwrap();
     // Tolerance: single-sample SGD with a constant step jitters around Q* by about α·|TD error|.
     assert_q_star(&q, 0.05, "online Q-iteration");
 }
 
 fn run_mlp(seed: u64, steps: u64) -> (Vec<f32>, Vec<f32>, Vec<(u64, f64)>) {
-    let cfg = DqnConfig { net_arch: vec![16], optimizer: OptimizerConfig::adam(), learning_rate: 1e-3, loss: Loss::Huber, max_grad_norm: Some(10.0), seed, total_timesteps: steps, ..chain_cfg() };
+    let cfg = DqnConfig {
+        net_arch: vec![16],
+        optimizer: OptimizerConfig::adam(),
+        learning_rate: 1e-3,
+        loss: Loss::Huber,
+        max_grad_norm: Some(10.0),
+        seed,
+        total_timesteps: steps,
+        ..chain_cfg()
+    };
     let mut dqn = Dqn::new(cfg, vec![Chain::new(6)]).unwrap();
     let mut eps = Vec::new();
     dqn.train(|e| {
@@ -236,7 +272,10 @@ fn run_mlp(seed: u64, steps: u64) -> (Vec<f32>, Vec<f32>, Vec<(u64, f64)>) {
 #[test]
 fn same_seed_gives_bit_identical_runs_on_one_thread() {
     let (a, b) = one_thread(|| (run_mlp(7, 1500), run_mlp(7, 1500)));
-    assert_eq!(a.0.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), b.0.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+    assert_eq!(
+        a.0.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+        b.0.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+    );
     assert_eq!(a.1, b.1);
     assert_eq!(a.2, b.2);
     let c = one_thread(|| run_mlp(8, 1500));
@@ -247,16 +286,26 @@ fn same_seed_gives_bit_identical_runs_on_one_thread() {
 fn resume_equals_uninterrupted() {
     one_thread(|| {
         let full = run_mlp(11, 1500);
-        let cfg = DqnConfig { net_arch: vec![16], optimizer: OptimizerConfig::adam(), learning_rate: 1e-3, loss: Loss::Huber, max_grad_norm: Some(10.0), seed: 11, total_timesteps: 1500, ..chain_cfg() };
+        let cfg = DqnConfig {
+            net_arch: vec![16],
+            optimizer: OptimizerConfig::adam(),
+            learning_rate: 1e-3,
+            loss: Loss::Huber,
+            max_grad_norm: Some(10.0),
+            seed: 11,
+            total_timesteps: 1500,
+            ..chain_cfg()
+        };
         let mut eps = Vec::new();
         let mut first = Dqn::new(cfg, vec![Chain::new(6)]).unwrap();
         // Stop at an odd step, mid-episode and mid-training-round.
-        first.train_until(733, |e| {
-            if let DqnEvent::Episode(ep) = e {
-                eps.push((ep.timestep, ep.ret));
-            }
-        })
-        .unwrap();
+        first
+            .train_until(733, |e| {
+                if let DqnEvent::Episode(ep) = e {
+                    eps.push((ep.timestep, ep.ret));
+                }
+            })
+            .unwrap();
         let bytes = first.checkpoint().unwrap();
         drop(first);
         let mut second = Dqn::resume(&bytes, vec![Chain::new(6)]).unwrap();
@@ -301,7 +350,13 @@ fn bad_input_is_a_clear_error() {
     assert!(e.contains("Pendulum-v1") && e.contains("CartPole-v1"), "{e}");
     let z = DqnConfig::preset("zoo", "CartPole-v1").unwrap();
     assert_eq!(z, DqnConfig::cartpole_zoo());
-    let o = z.with_overrides(&[("learning_rate".into(), "1e-3".into()), ("net_arch".into(), "[32]".into()), ("optimizer".into(), "rmsprop".into())]).unwrap();
+    let o = z
+        .with_overrides(&[
+            ("learning_rate".into(), "1e-3".into()),
+            ("net_arch".into(), "[32]".into()),
+            ("optimizer".into(), "rmsprop".into()),
+        ])
+        .unwrap();
     assert_eq!((o.learning_rate, o.net_arch.clone(), o.optimizer.name()), (1e-3, vec![32], "rmsprop"));
     let e = z.with_overrides(&[("learning_rat".into(), "1".into())]).unwrap_err().to_string();
     assert!(e.contains("'learning_rat'") && e.contains("learning_rate") && e.contains("buffer_size"), "{e}");

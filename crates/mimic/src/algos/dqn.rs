@@ -35,8 +35,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::approx::nn::io::{get_model, put_model, write_atomic, TensorReader, TensorWriter};
 use crate::approx::nn::{
-    Activation, AnyModel, Loss, MlpSpec, Model, ModelSpec, NetHeader, NetKind, NnError, ObsEncoder, OptimizerConfig,
-    OptimizerState, QNet, QNetwork,
+    Activation, AnyModel, Loss, MlpSpec, Model, ModelSpec, NetHeader, NetKind, NnError, ObsEncoder,
+    OptimizerConfig, OptimizerState, QNet, QNetwork,
 };
 use crate::approx::regressor::Regressor;
 use crate::data::replay::{ReplayBatch, ReplayBuffer};
@@ -122,7 +122,10 @@ fn bad(key: &str, why: impl Into<String>) -> DqnError {
 /// A value is read as JSON when it parses (`1e-3`, `[256, 256]`, `true`, `null`), else as a string
 /// (`huber`); for the tagged `optimizer` a bare name (`rmsprop`) selects that optimizer with its
 /// defaults. An unknown key is an error listing the valid ones.
-pub fn apply_overrides<T: Serialize + DeserializeOwned>(cfg: &T, overrides: &[(String, String)]) -> Result<T, DqnError> {
+pub fn apply_overrides<T: Serialize + DeserializeOwned>(
+    cfg: &T,
+    overrides: &[(String, String)],
+) -> Result<T, DqnError> {
     let mut v = serde_json::to_value(cfg).map_err(|e| bad("config", e.to_string()))?;
     for (key, value) in overrides {
         let obj = v.as_object_mut().ok_or_else(|| bad("config", "not a table"))?;
@@ -131,7 +134,8 @@ pub fn apply_overrides<T: Serialize + DeserializeOwned>(cfg: &T, overrides: &[(S
             valid.sort();
             return Err(DqnError::UnknownKey { key: key.clone(), valid: valid.join(", ") });
         }
-        let mut parsed = serde_json::from_str::<serde_json::Value>(value).unwrap_or_else(|_| serde_json::Value::String(value.clone()));
+        let mut parsed = serde_json::from_str::<serde_json::Value>(value)
+            .unwrap_or_else(|_| serde_json::Value::String(value.clone()));
         if obj[key].is_object() {
             if let serde_json::Value::String(s) = &parsed {
                 parsed = serde_json::json!({ "type": s });
@@ -324,7 +328,11 @@ impl DqnConfig {
                 "CartPole-v1" => Ok(Self::cartpole_zoo()),
                 "MountainCar-v0" => Ok(Self::mountaincar_zoo()),
                 "Acrobot-v1" => Ok(Self::acrobot_zoo()),
-                _ => Err(DqnError::PresetEnv { preset: name.into(), env: env_id.into(), valid: ZOO_ENVS.join(", ") }),
+                _ => Err(DqnError::PresetEnv {
+                    preset: name.into(),
+                    env: env_id.into(),
+                    valid: ZOO_ENVS.join(", "),
+                }),
             },
             "cleanrl" => Ok(Self::cleanrl()),
             "sb3" => Ok(Self::default()),
@@ -339,7 +347,13 @@ impl DqnConfig {
     }
     /// Check every rule a value must follow.
     pub fn validate(&self) -> Result<(), DqnError> {
-        let pos = |k: &str, v: f64| if v > 0.0 && v.is_finite() { Ok(()) } else { Err(bad(k, format!("{v} must be positive"))) };
+        let pos = |k: &str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(bad(k, format!("{v} must be positive")))
+            }
+        };
         pos("learning_rate", self.learning_rate as f64)?;
         pos("buffer_size", self.buffer_size as f64)?;
         pos("batch_size", self.batch_size as f64)?;
@@ -354,12 +368,21 @@ impl DqnConfig {
             return Err(bad("gamma", format!("{} must be in [0, 1]", self.gamma)));
         }
         if self.gradient_steps < -1 {
-            return Err(bad("gradient_steps", format!("{} must be >= 0, or -1 for as many as env steps", self.gradient_steps)));
+            return Err(bad(
+                "gradient_steps",
+                format!("{} must be >= 0, or -1 for as many as env steps", self.gradient_steps),
+            ));
         }
         if !(0.0..=1.0).contains(&self.exploration_fraction) {
-            return Err(bad("exploration_fraction", format!("{} must be in [0, 1]", self.exploration_fraction)));
+            return Err(bad(
+                "exploration_fraction",
+                format!("{} must be in [0, 1]", self.exploration_fraction),
+            ));
         }
-        for (k, v) in [("exploration_initial_eps", self.exploration_initial_eps), ("exploration_final_eps", self.exploration_final_eps)] {
+        for (k, v) in [
+            ("exploration_initial_eps", self.exploration_initial_eps),
+            ("exploration_final_eps", self.exploration_final_eps),
+        ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(bad(k, format!("{v} must be in [0, 1]")));
             }
@@ -379,7 +402,13 @@ impl DqnConfig {
 
     /// ε after `timesteps` env steps: SB3's `get_linear_fn(initial, final, fraction)`.
     pub fn epsilon(&self, timesteps: u64) -> f64 {
-        linear_epsilon(self.exploration_initial_eps, self.exploration_final_eps, self.exploration_fraction, timesteps, self.total_timesteps)
+        linear_epsilon(
+            self.exploration_initial_eps,
+            self.exploration_final_eps,
+            self.exploration_fraction,
+            timesteps,
+            self.total_timesteps,
+        )
     }
 }
 
@@ -559,7 +588,11 @@ impl<E: Simulator> Dqn<E> {
 
     /// `restore`: per copy, the snapshot, observation and "ended last step" flag to resume from.
     #[allow(clippy::type_complexity)]
-    fn build(cfg: DqnConfig, envs: Vec<E>, restore: Option<Vec<(Snapshot, Vec<f32>, bool)>>) -> Result<Self, DqnError> {
+    fn build(
+        cfg: DqnConfig,
+        envs: Vec<E>,
+        restore: Option<Vec<(Snapshot, Vec<f32>, bool)>>,
+    ) -> Result<Self, DqnError> {
         cfg.validate()?;
         if envs.len() != cfg.n_envs {
             return Err(bad("n_envs", format!("{} but {} env copies were given", cfg.n_envs, envs.len())));
@@ -568,7 +601,9 @@ impl<E: Simulator> Dqn<E> {
         let wrapped = envs
             .into_iter()
             .map(|inner| match restore.as_mut().and_then(|r| r.next()) {
-                Some((snap, obs, pending)) => Resumable { inner, pending: Some((snap, obs)), reset_on_next_step: pending },
+                Some((snap, obs, pending)) => {
+                    Resumable { inner, pending: Some((snap, obs)), reset_on_next_step: pending }
+                }
                 None => Resumable { inner, pending: None, reset_on_next_step: false },
             })
             .collect();
@@ -576,10 +611,17 @@ impl<E: Simulator> Dqn<E> {
         let spec = envs.spec().clone();
         let n_actions = match &spec.action_space {
             Space::Discrete(d) => d.n(),
-            other => return Err(DqnError::ActionSpace { algo: "DQN", env: spec.id.clone(), space: other.clone() }),
+            other => {
+                return Err(DqnError::ActionSpace { algo: "DQN", env: spec.id.clone(), space: other.clone() })
+            }
         };
         let encoder = ObsEncoder::for_space(&spec.observation_space);
-        let mspec = MlpSpec { input: encoder.feature_dim(), hidden: cfg.net_arch.clone(), output: n_actions, activation: cfg.activation };
+        let mspec = MlpSpec {
+            input: encoder.feature_dim(),
+            hidden: cfg.net_arch.clone(),
+            output: n_actions,
+            activation: cfg.activation,
+        };
         let mut init = split(cfg.seed, "init");
         let model = AnyModel::new(&ModelSpec::Mlp(mspec), &mut init)?;
         let target = model.clone();
@@ -655,9 +697,9 @@ impl<E: Simulator> Dqn<E> {
     pub fn epsilon(&self) -> f64 {
         self.s.epsilon
     }
-    /// True once `total_timesteps` have been taken.
+    /// True once `total_timesteps` have been taken and the last rollout is complete.
     pub fn done(&self) -> bool {
-        self.s.num_timesteps >= self.cfg.total_timesteps
+        self.s.num_timesteps >= self.cfg.total_timesteps && self.s.collected == 0
     }
     /// The online Q-network.
     pub fn q_network(&self) -> &QNet<AnyModel> {
@@ -676,7 +718,11 @@ impl<E: Simulator> Dqn<E> {
     fn choose(&mut self, i: usize) -> Action {
         let d = self.spec.observation_space.flat_dim();
         let s = &mut self.s;
-        let explore = if s.num_timesteps < self.cfg.learning_starts { true } else { s.rng_policy.random::<f64>() < s.epsilon };
+        let explore = if s.num_timesteps < self.cfg.learning_starts {
+            true
+        } else {
+            s.rng_policy.random::<f64>() < s.epsilon
+        };
         if explore {
             Action::Discrete(s.rng_policy.random_range(0..self.n_actions))
         } else {
@@ -743,7 +789,11 @@ impl<E: Simulator> Dqn<E> {
         self.s.epsilon = self.cfg.epsilon(self.s.num_timesteps);
         // SB3 `learn`: after each rollout of train_freq vector steps, once past learning_starts.
         if self.s.collected >= self.cfg.train_freq {
-            let steps = if self.cfg.gradient_steps >= 0 { self.cfg.gradient_steps as u64 } else { self.s.collected_transitions };
+            let steps = if self.cfg.gradient_steps >= 0 {
+                self.cfg.gradient_steps as u64
+            } else {
+                self.s.collected_transitions
+            };
             self.s.collected = 0;
             self.s.collected_transitions = 0;
             if self.s.num_timesteps > self.cfg.learning_starts {
@@ -753,11 +803,13 @@ impl<E: Simulator> Dqn<E> {
             }
         }
         if self.s.num_timesteps >= self.s.next_log {
-            self.s.next_log += self.cfg.log_interval * ((self.s.num_timesteps - self.s.next_log) / self.cfg.log_interval + 1);
+            self.s.next_log += self.cfg.log_interval
+                * ((self.s.num_timesteps - self.s.next_log) / self.cfg.log_interval + 1);
             on_event(DqnEvent::Log(self.log_stats()));
         }
         if self.cfg.eval_freq > 0 && self.eval_env.is_some() && self.s.num_timesteps >= self.s.next_eval {
-            self.s.next_eval += self.cfg.eval_freq * ((self.s.num_timesteps - self.s.next_eval) / self.cfg.eval_freq + 1);
+            self.s.next_eval +=
+                self.cfg.eval_freq * ((self.s.num_timesteps - self.s.next_eval) / self.cfg.eval_freq + 1);
             let mut env = self.eval_env.take().expect("checked above");
             let r = self.evaluate(env.as_mut(), self.cfg.n_eval_episodes, self.cfg.eval_seed);
             self.eval_env = Some(env);
@@ -831,7 +883,9 @@ impl<E: Simulator> Dqn<E> {
         }
         // θ ← θ − lr ∇ mean ℓ(Q_θ(s, a) − y)
         let r = self.q.train_step(&self.batch.obs, b, &self.batch.actions, &self.y).map_err(|e| match e {
-            e @ NnError::NonFinite { .. } => DqnError::NonFinite { timestep: self.s.num_timesteps, update: self.s.n_updates, source: e },
+            e @ NnError::NonFinite { .. } => {
+                DqnError::NonFinite { timestep: self.s.num_timesteps, update: self.s.n_updates, source: e }
+            }
             e => DqnError::Nn(e),
         })?;
         self.s.n_updates += 1;
@@ -843,7 +897,11 @@ impl<E: Simulator> Dqn<E> {
 
     /// Run until `timesteps` env steps in total (or `total_timesteps`, whichever is first),
     /// reporting episodes, periodic logs and evaluations to `on_event`.
-    pub fn train_until(&mut self, timesteps: u64, mut on_event: impl FnMut(DqnEvent)) -> Result<(), DqnError> {
+    pub fn train_until(
+        &mut self,
+        timesteps: u64,
+        mut on_event: impl FnMut(DqnEvent),
+    ) -> Result<(), DqnError> {
         let end = timesteps.min(self.cfg.total_timesteps);
         while self.s.num_timesteps < end {
             self.step(&mut on_event)?;
@@ -851,9 +909,14 @@ impl<E: Simulator> Dqn<E> {
         Ok(())
     }
 
-    /// Run the whole `total_timesteps`.
-    pub fn train(&mut self, on_event: impl FnMut(DqnEvent)) -> Result<(), DqnError> {
-        self.train_until(self.cfg.total_timesteps, on_event)
+    /// Run the whole `total_timesteps`, then finish the rollout in progress (as SB3's `learn`,
+    /// whose last `train_freq` rollout may pass `total_timesteps`), training on it.
+    pub fn train(&mut self, mut on_event: impl FnMut(DqnEvent)) -> Result<(), DqnError> {
+        self.train_until(self.cfg.total_timesteps, &mut on_event)?;
+        while self.s.collected > 0 {
+            self.step(&mut on_event)?;
+        }
+        Ok(())
     }
 
     /// Greedy (ε = 0) evaluation for `episodes` episodes on `env`; the first episode is reset with
@@ -864,7 +927,8 @@ impl<E: Simulator> Dqn<E> {
 
     /// The network file header for the online network.
     pub fn net_header(&self) -> NetHeader {
-        let mut h = NetHeader::new(NetKind::QNetwork, self.q.model().spec(), self.q.encoder().clone()).with_env(&self.spec);
+        let mut h = NetHeader::new(NetKind::QNetwork, self.q.model().spec(), self.q.encoder().clone())
+            .with_env(&self.spec);
         h.loss = Some(self.cfg.loss);
         h.algorithm = Some("dqn".into());
         h
@@ -903,7 +967,8 @@ impl<E: Simulator> Dqn<E> {
     /// Write the checkpoint to `dir/checkpoint.safetensors` atomically (a crash or a later error
     /// never leaves a half-written file in place of the last good one).
     pub fn save_checkpoint(&self, dir: &Path) -> Result<std::path::PathBuf, DqnError> {
-        std::fs::create_dir_all(dir).map_err(|source| NnError::Io { path: dir.display().to_string(), source })?;
+        std::fs::create_dir_all(dir)
+            .map_err(|source| NnError::Io { path: dir.display().to_string(), source })?;
         let path = dir.join("checkpoint.safetensors");
         write_atomic(&path, &self.checkpoint()?)?;
         Ok(path)
@@ -921,25 +986,46 @@ impl<E: Simulator> Dqn<E> {
         }
         if let Some(e) = envs.first() {
             if e.spec().id != h.env_id {
-                return Err(DqnError::Checkpoint(format!("checkpoint was made on {}, but the env given is {}", h.env_id, e.spec().id)));
+                return Err(DqnError::Checkpoint(format!(
+                    "checkpoint was made on {}, but the env given is {}",
+                    h.env_id,
+                    e.spec().id
+                )));
             }
         }
         if h.snapshots.len() != envs.len() {
-            return Err(DqnError::Checkpoint(format!("checkpoint has {} env copies, {} were given", h.snapshots.len(), envs.len())));
+            return Err(DqnError::Checkpoint(format!(
+                "checkpoint has {} env copies, {} were given",
+                h.snapshots.len(),
+                envs.len()
+            )));
         }
         let dim = envs.first().map(|e| e.spec().observation_space.flat_dim()).unwrap_or(0);
         let saved_obs = r.f32("obs", &[h.snapshots.len() * dim]).map_err(ck)?;
         if h.state.pending_reset.len() != h.snapshots.len() {
             return Err(DqnError::Checkpoint("state vectors do not match the env copies".into()));
         }
-        let restore = h.snapshots.iter().zip(saved_obs.chunks(dim.max(1))).zip(&h.state.pending_reset).map(|((s, o), &p)| (s.clone(), o.to_vec(), p)).collect();
+        let restore = h
+            .snapshots
+            .iter()
+            .zip(saved_obs.chunks(dim.max(1)))
+            .zip(&h.state.pending_reset)
+            .map(|((s, o), &p)| (s.clone(), o.to_vec(), p))
+            .collect();
         let mut d = Self::build(h.config, envs, Some(restore))?;
         get_model(&r, "online.", d.q.regressor_mut().model_mut()).map_err(ck)?;
         get_model(&r, "target.", &mut d.target).map_err(ck)?;
-        let st = OptimizerState { step: h.optimizer_step, m: r.f32_any("optim.m").map_err(ck)?, v: r.f32_any("optim.v").map_err(ck)?, g: r.f32_any("optim.g").map_err(ck)? };
+        let st = OptimizerState {
+            step: h.optimizer_step,
+            m: r.f32_any("optim.m").map_err(ck)?,
+            v: r.f32_any("optim.v").map_err(ck)?,
+            g: r.f32_any("optim.g").map_err(ck)?,
+        };
         d.q.regressor_mut().optimizer_mut().set_state(st).map_err(ck)?;
         d.replay = ReplayBuffer::read(&r, "replay.").map_err(ck)?;
-        if d.replay.obs_dim() != d.spec.observation_space.flat_dim() || d.replay.capacity() != d.cfg.buffer_size {
+        if d.replay.obs_dim() != d.spec.observation_space.flat_dim()
+            || d.replay.capacity() != d.cfg.buffer_size
+        {
             return Err(DqnError::Checkpoint("replay buffer does not fit the env or config".into()));
         }
         // Put each copy back where it was: the VecEnv's reset restores the snapshots.
@@ -968,7 +1054,13 @@ pub fn td_target(reward: f32, gamma: f32, terminated: bool, next_value: f32) -> 
 }
 
 /// Greedy evaluation of any Q-network (see [`Dqn::evaluate`]).
-pub fn evaluate_greedy(q: &dyn QNetwork, env: &mut dyn Env, episodes: usize, seed: u64, timestep: u64) -> Result<EvalStats, DqnError> {
+pub fn evaluate_greedy(
+    q: &dyn QNetwork,
+    env: &mut dyn Env,
+    episodes: usize,
+    seed: u64,
+    timestep: u64,
+) -> Result<EvalStats, DqnError> {
     let mut obs = vec![0.0; env.spec().observation_space.flat_dim()];
     let (mut returns, mut lengths) = (Vec::with_capacity(episodes), Vec::with_capacity(episodes));
     for ep in 0..episodes {
@@ -1011,7 +1103,15 @@ pub fn q_network_for(
     };
     let encoder = ObsEncoder::for_space(&spec.observation_space);
     let model = match net_arch {
-        Some(h) => AnyModel::new(&ModelSpec::Mlp(MlpSpec { input: encoder.feature_dim(), hidden: h.to_vec(), output: n_actions, activation }), rng)?,
+        Some(h) => AnyModel::new(
+            &ModelSpec::Mlp(MlpSpec {
+                input: encoder.feature_dim(),
+                hidden: h.to_vec(),
+                output: n_actions,
+                activation,
+            }),
+            rng,
+        )?,
         None => AnyModel::zeros(&ModelSpec::Linear { input: encoder.feature_dim(), output: n_actions })?,
     };
     Ok(QNet::new(encoder, Regressor::new(model, loss, optimizer, learning_rate)?)?)

@@ -73,7 +73,16 @@ impl FqiConfig {
     }
     /// A fresh Q-network for `spec` as this config describes.
     pub fn q_network(&self, spec: &EnvSpec, rng: &mut Rng) -> Result<QNet<AnyModel>, DqnError> {
-        q_network_for("fitted Q-iteration", spec, self.net_arch.as_deref(), self.activation, self.loss, self.optimizer.clone(), self.fit.learning_rate, rng)
+        q_network_for(
+            "fitted Q-iteration",
+            spec,
+            self.net_arch.as_deref(),
+            self.activation,
+            self.loss,
+            self.optimizer.clone(),
+            self.fit.learning_rate,
+            rng,
+        )
     }
 }
 
@@ -92,7 +101,13 @@ pub struct FqiIteration {
 }
 
 /// Collect `steps` transitions by running `policy` on `env` (first reset with `seed`).
-pub fn collect_transitions<E: Env + ?Sized>(env: &mut E, policy: &mut dyn Policy, steps: usize, seed: u64, rng: &mut Rng) -> Result<ReplayBatch, DqnError> {
+pub fn collect_transitions<E: Env + ?Sized>(
+    env: &mut E,
+    policy: &mut dyn Policy,
+    steps: usize,
+    seed: u64,
+    rng: &mut Rng,
+) -> Result<ReplayBatch, DqnError> {
     let d = env.spec().observation_space.flat_dim();
     let mut obs = vec![0.0; d];
     let mut next = vec![0.0; d];
@@ -102,7 +117,11 @@ pub fn collect_transitions<E: Env + ?Sized>(env: &mut E, policy: &mut dyn Policy
     for _ in 0..steps {
         let a = policy.act(&obs, rng);
         let s = env.step(&a, &mut next)?;
-        let ai = a.as_discrete().ok_or_else(|| DqnError::ActionSpace { algo: "fitted Q-iteration", env: env.spec().id.clone(), space: env.spec().action_space.clone() })?;
+        let ai = a.as_discrete().ok_or_else(|| DqnError::ActionSpace {
+            algo: "fitted Q-iteration",
+            env: env.spec().id.clone(),
+            space: env.spec().action_space.clone(),
+        })?;
         b.obs.extend_from_slice(&obs);
         b.next_obs.extend_from_slice(&next);
         b.actions.push(ai);
@@ -145,10 +164,23 @@ pub fn fitted_q_iteration<M: Model>(
             let m = qn[i * na..(i + 1) * na].iter().cloned().fold(f32::NEG_INFINITY, f32::max);
             y[i] = td_target(data.rewards[i], cfg.gamma, data.terminated[i], m);
         }
-        let max_target_change = prev.as_ref().map_or(0.0, |p| p.iter().zip(&y).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max));
+        let max_target_change =
+            prev.as_ref().map_or(0.0, |p| p.iter().zip(&y).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max));
         // φ ← argmin ½ Σ (Q_φ(s_i, a_i) − y_i)²
-        let fit = q.regressor_mut().fit(&x, n, &Targets::Selected { index: &data.actions, value: &y }, &cfg.fit, rng, |_| {})?;
-        let it = FqiIteration { iteration, mean_target: y.iter().sum::<f32>() / n.max(1) as f32, max_target_change, fit };
+        let fit = q.regressor_mut().fit(
+            &x,
+            n,
+            &Targets::Selected { index: &data.actions, value: &y },
+            &cfg.fit,
+            rng,
+            |_| {},
+        )?;
+        let it = FqiIteration {
+            iteration,
+            mean_target: y.iter().sum::<f32>() / n.max(1) as f32,
+            max_target_change,
+            fit,
+        };
         on_iteration(&it);
         out.push(it);
         prev = Some(y.clone());

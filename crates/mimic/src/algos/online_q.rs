@@ -72,9 +72,22 @@ impl OnlineQConfig {
 }
 
 /// Train a Q-network by online Q-iteration on `env`; `on_episode` sees each finished episode.
-pub fn online_q_iteration<E: Env + ?Sized>(env: &mut E, cfg: &OnlineQConfig, mut on_episode: impl FnMut(&EpisodeStats)) -> Result<QNet<AnyModel>, DqnError> {
+pub fn online_q_iteration<E: Env + ?Sized>(
+    env: &mut E,
+    cfg: &OnlineQConfig,
+    mut on_episode: impl FnMut(&EpisodeStats),
+) -> Result<QNet<AnyModel>, DqnError> {
     let spec = env.spec().clone();
-    let mut q = q_network_for("online Q-iteration", &spec, cfg.net_arch.as_deref(), cfg.activation, cfg.loss, cfg.optimizer.clone(), cfg.learning_rate, &mut split(cfg.seed, "init"))?;
+    let mut q = q_network_for(
+        "online Q-iteration",
+        &spec,
+        cfg.net_arch.as_deref(),
+        cfg.activation,
+        cfg.loss,
+        cfg.optimizer.clone(),
+        cfg.learning_rate,
+        &mut split(cfg.seed, "init"),
+    )?;
     let na = q.n_actions();
     let mut rng = split(cfg.seed, "policy");
     let d = spec.observation_space.flat_dim();
@@ -83,23 +96,43 @@ pub fn online_q_iteration<E: Env + ?Sized>(env: &mut E, cfg: &OnlineQConfig, mut
     env.reset(Some(cfg.seed), &mut obs)?;
     let (mut ret, mut len, mut episodes) = (0.0, 0u64, 0u64);
     for t in 0..cfg.total_timesteps {
-        let eps = linear_epsilon(cfg.exploration_initial_eps, cfg.exploration_final_eps, cfg.exploration_fraction, t, cfg.total_timesteps);
+        let eps = linear_epsilon(
+            cfg.exploration_initial_eps,
+            cfg.exploration_final_eps,
+            cfg.exploration_fraction,
+            t,
+            cfg.total_timesteps,
+        );
         // take action a, observe (s, a, s', r)
         let a = if rng.random::<f64>() < eps { rng.random_range(0..na) } else { q.greedy_action(&obs) };
         let s = env.step(&Action::Discrete(a), &mut next)?;
         // y = r + γ max_a' Q_φ(s', a'), held constant
         q.q_values(&next, &mut qn);
-        let y = td_target(s.reward as f32, cfg.gamma, s.terminated, qn.iter().cloned().fold(f32::NEG_INFINITY, f32::max));
+        let y = td_target(
+            s.reward as f32,
+            cfg.gamma,
+            s.terminated,
+            qn.iter().cloned().fold(f32::NEG_INFINITY, f32::max),
+        );
         // φ ← φ − α ∇_φ (Q_φ(s, a) − y)²
         q.train_step(&obs, 1, &[a], &[y]).map_err(|e| match e {
-            e @ crate::approx::nn::NnError::NonFinite { .. } => DqnError::NonFinite { timestep: t, update: t, source: e },
+            e @ crate::approx::nn::NnError::NonFinite { .. } => {
+                DqnError::NonFinite { timestep: t, update: t, source: e }
+            }
             e => DqnError::Nn(e),
         })?;
         ret += s.reward;
         len += 1;
         if s.done() {
             episodes += 1;
-            on_episode(&EpisodeStats { timestep: t + 1, episode: episodes, ret, length: len, env: 0, terminated: s.terminated });
+            on_episode(&EpisodeStats {
+                timestep: t + 1,
+                episode: episodes,
+                ret,
+                length: len,
+                env: 0,
+                terminated: s.terminated,
+            });
             ret = 0.0;
             len = 0;
             env.reset(None, &mut obs)?;

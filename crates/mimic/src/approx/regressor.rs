@@ -12,7 +12,9 @@
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
-use crate::approx::nn::{clip_grad_norm, Loss, LossValue, Model, NnError, Optimizer, OptimizerConfig, Targets};
+use crate::approx::nn::{
+    clip_grad_norm, Loss, LossValue, Model, NnError, Optimizer, OptimizerConfig, Targets,
+};
 use crate::rng::Rng;
 
 /// How [`Regressor::fit`] runs.
@@ -38,7 +40,15 @@ pub struct FitConfig {
 
 impl Default for FitConfig {
     fn default() -> Self {
-        Self { epochs: 10, batch_size: 32, learning_rate: 1e-3, l2: 0.0, validation_fraction: 0.0, patience: None, shuffle: true }
+        Self {
+            epochs: 10,
+            batch_size: 32,
+            learning_rate: 1e-3,
+            l2: 0.0,
+            validation_fraction: 0.0,
+            patience: None,
+            shuffle: true,
+        }
     }
 }
 
@@ -89,16 +99,33 @@ pub struct Regressor<M> {
 
 impl<M: Model> Regressor<M> {
     /// Wrap `model` with `loss` and a fresh optimizer stepping with `learning_rate`.
-    pub fn new(model: M, loss: Loss, optimizer: OptimizerConfig, learning_rate: f32) -> Result<Self, NnError> {
+    pub fn new(
+        model: M,
+        loss: Loss,
+        optimizer: OptimizerConfig,
+        learning_rate: f32,
+    ) -> Result<Self, NnError> {
         check_lr(learning_rate)?;
         let n = model.params().len();
-        Ok(Self { model, loss, optimizer: Optimizer::new(optimizer, n)?, learning_rate, max_grad_norm: None, l2: 0.0, grad: vec![0.0; n] })
+        Ok(Self {
+            model,
+            loss,
+            optimizer: Optimizer::new(optimizer, n)?,
+            learning_rate,
+            max_grad_norm: None,
+            l2: 0.0,
+            grad: vec![0.0; n],
+        })
     }
     /// Clip the global gradient norm at `max` (SB3's `max_grad_norm`); `None` disables clipping.
     pub fn set_max_grad_norm(&mut self, max: Option<f32>) -> Result<(), NnError> {
         if let Some(m) = max {
             if !(m > 0.0) {
-                return Err(NnError::Config { name: "max_grad_norm", value: m.to_string(), why: "must be positive" });
+                return Err(NnError::Config {
+                    name: "max_grad_norm",
+                    value: m.to_string(),
+                    why: "must be positive",
+                });
             }
         }
         self.max_grad_norm = max;
@@ -142,7 +169,8 @@ impl<M: Model> Regressor<M> {
     /// One gradient step on a batch of `n` rows. On a NaN or infinite loss or gradient, returns
     /// [`NnError::NonFinite`] and leaves the parameters and optimizer untouched.
     pub fn train_step(&mut self, x: &[f32], n: usize, targets: &Targets<'_>) -> Result<StepReport, NnError> {
-        let LossValue { loss, mean_output } = self.model.loss_grad(x, n, targets, self.loss, &mut self.grad)?;
+        let LossValue { loss, mean_output } =
+            self.model.loss_grad(x, n, targets, self.loss, &mut self.grad)?;
         if self.l2 > 0.0 {
             for (g, &p) in self.grad.iter_mut().zip(self.model.params()) {
                 *g += 2.0 * self.l2 * p;
@@ -189,7 +217,11 @@ impl<M: Model> Regressor<M> {
         let (val_rows, train_rows) = order.split_at(n_val);
         let (val_rows, mut train_rows) = (val_rows.to_vec(), train_rows.to_vec());
         if train_rows.is_empty() {
-            return Err(NnError::Config { name: "validation_fraction", value: cfg.validation_fraction.to_string(), why: "leaves no training rows" });
+            return Err(NnError::Config {
+                name: "validation_fraction",
+                value: cfg.validation_fraction.to_string(),
+                why: "leaves no training rows",
+            });
         }
         let mut val = Gathered::new(targets, d_in, n);
         if n_val > 0 {
@@ -211,7 +243,8 @@ impl<M: Model> Regressor<M> {
                 count += rows.len();
                 report.gradient_steps += 1;
             }
-            let validation_loss = if n_val > 0 { Some(self.evaluate(&val.x, n_val, &val.targets())?) } else { None };
+            let validation_loss =
+                if n_val > 0 { Some(self.evaluate(&val.x, n_val, &val.targets())?) } else { None };
             let e = EpochReport { epoch, train_loss: (sum / count as f64) as f32, validation_loss };
             on_epoch(&e);
             report.epochs.push(e);
@@ -239,7 +272,11 @@ fn check_lr(lr: f32) -> Result<(), NnError> {
     if lr > 0.0 && lr.is_finite() {
         Ok(())
     } else {
-        Err(NnError::Config { name: "learning_rate", value: lr.to_string(), why: "must be positive and finite" })
+        Err(NnError::Config {
+            name: "learning_rate",
+            value: lr.to_string(),
+            why: "must be positive and finite",
+        })
     }
 }
 
@@ -248,10 +285,18 @@ fn validate_fit(cfg: &FitConfig) -> Result<(), NnError> {
         return Err(NnError::Config { name: "batch_size", value: "0".into(), why: "must be at least 1" });
     }
     if !(0.0..1.0).contains(&cfg.validation_fraction) {
-        return Err(NnError::Config { name: "validation_fraction", value: cfg.validation_fraction.to_string(), why: "must be in [0, 1)" });
+        return Err(NnError::Config {
+            name: "validation_fraction",
+            value: cfg.validation_fraction.to_string(),
+            why: "must be in [0, 1)",
+        });
     }
     if cfg.patience.is_some() && cfg.validation_fraction == 0.0 {
-        return Err(NnError::Config { name: "patience", value: format!("{:?}", cfg.patience), why: "early stopping needs validation_fraction > 0" });
+        return Err(NnError::Config {
+            name: "patience",
+            value: format!("{:?}", cfg.patience),
+            why: "early stopping needs validation_fraction > 0",
+        });
     }
     if !(cfg.l2 >= 0.0) {
         return Err(NnError::Config { name: "l2", value: cfg.l2.to_string(), why: "must be >= 0" });
@@ -274,7 +319,12 @@ impl Gathered {
             Targets::Values(_) => 1,
             Targets::Selected { .. } => 2,
         };
-        Self { x: Vec::with_capacity(rows * d_in), classes: Vec::with_capacity(rows), values: Vec::new(), kind }
+        Self {
+            x: Vec::with_capacity(rows * d_in),
+            classes: Vec::with_capacity(rows),
+            values: Vec::new(),
+            kind,
+        }
     }
     fn gather(&mut self, x: &[f32], t: &Targets<'_>, rows: &[usize], d_in: usize) {
         self.x.clear();
@@ -318,7 +368,9 @@ mod tests {
         let mut rng = crate::rng::split(0, "data");
         let xs: Vec<f32> = (0..400).map(|i| ((i * 37 % 101) as f32 / 50.0) - 1.0).collect();
         let ys: Vec<f32> = xs.chunks(2).map(|p| 2.0 * p[0] - p[1] + 0.5).collect();
-        let mut reg = Regressor::new(LinearModel::zeros(2, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), 0.05).unwrap();
+        let mut reg =
+            Regressor::new(LinearModel::zeros(2, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), 0.05)
+                .unwrap();
         let cfg = FitConfig { epochs: 200, batch_size: 50, learning_rate: 0.05, ..FitConfig::default() };
         reg.fit(&xs, 200, &Targets::Values(&ys), &cfg, &mut rng, |_| {}).unwrap();
         let p = reg.model().params();
@@ -329,7 +381,13 @@ mod tests {
     fn mlp_classifier_learns_xor_with_validation_reports() {
         let mut rng = crate::rng::split(3, "init");
         let spec = MlpSpec { input: 2, hidden: vec![16], output: 2, activation: Activation::Tanh };
-        let mut reg = Regressor::new(Mlp::new(spec, &mut rng).unwrap(), Loss::CrossEntropy, OptimizerConfig::adam(), 1e-2).unwrap();
+        let mut reg = Regressor::new(
+            Mlp::new(spec, &mut rng).unwrap(),
+            Loss::CrossEntropy,
+            OptimizerConfig::adam(),
+            1e-2,
+        )
+        .unwrap();
         let mut x = Vec::new();
         let mut c = Vec::new();
         for i in 0..200 {
@@ -337,29 +395,42 @@ mod tests {
             x.extend([a, b]);
             c.push(((a as usize) ^ (b as usize)) as usize);
         }
-        let cfg = FitConfig { epochs: 60, batch_size: 20, learning_rate: 1e-2, validation_fraction: 0.2, ..FitConfig::default() };
+        let cfg = FitConfig {
+            epochs: 60,
+            batch_size: 20,
+            learning_rate: 1e-2,
+            validation_fraction: 0.2,
+            ..FitConfig::default()
+        };
         let mut seen = 0;
-        let r = reg.fit(&x, 200, &Targets::Classes(&c), &cfg, &mut rng, |e| {
-            seen += 1;
-            assert!(e.validation_loss.is_some());
-        }).unwrap();
+        let r = reg
+            .fit(&x, 200, &Targets::Classes(&c), &cfg, &mut rng, |e| {
+                seen += 1;
+                assert!(e.validation_loss.is_some());
+            })
+            .unwrap();
         assert_eq!(seen, 60);
         assert!(r.epochs.last().unwrap().validation_loss.unwrap() < 0.05, "{:?}", r.epochs.last());
     }
 
     #[test]
     fn bad_fit_settings_are_errors() {
-        let mut reg = Regressor::new(LinearModel::zeros(1, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), 0.1).unwrap();
+        let mut reg =
+            Regressor::new(LinearModel::zeros(1, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), 0.1)
+                .unwrap();
         let mut rng = crate::rng::split(0, "x");
         let cfg = FitConfig { patience: Some(2), ..FitConfig::default() };
         let e = reg.fit(&[1.0], 1, &Targets::Values(&[1.0]), &cfg, &mut rng, |_| {}).unwrap_err();
         assert!(e.to_string().contains("patience"), "{e}");
-        assert!(Regressor::new(LinearModel::zeros(1, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), -1.0).is_err());
+        assert!(Regressor::new(LinearModel::zeros(1, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), -1.0)
+            .is_err());
     }
 
     #[test]
     fn nan_loss_leaves_parameters_unchanged() {
-        let mut reg = Regressor::new(LinearModel::zeros(1, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), 0.1).unwrap();
+        let mut reg =
+            Regressor::new(LinearModel::zeros(1, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), 0.1)
+                .unwrap();
         let before = reg.model().params().to_vec();
         let e = reg.train_step(&[1.0], 1, &Targets::Values(&[f32::NAN])).unwrap_err();
         assert!(matches!(e, NnError::NonFinite { .. }));

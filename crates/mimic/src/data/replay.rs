@@ -62,7 +62,11 @@ impl ReplayBuffer {
     /// An empty buffer for `capacity ≥ 1` transitions of `obs_dim`-wide observations.
     pub fn new(capacity: usize, obs_dim: usize) -> Result<Self, NnError> {
         if capacity == 0 {
-            return Err(NnError::Config { name: "buffer_size", value: "0".into(), why: "must be at least 1" });
+            return Err(NnError::Config {
+                name: "buffer_size",
+                value: "0".into(),
+                why: "must be at least 1",
+            });
         }
         // Memory grows as transitions arrive (a 1M-capacity buffer for a short run stays small).
         Ok(Self {
@@ -96,7 +100,15 @@ impl ReplayBuffer {
     }
 
     /// Store one transition, overwriting the oldest when full.
-    pub fn push(&mut self, obs: &[f32], action: usize, reward: f64, next_obs: &[f32], terminated: bool, truncated: bool) -> Result<(), NnError> {
+    pub fn push(
+        &mut self,
+        obs: &[f32],
+        action: usize,
+        reward: f64,
+        next_obs: &[f32],
+        terminated: bool,
+        truncated: bool,
+    ) -> Result<(), NnError> {
         crate::approx::nn::check_len("replay observation", obs.len(), self.obs_dim)?;
         crate::approx::nn::check_len("replay next observation", next_obs.len(), self.obs_dim)?;
         let d = self.obs_dim;
@@ -124,7 +136,11 @@ impl ReplayBuffer {
     /// Draw `batch_size` transitions uniformly with replacement into `batch`.
     pub fn sample(&self, batch_size: usize, rng: &mut Rng, batch: &mut ReplayBatch) -> Result<(), NnError> {
         if self.len == 0 {
-            return Err(NnError::Config { name: "replay buffer", value: "empty".into(), why: "cannot sample before any transition is stored" });
+            return Err(NnError::Config {
+                name: "replay buffer",
+                value: "empty".into(),
+                why: "cannot sample before any transition is stored",
+            });
         }
         let d = self.obs_dim;
         batch.obs.clear();
@@ -151,9 +167,17 @@ impl ReplayBuffer {
         w.f32(&format!("{prefix}next_obs"), vec![self.len, d], &self.next_obs);
         w.u32(&format!("{prefix}actions"), &self.actions);
         w.f32(&format!("{prefix}rewards"), vec![self.len], &self.rewards);
-        let flags: Vec<u8> = self.terminated.iter().zip(&self.truncated).map(|(&te, &tr)| te as u8 | (tr as u8) << 1).collect();
+        let flags: Vec<u8> = self
+            .terminated
+            .iter()
+            .zip(&self.truncated)
+            .map(|(&te, &tr)| te as u8 | (tr as u8) << 1)
+            .collect();
         w.u8(&format!("{prefix}flags"), &flags);
-        w.u32(&format!("{prefix}ring"), &[self.capacity as u32, self.obs_dim as u32, self.pos as u32, self.len as u32]);
+        w.u32(
+            &format!("{prefix}ring"),
+            &[self.capacity as u32, self.obs_dim as u32, self.pos as u32, self.len as u32],
+        );
     }
 
     pub(crate) fn read(r: &TensorReader<'_>, prefix: &str) -> Result<Self, NnError> {
@@ -161,7 +185,8 @@ impl ReplayBuffer {
         if ring.len() != 4 {
             return Err(NnError::File("replay buffer header is corrupted".into()));
         }
-        let (capacity, obs_dim, pos, len) = (ring[0] as usize, ring[1] as usize, ring[2] as usize, ring[3] as usize);
+        let (capacity, obs_dim, pos, len) =
+            (ring[0] as usize, ring[1] as usize, ring[2] as usize, ring[3] as usize);
         let mut b = Self::new(capacity, obs_dim)?;
         b.obs = r.f32(&format!("{prefix}obs"), &[len, obs_dim])?;
         b.next_obs = r.f32(&format!("{prefix}next_obs"), &[len, obs_dim])?;
@@ -169,7 +194,9 @@ impl ReplayBuffer {
         b.rewards = r.f32(&format!("{prefix}rewards"), &[len])?;
         let flags = r.u8(&format!("{prefix}flags"))?;
         if b.actions.len() != len || flags.len() != len || len > capacity || pos >= capacity.max(1) {
-            return Err(NnError::File("replay buffer arrays disagree with its header (corrupted checkpoint)".into()));
+            return Err(NnError::File(
+                "replay buffer arrays disagree with its header (corrupted checkpoint)".into(),
+            ));
         }
         b.terminated = flags.iter().map(|f| f & 1 != 0).collect();
         b.truncated = flags.iter().map(|f| f & 2 != 0).collect();

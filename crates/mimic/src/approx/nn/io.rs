@@ -148,7 +148,14 @@ impl Model for AnyModel {
     fn predict_one(&self, x: &[f32], out: &mut [f32]) {
         self.inner().predict_one(x, out)
     }
-    fn loss_grad(&self, x: &[f32], n: usize, targets: &Targets<'_>, loss: Loss, grad: &mut [f32]) -> Result<LossValue, NnError> {
+    fn loss_grad(
+        &self,
+        x: &[f32],
+        n: usize,
+        targets: &Targets<'_>,
+        loss: Loss,
+        grad: &mut [f32],
+    ) -> Result<LossValue, NnError> {
         self.inner().loss_grad(x, n, targets, loss, grad)
     }
     fn spec(&self) -> ModelSpec {
@@ -170,7 +177,10 @@ impl LoadedNet {
     pub fn check_env(&self, spec: &EnvSpec) -> Result<(), NnError> {
         let h = &self.header;
         let mismatch = |what: &str, file: String, env: String| {
-            Err(NnError::File(format!("network file was trained with {what} {file}, but the env {} has {env}", spec.id)))
+            Err(NnError::File(format!(
+                "network file was trained with {what} {file}, but the env {} has {env}",
+                spec.id
+            )))
         };
         if let Some(id) = &h.env_id {
             if id != &spec.id {
@@ -188,7 +198,11 @@ impl LoadedNet {
             }
         }
         if h.encoder.obs_dim() != spec.observation_space.flat_dim() {
-            return mismatch("observation width", h.encoder.obs_dim().to_string(), spec.observation_space.flat_dim().to_string());
+            return mismatch(
+                "observation width",
+                h.encoder.obs_dim().to_string(),
+                spec.observation_space.flat_dim().to_string(),
+            );
         }
         Ok(())
     }
@@ -197,7 +211,11 @@ impl LoadedNet {
 /// Serialize a network with its header to safetensors bytes.
 pub fn net_to_bytes(header: &NetHeader, model: &dyn Model) -> Result<Vec<u8>, NnError> {
     if header.model != model.spec() {
-        return Err(NnError::File(format!("header architecture {:?} does not match the model {:?}", header.model, model.spec())));
+        return Err(NnError::File(format!(
+            "header architecture {:?} does not match the model {:?}",
+            header.model,
+            model.spec()
+        )));
     }
     let mut w = TensorWriter::default();
     w.meta("mimic", serde_json::to_string(header).map_err(|e| NnError::File(e.to_string()))?);
@@ -238,7 +256,8 @@ pub fn load_net_bytes(bytes: &[u8]) -> Result<LoadedNet, NnError> {
 
 /// Read a network file.
 pub fn load_net(path: &Path) -> Result<LoadedNet, NnError> {
-    let bytes = std::fs::read(path).map_err(|source| NnError::Io { path: path.display().to_string(), source })?;
+    let bytes =
+        std::fs::read(path).map_err(|source| NnError::Io { path: path.display().to_string(), source })?;
     load_net_bytes(&bytes).map_err(|e| NnError::File(format!("{}: {e}", path.display())))
 }
 
@@ -282,7 +301,12 @@ impl TensorWriter {
         self.entries.push((name.into(), Dtype::F32, shape, v.iter().flat_map(|x| x.to_le_bytes()).collect()));
     }
     pub(crate) fn u32(&mut self, name: &str, v: &[u32]) {
-        self.entries.push((name.into(), Dtype::U32, vec![v.len()], v.iter().flat_map(|x| x.to_le_bytes()).collect()));
+        self.entries.push((
+            name.into(),
+            Dtype::U32,
+            vec![v.len()],
+            v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        ));
     }
     pub(crate) fn u8(&mut self, name: &str, v: &[u8]) {
         self.entries.push((name.into(), Dtype::U8, vec![v.len()], v.to_vec()));
@@ -294,7 +318,8 @@ impl TensorWriter {
             .map(|(n, d, s, b)| TensorView::new(*d, s.clone(), b).map(|v| (n.clone(), v)))
             .collect::<Result<Vec<_>, _>>()
             .map_err(|e| NnError::File(format!("building safetensors: {e}")))?;
-        safetensors::serialize(views, Some(self.meta.clone())).map_err(|e| NnError::File(format!("writing safetensors: {e}")))
+        safetensors::serialize(views, Some(self.meta.clone()))
+            .map_err(|e| NnError::File(format!("writing safetensors: {e}")))
     }
 }
 
@@ -306,35 +331,60 @@ pub(crate) struct TensorReader<'a> {
 
 impl<'a> TensorReader<'a> {
     pub(crate) fn parse(bytes: &'a [u8]) -> Result<Self, NnError> {
-        let bad = |e: safetensors::SafeTensorError| NnError::File(format!("not a valid safetensors file (corrupted or truncated?): {e}"));
+        let bad = |e: safetensors::SafeTensorError| {
+            NnError::File(format!("not a valid safetensors file (corrupted or truncated?): {e}"))
+        };
         let (_, md) = SafeTensors::read_metadata(bytes).map_err(bad)?;
         let meta = md.metadata().clone().unwrap_or_default();
         let st = SafeTensors::deserialize(bytes).map_err(bad)?;
         Ok(Self { st, meta })
     }
     pub(crate) fn meta(&self, key: &str) -> Result<&str, NnError> {
-        self.meta.get(key).map(|s| s.as_str()).ok_or_else(|| NnError::File(format!("file has no '{key}' header: not written by mimic")))
+        self.meta
+            .get(key)
+            .map(|s| s.as_str())
+            .ok_or_else(|| NnError::File(format!("file has no '{key}' header: not written by mimic")))
     }
     fn raw(&self, name: &str, dtype: Dtype, shape: Option<&[usize]>) -> Result<&'a [u8], NnError> {
-        let t = self.st.tensor(name).map_err(|_| NnError::File(format!("tensor '{name}' is missing; the file has {:?}", self.st.names())))?;
+        let t = self.st.tensor(name).map_err(|_| {
+            NnError::File(format!("tensor '{name}' is missing; the file has {:?}", self.st.names()))
+        })?;
         if t.dtype() != dtype {
-            return Err(NnError::File(format!("tensor '{name}' has dtype {:?}, expected {dtype:?}", t.dtype())));
+            return Err(NnError::File(format!(
+                "tensor '{name}' has dtype {:?}, expected {dtype:?}",
+                t.dtype()
+            )));
         }
         if let Some(s) = shape {
             if t.shape() != s {
-                return Err(NnError::File(format!("tensor '{name}' has shape {:?}, but the architecture needs {s:?}", t.shape())));
+                return Err(NnError::File(format!(
+                    "tensor '{name}' has shape {:?}, but the architecture needs {s:?}",
+                    t.shape()
+                )));
             }
         }
         Ok(t.data())
     }
     pub(crate) fn f32(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>, NnError> {
-        Ok(self.raw(name, Dtype::F32, Some(shape))?.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
+        Ok(self
+            .raw(name, Dtype::F32, Some(shape))?
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+            .collect())
     }
     pub(crate) fn f32_any(&self, name: &str) -> Result<Vec<f32>, NnError> {
-        Ok(self.raw(name, Dtype::F32, None)?.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
+        Ok(self
+            .raw(name, Dtype::F32, None)?
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+            .collect())
     }
     pub(crate) fn u32(&self, name: &str) -> Result<Vec<u32>, NnError> {
-        Ok(self.raw(name, Dtype::U32, None)?.chunks_exact(4).map(|c| u32::from_le_bytes(c.try_into().unwrap())).collect())
+        Ok(self
+            .raw(name, Dtype::U32, None)?
+            .chunks_exact(4)
+            .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
+            .collect())
     }
     pub(crate) fn u8(&self, name: &str) -> Result<Vec<u8>, NnError> {
         Ok(self.raw(name, Dtype::U8, None)?.to_vec())
@@ -375,7 +425,8 @@ mod tests {
         let e = load_net_bytes(&bytes[..bytes.len() / 2]).unwrap_err().to_string();
         assert!(e.contains("not a valid safetensors"), "{e}");
         let mut h2 = h.clone();
-        h2.model = ModelSpec::Mlp(MlpSpec { input: 4, hidden: vec![9], output: 2, activation: Activation::Relu });
+        h2.model =
+            ModelSpec::Mlp(MlpSpec { input: 4, hidden: vec![9], output: 2, activation: Activation::Relu });
         let mut w = TensorWriter::default();
         w.meta("mimic", serde_json::to_string(&h2).unwrap());
         put_model(&mut w, "", &m);

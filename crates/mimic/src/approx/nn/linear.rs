@@ -22,7 +22,11 @@ impl LinearModel {
     /// All-zero weights and bias.
     pub fn zeros(d_in: usize, d_out: usize) -> Result<Self, NnError> {
         if d_in == 0 || d_out == 0 {
-            return Err(NnError::Config { name: "linear model size", value: format!("{d_in} x {d_out}"), why: "both widths must be at least 1" });
+            return Err(NnError::Config {
+                name: "linear model size",
+                value: format!("{d_in} x {d_out}"),
+                why: "both widths must be at least 1",
+            });
         }
         Ok(Self { d_in, d_out, params: vec![0.0; d_in * d_out + d_out] })
     }
@@ -73,7 +77,14 @@ impl Model for LinearModel {
             }
         }
     }
-    fn loss_grad(&self, x: &[f32], n: usize, targets: &Targets<'_>, loss: Loss, grad: &mut [f32]) -> Result<LossValue, NnError> {
+    fn loss_grad(
+        &self,
+        x: &[f32],
+        n: usize,
+        targets: &Targets<'_>,
+        loss: Loss,
+        grad: &mut [f32],
+    ) -> Result<LossValue, NnError> {
         check_len("gradient buffer", grad.len(), self.params.len())?;
         loss.check(targets, n, self.d_out)?;
         let mut out = Vec::with_capacity(n * self.d_out);

@@ -96,7 +96,9 @@ impl Loss {
             (_, Targets::Classes(_)) => Err(bad("class targets need the cross_entropy loss".into())),
             (Loss::GaussianNll, Targets::Values(v)) => {
                 if d_out % 2 != 0 {
-                    return Err(bad(format!("the model has {d_out} outputs; Gaussian NLL needs [mean, log_std], an even number")));
+                    return Err(bad(format!(
+                        "the model has {d_out} outputs; Gaussian NLL needs [mean, log_std], an even number"
+                    )));
                 }
                 super::check_len("value targets", v.len(), n * d_out / 2)
             }
@@ -113,7 +115,14 @@ impl Loss {
     /// Loss (batch mean) of outputs `out` (`n × d_out`) against `targets`, writing `∂L/∂out` into
     /// `dout` (same shape). Returns the loss and the mean of the outputs it looked at.
     /// The caller has run [`Loss::check`].
-    pub fn eval(&self, out: &[f32], n: usize, d_out: usize, targets: &Targets<'_>, dout: &mut [f32]) -> (f32, f32) {
+    pub fn eval(
+        &self,
+        out: &[f32],
+        n: usize,
+        d_out: usize,
+        targets: &Targets<'_>,
+        dout: &mut [f32],
+    ) -> (f32, f32) {
         dout.fill(0.0);
         let inv_n = 1.0 / n.max(1) as f32;
         let mut total = 0.0f64;
@@ -208,7 +217,13 @@ mod tests {
         check_grad(Loss::Huber, &out, 3, 2, &Targets::Values(&[0.0, 1.0, 0.0, 0.5, 0.2, 0.1]));
         check_grad(Loss::CrossEntropy, &out, 2, 3, &Targets::Classes(&[2, 0]));
         check_grad(Loss::GaussianNll, &out, 3, 2, &Targets::Values(&[0.1, 1.0, -0.3]));
-        check_grad(Loss::Huber, &out, 3, 2, &Targets::Selected { index: &[1, 0, 1], value: &[2.0, 0.0, 0.0] });
+        check_grad(
+            Loss::Huber,
+            &out,
+            3,
+            2,
+            &Targets::Selected { index: &[1, 0, 1], value: &[2.0, 0.0, 0.0] },
+        );
     }
 
     #[test]

@@ -11,7 +11,7 @@ use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use smallvec::SmallVec;
 
-use super::{check_len, LossValue, Loss, Model, ModelSpec, NnError, Targets};
+use super::{check_len, Loss, LossValue, Model, ModelSpec, NnError, Targets};
 use crate::rng::Rng;
 
 /// Hidden-layer nonlinearity.
@@ -107,7 +107,11 @@ impl MlpSpec {
     /// Check the widths.
     pub fn validate(&self) -> Result<(), NnError> {
         if let Some(w) = self.sizes().iter().find(|&&w| w == 0) {
-            return Err(NnError::Config { name: "net_arch", value: format!("{:?} (width {w})", self.sizes()), why: "every layer width must be at least 1" });
+            return Err(NnError::Config {
+                name: "net_arch",
+                value: format!("{:?} (width {w})", self.sizes()),
+                why: "every layer width must be at least 1",
+            });
         }
         Ok(())
     }
@@ -172,8 +176,14 @@ impl Mlp {
         self.layers
             .iter()
             .map(|l| {
-                let w = Tensor::<2>::from_data(TensorData::new(self.params[l.w..l.b].to_vec(), [l.d_in, l.d_out]), dev);
-                let b = Tensor::<2>::from_data(TensorData::new(self.params[l.b..l.b + l.d_out].to_vec(), [1, l.d_out]), dev);
+                let w = Tensor::<2>::from_data(
+                    TensorData::new(self.params[l.w..l.b].to_vec(), [l.d_in, l.d_out]),
+                    dev,
+                );
+                let b = Tensor::<2>::from_data(
+                    TensorData::new(self.params[l.b..l.b + l.d_out].to_vec(), [1, l.d_out]),
+                    dev,
+                );
                 if grad {
                     (w.require_grad(), b.require_grad())
                 } else {
@@ -197,7 +207,9 @@ impl Mlp {
 }
 
 fn to_vec(t: Tensor<2>) -> Result<Vec<f32>, NnError> {
-    t.into_data().try_into_vec::<f32>().map_err(|e| NnError::File(format!("reading a tensor back from burn failed: {e:?}")))
+    t.into_data()
+        .try_into_vec::<f32>()
+        .map_err(|e| NnError::File(format!("reading a tensor back from burn failed: {e:?}")))
 }
 
 impl Model for Mlp {
@@ -257,7 +269,14 @@ impl Model for Mlp {
         }
         out.copy_from_slice(&cur);
     }
-    fn loss_grad(&self, x: &[f32], n: usize, targets: &Targets<'_>, loss: Loss, grad: &mut [f32]) -> Result<LossValue, NnError> {
+    fn loss_grad(
+        &self,
+        x: &[f32],
+        n: usize,
+        targets: &Targets<'_>,
+        loss: Loss,
+        grad: &mut [f32],
+    ) -> Result<LossValue, NnError> {
         let (d_in, d_out) = (self.spec.input, self.spec.output);
         check_len("input batch", x.len(), n * d_in)?;
         check_len("gradient buffer", grad.len(), self.params.len())?;
@@ -277,7 +296,11 @@ impl Model for Mlp {
         let dt = Tensor::<2>::from_data(TensorData::new(dout, [n, d_out]), &dev);
         let grads = out.mul(dt).sum().backward();
         for (layer, (w, b)) in self.layers.iter().zip(&ws) {
-            let gw = w.grad(&grads).map(to_vec).transpose()?.unwrap_or_else(|| vec![0.0; layer.d_in * layer.d_out]);
+            let gw = w
+                .grad(&grads)
+                .map(to_vec)
+                .transpose()?
+                .unwrap_or_else(|| vec![0.0; layer.d_in * layer.d_out]);
             let gb = b.grad(&grads).map(to_vec).transpose()?.unwrap_or_else(|| vec![0.0; layer.d_out]);
             grad[layer.w..layer.b].copy_from_slice(&gw);
             grad[layer.b..layer.b + layer.d_out].copy_from_slice(&gb);

@@ -86,7 +86,13 @@ pub trait QNetwork: Send {
     /// `Q(s, ·)` for a batch of `n` observations, into `out` (`n × n_actions`).
     fn q_values_batch(&self, obs: &[f32], n: usize, out: &mut Vec<f32>) -> Result<(), NnError>;
     /// One gradient step on the loss between `Q(s_i, a_i)` and the fixed targets `y_i`.
-    fn train_step(&mut self, obs: &[f32], n: usize, actions: &[usize], targets: &[f32]) -> Result<StepReport, NnError>;
+    fn train_step(
+        &mut self,
+        obs: &[f32],
+        n: usize,
+        actions: &[usize],
+        targets: &[f32],
+    ) -> Result<StepReport, NnError>;
     /// `argmax_a Q(obs, a)` (first maximum on ties, as `torch.argmax`).
     fn greedy_action(&self, obs: &[f32]) -> usize {
         let mut q: SmallVec<[f32; 32]> = SmallVec::from_elem(0.0, self.n_actions());
@@ -185,7 +191,13 @@ impl<M: Model> QNetwork for QNet<M> {
             }
         }
     }
-    fn train_step(&mut self, obs: &[f32], n: usize, actions: &[usize], targets: &[f32]) -> Result<StepReport, NnError> {
+    fn train_step(
+        &mut self,
+        obs: &[f32],
+        n: usize,
+        actions: &[usize],
+        targets: &[f32],
+    ) -> Result<StepReport, NnError> {
         let t = Targets::Selected { index: actions, value: targets };
         match self.encoder {
             ObsEncoder::Identity { .. } => self.reg.train_step(obs, n, &t),
@@ -219,7 +231,11 @@ impl<M: Model> PolicyNet<M> {
             Space::Discrete(d) => check_len("policy logits", out, d.n())?,
             Space::Box(b) => {
                 if out != b.dim() && out != 2 * b.dim() {
-                    return Err(NnError::Shape { what: "policy outputs (k means or 2k [mean, log_std])", got: out, expected: b.dim() });
+                    return Err(NnError::Shape {
+                        what: "policy outputs (k means or 2k [mean, log_std])",
+                        got: out,
+                        expected: b.dim(),
+                    });
                 }
             }
         }
@@ -257,7 +273,11 @@ impl<M: Model> PolicyNetwork for PolicyNet<M> {
         match &self.action_space {
             Space::Discrete(_) => Action::Discrete(argmax(&y)),
             Space::Box(b) => {
-                let v: ActionVec = y[..b.dim()].iter().zip(b.low().iter().zip(b.high())).map(|(&m, (&lo, &hi))| m.clamp(lo, hi)).collect();
+                let v: ActionVec = y[..b.dim()]
+                    .iter()
+                    .zip(b.low().iter().zip(b.high()))
+                    .map(|(&m, (&lo, &hi))| m.clamp(lo, hi))
+                    .collect();
                 Action::Continuous(v)
             }
         }

@@ -228,7 +228,8 @@ impl Optimizer {
                 let bc1 = 1.0 - beta1.powi(t);
                 let bc2_sqrt = (1.0 - beta2.powi(t)).sqrt();
                 let step_size = lr / bc1;
-                for (((p, &g0), m), v) in params.iter_mut().zip(grad).zip(s.m.iter_mut()).zip(s.v.iter_mut()) {
+                for (((p, &g0), m), v) in params.iter_mut().zip(grad).zip(s.m.iter_mut()).zip(s.v.iter_mut())
+                {
                     let g = if decoupled {
                         *p *= 1.0 - lr * weight_decay;
                         g0
@@ -307,9 +308,19 @@ mod tests {
 
     #[test]
     fn optimizers_minimise_a_quadratic() {
-        for cfg in [OptimizerConfig::Sgd {}, OptimizerConfig::adam(), OptimizerConfig::adamw(), OptimizerConfig::rmsprop(),
-            OptimizerConfig::RmsProp { alpha: 0.95, eps: 0.01, momentum: 0.9, centered: true, weight_decay: 0.0 }]
-        {
+        for cfg in [
+            OptimizerConfig::Sgd {},
+            OptimizerConfig::adam(),
+            OptimizerConfig::adamw(),
+            OptimizerConfig::rmsprop(),
+            OptimizerConfig::RmsProp {
+                alpha: 0.95,
+                eps: 0.01,
+                momentum: 0.9,
+                centered: true,
+                weight_decay: 0.0,
+            },
+        ] {
             let mut opt = Optimizer::new(cfg.clone(), 2).unwrap();
             let mut p = [3.0f32, -2.0];
             for _ in 0..2000 {
@@ -322,7 +333,10 @@ mod tests {
 
     #[test]
     fn bad_constants_are_errors() {
-        let e = Optimizer::new(OptimizerConfig::Adam { beta1: 1.5, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 }, 1);
+        let e = Optimizer::new(
+            OptimizerConfig::Adam { beta1: 1.5, beta2: 0.999, eps: 1e-8, weight_decay: 0.0 },
+            1,
+        );
         assert!(e.unwrap_err().to_string().contains("beta1"));
     }
 }
