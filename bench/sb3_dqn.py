@@ -11,6 +11,7 @@ Setup (CPU torch wheels are large, ~200 MB; a virtual env keeps gymnasium for th
     ~/.cache/sb3venv/bin/pip install torch --index-url https://download.pytorch.org/whl/cpu
     ~/.cache/sb3venv/bin/pip install stable-baselines3
     cargo build --release -p mimic --example dqn_results
+    (or point MIMIC_DQN_EXE at another build of that example)
 Run:
     ~/.cache/sb3venv/bin/python bench/sb3_dqn.py [--env CartPole-v1] [--seeds 0,1,2] [--threads 1]
 """
@@ -68,7 +69,7 @@ def run_sb3(env_id, seed, threads):
 def run_mimic(env_id, seed, threads):
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     target = os.environ.get("CARGO_TARGET_DIR", os.path.join(root, "target"))
-    exe = os.path.join(target, "release", "examples", "dqn_results")
+    exe = os.environ.get("MIMIC_DQN_EXE", os.path.join(target, "release", "examples", "dqn_results"))
     if not os.path.exists(exe):
         sys.exit(f"{exe} not found: run `cargo build --release -p mimic --example dqn_results` first")
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads))

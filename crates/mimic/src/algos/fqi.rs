@@ -138,6 +138,32 @@ pub fn collect_transitions<E: Env + ?Sized>(
     Ok(b)
 }
 
+/// FQI's transition batch from a [`Dataset`](crate::data::Dataset) (e.g. read from Parquet with
+/// [`read_dataset`](crate::data::read_dataset)); the dataset must have a discrete action space.
+pub fn transitions_from_dataset(ds: &crate::data::Dataset) -> Result<ReplayBatch, DqnError> {
+    let t = ds.to_transitions();
+    let actions = match t.actions() {
+        crate::data::Actions::Discrete(a) => a
+            .iter()
+            .map(|&i| usize::try_from(i).map_err(|_| DqnError::BadValue { key: "dataset".into(), why: format!("negative action {i}") }))
+            .collect::<Result<Vec<_>, _>>()?,
+        crate::data::Actions::Continuous { dim, .. } => {
+            return Err(DqnError::BadValue {
+                key: "dataset".into(),
+                why: format!("fitted Q-iteration needs discrete actions, but the dataset has {dim}-dimensional continuous ones; use bc for those"),
+            })
+        }
+    };
+    Ok(ReplayBatch {
+        obs: t.obs_flat().to_vec(),
+        next_obs: t.next_obs_flat().to_vec(),
+        actions,
+        rewards: t.rewards().iter().map(|&r| r as f32).collect(),
+        terminated: t.terminated().to_vec(),
+        truncated: t.truncated().to_vec(),
+    })
+}
+
 /// Run K iterations of fitted Q-iteration on `data`, fitting `q` in place.
 pub fn fitted_q_iteration<M: Model>(
     q: &mut QNet<M>,
