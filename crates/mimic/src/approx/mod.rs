@@ -50,6 +50,8 @@
 pub mod policy;
 pub mod features;
 mod linear;
+pub mod nn;
+pub mod regressor;
 mod tabular;
 
 pub use features::{

@@ -10,6 +10,7 @@
 
 pub mod dataset;
 pub mod parquet;
+pub mod replay;
 pub mod trajectory;
 
 pub use dataset::{Dataset, DatasetMeta, EpisodeStats, Transition, Transitions};
