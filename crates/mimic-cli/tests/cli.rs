@@ -141,3 +141,50 @@ fn assert_close(got: &[f64], want: &[f64], what: &str) {
         assert!((g - w).abs() <= 1e-6, "{what}: {got:?} vs {want:?}");
     }
 }
+
+#[test]
+fn dqn_trains_saves_and_evaluates_a_run_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("dqn");
+    let o = out.to_str().unwrap();
+    let v = ok_json(&[
+        "train", "dqn", "--env", "CartPole-v1", "--preset", "zoo", "--seed", "0", "--steps", "1500",
+        "--checkpoint-every", "500", "--eval-episodes", "2", "--out", o, "--json",
+    ]);
+    assert_eq!(v["timesteps"], 1536, "{v}"); // the last rollout of train_freq = 256 steps completes, as in SB3
+    for f in ["run.toml", "config.toml", "metrics.csv", "eval.csv", "checkpoint.safetensors", "model.safetensors", "curve.png", "curve.svg"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let e = ok_json(&["eval", "--run", o, "--episodes", "2", "--json"]);
+    assert!(e["mean_return"].as_f64().unwrap() >= 8.0, "{e}");
+    // Resuming a finished run changes nothing and reports the same greedy return.
+    let r = ok_json(&["train", "--resume", o, "--json"]);
+    assert_eq!(r["timesteps"], 1536);
+    let err = err_text(&["train", "dqn", "--env", "Pendulum-v1", "--out", dir.path().join("p").to_str().unwrap()]);
+    assert!(err.contains("Discrete action space"), "{err}");
+    let err = err_text(&["train", "dqn", "--env", "CartPole-v1", "--set", "lr=3", "--out", dir.path().join("q").to_str().unwrap()]);
+    assert!(err.contains("unknown config key 'lr'") && err.contains("learning_rate"), "{err}");
+}
+
+#[test]
+fn bc_and_dagger_runs_from_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let demos = dir.path().join("demos.parquet");
+    let d = demos.to_str().unwrap();
+    let c = ok_json(&["collect", "--env", "CartPole-v1", "--expert", "heuristic", "--episodes", "2", "--out", d, "--json"]);
+    assert_eq!(c["mean_return"], 500.0);
+    let bc = dir.path().join("bc");
+    let v = ok_json(&["bc", "--env", "CartPole-v1", "--demos", d, "--preset", "linear", "--eval-episodes", "3", "--out", bc.to_str().unwrap(), "--json"]);
+    assert!(v["mean_return"].as_f64().unwrap() > 400.0, "{v}");
+    let e = ok_json(&["eval", "--run", bc.to_str().unwrap(), "--episodes", "2", "--demos", d, "--json"]);
+    assert!(e["mean_log_likelihood"].as_f64().unwrap() < 0.0 && e["disagreement"].as_f64().unwrap() < 0.1, "{e}");
+    let dg = dir.path().join("dagger");
+    let g = dg.to_str().unwrap();
+    let v = ok_json(&["dagger", "--env", "CartPole-v1", "--expert", "heuristic", "--rounds", "2", "--max-labels", "1200", "--out", g, "--json"]);
+    assert_eq!(v["rounds"], 2, "{v}");
+    // Demonstrations for another env are a clear error.
+    let err = err_text(&["bc", "--env", "MountainCar-v0", "--demos", d, "--out", dir.path().join("x").to_str().unwrap()]);
+    assert!(err.contains("demos.parquet"), "{err}");
+    let err = err_text(&["dagger", "--env", "Pendulum-v1", "--expert", "search", "--out", dir.path().join("y").to_str().unwrap()]);
+    assert!(err.to_lowercase().contains("search"), "{err}");
+}

@@ -33,7 +33,7 @@ pub struct Args {
 }
 
 /// The run kinds `mimic eval` knows.
-const KNOWN: &str = "sarsa, q-learning, expected-sarsa, bc, dagger";
+const KNOWN: &str = "sarsa, q-learning, expected-sarsa, bc, dagger, dqn, fqi, online-q";
 
 pub fn run(args: Args) -> Result<()> {
     let dir = RunDir::open(&args.run)?;
@@ -49,6 +49,14 @@ pub fn run(args: Args) -> Result<()> {
                 return super::print_json(&r);
             }
             r.print();
+            Ok(())
+        }
+        "dqn" | "fqi" | "online-q" => {
+            let r = super::train::dqn::eval_run(dir.root(), &info.env, args.episodes, seed)?;
+            if args.json {
+                return super::print_json(&r);
+            }
+            println!("{} run on {}: greedy return {:.2} ± {:.2} over {} episodes", info.algo, info.env, r.mean_return, r.std_return, r.episodes);
             Ok(())
         }
         "bc" | "dagger" => {

@@ -24,7 +24,7 @@ use crate::rng::split;
 pub struct OnlineQConfig {
     /// Env steps (default 50,000).
     pub total_timesteps: u64,
-    /// Step size α (default 0.01).
+    /// Step size α (default 1e-3, Adam's usual default: 1e-2 made the 64×64 net diverge on CartPole-v1).
     pub learning_rate: f32,
     /// Discount γ (default 0.99).
     pub gamma: f32,
@@ -50,7 +50,7 @@ impl Default for OnlineQConfig {
     fn default() -> Self {
         Self {
             total_timesteps: 50_000,
-            learning_rate: 0.01,
+            learning_rate: 1e-3,
             gamma: 0.99,
             exploration_initial_eps: 1.0,
             exploration_final_eps: 0.05,

@@ -9,6 +9,7 @@
 //! (a named preset), then the keys of `--config FILE.toml`, then `--set key=value` pairs, then
 //! deserialised with unknown fields denied. [`resolve_config`] does that layering.
 
+pub mod dqn;
 pub mod value;
 
 use std::path::Path;
@@ -19,9 +20,16 @@ use serde::Serialize;
 
 /// Arguments of `mimic train`.
 #[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct Args {
+    /// Continue the DQN run in this folder from its last checkpoint.
+    #[arg(long)]
+    resume: Option<std::path::PathBuf>,
+    /// With --resume: print one JSON object at the end.
+    #[arg(long, requires = "resume")]
+    json: bool,
     #[command(subcommand)]
-    algo: Algo,
+    algo: Option<Algo>,
 }
 
 /// The algorithms `mimic train` runs.
@@ -35,10 +43,26 @@ enum Algo {
     /// Expected Sarsa: Q(S,A) += α[R + γ Σ_a π(a|S')Q(S',a) − Q(S,A)] (S&B §6.6).
     #[command(name = "expected-sarsa")]
     ExpectedSarsa(value::Args),
+    /// DQN (Mnih et al. 2015): replay, target network, ε-greedy; SB3's config names and presets.
+    Dqn(dqn::Args),
+    /// Fitted Q-iteration: y ← r + γ max Q(s', ·), then regress Q(s, a) on y, K times.
+    Fqi(dqn::Args),
+    /// Online Q-iteration: one gradient step on (Q(s,a) − y)² per transition.
+    #[command(name = "online-q")]
+    OnlineQ(dqn::Args),
 }
 
 pub fn run(args: Args) -> Result<()> {
-    match args.algo {
+    if let Some(dir) = &args.resume {
+        return dqn::resume(dir, args.json);
+    }
+    let Some(algo) = args.algo else {
+        bail!("name an algorithm (mimic train dqn|fqi|online-q|sarsa|q-learning|expected-sarsa ...) or pass --resume DIR");
+    };
+    match algo {
+        Algo::Dqn(a) => dqn::dqn(a),
+        Algo::Fqi(a) => dqn::fqi(a),
+        Algo::OnlineQ(a) => dqn::online_q(a),
         Algo::Sarsa(a) => value::run(value::Method::Sarsa, a),
         Algo::QLearning(a) => value::run(value::Method::QLearning, a),
         Algo::ExpectedSarsa(a) => value::run(value::Method::ExpectedSarsa, a),
