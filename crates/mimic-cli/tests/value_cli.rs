@@ -300,7 +300,7 @@ fn bad_input_is_a_clear_error_and_creates_no_run_folder() {
         "tiles:4x4x4",
     ]);
     assert!(e.contains("needs a tabular environment"), "{e}");
-    // eval: a run kind it does not know, and a folder that is not a run.
+    // eval: a run kind it does not know, a run without its weights, and a folder that is not a run.
     let run = dir.path().join("dqn");
     std::fs::create_dir(&run).unwrap();
     std::fs::write(
@@ -309,7 +309,10 @@ fn bad_input_is_a_clear_error_and_creates_no_run_folder() {
     )
     .unwrap();
     let e = err_text(&["eval", "--run", s(&run)]);
-    assert!(e.contains("'dqn'") && e.contains("sarsa, q-learning, expected-sarsa"), "{e}");
+    assert!(e.contains("model.safetensors"), "{e}");
+    std::fs::write(run.join("run.toml"), "algo = \"ppo\"\nenv = \"CartPole-v1\"\nseed = 0\nmimic_version = \"0.1.0\"\ncommand = \"x\"\n").unwrap();
+    let e = err_text(&["eval", "--run", s(&run)]);
+    assert!(e.contains("'ppo'") && e.contains("sarsa, q-learning, expected-sarsa"), "{e}");
     let e = err_text(&["eval", "--run", s(&dir.path().join("nothing"))]);
     assert!(e.contains("does not exist"), "{e}");
 }
