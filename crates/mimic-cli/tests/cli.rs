@@ -188,3 +188,25 @@ fn bc_and_dagger_runs_from_the_command_line() {
     let err = err_text(&["dagger", "--env", "Pendulum-v1", "--expert", "search", "--out", dir.path().join("y").to_str().unwrap()]);
     assert!(err.to_lowercase().contains("search"), "{err}");
 }
+
+/// The lecture's claims from the command line, at default settings (each runs in well under a
+/// second): BC's gap exponent near 2 and DAgger's near 1 on Tightrope-v0 (thresholds of the issue:
+/// BC > 1.6, DAgger < 1.3), FTRL/OGD under their regret bounds, and the output files.
+#[test]
+fn experiments_write_their_results_and_show_the_claims() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ce");
+    let v = ok_json(&["experiment", "compounding-error", "--out", out.to_str().unwrap(), "--json"]);
+    assert!(v["bc_exponent"].as_f64().unwrap() > 1.6, "{v}");
+    assert!(v["dagger_exponent"].as_f64().unwrap() < 1.3, "{v}");
+    for f in ["results.md", "results.csv"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(md.contains("mimic experiment compounding-error"), "results.md names its command");
+    let v = ok_json(&["experiment", "ftrl-regret", "--out", dir.path().join("fr").to_str().unwrap(), "--json"]);
+    assert_eq!(v["all_below_bound"], true, "{v}");
+    // An existing non-empty folder is refused without --force.
+    let e = err_text(&["experiment", "compounding-error", "--out", out.to_str().unwrap()]);
+    assert!(e.contains("--force"), "{e}");
+}
