@@ -89,8 +89,8 @@ pub enum NnError {
     /// A network or checkpoint file that cannot be read or does not fit.
     #[error("{0}")]
     File(String),
-    /// I/O.
-    #[error("{path}: {source}")]
+    /// I/O. The OS error is the `source` (error chains print it once, after this message).
+    #[error("cannot access {path}")]
     Io {
         /// the file
         path: String,
