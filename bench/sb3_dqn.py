@@ -1,10 +1,17 @@
 #!/usr/bin/env python3
-"""SB3's DQN against mimic's, same machine, same rl-baselines3-zoo preset.
+"""SB3's DQN against mimic's, same machine, same preset, one after the other.
 
-Runs stable-baselines3's DQN with the zoo hyperparameters (hyperparams/dqn.yml) and mimic's DQN
-(the `dqn_results` example, release build) on the same env and seeds, and prints for each: wall
-time, env steps/s, gradient steps, mean greedy evaluation return over 20 episodes, and the ratio
-of wall times.
+Runs stable-baselines3's DQN and mimic's DQN (the `dqn_results` example, release build) with the
+same hyperparameters on the same env and seeds, and prints for each: wall time of training, env
+steps/s, gradient steps, mean greedy evaluation return of the final network over 20 episodes (the
+same episodes for both: Gymnasium and mimic envs reset identically for a seed), and the ratio of
+wall times, per seed and in total.
+
+Presets: `zoo` (rl-baselines3-zoo hyperparams/dqn.yml, net [256, 256]) for CartPole-v1,
+MountainCar-v0 and Acrobot-v1; `cleanrl` (CleanRL dqn.py's defaults on CartPole-v1: net [120, 84],
+500k steps; SB3 has no MSE option, so SB3 uses its Huber loss where CleanRL and mimic use MSE: the
+same arithmetic). Neither side evaluates during training (mimic runs with eval_freq=0), so both
+time the same work.
 
 Setup (CPU torch wheels are large, ~200 MB; a virtual env keeps gymnasium for the rest intact):
     python3 -m venv --system-site-packages ~/.cache/sb3venv
@@ -13,7 +20,7 @@ Setup (CPU torch wheels are large, ~200 MB; a virtual env keeps gymnasium for th
     cargo build --release -p mimic --example dqn_results
     (or point MIMIC_DQN_EXE at another build of that example)
 Run:
-    ~/.cache/sb3venv/bin/python bench/sb3_dqn.py [--env CartPole-v1] [--seeds 0,1,2] [--threads 1]
+    ~/.cache/sb3venv/bin/python bench/sb3_dqn.py [--env CartPole-v1] [--preset zoo|cleanrl] [--seeds 0,1,2] [--threads 1]
 """
 import argparse
 import json
@@ -34,24 +41,36 @@ ZOO = {
                        gradient_steps=-1, exploration_fraction=0.12, exploration_final_eps=0.1),
 }
 
+# CleanRL dqn.py defaults (FIELD.md 2.3), in SB3's names.
+CLEANRL = dict(n_timesteps=500_000, learning_rate=2.5e-4, batch_size=128, buffer_size=10_000,
+               learning_starts=10_000, gamma=0.99, tau=1.0, target_update_interval=500, train_freq=10,
+               gradient_steps=1, exploration_initial_eps=1.0, exploration_final_eps=0.05,
+               exploration_fraction=0.5)
 
-def run_sb3(env_id, seed, threads):
+
+def hyperparams(preset, env_id):
+    if preset == "zoo":
+        return dict(ZOO[env_id]), [256, 256]
+    return dict(CLEANRL), [120, 84]
+
+
+def run_sb3(env_id, seed, threads, preset):
     import gymnasium as gym
     import numpy as np
     import torch
     from stable_baselines3 import DQN
 
     torch.set_num_threads(threads)
-    hp = dict(ZOO[env_id])
+    hp, arch = hyperparams(preset, env_id)
     steps = hp.pop("n_timesteps")
     env = gym.make(env_id)
-    model = DQN("MlpPolicy", env, policy_kwargs=dict(net_arch=[256, 256]), seed=seed, verbose=0, device="cpu", **hp)
+    model = DQN("MlpPolicy", env, policy_kwargs=dict(net_arch=arch), seed=seed, verbose=0, device="cpu", **hp)
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps)
     wall = time.perf_counter() - t0
     eval_env = gym.make(env_id)
     returns = []
-    obs, _ = eval_env.reset(seed=10_000 + seed)
+    obs, _ = eval_env.reset(seed=1_000_000 + seed)
     for _ in range(20):
         done, ret = False, 0.0
         while not done:
@@ -66,36 +85,44 @@ def run_sb3(env_id, seed, threads):
                 mean_return=float(np.mean(returns)), std_return=float(np.std(returns)))
 
 
-def run_mimic(env_id, seed, threads):
+def run_mimic(env_id, seed, threads, preset):
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     target = os.environ.get("CARGO_TARGET_DIR", os.path.join(root, "target"))
     exe = os.environ.get("MIMIC_DQN_EXE", os.path.join(target, "release", "examples", "dqn_results"))
     if not os.path.exists(exe):
         sys.exit(f"{exe} not found: run `cargo build --release -p mimic --example dqn_results` first")
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
-    out = subprocess.run([exe, "--env", env_id, "--seeds", str(seed), "--json"], check=True,
-                         capture_output=True, text=True, env=env).stdout
+    out = subprocess.run([exe, "--env", env_id, "--seeds", str(seed), "--preset", preset, "--json",
+                          "eval_freq=0"], check=True, capture_output=True, text=True, env=env).stdout
     return json.loads(out.strip().splitlines()[-1])
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="CartPole-v1", choices=sorted(ZOO))
+    p.add_argument("--preset", default="zoo", choices=["zoo", "cleanrl"])
     p.add_argument("--seeds", default="0")
     p.add_argument("--threads", type=int, default=1, help="torch and rayon threads (default 1)")
     p.add_argument("--skip-sb3", action="store_true")
     a = p.parse_args()
+    print(f"preset {a.preset}, {a.threads} thread(s)")
     print(f"{'who':<6} {'env':<15} {'seed':>4} {'wall s':>8} {'steps/s':>9} {'updates':>8} {'eval return':>14}")
+    totals = {"mimic": 0.0, "sb3": 0.0}
     for seed in [int(s) for s in a.seeds.split(",")]:
-        m = run_mimic(a.env, seed, a.threads)
+        m = run_mimic(a.env, seed, a.threads, a.preset)
         rows = [("mimic", m)]
         if not a.skip_sb3:
-            rows.append(("sb3", run_sb3(a.env, seed, a.threads)))
+            rows.append(("sb3", run_sb3(a.env, seed, a.threads, a.preset)))
+        for who, r in rows:
+            totals[who] += r["wall_s"]
         for who, r in rows:
             print(f"{who:<6} {r['env']:<15} {r['seed']:>4} {r['wall_s']:>8.1f} {r['steps_per_s']:>9.0f} "
                   f"{r['updates']:>8} {r['mean_return']:>8.1f} ± {r['std_return']:<5.1f}")
         if not a.skip_sb3:
-            print(f"       wall-time ratio sb3 / mimic = {rows[1][1]['wall_s'] / m['wall_s']:.2f}")
+            print(f"       wall-time ratio sb3 / mimic = {rows[1][1]['wall_s'] / m['wall_s']:.2f}", flush=True)
+    if not a.skip_sb3:
+        print(f"total wall: sb3 {totals['sb3']:.1f} s, mimic {totals['mimic']:.1f} s, "
+              f"ratio {totals['sb3'] / totals['mimic']:.2f}")
 
 
 if __name__ == "__main__":

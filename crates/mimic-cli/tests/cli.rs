@@ -149,14 +149,20 @@ fn dqn_trains_saves_and_evaluates_a_run_folder() {
     let o = out.to_str().unwrap();
     let v = ok_json(&[
         "train", "dqn", "--env", "CartPole-v1", "--preset", "zoo", "--seed", "0", "--steps", "1500",
-        "--checkpoint-every", "500", "--eval-episodes", "2", "--out", o, "--json",
+        "--checkpoint-every", "500", "--eval-episodes", "2", "--set", "eval_freq=500", "--set", "n_eval_episodes=2",
+        "--out", o, "--json",
     ]);
     assert_eq!(v["timesteps"], 1536, "{v}"); // the last rollout of train_freq = 256 steps completes, as in SB3
-    for f in ["run.toml", "config.toml", "metrics.csv", "eval.csv", "checkpoint.safetensors", "model.safetensors", "curve.png", "curve.svg"] {
+    for f in ["run.toml", "config.toml", "metrics.csv", "eval.csv", "checkpoint.safetensors", "model.safetensors", "best.safetensors", "curve.png", "curve.svg"] {
         assert!(out.join(f).exists(), "{f} missing");
     }
+    // Periodic evaluations at 500, 1000 and 1500 steps; the best one's step is one of them.
+    let step = v["best"]["timestep"].as_u64().unwrap();
+    assert!([500, 1000, 1500].contains(&step), "{v}");
     let e = ok_json(&["eval", "--run", o, "--episodes", "2", "--json"]);
     assert!(e["mean_return"].as_f64().unwrap() >= 8.0, "{e}");
+    let b = ok_json(&["eval", "--run", o, "--model", "best", "--episodes", "2", "--json"]);
+    assert_eq!(b["mean_return"], v["best"]["mean_return"], "the final report evaluates best.safetensors on the eval seeds");
     // Resuming a finished run changes nothing and reports the same greedy return.
     let r = ok_json(&["train", "--resume", o, "--json"]);
     assert_eq!(r["timesteps"], 1536);

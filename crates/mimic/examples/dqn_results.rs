@@ -2,14 +2,22 @@
 //! (100k) and MountainCar-v0 (120k), several seeds, greedy evaluation over 20 episodes.
 //!
 //! ```text
-//! cargo run --release -p mimic --example dqn_results -- [--env ID]... [--seeds 0,1,2,3,4] [--json]
+//! cargo run --release -p mimic --example dqn_results -- [--env ID]... [--seeds 0,1,2,3,4] [--preset zoo|cleanrl|sb3] [--json] [key=value ...]
 //! cargo run --release -p mimic --example dqn_results -- --speed
 //! ```
 //! `--speed` times one DQN gradient step (batch 64, 4-256-256-2, Adam, Huber, clipping, target
-//! forward included) and single-observation action selection, and prints the achieved FLOP/s.
-//! Prints one line per run (wall time, env steps/s, gradient steps, mean evaluation return) and a
-//! mean ± std table per env, with the issue's threshold and how many seeds reached it. `--json`
-//! prints one JSON object per run instead (for bench/sb3_dqn.py).
+//! forward included) and single-observation action selection, and prints the achieved FLOP/s
+//! against the FLOP/s that the same matrix library (burn-flex's gemm) reaches on one large
+//! 1024×1024 product on this core: the practical peak that bounds any speed-up from arithmetic.
+//! Run it with `RAYON_NUM_THREADS=1` for one core.
+//!
+//! Each run evaluates greedily every `eval_freq` steps (the preset's: 10,000 steps, 20 episodes)
+//! and keeps the best network, as SB3's `EvalCallback` keeps `best_model.zip`. At the end the
+//! final and the best network are both evaluated on 20 episodes that the periodic evaluations did
+//! not use (seeds from 1,000,000 + seed, as `mimic train dqn` does). Prints one line per run (wall
+//! time, env steps/s, gradient steps, both returns) and a mean ± std table per env and network,
+//! with the issue's threshold and how many seeds reached it. `--json` prints one JSON object per
+//! run instead (for bench/sb3_dqn.py).
 
 use std::time::Instant;
 
@@ -40,6 +48,28 @@ fn speed() -> Result<(), Box<dyn std::error::Error>> {
         Activation, Loss, Mlp, MlpSpec, Model, ObsEncoder, OptimizerConfig, QNet, QNetwork,
     };
     use mimic::approx::regressor::Regressor;
+    // The practical peak: one large product through the same library.
+    let peak = {
+        use burn::tensor::{Tensor, TensorData};
+        let dev = burn::tensor::Device::flex();
+        let n = 1024;
+        let a: Vec<f32> = (0..n * n).map(|i| ((i * 31) % 97) as f32 / 97.0).collect();
+        let ta = Tensor::<2>::from_data(TensorData::new(a.clone(), [n, n]), &dev);
+        let tb = Tensor::<2>::from_data(TensorData::new(a, [n, n]), &dev);
+        let _ = ta.clone().matmul(tb.clone()).into_data();
+        let reps = 10;
+        let t0 = Instant::now();
+        for _ in 0..reps {
+            let _ = std::hint::black_box(ta.clone().matmul(tb.clone()).into_data());
+        }
+        let per = t0.elapsed().as_secs_f64() / reps as f64;
+        let gflops = 2.0 * (n * n * n) as f64 / per / 1e9;
+        println!(
+            "reference: 1024×1024×1024 f32 matmul through burn-flex: {:.1} ms, {gflops:.1} GFLOP/s (wall)",
+            per * 1e3
+        );
+        gflops * 1e9
+    };
     for hidden in [vec![256, 256], vec![64, 64]] {
         let spec = MlpSpec { input: 4, hidden: hidden.clone(), output: 2, activation: Activation::Relu };
         let m = Mlp::new(spec.clone(), &mut mimic::rng::split(0, "init"))?;
@@ -74,12 +104,12 @@ fn speed() -> Result<(), Box<dyn std::error::Error>> {
         // target forward + online forward + backward (≈ 2 forwards), 2 FLOP per multiply-add.
         let flops = 4.0 * b as f64 * spec.forward_flops() as f64;
         println!(
-            "DQN gradient step, batch {b}, 4-{}-2: {:.3} ms, {:.1} MFLOP, {:.2} GFLOP/s ({:.0}% of one core's ~32 GFLOP/s peak)",
+            "DQN gradient step, batch {b}, 4-{}-2: {:.3} ms, {:.1} MFLOP, {:.2} GFLOP/s ({:.0}% of the large-matmul rate)",
             hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>().join("-"),
             per * 1e3,
             flops / 1e6,
             flops / per / 1e9,
-            100.0 * flops / per / 32e9
+            100.0 * flops / per / peak
         );
         let o = [0.01f32, -0.2, 0.03, 0.1];
         let k = 100_000;
@@ -107,6 +137,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut envs = Vec::new();
     let mut seeds: Vec<u64> = (0..5).collect();
     let mut json = false;
+    let mut preset = "zoo".to_string();
     let mut overrides = Vec::new();
     let mut i = 0;
     while i < args.len() {
@@ -120,15 +151,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 i += 1;
             }
             "--json" => json = true,
+            "--preset" => {
+                preset = args[i + 1].clone();
+                i += 1;
+            }
             "--speed" => return speed(),
             kv if kv.contains('=') => {
                 let (k, v) = kv.split_once('=').unwrap();
                 overrides.push((k.to_string(), v.to_string()));
             }
             other => {
-                return Err(
-                    format!("unknown argument {other}; use --env ID, --seeds 0,1, --json, key=value").into()
+                return Err(format!(
+                    "unknown argument {other}; use --env ID, --seeds 0,1, --preset P, --json, key=value"
                 )
+                .into())
             }
         }
         i += 1;
@@ -142,9 +178,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for &seed in &seeds {
             let mut o = overrides.clone();
             o.push(("seed".into(), seed.to_string()));
-            let cfg = DqnConfig::preset("zoo", env_id)?.with_overrides(&o)?;
+            let cfg = DqnConfig::preset(&preset, env_id)?.with_overrides(&o)?;
             let copies = (0..cfg.n_envs).map(|_| mimic::envs::make(env_id)).collect::<Result<Vec<_>, _>>()?;
             let mut dqn = Dqn::new(cfg.clone(), copies)?;
+            // Periodic greedy evaluations (eval_freq, n_eval_episodes of the config) keep the best
+            // network, as SB3's EvalCallback does; they count in the wall time.
+            if cfg.eval_freq > 0 {
+                dqn.set_eval_env(mimic::envs::make(env_id)?);
+            }
             let (t0, c0) = (Instant::now(), cpu_seconds());
             dqn.train(|_| {})?;
             let wall = t0.elapsed().as_secs_f64();
@@ -152,44 +193,62 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 (Some(a), Some(b)) => b - a,
                 _ => wall,
             };
+            // Final evaluation on episodes the periodic evaluations did not see (the CLI's seed).
             let mut eval_env = mimic::envs::make(env_id)?;
-            let eval = dqn.evaluate(eval_env.as_mut(), 20, 10_000 + seed)?;
+            let eval = dqn.evaluate(eval_env.as_mut(), 20, 1_000_000 + seed)?;
+            let best = match (dqn.best_eval(), dqn.best_q_network()) {
+                (Some(b), Some(q)) => {
+                    let e =
+                        mimic::algos::dqn::evaluate_greedy(&q, eval_env.as_mut(), 20, 1_000_000 + seed, 0)?;
+                    (b.timestep, e.mean_return, e.std_return)
+                }
+                _ => (0, f64::NAN, f64::NAN),
+            };
             let sps = dqn.timesteps() as f64 / wall;
             if json {
                 println!(
-                    "{{\"env\":\"{env_id}\",\"seed\":{seed},\"wall_s\":{wall:.3},\"cpu_s\":{cpu:.3},\"timesteps\":{},\"steps_per_s\":{sps:.1},\"updates\":{},\"mean_return\":{:.3},\"std_return\":{:.3}}}",
+                    "{{\"env\":\"{env_id}\",\"seed\":{seed},\"wall_s\":{wall:.3},\"cpu_s\":{cpu:.3},\"timesteps\":{},\"steps_per_s\":{sps:.1},\"updates\":{},\"mean_return\":{:.3},\"std_return\":{:.3},\"best_step\":{},\"best_return\":{:.3},\"best_std\":{:.3}}}",
                     dqn.timesteps(),
                     dqn.updates(),
                     eval.mean_return,
-                    eval.std_return
+                    eval.std_return,
+                    best.0,
+                    best.1,
+                    best.2
                 );
             } else {
                 println!(
-                    "{env_id:<15} seed {seed}: {wall:7.1} s wall, {cpu:7.1} s CPU, {sps:7.0} env steps/s (wall), {:6} gradient steps, eval {:8.2} ± {:6.2}",
+                    "{env_id:<15} seed {seed}: {wall:7.1} s wall, {cpu:7.1} s CPU, {sps:7.0} env steps/s (wall), {:6} gradient steps, final {:8.2} ± {:6.2}, best (step {:6}) {:8.2} ± {:6.2}",
                     dqn.updates(),
                     eval.mean_return,
-                    eval.std_return
+                    eval.std_return,
+                    best.0,
+                    best.1,
+                    best.2
                 );
             }
-            finals.push(eval.mean_return);
+            finals.push((eval.mean_return, best.1));
         }
         table.push((env_id.clone(), finals));
     }
     if !json {
-        println!("\n| env | seeds | mean ± std of the mean eval return (20 episodes) | threshold | seeds ≥ threshold |");
-        println!("| --- | --- | --- | --- | --- |");
-        for (env, f) in &table {
-            let m = f.iter().sum::<f64>() / f.len() as f64;
-            let s = (f.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / f.len() as f64).sqrt();
-            let th = threshold(env);
-            let ok = f.iter().filter(|&&x| x >= th).count();
-            let each: Vec<String> = f.iter().map(|x| format!("{x:.1}")).collect();
-            println!(
-                "| {env} | {} | {m:.1} ± {s:.1} ({}) | {th} | {ok}/{} |",
-                f.len(),
-                each.join(", "),
-                f.len()
-            );
+        println!("\n| env | network | seeds | mean ± std over seeds of the mean eval return (20 episodes) | threshold | seeds ≥ threshold |");
+        println!("| --- | --- | --- | --- | --- | --- |");
+        for (env, runs) in &table {
+            for (which, pick) in [("final", 0usize), ("best", 1)] {
+                let f: Vec<f64> = runs.iter().map(|r| if pick == 0 { r.0 } else { r.1 }).collect();
+                let m = f.iter().sum::<f64>() / f.len() as f64;
+                let s = (f.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / f.len() as f64).sqrt();
+                let th = threshold(env);
+                let ok = f.iter().filter(|&&x| x >= th).count();
+                let each: Vec<String> = f.iter().map(|x| format!("{x:.1}")).collect();
+                println!(
+                    "| {env} | {which} | {} | {m:.1} ± {s:.1} ({}) | {th} | {ok}/{} |",
+                    f.len(),
+                    each.join(", "),
+                    f.len()
+                );
+            }
         }
     }
     Ok(())

@@ -401,3 +401,54 @@ fn nan_loss_stops_the_run_and_keeps_the_last_checkpoint() {
     env.nan_after = Some(1000);
     assert_eq!(Dqn::resume(&saved, vec![env]).unwrap().timesteps(), 900);
 }
+
+/// The best periodic evaluation (SB3's EvalCallback `best_model`) is the first evaluation with the
+/// highest mean return, its network reproduces that return, and a resumed run keeps the same one.
+#[test]
+fn best_network_is_the_best_evaluation_and_survives_resume() {
+    one_thread(|| {
+        let cfg = DqnConfig {
+            net_arch: vec![16],
+            optimizer: OptimizerConfig::adam(),
+            learning_rate: 1e-3,
+            loss: Loss::Huber,
+            seed: 5,
+            total_timesteps: 1500,
+            eval_freq: 150,
+            n_eval_episodes: 3,
+            ..chain_cfg()
+        };
+        let run = |stop: Option<u64>| {
+            let mut evals = Vec::new();
+            let mut on = |e: DqnEvent| {
+                if let DqnEvent::Eval(ev) = e {
+                    evals.push((ev.timestep, ev.mean_return));
+                }
+            };
+            let mut d = Dqn::new(cfg.clone(), vec![Chain::new(6)]).unwrap();
+            d.set_eval_env(Box::new(Chain::new(6)));
+            if let Some(t) = stop {
+                d.train_until(t, &mut on).unwrap();
+                let bytes = d.checkpoint().unwrap();
+                d = Dqn::resume(&bytes, vec![Chain::new(6)]).unwrap();
+                d.set_eval_env(Box::new(Chain::new(6)));
+            }
+            d.train(&mut on).unwrap();
+            (d, evals)
+        };
+        let (full, evals) = run(None);
+        assert_eq!(evals.len(), 10, "{evals:?}");
+        let best = full.best_eval().expect("evaluations ran");
+        let top = evals.iter().map(|e| e.1).fold(f64::NEG_INFINITY, f64::max);
+        let first_top = evals.iter().find(|e| e.1 == top).unwrap();
+        assert_eq!((best.timestep, best.mean_return), *first_top);
+        // Its network gives the same return on the same evaluation episodes.
+        let q = full.best_q_network().unwrap();
+        let again = mimic::algos::dqn::evaluate_greedy(&q, &mut Chain::new(6), 3, cfg.eval_seed, 0).unwrap();
+        assert_eq!(again.mean_return, best.mean_return);
+        let (resumed, _) = run(Some(733));
+        assert_eq!(resumed.best_eval(), full.best_eval());
+        use mimic::approx::nn::Model;
+        assert_eq!(resumed.best_model().unwrap().params(), full.best_model().unwrap().params());
+    });
+}

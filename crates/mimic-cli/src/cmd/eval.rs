@@ -27,6 +27,10 @@ pub struct Args {
     /// (the imitation reward) and the disagreement (BC and DAgger runs).
     #[arg(long)]
     demos: Option<PathBuf>,
+    /// dqn/fqi/online-q runs: which network, `final` (model.safetensors) or `best` (DQN's best
+    /// periodic evaluation, best.safetensors).
+    #[arg(long, default_value = "final", value_parser = ["final", "best"])]
+    model: String,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -52,11 +56,15 @@ pub fn run(args: Args) -> Result<()> {
             Ok(())
         }
         "dqn" | "fqi" | "online-q" => {
-            let r = super::train::dqn::eval_run(dir.root(), &info.env, args.episodes, seed)?;
+            let file = if args.model == "best" { "best.safetensors" } else { "model.safetensors" };
+            let r = super::train::dqn::eval_run(dir.root(), &info.env, file, args.episodes, seed)?;
             if args.json {
                 return super::print_json(&r);
             }
-            println!("{} run on {}: greedy return {:.2} ± {:.2} over {} episodes", info.algo, info.env, r.mean_return, r.std_return, r.episodes);
+            println!(
+                "{} run on {} ({} network): greedy return {:.2} ± {:.2} over {} episodes",
+                info.algo, info.env, args.model, r.mean_return, r.std_return, r.episodes
+            );
             Ok(())
         }
         "bc" | "dagger" => {

@@ -6,7 +6,8 @@
 //! ```text
 //! for each vector step:                         (n_envs transitions)
 //!     a ← uniform            if t < learning_starts
-//!         ε-greedy(Q_θ(s))   otherwise           ε: linear from initial to final over fraction·T
+//!         ε-greedy(Q_θ(s))   otherwise           ε: linear from initial to final over fraction·T;
+//!                                                 one draw per vector step decides for all copies (SB3)
 //!     step the envs; store (s, a, r, s', terminated, truncated) in the replay buffer D
 //!     every target_update_interval / n_envs vector steps: θ⁻ ← τθ + (1−τ)θ⁻
 //!     every train_freq vector steps, once t > learning_starts, gradient_steps times
@@ -21,8 +22,13 @@
 //! episode ends resets that copy, and its transition (final observation → reset observation) is not
 //! stored; such reset steps are not counted as timesteps, so a one-env run counts steps as SB3 does.
 //!
+//! With an eval env ([`Dqn::set_eval_env`]) the trainer evaluates greedily every `eval_freq` steps
+//! and keeps the online network of the best evaluation ([`Dqn::best_model`]), as SB3's
+//! `EvalCallback` keeps `best_model.zip`; the final network is the last one, as SB3's `learn`
+//! returns it. Reports name which one they evaluate.
+//!
 //! A [`Dqn`] trainer is resumable: [`Dqn::checkpoint`] captures weights, target weights, optimizer
-//! moments, the replay buffer, generator states, env snapshots and counters; [`Dqn::resume`]
+//! moments, the replay buffer, generator states, env snapshots, counters and the best network; [`Dqn::resume`]
 //! continues bit-identically to an uninterrupted run.
 
 use std::collections::VecDeque;
@@ -199,7 +205,9 @@ pub struct DqnConfig {
     pub eval_freq: u64,
     /// Episodes per evaluation (default 20).
     pub n_eval_episodes: usize,
-    /// Seed of the first evaluation episode (default 1,000,000).
+    /// Seed of the first periodic evaluation episode (default 2,000,000: apart from the final
+    /// evaluation's `seed + 1,000,000`, so that the best checkpoint, chosen on these episodes, is
+    /// reported on episodes it was not chosen on).
     pub eval_seed: u64,
     /// Env steps between [`DqnEvent::Log`] reports (default 1,000).
     pub log_interval: u64,
@@ -231,7 +239,7 @@ impl Default for DqnConfig {
             seed: 0,
             eval_freq: 10_000,
             n_eval_episodes: 20,
-            eval_seed: 1_000_000,
+            eval_seed: 2_000_000,
             log_interval: 1_000,
         }
     }
@@ -462,6 +470,16 @@ pub struct LogStats {
     pub steps_per_sec: f64,
 }
 
+/// The best periodic evaluation of a run (SB3's `EvalCallback` keeps `best_model.zip` the same
+/// way: the online network at the evaluation with the highest mean return, ties keep the first).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BestEval {
+    /// Env timesteps of training at that evaluation.
+    pub timestep: u64,
+    /// Its mean return.
+    pub mean_return: f64,
+}
+
 /// A greedy evaluation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvalStats {
@@ -538,6 +556,9 @@ struct DqnState {
     log_loss: (f64, f64, u64),
     next_log: u64,
     next_eval: u64,
+    /// The best periodic evaluation so far (its parameters are `Dqn::best_params`).
+    #[serde(default)]
+    best: Option<BestEval>,
     rng_policy: Rng,
     rng_replay: Rng,
 }
@@ -573,6 +594,7 @@ pub struct Dqn<E: Simulator> {
     y: Vec<f32>,
     actions: Vec<Action>,
     eval_env: Option<Box<dyn Env>>,
+    best_params: Option<Vec<f32>>,
     clock: (Instant, u64),
 }
 
@@ -646,6 +668,7 @@ impl<E: Simulator> Dqn<E> {
             log_loss: (0.0, 0.0, 0),
             next_log: cfg.log_interval,
             next_eval: cfg.eval_freq,
+            best: None,
             rng_policy: split(cfg.seed, "policy"),
             rng_replay: split(cfg.seed, "replay"),
         };
@@ -664,6 +687,7 @@ impl<E: Simulator> Dqn<E> {
             y: Vec::new(),
             actions: vec![Action::Discrete(0); n],
             eval_env: None,
+            best_params: None,
             clock: (Instant::now(), 0),
             cfg,
         })
@@ -713,20 +737,56 @@ impl<E: Simulator> Dqn<E> {
     pub fn replay(&self) -> &ReplayBuffer {
         &self.replay
     }
+    /// The best periodic evaluation so far, if any evaluation ran.
+    pub fn best_eval(&self) -> Option<BestEval> {
+        self.s.best
+    }
+    /// The online network as it was at the best periodic evaluation ([`Dqn::best_eval`]).
+    pub fn best_model(&self) -> Option<AnyModel> {
+        let params = self.best_params.as_ref()?;
+        let mut m = self.q.model().clone();
+        m.params_mut().copy_from_slice(params);
+        Some(m)
+    }
+    /// The best network as a greedy [`QNetwork`] (for evaluation), if any evaluation ran.
+    pub fn best_q_network(&self) -> Option<QNet<AnyModel>> {
+        let params = self.best_params.as_ref()?;
+        let mut q = self.q.clone();
+        q.regressor_mut().model_mut().params_mut().copy_from_slice(params);
+        Some(q)
+    }
+    /// Save the best network ([`Dqn::best_model`]) like [`Dqn::save_network`]; `false` if no
+    /// evaluation has run yet (nothing written).
+    pub fn save_best_network(&self, path: &Path) -> Result<bool, DqnError> {
+        match self.best_model() {
+            Some(m) => {
+                crate::approx::nn::save_net(path, &self.net_header(), &m)?;
+                Ok(true)
+            }
+            None => Ok(false),
+        }
+    }
 
-    /// ε-greedy action for copy `i` (uniform before `learning_starts`).
-    fn choose(&mut self, i: usize) -> Action {
+    /// ε-greedy actions for all copies, as SB3's `DQN.predict`: one draw decides for the whole
+    /// vector step whether every copy explores (uniform actions) or every copy acts greedily;
+    /// uniform before `learning_starts`. A copy that ended last step is reset by this step and
+    /// ignores its action; when all copies do, nothing is drawn.
+    fn choose_actions(&mut self) {
         let d = self.spec.observation_space.flat_dim();
         let s = &mut self.s;
-        let explore = if s.num_timesteps < self.cfg.learning_starts {
-            true
-        } else {
-            s.rng_policy.random::<f64>() < s.epsilon
-        };
-        if explore {
-            Action::Discrete(s.rng_policy.random_range(0..self.n_actions))
-        } else {
-            Action::Discrete(self.q.greedy_action(&self.obs[i * d..(i + 1) * d]))
+        if s.pending_reset.iter().all(|&p| p) {
+            self.actions.iter_mut().for_each(|a| *a = Action::Discrete(0));
+            return;
+        }
+        let explore = s.num_timesteps < self.cfg.learning_starts || s.rng_policy.random::<f64>() < s.epsilon;
+        for (i, a) in self.actions.iter_mut().enumerate() {
+            *a = if s.pending_reset[i] {
+                Action::Discrete(0)
+            } else if explore {
+                Action::Discrete(s.rng_policy.random_range(0..self.n_actions))
+            } else {
+                Action::Discrete(self.q.greedy_action(&self.obs[i * d..(i + 1) * d]))
+            };
         }
     }
 
@@ -734,10 +794,7 @@ impl<E: Simulator> Dqn<E> {
     pub fn step(&mut self, on_event: &mut dyn FnMut(DqnEvent)) -> Result<(), DqnError> {
         let n = self.cfg.n_envs;
         let d = self.spec.observation_space.flat_dim();
-        for i in 0..n {
-            // A copy that ended last step is reset by this step and ignores its action.
-            self.actions[i] = if self.s.pending_reset[i] { Action::Discrete(0) } else { self.choose(i) };
-        }
+        self.choose_actions();
         self.envs.step(&self.actions)?;
         let mut real = 0u64;
         for i in 0..n {
@@ -813,7 +870,13 @@ impl<E: Simulator> Dqn<E> {
             let mut env = self.eval_env.take().expect("checked above");
             let r = self.evaluate(env.as_mut(), self.cfg.n_eval_episodes, self.cfg.eval_seed);
             self.eval_env = Some(env);
-            on_event(DqnEvent::Eval(r?));
+            let r = r?;
+            // EvalCallback: `if mean_reward > self.best_mean_reward: save best_model`.
+            if self.s.best.is_none_or(|b| r.mean_return > b.mean_return) {
+                self.s.best = Some(BestEval { timestep: r.timestep, mean_return: r.mean_return });
+                self.best_params = Some(self.q.model().params().to_vec());
+            }
+            on_event(DqnEvent::Eval(r));
         }
         Ok(())
     }
@@ -955,6 +1018,9 @@ impl<E: Simulator> Dqn<E> {
         w.meta("mimic", serde_json::to_string(&header).map_err(|e| DqnError::Checkpoint(e.to_string()))?);
         put_model(&mut w, "online.", self.q.model());
         put_model(&mut w, "target.", &self.target);
+        if let Some(p) = &self.best_params {
+            w.f32("best", vec![p.len()], p);
+        }
         let st = self.q.regressor().optimizer().state();
         w.f32("optim.m", vec![st.m.len()], &st.m);
         w.f32("optim.v", vec![st.v.len()], &st.v);
@@ -1015,6 +1081,9 @@ impl<E: Simulator> Dqn<E> {
         let mut d = Self::build(h.config, envs, Some(restore))?;
         get_model(&r, "online.", d.q.regressor_mut().model_mut()).map_err(ck)?;
         get_model(&r, "target.", &mut d.target).map_err(ck)?;
+        if h.state.best.is_some() {
+            d.best_params = Some(r.f32("best", &[d.q.model().params().len()]).map_err(ck)?);
+        }
         let st = OptimizerState {
             step: h.optimizer_step,
             m: r.f32_any("optim.m").map_err(ck)?,

@@ -4,8 +4,10 @@
 //! `metrics.csv` (per episode: step, episode, return, length, ε, loss, mean Q, steps/s),
 //! `eval.csv` (periodic greedy evaluations), `checkpoint.safetensors` (weights, target weights,
 //! optimizer state, replay buffer, generators, env snapshots and counters, written atomically
-//! every `--checkpoint-every` steps and at the end), `model.safetensors` (the Q-network with its
-//! header) and `curve.png`/`curve.svg`. `mimic train --resume DIR` continues from the checkpoint
+//! every `--checkpoint-every` steps and at the end), `model.safetensors` (the final Q-network with
+//! its header), `best.safetensors` (the network of the best periodic evaluation, as SB3's
+//! `EvalCallback` keeps `best_model.zip`) and `curve.png`/`curve.svg`. The final report evaluates
+//! both on episodes that the periodic evaluations did not use. `mimic train --resume DIR` continues from the checkpoint
 //! and ends with the same weights as an uninterrupted run of the same seed.
 
 use std::path::{Path, PathBuf};
@@ -90,6 +92,19 @@ struct Summary {
     eval_episodes: usize,
     wall_seconds: f64,
     run: String,
+    /// DQN with periodic evaluation: the best network's final evaluation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    best: Option<BestSummary>,
+}
+
+#[derive(Serialize)]
+struct BestSummary {
+    /// Training step of the periodic evaluation that chose it.
+    timestep: u64,
+    /// That periodic evaluation's mean return (on the episodes it was chosen on).
+    selection_return: f64,
+    mean_return: f64,
+    std_return: f64,
 }
 
 fn finish(s: Summary, json: bool) -> Result<()> {
@@ -100,6 +115,12 @@ fn finish(s: Summary, json: bool) -> Result<()> {
         "{} on {} (seed {}): greedy return {:.2} ± {:.2} over {} episodes after {} steps; wall time {:.1} s; wrote {}",
         s.algo, s.env, s.seed, s.mean_return, s.std_return, s.eval_episodes, s.timesteps, s.wall_seconds, s.run
     );
+    if let Some(b) = &s.best {
+        println!(
+            "best network (periodic evaluation at step {}: {:.2}): greedy return {:.2} ± {:.2} over the same {} episodes",
+            b.timestep, b.selection_return, b.mean_return, b.std_return, s.eval_episodes
+        );
+    }
     Ok(())
 }
 
@@ -201,6 +222,7 @@ fn drive(mut dqn: Dqn<Box<dyn Simulator>>, run: RunDir, info: RunInfo, mut metri
             // A checkpoint first, then the metrics that go with it: a kill between the two only
             // loses rows that the resumed run writes again.
             dqn.save_checkpoint(run.root())?;
+            dqn.save_best_network(&run.path("best.safetensors"))?;
             metrics.write(&run, &info.env)?;
             next_ckpt += every;
         }
@@ -209,8 +231,22 @@ fn drive(mut dqn: Dqn<Box<dyn Simulator>>, run: RunDir, info: RunInfo, mut metri
     dqn.save_checkpoint(run.root())?;
     metrics.write(&run, &info.env)?;
     dqn.save_network(&run.path("model.safetensors"))?;
+    dqn.save_best_network(&run.path("best.safetensors"))?;
     let mut env = super::super::make_env(&info.env)?;
-    let ev = dqn.evaluate(&mut *env, args_eval, info.seed.wrapping_add(1_000_000))?;
+    let final_seed = info.seed.wrapping_add(1_000_000);
+    let ev = dqn.evaluate(&mut *env, args_eval, final_seed)?;
+    let best = match (dqn.best_eval(), dqn.best_q_network()) {
+        (Some(b), Some(q)) => {
+            let e = evaluate_greedy(&q, &mut *env, args_eval, final_seed, b.timestep)?;
+            Some(BestSummary {
+                timestep: b.timestep,
+                selection_return: b.mean_return,
+                mean_return: e.mean_return,
+                std_return: e.std_return,
+            })
+        }
+        _ => None,
+    };
     finish(
         Summary {
             algo: "DQN".into(),
@@ -222,6 +258,7 @@ fn drive(mut dqn: Dqn<Box<dyn Simulator>>, run: RunDir, info: RunInfo, mut metri
             eval_episodes: args_eval,
             wall_seconds: started.elapsed().as_secs_f64(),
             run: run.root().display().to_string(),
+            best,
         },
         json,
     )
@@ -331,6 +368,7 @@ pub fn fqi(args: Args) -> Result<()> {
             eval_episodes: args.eval_episodes,
             wall_seconds: started.elapsed().as_secs_f64(),
             run: run.root().display().to_string(),
+            best: None,
         },
         args.json,
     )
@@ -387,6 +425,7 @@ pub fn online_q(args: Args) -> Result<()> {
             eval_episodes: args.eval_episodes,
             wall_seconds: started.elapsed().as_secs_f64(),
             run: run.root().display().to_string(),
+            best: None,
         },
         args.json,
     )
@@ -403,10 +442,14 @@ pub struct QEval {
     pub episodes: usize,
 }
 
-/// Greedy evaluation of the `model.safetensors` of a run folder.
-pub fn eval_run(run: &Path, env_id: &str, episodes: usize, seed: u64) -> Result<QEval> {
+/// Greedy evaluation of a network file of a run folder: `model.safetensors` (the final network)
+/// or `best.safetensors` (DQN's best periodic evaluation).
+pub fn eval_run(run: &Path, env_id: &str, file: &str, episodes: usize, seed: u64) -> Result<QEval> {
     let mut env = super::super::make_env(env_id)?;
-    let path = run.join("model.safetensors");
+    let path = run.join(file);
+    if !path.exists() && file == "best.safetensors" {
+        bail!("{} has no best.safetensors: only DQN runs with periodic evaluation (eval_freq > 0) keep a best network; evaluate the final one with --model final", run.display());
+    }
     let net = load_net(&path)?;
     net.check_env(env.spec()).with_context(|| format!("{}", path.display()))?;
     let loss = net.header.loss.unwrap_or(mimic::approx::nn::Loss::Mse);
