@@ -18,5 +18,6 @@ pub mod data;
 pub mod online;
 pub mod experts;
 pub mod schedule;
+pub mod config;
 pub mod eval;
 pub mod experiments;

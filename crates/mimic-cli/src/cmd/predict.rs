@@ -18,13 +18,6 @@ use serde::Serialize;
 
 use super::train::value::with_flag;
 
-/// The keys of `McConfig`.
-pub const MC_FIELDS: &[&str] = &["episodes", "gamma", "alpha", "first_visit", "clock", "seed"];
-/// The keys of `TdConfig`.
-pub const TD_FIELDS: &[&str] = &["episodes", "gamma", "alpha", "clock", "seed"];
-/// The keys of `LstdConfig`.
-pub const LSTD_FIELDS: &[&str] = &["episodes", "gamma", "ridge", "seed"];
-
 /// Which prediction method.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Method {
@@ -155,17 +148,17 @@ pub fn run(args: Args) -> Result<()> {
     let (cfg, gamma, seed) = match args.method {
         Method::Mc => {
             let c: McConfig =
-                super::train::resolve_config(&McConfig::default(), MC_FIELDS, file, &flags, &args.set)?;
+                super::train::resolve_config(&McConfig::default(), file, &flags, &args.set)?;
             (Cfg::Mc(c.clone()), c.gamma, c.seed)
         }
         Method::Td => {
             let c: TdConfig =
-                super::train::resolve_config(&TdConfig::default(), TD_FIELDS, file, &flags, &args.set)?;
+                super::train::resolve_config(&TdConfig::default(), file, &flags, &args.set)?;
             (Cfg::Td(c.clone()), c.gamma, c.seed)
         }
         Method::Lstd => {
             let c: LstdConfig =
-                super::train::resolve_config(&LstdConfig::default(), LSTD_FIELDS, file, &flags, &args.set)?;
+                super::train::resolve_config(&LstdConfig::default(), file, &flags, &args.set)?;
             (Cfg::Lstd(c.clone()), c.gamma, c.seed)
         }
     };

@@ -117,35 +117,20 @@ fn bad(key: &str, why: impl Into<String>) -> DqnError {
     DqnError::BadValue { key: key.into(), why: why.into() }
 }
 
-/// Apply `key=value` overrides to any serde config (the keys are its field names).
-///
-/// A value is read as JSON when it parses (`1e-3`, `[256, 256]`, `true`, `null`), else as a string
-/// (`huber`); for the tagged `optimizer` a bare name (`rmsprop`) selects that optimizer with its
-/// defaults. An unknown key is an error listing the valid ones.
+/// Apply `key=value` overrides to any serde config (the keys are its field names), through
+/// [`crate::config::apply_overrides`] (values read as TOML, JSON or a bare string; `optimizer=rmsprop`
+/// selects that optimizer with its defaults). An unknown key is an error listing the valid ones.
 pub fn apply_overrides<T: Serialize + DeserializeOwned>(
     cfg: &T,
     overrides: &[(String, String)],
 ) -> Result<T, DqnError> {
-    let mut v = serde_json::to_value(cfg).map_err(|e| bad("config", e.to_string()))?;
-    for (key, value) in overrides {
-        let obj = v.as_object_mut().ok_or_else(|| bad("config", "not a table"))?;
-        if !obj.contains_key(key) {
-            let mut valid: Vec<&str> = obj.keys().map(|k| k.as_str()).collect();
-            valid.sort();
-            return Err(DqnError::UnknownKey { key: key.clone(), valid: valid.join(", ") });
-        }
-        let mut parsed = serde_json::from_str::<serde_json::Value>(value)
-            .unwrap_or_else(|_| serde_json::Value::String(value.clone()));
-        if obj[key].is_object() {
-            if let serde_json::Value::String(s) = &parsed {
-                parsed = serde_json::json!({ "type": s });
-            }
-        }
-        obj.insert(key.clone(), parsed);
-        // Check each override on its own, so that the error names the key at fault.
-        serde_json::from_value::<T>(v.clone()).map_err(|e| bad(key, format!("'{value}': {e}")))?;
-    }
-    serde_json::from_value(v).map_err(|e| bad("config", e.to_string()))
+    use crate::config::ConfigError;
+    crate::config::apply_overrides(cfg, overrides).map_err(|e| match e {
+        ConfigError::UnknownKey { key, valid } => DqnError::UnknownKey { key, valid },
+        ConfigError::BadValue { key, value, why } => bad(&key, format!("'{value}': {why}")),
+        ConfigError::NotATable { key, part } => bad(&key, format!("'{part}' is not a table of settings")),
+        other => bad("config", other.to_string()),
+    })
 }
 
 /// DQN settings. Names and defaults are SB3's (`stable_baselines3.DQN`) unless said otherwise.

@@ -66,13 +66,7 @@ pub struct Args {
 }
 
 fn pairs(sets: &[String]) -> Result<Vec<(String, String)>> {
-    sets.iter()
-        .map(|s| {
-            s.split_once('=')
-                .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
-                .with_context(|| format!("--set '{s}': expected key=value"))
-        })
-        .collect()
+    sets.iter().map(|s| crate::config::parse_set(s)).collect()
 }
 
 fn make_envs(id: &str, n: usize) -> Result<Vec<Box<dyn Simulator>>> {

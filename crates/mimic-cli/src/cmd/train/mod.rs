@@ -69,54 +69,36 @@ pub fn run(args: Args) -> Result<()> {
     }
 }
 
-/// Build a config: `base` serialised to a TOML table, overlaid with the keys of `file` (a TOML
-/// file of the same struct), then with `overrides` (`(key, TOML value text)` pairs from flags
-/// such as `--episodes`), then with `sets` (`key=value`; the value is read as TOML and, if that
-/// fails, as a string, so `alpha=const:0.5` needs no quotes). `fields` are the struct's keys: any
-/// other key is an error naming it and listing them.
+/// Build a config: `base`, overlaid with the keys of `file` (a TOML file of the same struct, any
+/// subset of its keys), then with `overrides` (`(key, TOML value text)` pairs from flags such as
+/// `--episodes`), then with `sets` (`key=value`; the value is read as TOML and, if that fails, as a
+/// string, so `alpha=const:0.5` needs no quotes). Every layer goes through
+/// [`mimic::config`]: a key the struct does not have is an error naming it and listing the valid
+/// ones.
 pub fn resolve_config<T: Serialize + DeserializeOwned>(
     base: &T,
-    fields: &[&str],
     file: Option<&Path>,
     overrides: &[(&str, String)],
     sets: &[String],
 ) -> Result<T> {
-    let mut table = toml::Table::try_from(base).context("cannot encode the base config")?;
-    let check = |key: &str, from: &str| -> Result<()> {
-        if !fields.contains(&key) {
-            bail!("unknown config key '{key}' ({from}); valid keys: {}", fields.join(", "));
-        }
-        Ok(())
-    };
+    let mut cfg = mimic::config::apply_overrides::<T, &str, &str>(base, &[]).context("cannot encode the base config")?;
     if let Some(path) = file {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read config {}", path.display()))?;
         let t: toml::Table =
             toml::from_str(&text).with_context(|| format!("{} is not a TOML table", path.display()))?;
-        for (k, v) in t {
-            check(&k, &format!("in {}", path.display()))?;
-            table.insert(k, v);
-        }
+        let values = t
+            .into_iter()
+            .map(|(k, v)| Ok((k, serde_json::to_value(v)?)))
+            .collect::<Result<Vec<_>, serde_json::Error>>()
+            .with_context(|| format!("{} holds a value that is not a setting", path.display()))?;
+        cfg = mimic::config::apply_values(&cfg, &values)
+            .map_err(|e| anyhow::anyhow!("config file {}: {e}", path.display()))?;
     }
-    let parse_value = |text: &str| -> toml::Value {
-        match toml::from_str::<toml::Table>(&format!("v = {text}")) {
-            Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(text.to_string())),
-            Err(_) => toml::Value::String(text.to_string()),
-        }
-    };
     for (k, v) in overrides {
-        check(k, "flag")?;
-        table.insert(k.to_string(), parse_value(v));
+        cfg = mimic::config::apply_overrides(&cfg, &[(k, v)]).map_err(|e| anyhow::anyhow!("--{k} {v}: {e}"))?;
     }
-    for s in sets {
-        let Some((k, v)) = s.split_once('=') else {
-            bail!("--set '{s}' is not key=value; valid keys: {}", fields.join(", "));
-        };
-        let k = k.trim();
-        check(k, &format!("--set {s}"))?;
-        table.insert(k.to_string(), parse_value(v.trim()));
-    }
-    table.try_into().map_err(|e: toml::de::Error| anyhow::anyhow!("bad config: {}", e.message()))
+    crate::config::apply_overrides(cfg, sets)
 }
 
 #[cfg(test)]
@@ -133,7 +115,6 @@ mod tests {
         let base = ControlConfig::cliff_walking();
         let cfg = resolve_config(
             &base,
-            value::CONTROL_FIELDS,
             Some(&f),
             &[("episodes", "9".into())],
             &["alpha=const:0.25".into(), "clock=episodes".into(), "gamma=1".into()],
@@ -152,39 +133,24 @@ mod tests {
     #[test]
     fn unknown_keys_name_the_key_and_the_valid_ones() {
         let base = ControlConfig::default();
-        let e = resolve_config(&base, value::CONTROL_FIELDS, None, &[], &["gamme=0.9".into()]).unwrap_err();
+        let e = resolve_config(&base, None, &[], &["gamme=0.9".into()]).unwrap_err();
         let e = e.to_string();
         assert!(e.contains("'gamme'") && e.contains("gamma, alpha, epsilon"), "{e}");
-        let e = resolve_config(&base, value::CONTROL_FIELDS, None, &[], &["gamma".into()]).unwrap_err();
+        let e = resolve_config(&base, None, &[], &["gamma".into()]).unwrap_err();
         assert!(e.to_string().contains("key=value"), "{e}");
-        let e = resolve_config(&base, value::CONTROL_FIELDS, None, &[], &["alpha=fast".into()]).unwrap_err();
+        let e = resolve_config(&base, None, &[], &["alpha=fast".into()]).unwrap_err();
         assert!(e.to_string().contains("const:VALUE"), "{e}");
     }
 
     #[test]
-    fn field_lists_match_the_library_structs() {
-        // Every serialised key is listed, so `--set` accepts all of them (Options set to Some so
-        // they are serialised too).
-        fn keys<T: Serialize>(v: &T) -> Vec<String> {
-            toml::Table::try_from(v).unwrap().keys().cloned().collect()
-        }
-        let mut k = keys(&ControlConfig::default());
-        let mut f: Vec<String> = value::CONTROL_FIELDS.iter().map(|s| s.to_string()).collect();
-        k.sort();
-        f.sort();
-        assert_eq!(k, f);
-        let mc =
-            mimic::algos::mc::McConfig { alpha: Some(ScheduleConfig::constant(0.1)), ..Default::default() };
-        for (k, f) in [
-            (keys(&mc), crate::cmd::predict::MC_FIELDS),
-            (keys(&mimic::algos::td::TdConfig::default()), crate::cmd::predict::TD_FIELDS),
-            (keys(&mimic::algos::lstd::LstdConfig::default()), crate::cmd::predict::LSTD_FIELDS),
-        ] {
-            let mut k = k;
-            let mut f: Vec<String> = f.iter().map(|s| s.to_string()).collect();
-            k.sort();
-            f.sort();
-            assert_eq!(k, f);
-        }
+    fn every_serialized_key_is_accepted_even_unset_options() {
+        // McConfig's `alpha` is `None` by default (sample averages): it can still be set.
+        let mc: mimic::algos::mc::McConfig =
+            resolve_config(&Default::default(), None, &[("episodes", "5".into())], &["alpha=const:0.1".into(), "first_visit=false".into()]).unwrap();
+        assert_eq!((mc.episodes, mc.alpha, mc.first_visit), (5, Some(ScheduleConfig::constant(0.1)), false));
+        let td: mimic::algos::td::TdConfig = resolve_config(&Default::default(), None, &[], &["clock=episodes".into()]).unwrap();
+        assert_eq!(td.clock, mimic::algos::common::Clock::Episodes);
+        let lstd: mimic::algos::lstd::LstdConfig = resolve_config(&Default::default(), None, &[], &["ridge=0.5".into()]).unwrap();
+        assert_eq!(lstd.ridge, 0.5);
     }
 }

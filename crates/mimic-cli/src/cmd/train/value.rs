@@ -24,9 +24,6 @@ use serde::Serialize;
 use crate::output::{mean_std, Csv, RunDir, RunInfo};
 use crate::plot::{write_plot, Chart, Scale, Series};
 
-/// The keys of `ControlConfig` (for `--config` and `--set`).
-pub const CONTROL_FIELDS: &[&str] = &["episodes", "gamma", "alpha", "epsilon", "clock", "seed"];
-
 /// The presets `--preset` names.
 const PRESETS: &str = "default, cliff-walking, mountain-car-tiles";
 
@@ -205,7 +202,6 @@ pub fn run(method: Method, args: Args) -> Result<()> {
     }
     let cfg: ControlConfig = super::resolve_config(
         &preset(&preset_name)?,
-        CONTROL_FIELDS,
         args.config.as_deref(),
         &flags,
         &args.set,
