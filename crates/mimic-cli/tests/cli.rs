@@ -210,3 +210,48 @@ fn experiments_write_their_results_and_show_the_claims() {
     let e = err_text(&["experiment", "compounding-error", "--out", out.to_str().unwrap()]);
     assert!(e.contains("--force"), "{e}");
 }
+
+/// `--expert policy:RUN` with value-based runs: a short DQN run's greedy Q-network labels the
+/// demonstrations and DAgger's queries; an FQI run's does the same.
+#[test]
+fn a_dqn_run_is_an_expert_for_collect_and_dagger() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("dqn");
+    let r = run.to_str().unwrap();
+    ok_json(&["train", "dqn", "--env", "CartPole-v1", "--seed", "1", "--steps", "300", "--eval-episodes", "1", "--out", r, "--json"]);
+    let expert = format!("policy:{r}");
+    let demos = dir.path().join("demos.parquet");
+    let c = ok_json(&[
+        "collect", "--env", "CartPole-v1", "--expert", &expert, "--episodes", "1", "--seed", "5", "--out",
+        demos.to_str().unwrap(), "--json",
+    ]);
+    assert!(c["expert"].as_str().unwrap().contains("model.safetensors"), "{c}");
+    // The expert acts greedily in Q: one episode from the same reset seed returns what `mimic eval`
+    // (greedy evaluation of the run) reports.
+    let e = ok_json(&["eval", "--run", r, "--episodes", "1", "--seed", "5", "--json"]);
+    assert_eq!(c["mean_return"], e["mean_return"], "collect {c} vs eval {e}");
+    let dg = dir.path().join("dagger");
+    let v = ok_json(&[
+        "dagger", "--env", "CartPole-v1", "--expert", &expert, "--rounds", "2", "--max-labels", "1200", "--out",
+        dg.to_str().unwrap(), "--json",
+    ]);
+    assert_eq!(v["rounds"], 2, "{v}");
+    assert!(v["expert"].as_str().unwrap().contains("dqn"), "{v}");
+    // An FQI run (its Q-network file is the same kind) works the same way.
+    let fqi = dir.path().join("fqi");
+    let f = fqi.to_str().unwrap();
+    ok_json(&["train", "fqi", "--env", "CartPole-v1", "--steps", "300", "--set", "iterations=3", "--eval-episodes", "1", "--out", f, "--json"]);
+    let c = ok_json(&[
+        "collect", "--env", "CartPole-v1", "--expert", &format!("policy:{f}"), "--episodes", "1", "--seed", "5",
+        "--out", dir.path().join("fqi.parquet").to_str().unwrap(), "--json",
+    ]);
+    let e = ok_json(&["eval", "--run", f, "--episodes", "1", "--seed", "5", "--json"]);
+    assert!(c["expert"].as_str().unwrap().contains("fqi"), "{c}");
+    assert_eq!(c["mean_return"], e["mean_return"], "collect {c} vs eval {e}");
+    // The run is for CartPole-v1: another env is a clear error naming both.
+    let err = err_text(&["collect", "--env", "Acrobot-v1", "--expert", &expert, "--out", dir.path().join("x.parquet").to_str().unwrap()]);
+    assert!(err.contains("CartPole-v1") && err.contains("Acrobot-v1"), "{err}");
+    // A folder without a policy or Q-network names the files looked for.
+    let err = err_text(&["collect", "--env", "CartPole-v1", "--expert", &format!("policy:{}", dir.path().display()), "--out", dir.path().join("y.parquet").to_str().unwrap()]);
+    assert!(err.contains("policy.json") && err.contains("model.safetensors"), "{err}");
+}

@@ -14,7 +14,8 @@
 //!   snapshot ([`search`]), the lecture's "expert brute-force algorithm";
 //! - `mpc[:cem|mppi]`: sampling model-predictive control on a snapshot, for continuous actions
 //!   ([`mpc`]);
-//! - `policy:RUN`: a trained mimic policy saved in a run folder ([`saved`]).
+//! - `policy:RUN`: a trained mimic policy saved in a run folder ([`saved`]): the policy of a BC or
+//!   DAgger run, or greedy `argmax_a Q(s, a)` in the Q-network of a DQN, FQI or online-Q run.
 //!
 //! Every expert built by [`build_expert`] is wrapped in [`Timed`], which measures the wall-clock
 //! time of each label ([`LabelStats`]): the point of learning from a slow expert is a policy that
@@ -189,7 +190,7 @@ pub enum ExpertSpec {
         /// CEM (default) or MPPI.
         method: MpcMethod,
     },
-    /// A trained policy in a run folder (or a `policy.json` file).
+    /// A trained policy or Q-network in a run folder (or its `policy.json` / `model.safetensors`).
     Policy {
         /// The run folder.
         run: PathBuf,
