@@ -69,8 +69,10 @@ where
     K: AsRef<str>,
     V: AsRef<str>,
 {
-    let parsed: Vec<(&str, Value, &str)> =
-        overrides.iter().map(|(k, v)| (k.as_ref().trim(), parse_value(v.as_ref().trim()), v.as_ref().trim())).collect();
+    let parsed: Vec<(&str, Value, &str)> = overrides
+        .iter()
+        .map(|(k, v)| (k.as_ref().trim(), parse_value(v.as_ref().trim()), v.as_ref().trim()))
+        .collect();
     apply(cfg, &parsed)
 }
 
@@ -99,7 +101,10 @@ pub fn parse_value(raw: &str) -> Value {
     serde_json::from_str(raw).unwrap_or_else(|_| Value::String(raw.to_string()))
 }
 
-fn apply<T: Serialize + DeserializeOwned>(cfg: &T, overrides: &[(&str, Value, &str)]) -> Result<T, ConfigError> {
+fn apply<T: Serialize + DeserializeOwned>(
+    cfg: &T,
+    overrides: &[(&str, Value, &str)],
+) -> Result<T, ConfigError> {
     let text = serde_json::to_string(cfg).map_err(|e| ConfigError::NotAConfig(e.to_string()))?;
     let base: Value = serde_json::from_str(&text).map_err(|e| ConfigError::NotAConfig(e.to_string()))?;
     if !base.is_object() {
@@ -124,7 +129,11 @@ fn apply<T: Serialize + DeserializeOwned>(cfg: &T, overrides: &[(&str, Value, &s
         }
         // Check each override on its own, so that the error names the key at fault.
         if let Err(e) = result {
-            return Err(ConfigError::BadValue { key: key.to_string(), value: shown.to_string(), why: e.to_string() });
+            return Err(ConfigError::BadValue {
+                key: key.to_string(),
+                value: shown.to_string(),
+                why: e.to_string(),
+            });
         }
     }
     serde_json::from_value(root).map_err(|e| ConfigError::NotAConfig(e.to_string()))
@@ -133,7 +142,12 @@ fn apply<T: Serialize + DeserializeOwned>(cfg: &T, overrides: &[(&str, Value, &s
 /// Check that the dotted `key` names a setting of the serialized config `base` (`text` is the
 /// same, as text). A key the serialization left out (a skipped field) is valid if setting it alone
 /// deserializes.
-fn check_key<T: DeserializeOwned>(text: &str, base: &Value, key: &str, value: &Value) -> Result<(), ConfigError> {
+fn check_key<T: DeserializeOwned>(
+    text: &str,
+    base: &Value,
+    key: &str,
+    value: &Value,
+) -> Result<(), ConfigError> {
     let parts: Vec<&str> = key.split('.').collect();
     let unknown = |table: &Map<String, Value>, depth: usize| ConfigError::UnknownKey {
         key: key.to_string(),
@@ -249,12 +263,22 @@ mod tests {
     fn overrides_reach_nested_optional_and_skipped_keys() {
         let c = apply_overrides(
             &cfg(),
-            &[("inner.epochs", "7"), ("name", "hello"), ("budget", "9"), ("note", "n"), ("seed", "18446744073709551615")],
+            &[
+                ("inner.epochs", "7"),
+                ("name", "hello"),
+                ("budget", "9"),
+                ("note", "n"),
+                ("seed", "18446744073709551615"),
+            ],
         )
         .unwrap();
         assert_eq!(c.inner, Inner { epochs: 7, lr: 0.1 });
-        assert_eq!((c.name.as_str(), c.budget, c.note.as_deref(), c.seed), ("hello", Some(9), Some("n"), u64::MAX));
-        let c = apply_overrides(&c, &[("budget", "null"), ("inner.lr", "1e-3"), ("name", "\"x y\"")]).unwrap();
+        assert_eq!(
+            (c.name.as_str(), c.budget, c.note.as_deref(), c.seed),
+            ("hello", Some(9), Some("n"), u64::MAX)
+        );
+        let c =
+            apply_overrides(&c, &[("budget", "null"), ("inner.lr", "1e-3"), ("name", "\"x y\"")]).unwrap();
         assert_eq!((c.budget, c.inner.lr, c.name.as_str()), (None, 1e-3, "x y"));
         // A bare name selects a tagged variant with its defaults; an inline table sets fields.
         let c = apply_overrides(&c, &[("optimizer", "rmsprop")]).unwrap();
@@ -275,7 +299,10 @@ mod tests {
         let e = apply_overrides(&cfg(), &[("name.x", "1")]).unwrap_err().to_string();
         assert!(e.contains("'name' is not a table"), "{e}");
         let e = apply_overrides(&cfg(), &[("inner.epochs", "many")]).unwrap_err();
-        assert!(matches!(&e, ConfigError::BadValue { key, value, .. } if key == "inner.epochs" && value == "many"), "{e}");
+        assert!(
+            matches!(&e, ConfigError::BadValue { key, value, .. } if key == "inner.epochs" && value == "many"),
+            "{e}"
+        );
         let e = apply_overrides(&cfg(), &[("optimizer", "lbfgs")]).unwrap_err().to_string();
         assert!(e.contains("optimizer") && e.contains("lbfgs"), "{e}");
         // Unknown keys are reported before bad values, wherever they come.

@@ -147,13 +147,11 @@ pub fn run(args: Args) -> Result<()> {
     }
     let (cfg, gamma, seed) = match args.method {
         Method::Mc => {
-            let c: McConfig =
-                super::train::resolve_config(&McConfig::default(), file, &flags, &args.set)?;
+            let c: McConfig = super::train::resolve_config(&McConfig::default(), file, &flags, &args.set)?;
             (Cfg::Mc(c.clone()), c.gamma, c.seed)
         }
         Method::Td => {
-            let c: TdConfig =
-                super::train::resolve_config(&TdConfig::default(), file, &flags, &args.set)?;
+            let c: TdConfig = super::train::resolve_config(&TdConfig::default(), file, &flags, &args.set)?;
             (Cfg::Td(c.clone()), c.gamma, c.seed)
         }
         Method::Lstd => {

@@ -36,7 +36,13 @@ enum Acting {
     /// The mode of a learned policy.
     Policy(LearnedPolicy),
     /// Greedy in a Q-network: `argmax_a Q(s, a)`. `features` and `q` are reused buffers.
-    Greedy { model: AnyModel, encoder: ObsEncoder, algorithm: Option<String>, features: Vec<f32>, q: Vec<f32> },
+    Greedy {
+        model: AnyModel,
+        encoder: ObsEncoder,
+        algorithm: Option<String>,
+        features: Vec<f32>,
+        q: Vec<f32>,
+    },
 }
 
 /// A saved policy (BC, DAgger) or Q-network (DQN, FQI, online-Q) used as an expert.
@@ -127,7 +133,12 @@ impl PolicyExpert {
         net.check_env(spec).map_err(|e| err(e.to_string()))?;
         let n = match &spec.action_space {
             Space::Discrete(d) => d.n(),
-            other => return Err(err(format!("a Q-network acts in Discrete action spaces, but {} has {other}", spec.id))),
+            other => {
+                return Err(err(format!(
+                    "a Q-network acts in Discrete action spaces, but {} has {other}",
+                    spec.id
+                )))
+            }
         };
         if net.model.output_dim() != n {
             return Err(err(format!(
@@ -139,7 +150,13 @@ impl PolicyExpert {
         let LoadedNet { header, model } = net;
         let features = vec![0.0; header.encoder.feature_dim()];
         Ok(Self {
-            acting: Acting::Greedy { model, encoder: header.encoder, algorithm: header.algorithm, features, q: vec![0.0; n] },
+            acting: Acting::Greedy {
+                model,
+                encoder: header.encoder,
+                algorithm: header.algorithm,
+                features,
+                q: vec![0.0; n],
+            },
             path: PathBuf::new(),
         })
     }
@@ -198,7 +215,8 @@ mod tests {
         let spec = env.spec().clone();
         let mlp = MlpSpec { input: 4, hidden: vec![16], output: 2, activation: Activation::Tanh };
         let model = AnyModel::new(&ModelSpec::Mlp(mlp), &mut crate::rng::split(7, "test")).unwrap();
-        let mut header = NetHeader::new(NetKind::QNetwork, model.spec(), ObsEncoder::Identity { dim: 4 }).with_env(&spec);
+        let mut header =
+            NetHeader::new(NetKind::QNetwork, model.spec(), ObsEncoder::Identity { dim: 4 }).with_env(&spec);
         header.algorithm = Some("dqn".into());
         save_net(&dir.join(Q_NETWORK_FILE), &header, &model).unwrap();
         model
@@ -210,7 +228,11 @@ mod tests {
         let model = cartpole_run(dir.path());
         let mut env = crate::envs::make("CartPole-v1").unwrap();
         let mut expert = PolicyExpert::load(dir.path(), env.spec()).unwrap();
-        assert!(expert.name().contains("model.safetensors") && expert.name().contains("dqn"), "{}", expert.name());
+        assert!(
+            expert.name().contains("model.safetensors") && expert.name().contains("dqn"),
+            "{}",
+            expert.name()
+        );
         let mut rng = crate::rng::split(0, "test");
         let mut obs = vec![0.0; 4];
         let mut q = vec![0.0; 2];
@@ -242,11 +264,19 @@ mod tests {
         cartpole_run(dir.path());
         let mc = crate::envs::make("MountainCar-v0").unwrap();
         let e = PolicyExpert::load(dir.path(), mc.spec()).err().unwrap().to_string();
-        assert!(e.contains("CartPole-v1") && e.contains("MountainCar-v0") && e.contains("model.safetensors"), "{e}");
+        assert!(
+            e.contains("CartPole-v1") && e.contains("MountainCar-v0") && e.contains("model.safetensors"),
+            "{e}"
+        );
         let empty = tempfile::tempdir().unwrap();
         let cp = crate::envs::make("CartPole-v1").unwrap();
         let e = PolicyExpert::load(empty.path(), cp.spec()).err().unwrap().to_string();
-        assert!(e.contains(&empty.path().display().to_string()) && e.contains(POLICY_FILE) && e.contains(Q_NETWORK_FILE), "{e}");
+        assert!(
+            e.contains(&empty.path().display().to_string())
+                && e.contains(POLICY_FILE)
+                && e.contains(Q_NETWORK_FILE),
+            "{e}"
+        );
         std::fs::write(empty.path().join(VALUE_WEIGHTS_FILE), b"x").unwrap();
         let e = PolicyExpert::load(empty.path(), cp.spec()).err().unwrap().to_string();
         assert!(e.contains(VALUE_WEIGHTS_FILE) && e.contains("sarsa"), "{e}");

@@ -81,7 +81,8 @@ pub fn resolve_config<T: Serialize + DeserializeOwned>(
     overrides: &[(&str, String)],
     sets: &[String],
 ) -> Result<T> {
-    let mut cfg = mimic::config::apply_overrides::<T, &str, &str>(base, &[]).context("cannot encode the base config")?;
+    let mut cfg = mimic::config::apply_overrides::<T, &str, &str>(base, &[])
+        .context("cannot encode the base config")?;
     if let Some(path) = file {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read config {}", path.display()))?;
@@ -96,7 +97,8 @@ pub fn resolve_config<T: Serialize + DeserializeOwned>(
             .map_err(|e| anyhow::anyhow!("config file {}: {e}", path.display()))?;
     }
     for (k, v) in overrides {
-        cfg = mimic::config::apply_overrides(&cfg, &[(k, v)]).map_err(|e| anyhow::anyhow!("--{k} {v}: {e}"))?;
+        cfg =
+            mimic::config::apply_overrides(&cfg, &[(k, v)]).map_err(|e| anyhow::anyhow!("--{k} {v}: {e}"))?;
     }
     crate::config::apply_overrides(cfg, sets)
 }
@@ -145,12 +147,19 @@ mod tests {
     #[test]
     fn every_serialized_key_is_accepted_even_unset_options() {
         // McConfig's `alpha` is `None` by default (sample averages): it can still be set.
-        let mc: mimic::algos::mc::McConfig =
-            resolve_config(&Default::default(), None, &[("episodes", "5".into())], &["alpha=const:0.1".into(), "first_visit=false".into()]).unwrap();
+        let mc: mimic::algos::mc::McConfig = resolve_config(
+            &Default::default(),
+            None,
+            &[("episodes", "5".into())],
+            &["alpha=const:0.1".into(), "first_visit=false".into()],
+        )
+        .unwrap();
         assert_eq!((mc.episodes, mc.alpha, mc.first_visit), (5, Some(ScheduleConfig::constant(0.1)), false));
-        let td: mimic::algos::td::TdConfig = resolve_config(&Default::default(), None, &[], &["clock=episodes".into()]).unwrap();
+        let td: mimic::algos::td::TdConfig =
+            resolve_config(&Default::default(), None, &[], &["clock=episodes".into()]).unwrap();
         assert_eq!(td.clock, mimic::algos::common::Clock::Episodes);
-        let lstd: mimic::algos::lstd::LstdConfig = resolve_config(&Default::default(), None, &[], &["ridge=0.5".into()]).unwrap();
+        let lstd: mimic::algos::lstd::LstdConfig =
+            resolve_config(&Default::default(), None, &[], &["ridge=0.5".into()]).unwrap();
         assert_eq!(lstd.ridge, 0.5);
     }
 }

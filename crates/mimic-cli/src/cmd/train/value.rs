@@ -200,12 +200,8 @@ pub fn run(method: Method, args: Args) -> Result<()> {
     if let Some(s) = args.seed {
         flags.push(("seed", s.to_string()));
     }
-    let cfg: ControlConfig = super::resolve_config(
-        &preset(&preset_name)?,
-        args.config.as_deref(),
-        &flags,
-        &args.set,
-    )?;
+    let cfg: ControlConfig =
+        super::resolve_config(&preset(&preset_name)?, args.config.as_deref(), &flags, &args.set)?;
 
     // A run of zero episodes checks the config (γ, schedules) and the env's actions against q.
     let check = ControlConfig { episodes: 0, ..cfg.clone() };
