@@ -1,5 +1,6 @@
 //! The lecture's claims, checked: distribution shift (exact and Monte-Carlo), compounding error
-//! (BC's O(εT²) against DAgger's O(εT)) and DAgger's no-regret.
+//! (BC's O(εT²) against DAgger's O(εT)) and DAgger's no-regret (exact with the tabular learner on
+//! Tightrope-v0, and through the main DAgger trainer on CartPole-v1).
 //!
 //! Fast tier: reduced grids with fixed seeds (seconds). Slow tier (`MIMIC_SLOW=1`): the
 //! compounding-error experiment at its default settings, with the exponent thresholds of the
@@ -178,4 +179,40 @@ fn dagger_average_regret_vanishes_and_bc_s_does_not() {
         // BC keeps playing "stay" off the centre, where the expert says "left".
         assert!(*run.bc_avg_regret.last().unwrap() > last, "{:?} vs {:?}", run.bc_avg_regret, run.avg_regret);
     }
+}
+
+#[test]
+fn dagger_trainer_regret_on_cartpole_falls_below_bc_s() {
+    use dagger_regret::TrainerRegretConfig;
+    // The main DAgger trainer on CartPole-v1 with the heuristic expert and a linear softmax policy,
+    // at quick scale: 2 seeds from seed 0, 6 rounds of ≥ 300 steps, 15 BC epochs (0.3 s).
+    let cfg = TrainerRegretConfig::quick();
+    let r = dagger_regret::run_trainer(&cfg, &mut |_, _| {}).unwrap();
+    assert_eq!(r.runs.len(), cfg.seeds);
+    for run in &r.runs {
+        let (dg, bc) = (&run.dagger, &run.bc);
+        assert_eq!((dg.len(), bc.len()), (cfg.dagger.rounds, cfg.dagger.rounds));
+        for x in dg.iter().chain(bc) {
+            // The best policy in hindsight is (approximately) a minimiser over Π, and the played
+            // policies are in Π: its loss is at most the player's mean online loss, up to BC's
+            // optimisation error (tolerance 0.02 nats; measured gaps are ≥ 0.1).
+            assert!(x.hindsight_loss <= x.mean_online_loss + 0.02, "{x:?}");
+            assert!((x.avg_regret - (x.mean_online_loss - x.hindsight_loss)).abs() < 1e-12);
+            assert!(x.labels >= cfg.dagger.min_steps, "{x:?}");
+        }
+        let (d_last, b_last) = (dg.last().unwrap(), bc.last().unwrap());
+        // DAgger's average regret falls (measured: 1.0 → 0.17 and 0.97 → 0.28 nats over 6 rounds;
+        // threshold: below half the first round's) ...
+        assert!(d_last.avg_regret < 0.5 * dg[0].avg_regret, "{dg:?}");
+        assert!(d_last.avg_regret_disagreement < 0.5 * dg[0].avg_regret_disagreement, "{dg:?}");
+        // ... while BC's, which never updates, does not (measured ≈ 1.0 nats in every round).
+        assert!(b_last.avg_regret > 0.8 * bc[0].avg_regret, "{bc:?}");
+        assert!(d_last.avg_regret < 0.5 * b_last.avg_regret, "DAgger {d_last:?} BC {b_last:?}");
+        assert!(d_last.avg_regret_disagreement < b_last.avg_regret_disagreement, "DAgger {d_last:?} BC {b_last:?}");
+    }
+    // Same seed, same numbers, bit for bit.
+    assert_eq!(r, dagger_regret::run_trainer(&cfg, &mut |_, _| {}).unwrap());
+    // Another first seed, other numbers.
+    let other = TrainerRegretConfig { seed: 7, seeds: 1, ..cfg.clone() };
+    assert_ne!(r.runs[0], dagger_regret::run_trainer(&other, &mut |_, _| {}).unwrap().runs[0]);
 }

@@ -340,12 +340,71 @@ pub fn train(
     demos: &Demos,
     init: Option<LearnedPolicy>,
     rng: &mut Rng,
+    on_epoch: impl FnMut(&EpochReport),
+) -> Result<(LearnedPolicy, BcReport), BcError> {
+    train_weighted(cfg, demos, None, init, rng, on_epoch)
+}
+
+/// Weighted behavior cloning: [`train`] on the weighted risk `Σ_k w_k ℓ(π(s_k), a_k) / Σ_k w_k`,
+/// one weight per pair of `demos` (`None`: all 1, exactly [`train`]).
+///
+/// The weights are rescaled to mean 1 over the pairs, so that a minibatch drawn uniformly gives
+/// an unbiased gradient of the weighted risk with the same step sizes as unweighted BC. The
+/// reported training and validation losses and disagreements are weighted the same way (so early
+/// stopping watches the weighted risk). DAgger's best policy in hindsight uses it with every
+/// pair of round i weighted `1/|D_i|` ([`crate::algos::dagger::hindsight_regret`]).
+///
+/// ```
+/// use mimic::algos::bc::{train_weighted, BcConfig, Demos};
+/// use mimic::approx::policy::Labels;
+/// use mimic::env::Space;
+/// // Two contradicting pairs at the same observation: the heavier label wins.
+/// let space = Space::flat_box(vec![-1.0], vec![1.0]);
+/// let demos =
+///     Demos::from_arrays(&space, &Space::discrete(2), vec![0.5, 0.5], Labels::Discrete(vec![0, 1])).unwrap();
+/// let cfg = BcConfig { epochs: 300, patience: None, validation_fraction: 0.0, ..BcConfig::linear() };
+/// let rng = &mut mimic::rng::split(0, "bc");
+/// let (mut pi, _) = train_weighted(&cfg, &demos, Some(&[1.0, 3.0]), None, rng, |_| {}).unwrap();
+/// assert_eq!(pi.act_mode(&[0.5]), mimic::env::Action::Discrete(1));
+/// // The cross-entropy minimiser puts probability 3/4 on the heavier label.
+/// assert!((pi.log_prob(&[0.5], &mimic::env::Action::Discrete(1)).exp() - 0.75).abs() < 0.02);
+/// assert!(train_weighted(&cfg, &demos, Some(&[1.0]), None, rng, |_| {}).is_err());
+/// ```
+pub fn train_weighted(
+    cfg: &BcConfig,
+    demos: &Demos,
+    weights: Option<&[f64]>,
+    init: Option<LearnedPolicy>,
+    rng: &mut Rng,
     mut on_epoch: impl FnMut(&EpochReport),
 ) -> Result<(LearnedPolicy, BcReport), BcError> {
     cfg.validate()?;
     if demos.is_empty() {
         return Err(BcError::Empty);
     }
+    // Weights of mean 1 (f32, as the gradients are).
+    let weights: Option<Vec<f32>> = match weights {
+        None => None,
+        Some(w) => {
+            if w.len() != demos.len() {
+                return Err(BcError::Demos(format!(
+                    "{} sample weights for {} demonstration pairs",
+                    w.len(),
+                    demos.len()
+                )));
+            }
+            if let Some(bad) = w.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
+                return Err(BcError::Demos(format!("sample weight {bad} is not a finite non-negative number")));
+            }
+            let sum: f64 = w.iter().sum();
+            if sum <= 0.0 {
+                return Err(BcError::Demos("sample weights sum to 0".into()));
+            }
+            let scale = w.len() as f64 / sum;
+            Some(w.iter().map(|x| (x * scale) as f32).collect())
+        }
+    };
+    let weights = weights.as_deref();
     let loss = cfg.loss_for(demos.action_space());
     let warm = init.is_some();
     let mut policy = match init {
@@ -393,20 +452,24 @@ pub fn train(
         // One pass of minibatch Adam over a fresh permutation: θ ← Adam(θ, ∇[mean ℓ + λ‖θ‖²]).
         train_idx.shuffle(rng);
         let mut sum = 0.0;
-        let mut batches = 0usize;
+        let mut mass = 0.0f64;
         for batch in train_idx.chunks(cfg.batch_size) {
-            let l = policy.loss_grad(obs, labels, batch, cfg.l2 as f32, &mut grad);
+            let l = policy.weighted_loss_grad(obs, labels, batch, weights, cfg.l2 as f32, &mut grad);
             let params = policy.params_mut();
             adam.step(params, &grad);
             sum += l * batch.len() as f64;
-            batches += batch.len();
+            mass += match weights {
+                None => batch.len() as f64,
+                Some(w) => batch.iter().map(|&i| w[i] as f64).sum(),
+            };
         }
-        let train_loss = sum / batches.max(1) as f64;
-        let train_disagreement = policy.disagreement(obs, labels, Some(&train_idx), cfg.disagreement_tol);
+        let train_loss = if mass > 0.0 { sum / mass } else { 0.0 };
+        let tol = cfg.disagreement_tol;
+        let train_disagreement = policy.weighted_disagreement(obs, labels, Some(&train_idx), weights, tol);
         let (val_loss, val_disagreement) = if n_val > 0 {
             (
-                Some(policy.mean_loss(obs, labels, Some(&val_idx))),
-                Some(policy.disagreement(obs, labels, Some(&val_idx), cfg.disagreement_tol)),
+                Some(policy.weighted_mean_loss(obs, labels, Some(&val_idx), weights)),
+                Some(policy.weighted_disagreement(obs, labels, Some(&val_idx), weights, tol)),
             )
         } else {
             (None, None)

@@ -21,7 +21,13 @@
 //! DAgger is Follow-the-Leader on the online losses `ℓ_i(π) = E_{s~d^{π_i}} ℓ(π(s), π*(s))`; each
 //! round records `ℓ_i(π̂_i)`, the loss of the policy that was current when `D_i` was collected,
 //! on that new data (before training on it): the online loss whose average regret the analysis
-//! bounds. Also recorded per round: labels used, dataset size, the learner's mean return over
+//! bounds. [`DaggerTrainer::regret`] (or [`hindsight_regret`] on any sequence of rounds) computes,
+//! for every prefix of `n` rounds, the best policy in hindsight
+//! `π_n^hind ≈ argmin_{π∈Π} (1/n) Σ_{i≤n} ℓ_i(π)` (weighted BC on `D_1 ∪ … ∪ D_n`, each pair of
+//! round i weighted `1/|D_i|`) and the average regret
+//! `R_n/n = (1/n) Σ_{i≤n} ℓ_i(π̂_i) − (1/n) Σ_{i≤n} ℓ_i(π_n^hind)` (Ross, Gordon & Bagnell 2011,
+//! §4: DAgger is Follow-the-Leader, a no-regret algorithm when the losses are strongly convex),
+//! for the surrogate loss BC minimises and for the 0-1 disagreement. Also recorded per round: labels used, dataset size, the learner's mean return over
 //! evaluation episodes (held-out seeds), the BC losses. [`DaggerTrainer`] runs one round at a
 //! time; its whole state (data, policies, generators) serialises after each round, and resuming
 //! from a saved state gives the same result as an uninterrupted run. A label budget
@@ -611,6 +617,24 @@ impl DaggerTrainer {
         Ok(Some(report))
     }
 
+    /// DAgger as online learning: for every prefix of the rounds done so far, the best policy in
+    /// hindsight on the rounds' new data `D_1, …, D_n` and the player's average regret, from the
+    /// recorded `ℓ_i(π̂_i)` ([`RoundReport::online_loss`], [`RoundReport::online_disagreement`]);
+    /// see [`hindsight_regret`]. The demonstrations `D_0` are not a round of the game (no policy
+    /// was played on them); a round that collected nothing (the label budget) is left out.
+    /// `rng` draws the hindsight learner's initialisation and minibatches: pass a generator split
+    /// from the run's seed, e.g. `split(seed, "dagger/hindsight")`, for a reproducible number.
+    pub fn regret(&self, cfg: &HindsightConfig, rng: &mut Rng) -> Result<Hindsight, DaggerError> {
+        let (mut rounds, mut online) = (Vec::new(), Vec::new());
+        for r in &self.reports {
+            if let (Some(l), Some(d)) = (r.online_loss, r.online_disagreement) {
+                rounds.push(self.round_data(r.round).expect("a reported round has data"));
+                online.push((l, d));
+            }
+        }
+        hindsight_regret(&self.cfg.bc, &rounds, &online, cfg, rng)
+    }
+
     /// The last and the best policy, and the reports.
     pub fn outcome(&self) -> DaggerOutcome {
         let best_round = self.best.map(|(_, r)| r).unwrap_or(0);
@@ -663,6 +687,143 @@ impl DaggerTrainer {
         serde_json::from_str(&text)
             .map_err(|e| DaggerError::Io { path, why: format!("not a DAgger state: {e}") })
     }
+}
+
+/// Settings of the best policy in hindsight ([`hindsight_regret`], [`DaggerTrainer::regret`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HindsightConfig {
+    /// The learner of the hindsight minimiser; `None`: the run's own [`DaggerConfig::bc`] (same
+    /// policy class, loss and optimiser as the player, so the comparison is within one class
+    /// trained one way). Default `None`.
+    pub bc: Option<BcConfig>,
+    /// Start the minimiser of prefix `n` from that of prefix `n − 1` (true: more optimisation on the
+    /// early rounds' data, a tighter estimate of the minimum) or from a fresh initialisation
+    /// (false). Default true.
+    pub warm_start: bool,
+}
+
+impl Default for HindsightConfig {
+    fn default() -> Self {
+        Self { bc: None, warm_start: true }
+    }
+}
+
+/// The online-learning quantities after a prefix of `n` rounds (see [`hindsight_regret`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RegretRound {
+    /// `n`: the prefix is rounds `1..=n` (of those that collected data).
+    pub round: usize,
+    /// `|D_n|`, pairs of round `n`.
+    pub labels: usize,
+    /// `ℓ_n(π̂_n)`: the surrogate loss BC minimises (cross-entropy, MSE or Gaussian NLL) of the
+    /// policy played in round `n`, on `D_n`.
+    pub online_loss: f64,
+    /// The 0-1 disagreement of `π̂_n` with the expert on `D_n`.
+    pub online_disagreement: f64,
+    /// `(1/n) Σ_{i≤n} ℓ_i(π̂_i)`, the player's mean online loss.
+    pub mean_online_loss: f64,
+    /// `(1/n) Σ_{i≤n}` of the online disagreements.
+    pub mean_online_disagreement: f64,
+    /// `(1/n) Σ_{i≤n} ℓ_i(π_n^hind)`: the surrogate loss of the best policy in hindsight.
+    pub hindsight_loss: f64,
+    /// `(1/n) Σ_{i≤n}` of `π_n^hind`'s disagreements on `D_i`.
+    pub hindsight_disagreement: f64,
+    /// `R_n / n = mean_online_loss − hindsight_loss` (surrogate loss).
+    pub avg_regret: f64,
+    /// `mean_online_disagreement − hindsight_disagreement` (0-1 loss).
+    pub avg_regret_disagreement: f64,
+}
+
+/// Per-prefix regrets and the best policy in hindsight on all rounds.
+#[derive(Clone, Debug)]
+pub struct Hindsight {
+    /// One entry per prefix `n = 1..=N`.
+    pub rounds: Vec<RegretRound>,
+    /// `π_N^hind`, the best policy in hindsight on all `N` rounds.
+    pub policy: LearnedPolicy,
+}
+
+/// The best policy in hindsight and the average regret of a player, for every prefix of rounds.
+///
+/// `rounds[i − 1]` is `D_i`, the pairs of round `i` (the expert's labels on the states the player
+/// visited), and `online[i − 1] = (ℓ_i(π̂_i), 0-1 disagreement of π̂_i on D_i)` what the player
+/// suffered there. The online game's loss of round `i` is the mean over `D_i`,
+/// `ℓ_i(π) = (1/|D_i|) Σ_{(s,a*)∈D_i} ℓ(π(s), a*)`, so for each prefix `n`
+///
+/// `min_{π∈Π} (1/n) Σ_{i≤n} ℓ_i(π) = min_{π∈Π} Σ_{i≤n} Σ_{(s,a*)∈D_i} (1/|D_i|) ℓ(π(s), a*) / n`
+///
+/// is weighted behavior cloning ([`bc::train_weighted`]) on `D_1 ∪ … ∪ D_n` with every pair of
+/// round `i` weighted `1/|D_i|` (unweighted ERM on the union would weight the rounds by their
+/// sizes instead, which differ: a round ends after its last full episode). The minimiser is
+/// trained with `bc` (or [`HindsightConfig::bc`]), drawing its initialisation, split and
+/// minibatches from `rng`.
+///
+/// Honest caveats: BC's minimisation is stochastic and, for a non-convex class (an MLP) or a
+/// finite number of epochs, approximate, so `hindsight_loss` is an upper bound on the true
+/// minimum and a small negative regret can be optimisation error. (Negative average regret is
+/// also possible in truth: the comparator is one fixed policy, the player changes every round.)
+/// The 0-1 column evaluates the surrogate's minimiser, not the 0-1 minimiser (NP-hard in
+/// general), so the 0-1 "hindsight" disagreement is an upper bound on the best fixed policy's,
+/// and the 0-1 regret reported a lower bound on the 0-1 regret against Π.
+pub fn hindsight_regret(
+    bc_cfg: &BcConfig,
+    rounds: &[Demos],
+    online: &[(f64, f64)],
+    cfg: &HindsightConfig,
+    rng: &mut Rng,
+) -> Result<Hindsight, DaggerError> {
+    let bc_cfg = cfg.bc.as_ref().unwrap_or(bc_cfg);
+    if rounds.is_empty() || rounds.len() != online.len() {
+        return Err(DaggerError::Config(format!(
+            "hindsight needs at least one round and one online loss per round, got {} rounds and {} losses",
+            rounds.len(),
+            online.len()
+        )));
+    }
+    if let Some(i) = rounds.iter().position(Demos::is_empty) {
+        return Err(DaggerError::Config(format!("round {} has no data: ℓ_{} is undefined", i + 1, i + 1)));
+    }
+    let mut union = Demos::new(rounds[0].observation_space(), rounds[0].action_space());
+    let mut weights: Vec<f64> = Vec::new();
+    let mut policy: Option<LearnedPolicy> = None;
+    let (mut sum_loss, mut sum_dis) = (0.0, 0.0);
+    let mut out = Vec::with_capacity(rounds.len());
+    for (k, (d_n, &(loss_n, dis_n))) in rounds.iter().zip(online).enumerate() {
+        let n = k + 1;
+        // D_1 ∪ … ∪ D_n, each pair of round i weighted 1/|D_i|.
+        union.extend(d_n)?;
+        weights.extend(std::iter::repeat_n(1.0 / d_n.len() as f64, d_n.len()));
+        // π_n^hind ≈ argmin_π (1/n) Σ_{i≤n} ℓ_i(π).
+        let init = if cfg.warm_start { policy.take() } else { None };
+        let (mut p, _) = bc::train_weighted(bc_cfg, &union, Some(&weights), init, rng, |_| {})?;
+        // The player's (1/n) Σ ℓ_i(π̂_i) and the comparator's (1/n) Σ ℓ_i(π_n^hind).
+        sum_loss += loss_n;
+        sum_dis += dis_n;
+        let (mut h_loss, mut h_dis) = (0.0, 0.0);
+        for d_i in &rounds[..n] {
+            h_loss += p.mean_loss(d_i.obs(), d_i.labels(), None);
+            h_dis += p.disagreement(d_i.obs(), d_i.labels(), None, bc_cfg.disagreement_tol);
+        }
+        let nf = n as f64;
+        let (mean_online_loss, mean_online_disagreement) = (sum_loss / nf, sum_dis / nf);
+        let (hindsight_loss, hindsight_disagreement) = (h_loss / nf, h_dis / nf);
+        out.push(RegretRound {
+            round: n,
+            labels: d_n.len(),
+            online_loss: loss_n,
+            online_disagreement: dis_n,
+            mean_online_loss,
+            mean_online_disagreement,
+            hindsight_loss,
+            hindsight_disagreement,
+            // R_n / n = (1/n) Σ ℓ_i(π̂_i) − min_π (1/n) Σ ℓ_i(π)
+            avg_regret: mean_online_loss - hindsight_loss,
+            avg_regret_disagreement: mean_online_disagreement - hindsight_disagreement,
+        });
+        policy = Some(p);
+    }
+    Ok(Hindsight { rounds: out, policy: policy.expect("at least one round") })
 }
 
 /// Run DAgger to the end: [`DaggerTrainer::new`], then rounds until finished, calling
@@ -783,3 +944,39 @@ pub fn collect_dataset(
     Dataset::new(meta, trajectories).map_err(|e| data_err(&e))
 }
 
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{Action, Space};
+
+    /// Round 1: one pair labelled 0; round 2: three pairs labelled 1, all at the same (only)
+    /// observation. With rounds weighted 1/|D_i| the cross-entropy minimiser is p(1) = 1/2 and
+    /// (1/2)(ℓ_1 + ℓ_2) = ln 2; unweighted ERM on the union would give p(1) = 3/4 and
+    /// (ln 4 + ln 4/3)/2 ≈ 0.837.
+    #[test]
+    fn hindsight_weights_every_round_equally() {
+        let (obs, act) = (Space::discrete(1), Space::discrete(2));
+        let round = |labels: &[usize]| {
+            let mut d = Demos::new(&obs, &act);
+            for &a in labels {
+                d.push(&[0.0], &Action::Discrete(a)).unwrap();
+            }
+            d
+        };
+        let rounds = [round(&[0]), round(&[1, 1, 1])];
+        let bc = BcConfig { epochs: 400, validation_fraction: 0.0, patience: None, ..BcConfig::linear() };
+        let online = [(1.0, 1.0), (0.5, 0.0)];
+        let h = hindsight_regret(&bc, &rounds, &online, &HindsightConfig::default(), &mut split(0, "t")).unwrap();
+        let last = h.rounds.last().unwrap();
+        assert!((last.hindsight_loss - std::f64::consts::LN_2).abs() < 0.01, "{last:?}");
+        assert_eq!((last.mean_online_loss, last.mean_online_disagreement), (0.75, 0.5));
+        assert!((last.avg_regret - (0.75 - last.hindsight_loss)).abs() < 1e-12);
+        // Prefix 1: the minimiser on round 1 alone fits its label.
+        assert!(h.rounds[0].hindsight_loss < 0.1 && h.rounds[0].hindsight_disagreement == 0.0, "{:?}", h.rounds[0]);
+        // Rounds and losses must pair up, and every round needs data.
+        assert!(hindsight_regret(&bc, &rounds, &online[..1], &HindsightConfig::default(), &mut split(0, "t")).is_err());
+        let empty = [round(&[0]), round(&[])];
+        assert!(hindsight_regret(&bc, &empty, &online, &HindsightConfig::default(), &mut split(0, "t")).is_err());
+    }
+}

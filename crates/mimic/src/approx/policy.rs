@@ -516,22 +516,36 @@ impl LearnedPolicy {
 
     /// Mean loss (no L2 term) over the samples `idx` (all when `None`) of a batch.
     pub fn mean_loss(&mut self, obs: &[f32], labels: &Labels, idx: Option<&[usize]>) -> f64 {
+        self.weighted_mean_loss(obs, labels, idx, None)
+    }
+
+    /// The weighted mean loss `Σ_i w_i ℓ_i / Σ_i w_i` over the samples `idx` (all when `None`);
+    /// `weights` has one entry per sample of the batch (`None`: all 1, i.e. [`mean_loss`](Self::mean_loss)).
+    /// NaN when the selected weights sum to 0.
+    pub fn weighted_mean_loss(
+        &mut self,
+        obs: &[f32],
+        labels: &Labels,
+        idx: Option<&[usize]>,
+        weights: Option<&[f32]>,
+    ) -> f64 {
         let d = self.obs_dim();
         let n = labels.len();
         let mut total = 0.0;
-        let mut count = 0usize;
+        let mut mass = 0.0f64;
         let mut add = |p: &mut Self, i: usize| {
-            total += p.sample_loss(&obs[i * d..(i + 1) * d], labels, i);
-            count += 1;
+            let w = weights.map_or(1.0, |w| w[i] as f64);
+            total += w * p.sample_loss(&obs[i * d..(i + 1) * d], labels, i);
+            mass += w;
         };
         match idx {
             Some(ix) => ix.iter().for_each(|&i| add(self, i)),
             None => (0..n).for_each(|i| add(self, i)),
         }
-        if count == 0 {
+        if mass == 0.0 {
             f64::NAN
         } else {
-            total / count as f64
+            total / mass
         }
     }
 
@@ -539,6 +553,19 @@ impl LearnedPolicy {
     /// whose mode action differs from the label. Continuous actions disagree when some coordinate
     /// differs by more than `tol` (absolute).
     pub fn disagreement(&mut self, obs: &[f32], labels: &Labels, idx: Option<&[usize]>, tol: f32) -> f64 {
+        self.weighted_disagreement(obs, labels, idx, None, tol)
+    }
+
+    /// [`disagreement`](Self::disagreement) with one weight per sample of the batch:
+    /// `Σ_i w_i 1[π̂(s_i) ≠ a_i] / Σ_i w_i` (NaN when the selected weights sum to 0).
+    pub fn weighted_disagreement(
+        &mut self,
+        obs: &[f32],
+        labels: &Labels,
+        idx: Option<&[usize]>,
+        weights: Option<&[f32]>,
+        tol: f32,
+    ) -> f64 {
         let d = self.obs_dim();
         let all: Vec<usize>;
         let ix = match idx {
@@ -548,10 +575,8 @@ impl LearnedPolicy {
                 &all
             }
         };
-        if ix.is_empty() {
-            return f64::NAN;
-        }
-        let mut wrong = 0usize;
+        let mut wrong = 0.0f64;
+        let mut mass = 0.0f64;
         for &i in ix {
             let a = self.act_mode(&obs[i * d..(i + 1) * d]);
             let bad = match (&a, labels) {
@@ -561,9 +586,15 @@ impl LearnedPolicy {
                 }
                 _ => true,
             };
-            wrong += bad as usize;
+            let w = weights.map_or(1.0, |w| w[i] as f64);
+            wrong += if bad { w } else { 0.0 };
+            mass += w;
         }
-        wrong as f64 / ix.len() as f64
+        if mass == 0.0 {
+            f64::NAN
+        } else {
+            wrong / mass
+        }
     }
 
     /// The imitation reward of the lecture, `r(s, a*) = log π̂(a* | s)`, averaged over a batch: the
@@ -587,6 +618,22 @@ impl LearnedPolicy {
         l2: f32,
         grad: &mut [f32],
     ) -> f64 {
+        self.weighted_loss_grad(obs, labels, idx, None, l2, grad)
+    }
+
+    /// [`loss_grad`](Self::loss_grad) of the weighted objective `(1/|idx|) Σ_{i∈idx} w_i ℓ_i +
+    /// l2 · ‖θ‖²` (`weights`: one entry per sample of the batch; `None`: all 1). With weights of
+    /// mean 1 over a data set, a uniformly drawn minibatch gives an unbiased gradient of the
+    /// weighted risk `Σ_i w_i ℓ_i / Σ_i w_i`. Returns `(1/|idx|) Σ w_i ℓ_i`.
+    pub fn weighted_loss_grad(
+        &mut self,
+        obs: &[f32],
+        labels: &Labels,
+        idx: &[usize],
+        weights: Option<&[f32]>,
+        l2: f32,
+        grad: &mut [f32],
+    ) -> f64 {
         grad.iter_mut().for_each(|g| *g = 0.0);
         self.ensure_scratch();
         let d = self.obs_dim();
@@ -597,8 +644,11 @@ impl LearnedPolicy {
         let mut total = 0.0;
         for &i in idx {
             let x = &obs[i * d..(i + 1) * d];
-            total += self.sample_loss(x, labels, i); // runs the forward pass
-                                                     // δ_L = ∂ℓ/∂f at the output layer.
+            // Sample i's share of the minibatch gradient: w_i / |idx| (1 / |idx| unweighted).
+            let w_i = weights.map_or(1.0, |w| w[i]);
+            let scale = w_i * inv_b;
+            total += w_i as f64 * self.sample_loss(x, labels, i); // runs the forward pass
+                                                                  // δ_L = ∂ℓ/∂f at the output layer.
             {
                 let out = &self.scratch.acts[layers];
                 let delta = &mut self.scratch.deltas[layers];
@@ -625,7 +675,7 @@ impl LearnedPolicy {
                             let r = a[k] - out[k];
                             delta[k] = -r * inv_var; // ∂/∂μ of (a−μ)²/(2σ²)
                                                      // ∂/∂log σ of (a−μ)²/(2σ²) + log σ = 1 − (a−μ)²/σ²
-                            grad[n_params - n_out + k] += (1.0 - r * r * inv_var) * inv_b;
+                            grad[n_params - n_out + k] += (1.0 - r * r * inv_var) * scale;
                         }
                     }
                     _ => {}
@@ -641,7 +691,7 @@ impl LearnedPolicy {
                 let delta = &dhi[0];
                 let h = &acts[l];
                 for o in 0..no {
-                    let g = delta[o] * inv_b;
+                    let g = delta[o] * scale;
                     let row = &mut grad[off + o * ni..off + (o + 1) * ni];
                     for k in 0..ni {
                         row[k] += g * h[k];

@@ -18,7 +18,15 @@
 //! distribution shift puts it.
 //!
 //! [`run_dagger`] works on any [`Simulator`] with `Discrete` observations and actions, with an
-//! [`Expert`] that may read the full simulator state (privileged information).
+//! [`Expert`] that may read the full simulator state (privileged information); there the best
+//! policy in hindsight is exact.
+//!
+//! [`run_trainer`] runs the same experiment through the main DAgger trainer
+//! ([`crate::algos::dagger::DaggerTrainer`], a [`LearnedPolicy`](crate::approx::policy::LearnedPolicy)
+//! trained by behavior cloning) with an expert of [`crate::experts`], on any env (CartPole-v1
+//! with its heuristic controller by default). The losses are then BC's surrogate (cross-entropy for
+//! discrete actions) and the 0-1 disagreement, and the best policy in hindsight is approximated by
+//! weighted BC ([`crate::algos::dagger::hindsight_regret`]).
 
 use serde::{Deserialize, Serialize};
 
@@ -301,4 +309,235 @@ pub fn run(
         progress(k + 1, cfg.seeds);
     }
     Ok(DaggerRegretResult { config: cfg.clone(), runs })
+}
+
+/// Whether `env` fits the exact tabular experiment ([`run`]): `Discrete` observations and actions
+/// and a built-in expert of [`Expert::for_env`] (`Tightrope-v0`, tabular envs).
+pub fn tabular_fits(env: &str) -> Result<bool, ExperimentError> {
+    let sim = crate::envs::make(env)?;
+    let spec = sim.spec();
+    let discrete = spec.observation_space.n().is_some() && spec.action_space.n().is_some();
+    Ok(discrete && (spec.id == "Tightrope-v0" || sim.tabular().is_some()))
+}
+
+/// Settings of `dagger-regret` through the main DAgger trainer ([`run_trainer`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainerRegretConfig {
+    /// Registered environment id. Default `CartPole-v1`.
+    pub env: String,
+    /// The expert that labels every visited state. Default `heuristic` (CartPole's scripted
+    /// controller).
+    pub expert: crate::experts::ExpertSpec,
+    /// Expert episodes of `D_0` (behavior cloning's data; `π̂_1 = π_BC = BC(D_0)`). Default 1
+    /// (500 labels on CartPole-v1).
+    pub demo_episodes: usize,
+    /// The DAgger run. Default: [`DaggerConfig::cartpole`](crate::algos::dagger::DaggerConfig::cartpole)
+    /// (linear policy, cross-entropy, 30 epochs) with 10 rounds of at least one episode and 500
+    /// steps, β_i = 0 (the player acts alone: `π_i = π̂_i`, plain Follow-the-Leader on
+    /// `ℓ_i = ` the loss on `d^{π̂_i}`) and no evaluation episodes (the rollouts' returns are
+    /// recorded).
+    pub dagger: crate::algos::dagger::DaggerConfig,
+    /// How the best policy in hindsight is trained. Default [`HindsightConfig::default`](crate::algos::dagger::HindsightConfig)
+    /// (the run's BC config, warm-started across prefixes).
+    pub hindsight: crate::algos::dagger::HindsightConfig,
+    /// Number of seeds. Default 5.
+    pub seeds: usize,
+    /// First seed; seed `k` runs with `seed + k`. Default 0.
+    pub seed: u64,
+}
+
+impl Default for TrainerRegretConfig {
+    fn default() -> Self {
+        use crate::algos::dagger::{BetaSchedule, DaggerConfig as TrainerConfig};
+        Self {
+            env: "CartPole-v1".into(),
+            expert: crate::experts::ExpertSpec::Heuristic,
+            demo_episodes: 1,
+            dagger: TrainerConfig {
+                rounds: 10,
+                beta: BetaSchedule::Constant { beta: 0.0 },
+                min_episodes: 1,
+                min_steps: 500,
+                eval_episodes: 0,
+                ..TrainerConfig::cartpole()
+            },
+            hindsight: Default::default(),
+            seeds: 5,
+            seed: 0,
+        }
+    }
+}
+
+impl TrainerRegretConfig {
+    /// A small run for tests: 2 seeds of 6 rounds of at least 300 steps, 15 epochs.
+    pub fn quick() -> Self {
+        let mut c = Self { seeds: 2, ..Self::default() };
+        c.dagger.rounds = 6;
+        c.dagger.min_steps = 300;
+        c.dagger.bc.epochs = 15;
+        c
+    }
+}
+
+/// One seed of [`run_trainer`]: DAgger's and BC's online-learning quantities, round by round
+/// (index `n − 1` for the prefix of `n` rounds).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainerRegretRun {
+    /// The seed of this run.
+    pub seed: u64,
+    /// DAgger: `ℓ_n(π̂_n)`, the best policy in hindsight on rounds `1..=n`, average regret.
+    pub dagger: Vec<crate::algos::dagger::RegretRound>,
+    /// BC, the player that never updates: `π_BC` in every round, on its own rollouts.
+    pub bc: Vec<crate::algos::dagger::RegretRound>,
+    /// Mean episode return of round `i`'s rollouts of DAgger's `π_i`.
+    pub dagger_return: Vec<f64>,
+    /// Mean episode return of round `i`'s rollouts of `π_BC`.
+    pub bc_return: Vec<f64>,
+    /// Mean return of the expert's `D_0` episodes.
+    pub expert_return: f64,
+    /// `π_BC`'s surrogate loss on `D_0` (its training data, the expert's distribution).
+    pub bc_train_loss: f64,
+    /// `π_BC`'s disagreement with the expert on `D_0`.
+    pub bc_train_disagreement: f64,
+    /// Expert labels DAgger used, `D_0` included.
+    pub labels: usize,
+}
+
+/// The runs of every seed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainerRegretResult {
+    /// The configuration.
+    pub config: TrainerRegretConfig,
+    /// One run per seed.
+    pub runs: Vec<TrainerRegretRun>,
+}
+
+/// Roll out `policy` alone (mode actions) until at least `min_episodes` episodes and `min_steps`
+/// steps, the expert labelling every visited state; episode seeds come from `seeds`. Returns the
+/// pairs and the mean episode return.
+fn rollout_labelled(
+    env: &mut dyn Simulator,
+    expert: &mut dyn crate::experts::Expert,
+    policy: &mut crate::approx::policy::LearnedPolicy,
+    min_episodes: usize,
+    min_steps: usize,
+    seeds: &mut crate::rng::Rng,
+    expert_rng: &mut crate::rng::Rng,
+) -> Result<(crate::algos::bc::Demos, f64), crate::algos::dagger::DaggerError> {
+    use rand::Rng as _;
+    let mut data = crate::algos::bc::Demos::for_spec(env.spec());
+    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+    let (mut episodes, mut steps, mut total) = (0usize, 0usize, 0.0);
+    while episodes < min_episodes || steps < min_steps {
+        env.reset(Some(seeds.random()), &mut obs)?;
+        expert.reset();
+        loop {
+            data.push(&obs, &expert.label(&*env, &obs, expert_rng)?)?;
+            let a = policy.act_mode(&obs);
+            let step = env.step(&a, &mut obs)?;
+            steps += 1;
+            total += step.reward;
+            if step.done() {
+                break;
+            }
+        }
+        episodes += 1;
+    }
+    Ok((data, total / episodes as f64))
+}
+
+/// DAgger through the main trainer, and BC beside it, for every seed; `progress(done, total)`
+/// after each round of each seed (`total = seeds · (rounds + 1)`; the `+ 1` is BC's rounds and both
+/// hindsight fits).
+///
+/// Per seed `s`: `D_0` = `demo_episodes` expert episodes; `π̂_1 = π_BC = BC(D_0)`; DAgger runs
+/// `rounds` rounds ([`DaggerTrainer::run_round`](crate::algos::dagger::DaggerTrainer::run_round),
+/// which records `ℓ_i(π̂_i)`), then [`DaggerTrainer::regret`](crate::algos::dagger::DaggerTrainer::regret)
+/// gives the best policy in hindsight and the average regret of every prefix. BC plays `π_BC`
+/// in every round: it rolls out the same number of episodes and steps, the expert labels its
+/// states, and [`hindsight_regret`](crate::algos::dagger::hindsight_regret) scores it the same
+/// way. Every generator is split from `s` by purpose, so the same config gives the same numbers.
+pub fn run_trainer(
+    cfg: &TrainerRegretConfig,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<TrainerRegretResult, ExperimentError> {
+    use crate::algos::dagger::{collect_demos, hindsight_regret, DaggerTrainer};
+    use rand::Rng as _;
+    if cfg.seeds == 0 || cfg.demo_episodes == 0 {
+        return Err(ExperimentError::Config(format!(
+            "seeds {} and demo_episodes {} must be positive",
+            cfg.seeds, cfg.demo_episodes
+        )));
+    }
+    let total = cfg.seeds * (cfg.dagger.rounds + 1);
+    let mut runs = Vec::with_capacity(cfg.seeds);
+    for k in 0..cfg.seeds {
+        let s = cfg.seed.wrapping_add(k as u64);
+        let mut env = crate::envs::make(&cfg.env)?;
+        if env.spec().max_episode_steps.is_none() {
+            env = Box::new(crate::env::TimeLimit::new(env, UNLIMITED_ENV_STEPS));
+        }
+        let spec = env.spec().clone();
+        let dagger_err = |e: crate::experts::ExpertError| ExperimentError::Dagger(e.to_string());
+        let mut expert = crate::experts::build_expert(&cfg.expert, &*env).map_err(dagger_err)?;
+        let mut expert_rng = split(s, "dagger-regret/expert");
+        // D_0: the expert's demonstrations (behavior cloning's data).
+        let demo_seed: u64 = split(s, "dagger-regret/demo-seeds").random();
+        let (d0, expert_returns) =
+            collect_demos(&mut *env, &mut *expert, cfg.demo_episodes, demo_seed, None, &mut expert_rng)?;
+        // π̂_1 = π_BC = BC(D_0).
+        let mut trainer = DaggerTrainer::new(cfg.dagger.clone(), &spec, Some(&d0), &mut split(s, "dagger-regret/run"))?;
+        let mut pi_bc = trainer.policy().clone();
+        pi_bc.set_stochastic(false);
+        // DAgger: rounds i = 1..N, each recording ℓ_i(π̂_i) before training on D_i.
+        let mut dagger_return = Vec::with_capacity(cfg.dagger.rounds);
+        while let Some(r) = trainer.run_round(&mut *env, &mut *expert)? {
+            dagger_return.push(r.rollout_return.unwrap_or(f64::NAN));
+            progress(k * (cfg.dagger.rounds + 1) + r.round, total);
+        }
+        let dagger = trainer.regret(&cfg.hindsight, &mut split(s, "dagger-regret/hindsight"))?.rounds;
+        // BC, the player that never updates: π_BC on its own states in every round.
+        let mut bc_seeds = split(s, "dagger-regret/bc-episodes");
+        let (mut bc_rounds, mut bc_online, mut bc_return) = (Vec::new(), Vec::new(), Vec::new());
+        let tol = cfg.dagger.bc.disagreement_tol;
+        for _ in 0..dagger.len() {
+            let (d, ret) = rollout_labelled(
+                &mut *env,
+                &mut *expert,
+                &mut pi_bc,
+                cfg.dagger.min_episodes,
+                cfg.dagger.min_steps,
+                &mut bc_seeds,
+                &mut expert_rng,
+            )?;
+            bc_online.push((
+                pi_bc.mean_loss(d.obs(), d.labels(), None),
+                pi_bc.disagreement(d.obs(), d.labels(), None, tol),
+            ));
+            bc_rounds.push(d);
+            bc_return.push(ret);
+        }
+        let bc = hindsight_regret(
+            &cfg.dagger.bc,
+            &bc_rounds,
+            &bc_online,
+            &cfg.hindsight,
+            &mut split(s, "dagger-regret/bc-hindsight"),
+        )?
+        .rounds;
+        runs.push(TrainerRegretRun {
+            seed: s,
+            dagger,
+            bc,
+            dagger_return,
+            bc_return,
+            expert_return: expert_returns.iter().sum::<f64>() / expert_returns.len() as f64,
+            bc_train_loss: pi_bc.mean_loss(d0.obs(), d0.labels(), None),
+            bc_train_disagreement: pi_bc.disagreement(d0.obs(), d0.labels(), None, tol),
+            labels: trainer.labels_used(),
+        });
+        progress((k + 1) * (cfg.dagger.rounds + 1), total);
+    }
+    Ok(TrainerRegretResult { config: cfg.clone(), runs })
 }

@@ -5,9 +5,11 @@
 //! - [`compounding_error`]: BC's cost gap grows as `O(εT²)` and DAgger's as `O(εT)` on
 //!   [`Tightrope`](crate::envs::toytext::Tightrope), with fitted log-log exponents;
 //! - [`dagger_regret`]: DAgger as Follow-the-Leader (Ross, Gordon & Bagnell 2011, §4): per-round
-//!   online losses, the best policy in hindsight, average regret per round.
+//!   online losses, the best policy in hindsight, average regret per round; exact with
+//!   [`TabularErm`] on discrete observations, or through the main trainer
+//!   ([`crate::algos::dagger::DaggerTrainer`], a learned policy) on any env with an expert.
 //!
-//! The learner of these experiments is [`TabularErm`]: the tabular policy class over a discrete
+//! The learner of the tabular experiments is [`TabularErm`]: the tabular policy class over a discrete
 //! observation, trained by empirical risk minimisation of the 0-1 loss (a weighted majority vote of
 //! the expert's labels per observation). It is the smallest class in which the lecture's
 //! arguments are exact; observations absent from the data get the majority label of the whole
@@ -33,6 +35,15 @@ pub enum ExperimentError {
     /// Dynamic programming failed.
     #[error(transparent)]
     Dp(#[from] crate::algos::dp::DpError),
+    /// The DAgger trainer, its learner or its expert failed (the message of the error).
+    #[error("DAgger: {0}")]
+    Dagger(String),
+}
+
+impl From<crate::algos::dagger::DaggerError> for ExperimentError {
+    fn from(e: crate::algos::dagger::DaggerError) -> Self {
+        ExperimentError::Dagger(e.to_string())
+    }
 }
 
 impl From<crate::env::EnvError> for ExperimentError {
