@@ -210,3 +210,39 @@ fn experiments_write_their_results_and_show_the_claims() {
     let e = err_text(&["experiment", "compounding-error", "--out", out.to_str().unwrap()]);
     assert!(e.contains("--force"), "{e}");
 }
+
+/// `dagger-regret` on a continuous-observation env runs through the main DAgger trainer
+/// (CartPole-v1, heuristic expert; 2 seeds of 4 rounds: well under a second): the files, the
+/// --json keys, and DAgger's average regret below BC's at the last round (measured at these
+/// settings: DAgger ≈ 0.4 nats, BC ≈ 1.0). The tabular path still answers for Tightrope-v0.
+#[test]
+fn dagger_regret_runs_through_the_main_trainer_on_cartpole() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("dr");
+    let o = out.to_str().unwrap();
+    let v = ok_json(&["experiment", "dagger-regret", "--env", "CartPole-v1", "--seeds", "2", "--rounds", "4", "--out", o, "--json"]);
+    assert_eq!(v["learner"], "dagger-trainer", "{v}");
+    assert_eq!((v["env"].as_str(), v["expert"].as_str(), v["rounds"].as_u64(), v["seeds"].as_u64()), (Some("CartPole-v1"), Some("heuristic"), Some(4), Some(2)), "{v}");
+    for key in ["dagger_avg_regret_01_final", "bc_avg_regret_01_final", "dagger_hindsight_loss_final", "dagger_mean_online_loss_final"] {
+        assert!(v[key].as_f64().is_some_and(f64::is_finite), "{key} missing: {v}");
+    }
+    let (d, b) = (v["dagger_avg_regret_final"].as_f64().unwrap(), v["bc_avg_regret_final"].as_f64().unwrap());
+    assert!(d < b, "DAgger {d} BC {b}");
+    assert!(v["dagger_hindsight_loss_final"].as_f64().unwrap() <= v["dagger_mean_online_loss_final"].as_f64().unwrap() + 0.02, "{v}");
+    let per_seed = v["dagger_avg_regret"].as_array().unwrap();
+    assert!(per_seed.len() == 2 && per_seed.iter().all(|s| s.as_array().unwrap().len() == 4), "{v}");
+    for f in ["results.md", "results.csv", "avg_regret.png", "avg_regret.svg", "avg_regret_01.png", "avg_regret_01.svg", "online_loss.png", "online_loss.svg"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let md = std::fs::read_to_string(out.join("results.md")).unwrap();
+    assert!(md.contains("mimic experiment dagger-regret --env CartPole-v1"), "results.md names its command");
+    assert!(md.contains("DaggerTrainer") && md.contains("| 4 |"), "{md}");
+    let csv = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 5, "header and one row per round: {csv}");
+    assert!(csv.lines().next().unwrap().contains("dagger_hindsight_loss_mean"), "{csv}");
+    // Tightrope-v0 keeps the exact tabular learner.
+    let v = ok_json(&["experiment", "dagger-regret", "--seeds", "1", "--rounds", "3", "--out", dir.path().join("t").to_str().unwrap(), "--json"]);
+    assert_eq!((v["learner"].as_str(), v["rounds"].as_u64()), (Some("tabular"), Some(3)), "{v}");
+    let e = err_text(&["experiment", "ftrl-regret", "--rounds", "3", "--out", dir.path().join("f").to_str().unwrap()]);
+    assert!(e.contains("only for dagger-regret"), "{e}");
+}

@@ -409,6 +409,8 @@ pub struct TrainerRegretRun {
 pub struct TrainerRegretResult {
     /// The configuration.
     pub config: TrainerRegretConfig,
+    /// The surrogate loss of the `ℓ_i` columns (BC's, for the env's action space).
+    pub loss: crate::approx::policy::Loss,
     /// One run per seed.
     pub runs: Vec<TrainerRegretRun>,
 }
@@ -472,6 +474,7 @@ pub fn run_trainer(
     }
     let total = cfg.seeds * (cfg.dagger.rounds + 1);
     let mut runs = Vec::with_capacity(cfg.seeds);
+    let loss = cfg.dagger.bc.loss_for(&crate::envs::make(&cfg.env)?.spec().action_space);
     for k in 0..cfg.seeds {
         let s = cfg.seed.wrapping_add(k as u64);
         let mut env = crate::envs::make(&cfg.env)?;
@@ -539,5 +542,5 @@ pub fn run_trainer(
         });
         progress((k + 1) * (cfg.dagger.rounds + 1), total);
     }
-    Ok(TrainerRegretResult { config: cfg.clone(), runs })
+    Ok(TrainerRegretResult { config: cfg.clone(), loss, runs })
 }
