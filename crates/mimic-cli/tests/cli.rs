@@ -214,7 +214,7 @@ fn experiments_write_their_results_and_show_the_claims() {
 /// `dagger-regret` on a continuous-observation env runs through the main DAgger trainer
 /// (CartPole-v1, heuristic expert; 2 seeds of 4 rounds: well under a second): the files, the
 /// --json keys, and DAgger's average regret below BC's at the last round (measured at these
-/// settings: DAgger ≈ 0.4 nats, BC ≈ 1.0). The tabular path still answers for Tightrope-v0.
+/// settings: DAgger 0.46 nats, BC 1.45). The tabular path still answers for Tightrope-v0.
 #[test]
 fn dagger_regret_runs_through_the_main_trainer_on_cartpole() {
     let dir = tempfile::tempdir().unwrap();

@@ -51,7 +51,8 @@ pub struct Args {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Seeds (default: 5 Monte-Carlo repetitions for distribution-shift, 20 for
-    /// compounding-error, 5 games for ftrl-regret, 10 for dagger-regret).
+    /// compounding-error, 5 games for ftrl-regret, 10 for dagger-regret; 5 for
+    /// dagger-regret through the main trainer).
     #[arg(long)]
     seeds: Option<usize>,
     /// First seed.
