@@ -208,7 +208,10 @@ fn dagger_trainer_regret_on_cartpole_falls_below_bc_s() {
         // ... while BC's, which never updates, does not (measured ≈ 1.0 nats in every round).
         assert!(b_last.avg_regret > 0.8 * bc[0].avg_regret, "{bc:?}");
         assert!(d_last.avg_regret < 0.5 * b_last.avg_regret, "DAgger {d_last:?} BC {b_last:?}");
-        assert!(d_last.avg_regret_disagreement < b_last.avg_regret_disagreement, "DAgger {d_last:?} BC {b_last:?}");
+        assert!(
+            d_last.avg_regret_disagreement < b_last.avg_regret_disagreement,
+            "DAgger {d_last:?} BC {b_last:?}"
+        );
     }
     // Same seed, same numbers, bit for bit.
     assert_eq!(r, dagger_regret::run_trainer(&cfg, &mut |_, _| {}).unwrap());

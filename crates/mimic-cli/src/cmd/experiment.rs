@@ -93,7 +93,9 @@ fn command_line() -> String {
 
 pub fn run(args: Args) -> Result<()> {
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(args.name.slug()));
-    if (args.env.is_some() || args.expert.is_some() || args.rounds.is_some()) && args.name != Name::DaggerRegret {
+    if (args.env.is_some() || args.expert.is_some() || args.rounds.is_some())
+        && args.name != Name::DaggerRegret
+    {
         bail!("--env, --expert and --rounds are only for dagger-regret");
     }
     if args.rounds == Some(0) {
@@ -577,7 +579,8 @@ fn dagger_regret_trainer_cmd(args: &Args, dir: &RunDir, env: String) -> Result<(
     use mimic::algos::dagger::RegretRound;
     use mimic::experiments::dagger_regret::{TrainerRegretConfig, TrainerRegretRun};
     let base = TrainerRegretConfig::default();
-    let mut cfg = TrainerRegretConfig { env, seeds: args.seeds.unwrap_or(base.seeds), seed: args.seed, ..base };
+    let mut cfg =
+        TrainerRegretConfig { env, seeds: args.seeds.unwrap_or(base.seeds), seed: args.seed, ..base };
     if let Some(e) = &args.expert {
         cfg.expert = e.parse()?;
     }
@@ -668,7 +671,9 @@ fn dagger_regret_trainer_cmd(args: &Args, dir: &RunDir, env: String) -> Result<(
     let (mut dg, mut dg_band, mut bcp, mut bc_band) = (vec![], vec![], vec![], vec![]);
     let (mut dg01, mut dg01_band, mut bc01, mut bc01_band) = (vec![], vec![], vec![], vec![]);
     let (mut dl, mut bl, mut hl) = (vec![], vec![], vec![]);
-    let ret = |f: &dyn Fn(&TrainerRegretRun) -> &Vec<f64>, i: usize| ms(&r.runs.iter().map(|x| f(x)[i]).collect::<Vec<_>>());
+    let ret = |f: &dyn Fn(&TrainerRegretRun) -> &Vec<f64>, i: usize| {
+        ms(&r.runs.iter().map(|x| f(x)[i]).collect::<Vec<_>>())
+    };
     for i in 0..n {
         let l = col(&dgr, &|x| x.online_loss, i);
         let ld = col(&dgr, &|x| x.online_disagreement, i);

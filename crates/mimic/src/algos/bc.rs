@@ -394,7 +394,9 @@ pub fn train_weighted(
                 )));
             }
             if let Some(bad) = w.iter().find(|x| !(x.is_finite() && **x >= 0.0)) {
-                return Err(BcError::Demos(format!("sample weight {bad} is not a finite non-negative number")));
+                return Err(BcError::Demos(format!(
+                    "sample weight {bad} is not a finite non-negative number"
+                )));
             }
             let sum: f64 = w.iter().sum();
             if sum <= 0.0 {

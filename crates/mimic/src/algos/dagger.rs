@@ -944,7 +944,6 @@ pub fn collect_dataset(
     Dataset::new(meta, trajectories).map_err(|e| data_err(&e))
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -967,16 +966,30 @@ mod tests {
         let rounds = [round(&[0]), round(&[1, 1, 1])];
         let bc = BcConfig { epochs: 400, validation_fraction: 0.0, patience: None, ..BcConfig::linear() };
         let online = [(1.0, 1.0), (0.5, 0.0)];
-        let h = hindsight_regret(&bc, &rounds, &online, &HindsightConfig::default(), &mut split(0, "t")).unwrap();
+        let h =
+            hindsight_regret(&bc, &rounds, &online, &HindsightConfig::default(), &mut split(0, "t")).unwrap();
         let last = h.rounds.last().unwrap();
         assert!((last.hindsight_loss - std::f64::consts::LN_2).abs() < 0.01, "{last:?}");
         assert_eq!((last.mean_online_loss, last.mean_online_disagreement), (0.75, 0.5));
         assert!((last.avg_regret - (0.75 - last.hindsight_loss)).abs() < 1e-12);
         // Prefix 1: the minimiser on round 1 alone fits its label.
-        assert!(h.rounds[0].hindsight_loss < 0.1 && h.rounds[0].hindsight_disagreement == 0.0, "{:?}", h.rounds[0]);
+        assert!(
+            h.rounds[0].hindsight_loss < 0.1 && h.rounds[0].hindsight_disagreement == 0.0,
+            "{:?}",
+            h.rounds[0]
+        );
         // Rounds and losses must pair up, and every round needs data.
-        assert!(hindsight_regret(&bc, &rounds, &online[..1], &HindsightConfig::default(), &mut split(0, "t")).is_err());
+        assert!(hindsight_regret(
+            &bc,
+            &rounds,
+            &online[..1],
+            &HindsightConfig::default(),
+            &mut split(0, "t")
+        )
+        .is_err());
         let empty = [round(&[0]), round(&[])];
-        assert!(hindsight_regret(&bc, &empty, &online, &HindsightConfig::default(), &mut split(0, "t")).is_err());
+        assert!(
+            hindsight_regret(&bc, &empty, &online, &HindsightConfig::default(), &mut split(0, "t")).is_err()
+        );
     }
 }

@@ -490,7 +490,8 @@ pub fn run_trainer(
         let (d0, expert_returns) =
             collect_demos(&mut *env, &mut *expert, cfg.demo_episodes, demo_seed, None, &mut expert_rng)?;
         // π̂_1 = π_BC = BC(D_0).
-        let mut trainer = DaggerTrainer::new(cfg.dagger.clone(), &spec, Some(&d0), &mut split(s, "dagger-regret/run"))?;
+        let mut trainer =
+            DaggerTrainer::new(cfg.dagger.clone(), &spec, Some(&d0), &mut split(s, "dagger-regret/run"))?;
         let mut pi_bc = trainer.policy().clone();
         pi_bc.set_stochastic(false);
         // DAgger: rounds i = 1..N, each recording ℓ_i(π̂_i) before training on D_i.
