@@ -12,7 +12,7 @@ What it does
 
 How to run
     ~/.cache/sb3venv/bin/pip install imitation      # may pin gymnasium 0.29.1 in that venv
-    ~/.cache/sb3venv/bin/python bench/imitation_bc_dagger.py [--mimic PATH] [--seed 0]
+    ~/.cache/sb3venv/bin/python bench/imitation_bc_dagger.py [--mimic PATH] [--seed 0] [--threads N]
     --mimic defaults to $CARGO_TARGET_DIR (or /root/.cache/mimic-ci/target)/release/mimic, falling
     back to .../debug/mimic (debug timings are NOT representative; the script says which it used).
 
@@ -194,7 +194,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mimic", default=default_mimic())
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=0,
+                    help="torch threads (default 0: torch's own default); on a busy machine 1 avoids "
+                         "OpenMP threads spinning against other processes")
     args = ap.parse_args()
+    if args.threads > 0:
+        th.set_num_threads(args.threads)
     kind = "release" if "/release/" in args.mimic else "DEBUG (timings not representative)"
 
     import imitation, gymnasium

@@ -376,12 +376,10 @@ impl LearnedPolicy {
             let (lo, hi) = acts.split_at_mut(l + 1);
             let (x, y) = (&lo[l], &mut hi[0]);
             for o in 0..no {
-                let row = &w[o * ni..(o + 1) * ni];
-                let mut s = b[o];
-                for k in 0..ni {
-                    s += row[k] * x[k];
-                }
-                y[o] = if l + 1 == layers { s } else { s.tanh() };
+                y[o] = b[o] + dot(&w[o * ni..(o + 1) * ni], x);
+            }
+            if l + 1 < layers {
+                y.iter_mut().for_each(|v| *v = tanh(*v));
             }
             off += ni * no + no;
         }
@@ -692,21 +690,19 @@ impl LearnedPolicy {
                 let h = &acts[l];
                 for o in 0..no {
                     let g = delta[o] * scale;
-                    let row = &mut grad[off + o * ni..off + (o + 1) * ni];
-                    for k in 0..ni {
-                        row[k] += g * h[k];
-                    }
+                    axpy(g, h, &mut grad[off + o * ni..off + (o + 1) * ni]);
                     grad[off + ni * no + o] += g;
                 }
                 if l > 0 {
+                    // δ_{l−1} = (W_lᵀ δ_l) ⊙ (1 − h²), accumulated row by row of W_l (contiguous).
                     let w = &self.params[off..off + ni * no];
                     let prev = &mut dlo[l];
-                    for k in 0..ni {
-                        let mut s = 0.0;
-                        for o in 0..no {
-                            s += w[o * ni + k] * delta[o];
-                        }
-                        prev[k] = s * (1.0 - h[k] * h[k]);
+                    prev.iter_mut().for_each(|p| *p = 0.0);
+                    for o in 0..no {
+                        axpy(delta[o], &w[o * ni..(o + 1) * ni], prev);
+                    }
+                    for (p, &hk) in prev.iter_mut().zip(h) {
+                        *p *= 1.0 - hk * hk;
                     }
                 }
                 off_end = off;
@@ -822,6 +818,64 @@ fn gaussian_log_density(x: f64, mu: f64, log_sigma: f64) -> f64 {
     -0.5 * r * r - log_sigma - 0.5 * (2.0 * std::f64::consts::PI).ln()
 }
 
+/// `Σ_k a_k b_k` with eight independent partial sums, so that the compiler vectorises it (a single
+/// running sum cannot be reordered); the partial sums are added pairwise.
+#[inline]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let mut tail = 0.0;
+    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
+        tail += x * y;
+    }
+    let mut acc = [0.0f32; 8];
+    for (x, y) in ca.zip(cb) {
+        for j in 0..8 {
+            acc[j] += x[j] * y[j];
+        }
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+/// `tanh x` as a rational function, branch-free so that a layer's activations vectorise (glibc's
+/// scalar `tanhf` took two thirds of a BC step): `x·P(x²)/Q(x²)` with P of degree 6 and Q of degree 3
+/// in x², on `x` clamped to ±7.9053 where `tanh` rounds to ±1 in f32 (the approximation Eigen uses
+/// for `tanh` on floats). Largest absolute error 4e-7 over ℝ (a few ulp near ±1; 2e-7 relative
+/// near 0), checked against f64 `tanh` by a test.
+#[inline]
+fn tanh(x: f32) -> f32 {
+    const A: [f32; 7] = [
+        4.893_524_6e-3,
+        6.372_619_3e-4,
+        1.485_722_4e-5,
+        5.122_297e-8,
+        -8.604_671_5e-11,
+        2.000_187_9e-13,
+        -2.760_768_5e-16,
+    ];
+    const B: [f32; 4] = [4.893_525e-3, 2.268_434_6e-3, 1.185_347_1e-4, 1.198_258_4e-6];
+    let x = x.clamp(-7.905_311, 7.905_311);
+    let x2 = x * x;
+    let mut p = A[6];
+    for &c in A[..6].iter().rev() {
+        p = p * x2 + c;
+    }
+    let mut q = B[3];
+    for &c in B[..3].iter().rev() {
+        q = q * x2 + c;
+    }
+    x * p / q
+}
+
+/// `y ← y + α x` (contiguous: vectorises).
+#[inline]
+fn axpy(alpha: f32, x: &[f32], y: &mut [f32]) {
+    for (yi, &xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
+}
+
 /// Adam (Kingma & Ba 2015) on a flat parameter vector:
 /// `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`, `θ ← θ − α · m̂ / (√v̂ + ε)` with bias-corrected
 /// `m̂ = m/(1−β₁ᵗ)`, `v̂ = v/(1−β₂ᵗ)`; β₁ = 0.9, β₂ = 0.999, ε = 1e-8 (PyTorch's defaults).
@@ -857,6 +911,23 @@ impl Adam {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rational_tanh_is_within_its_error_bound() {
+        let mut worst: f64 = 0.0;
+        for i in -2_000_000..=2_000_000 {
+            let x = i as f32 * 5e-6; // ±10 in steps of 5e-6
+            let e = (tanh(x) as f64 - (x as f64).tanh()).abs();
+            worst = worst.max(e);
+            assert!(tanh(x).abs() <= 1.0, "{x}");
+        }
+        assert!(worst < 4.5e-7, "largest error {worst}");
+        assert_eq!(tanh(0.0), 0.0);
+        assert_eq!(tanh(f32::INFINITY), 1.0);
+        assert_eq!(tanh(-1e30), -1.0);
+        // Near 0 the error is relative: tanh x ≈ x.
+        assert!(((tanh(1e-5) - 1e-5) / 1e-5).abs() < 1e-6);
+    }
 
     #[test]
     fn safetensors_round_trip_keeps_the_policy_and_rejects_garbage() {

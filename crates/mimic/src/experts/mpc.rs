@@ -16,6 +16,11 @@
 //!   `w_k = exp((R_k − max R) / (λ · (max R − min R)))` (λ is relative to the spread of the
 //!   sampled returns, so one value fits envs of different reward scale); σ stays fixed.
 //!
+//! With `hold = k > 1` the noise `ε` is drawn once per block of `k` steps and held
+//! (piecewise-constant, temporally correlated exploration, as iCEM's coloured noise, Pinneri et
+//! al. 2020, in its simplest form): white noise averages out over long horizons, so it cannot find
+//! a goal that needs long pushes in one direction, as MountainCarContinuous's does.
+//!
 //! The current mean `μ` is always one of the candidates, so a plan is never replaced by a worse
 //! sample set. Sampling uses the `rng` passed to [`Expert::label`]. Cost: `N · H · iterations`
 //! simulator steps per label.
@@ -61,6 +66,14 @@ pub struct MpcConfig {
     pub gamma: f64,
     /// Start each plan from the previous one shifted by a step. Preset true.
     pub warm_start: bool,
+    /// Steps per block of held noise (1 = independent noise every step). Pendulum preset 1;
+    /// MountainCarContinuous preset 20.
+    #[serde(default = "one")]
+    pub hold: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 impl MpcConfig {
@@ -77,12 +90,14 @@ impl MpcConfig {
             temperature: 0.1,
             gamma: 1.0,
             warm_start: true,
+            hold: 1,
         }
     }
 
-    /// MountainCarContinuous-v0: the goal bonus lies far ahead, so a long horizon and wide noise.
+    /// MountainCarContinuous-v0: the goal bonus lies far ahead (the car must swing back and
+    /// forth), so a long horizon and wide noise held for 20 steps at a time.
     pub fn mountain_car_continuous(method: MpcMethod) -> Self {
-        Self { horizon: 120, samples: 60, init_std: 1.0, min_std: 0.2, ..Self::pendulum(method) }
+        Self { horizon: 200, samples: 60, init_std: 1.0, min_std: 0.2, hold: 20, ..Self::pendulum(method) }
     }
 
     /// The preset for an env id (Pendulum's settings for unknown ids).
@@ -107,6 +122,8 @@ pub struct MpcExpert {
     /// Sampled sequences, `N × H × dim`, and their returns (reused across labels).
     samples: Vec<f64>,
     returns: Vec<f64>,
+    /// The held noise, one per action dimension.
+    noise: Vec<f64>,
     planned: bool,
 }
 
@@ -126,11 +143,11 @@ impl MpcExpert {
                 ))
             }
         };
-        if cfg.horizon == 0 || cfg.samples < 2 || cfg.iterations == 0 {
+        if cfg.horizon == 0 || cfg.samples < 2 || cfg.iterations == 0 || cfg.hold == 0 {
             return Err(unfit(
                 &name,
                 &spec.id,
-                "horizon and iterations must be at least 1 and samples at least 2",
+                "horizon, iterations and hold must be at least 1 and samples at least 2",
             ));
         }
         let valid = (cfg.elite_frac > 0.0 && cfg.elite_frac <= 1.0)
@@ -154,6 +171,7 @@ impl MpcExpert {
             std: vec![0.0; n],
             samples: vec![0.0; (cfg.samples + 1) * n],
             returns: vec![0.0; cfg.samples + 1],
+            noise: vec![0.0; b.dim()],
             planned: false,
             cfg,
         })
@@ -209,14 +227,20 @@ impl Expert for MpcExpert {
             }
         }
         for _ in 0..self.cfg.iterations {
-            // Sample 0 is the current mean; samples 1..=N are u = clip(μ + σ ε).
+            // Sample 0 is the current mean; samples 1..=N are u = clip(μ + σ ε), ε held for
+            // `hold` steps (a fresh draw at t = 0, hold, 2·hold, ...).
             self.samples[..len].copy_from_slice(&self.mean);
+            let hold = self.cfg.hold;
             for k in 1..=n {
-                for i in 0..len {
-                    let e: f64 = StandardNormal.sample(rng);
-                    let j = i % d;
-                    self.samples[k * len + i] =
-                        (self.mean[i] + self.std[i] * e).clamp(self.low[j] as f64, self.high[j] as f64);
+                for t in 0..h {
+                    for j in 0..d {
+                        let i = t * d + j;
+                        if t % hold == 0 {
+                            self.noise[j] = StandardNormal.sample(rng);
+                        }
+                        self.samples[k * len + i] = (self.mean[i] + self.std[i] * self.noise[j])
+                            .clamp(self.low[j] as f64, self.high[j] as f64);
+                    }
                 }
             }
             for k in 0..=n {
