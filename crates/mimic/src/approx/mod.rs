@@ -53,6 +53,7 @@ mod linear;
 pub mod nn;
 pub mod regressor;
 mod tabular;
+pub mod weights;
 
 pub use features::{
     BoundsSpec, FeatureBuf, FeatureVec, Features, Fourier, OneHot, Polynomial, Rbf, Scaling, TileCoding,

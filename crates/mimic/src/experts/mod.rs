@@ -151,6 +151,14 @@ pub enum ExpertError {
         /// why
         why: String,
     },
+    /// The expert could not act on a state (e.g. a saved Q function refusing an observation).
+    #[error("expert '{expert}' cannot act: {why}")]
+    Act {
+        /// the expert's name
+        expert: String,
+        /// why
+        why: String,
+    },
     /// The simulator failed while the expert planned on it.
     #[error("simulator error while labelling: {0}")]
     Env(Box<EnvError>),

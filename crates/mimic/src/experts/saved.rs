@@ -8,28 +8,38 @@
 //!   [`NetKind::QNetwork`] header (what DQN, FQI and online-Q runs save). The expert acts greedily,
 //!   `a* = argmax_a Q(s, a)` (first maximum on ties, as `torch.argmax`), through the header's
 //!   [`ObsEncoder`] and the cheap single-observation path [`Model::predict_one`].
+//! - `weights.safetensors`: a tabular or linear Q function written by
+//!   [`crate::approx::weights::weights_bytes`] (what `mimic train sarsa|q-learning|expected-sarsa`
+//!   saves). The expert acts greedily, `a* = argmax_a q̂(s, a)` (lowest index on ties, as
+//!   [`QFunction::greedy`]).
 //!
-//! The path may also name either file itself. Loading checks that the policy or network was
-//! trained for this env (its recorded env id, and its observation and action spaces), so that a
-//! run for another env is a clear error, and a folder with neither file is an error naming the
-//! folder and the files looked for. Tabular and linear value runs (`weights.safetensors`, from
-//! `mimic train sarsa|q-learning|expected-sarsa`) are not experts here: their file format belongs to
-//! the command-line tool, and loading one says so.
+//! The path may also name one of these files itself (a `.safetensors` file is told apart by its
+//! metadata). Loading checks that the policy, network or weights were trained for this env (the
+//! recorded env id, and the observation and action spaces), so that a run for another env is a
+//! clear error naming both ids, and a folder with none of the files is an error naming the folder
+//! and the files looked for.
+//!
+//! A loaded run is also a [`Policy`] (deterministic: it ignores the generator), so the same loader
+//! serves experts (`--expert policy:RUN`), rollouts (`mimic rollout --policy policy:RUN`) and
+//! evaluation (`mimic eval`).
 
 use std::path::{Path, PathBuf};
 
 use super::{Expert, ExpertError};
-use crate::approx::nn::{argmax, load_net, AnyModel, LoadedNet, Model, NetKind, ObsEncoder};
+use crate::approx::nn::{argmax, load_net_bytes, AnyModel, LoadedNet, Model, NetKind, ObsEncoder};
 use crate::approx::policy::LearnedPolicy;
+use crate::approx::weights::{is_weights_file, load_weights_bytes, SavedQ};
+use crate::approx::{FeatureSpec, QFunction};
 use crate::env::{Action, EnvSpec, Simulator, Space};
+use crate::policy::Policy;
 use crate::rng::Rng;
 
 /// File name of the policy in a BC or DAgger run folder.
 pub const POLICY_FILE: &str = "policy.json";
 /// File name of the Q-network in a DQN, FQI or online-Q run folder.
 pub const Q_NETWORK_FILE: &str = "model.safetensors";
-/// File name of the weights of a tabular or linear value run (not loadable as an expert).
-pub const VALUE_WEIGHTS_FILE: &str = "weights.safetensors";
+/// File name of the weights of a tabular or linear value run (SARSA, Q-learning, Expected Sarsa).
+pub const VALUE_WEIGHTS_FILE: &str = crate::approx::weights::WEIGHTS_FILE;
 
 /// How the saved expert acts.
 enum Acting {
@@ -43,9 +53,16 @@ enum Acting {
         features: Vec<f32>,
         q: Vec<f32>,
     },
+    /// Greedy in a tabular or linear Q function: `argmax_a q̂(s, a)`.
+    Value {
+        q: Box<dyn QFunction>,
+        approx: FeatureSpec,
+        algorithm: Option<String>,
+    },
 }
 
-/// A saved policy (BC, DAgger) or Q-network (DQN, FQI, online-Q) used as an expert.
+/// A saved policy (BC, DAgger), Q-network (DQN, FQI, online-Q) or tabular/linear Q function
+/// (SARSA, Q-learning, Expected Sarsa) used as an expert or as a [`Policy`].
 pub struct PolicyExpert {
     acting: Acting,
     path: PathBuf,
@@ -56,34 +73,34 @@ impl PolicyExpert {
     /// `spec` (see the module docs for the files looked for).
     pub fn load(run: &Path, spec: &EnvSpec) -> Result<Self, ExpertError> {
         let file = if run.is_dir() {
-            let (policy, net) = (run.join(POLICY_FILE), run.join(Q_NETWORK_FILE));
-            if policy.is_file() {
-                policy
-            } else if net.is_file() {
-                net
-            } else {
-                let why = if run.join(VALUE_WEIGHTS_FILE).is_file() {
-                    format!(
-                        "it holds {VALUE_WEIGHTS_FILE}, a tabular or linear value run (mimic train \
-                         sarsa|q-learning|expected-sarsa), which cannot be used as an expert; \
-                         an expert run holds {POLICY_FILE} (BC, DAgger) or {Q_NETWORK_FILE} (DQN, FQI, online-Q)"
-                    )
-                } else {
-                    format!(
-                        "found neither {POLICY_FILE} (a BC or DAgger run) nor {Q_NETWORK_FILE} (a DQN, FQI \
-                         or online-Q run) in the folder"
-                    )
-                };
-                return Err(ExpertError::Load { path: run.to_path_buf(), why });
+            match [POLICY_FILE, Q_NETWORK_FILE, VALUE_WEIGHTS_FILE].map(|f| run.join(f)).into_iter().find(|p| p.is_file()) {
+                Some(file) => file,
+                None => {
+                    let why = format!(
+                        "found none of {POLICY_FILE} (a BC or DAgger run), {Q_NETWORK_FILE} (a DQN, FQI \
+                         or online-Q run) or {VALUE_WEIGHTS_FILE} (a sarsa, q-learning or expected-sarsa \
+                         run) in the folder"
+                    );
+                    return Err(ExpertError::Load { path: run.to_path_buf(), why });
+                }
             }
         } else {
             run.to_path_buf()
         };
         let err = |why: String| ExpertError::Load { path: file.clone(), why };
-        let is_net = file.extension().is_some_and(|e| e == "safetensors");
-        let mut expert = if is_net {
-            let net = load_net(&file).map_err(|e| err(error_chain(&e)))?;
-            Self::greedy(net, spec)
+        let is_safetensors = file.extension().is_some_and(|e| e == "safetensors");
+        let mut expert = if is_safetensors {
+            let bytes = std::fs::read(&file).map_err(|e| err(e.to_string()))?;
+            if is_weights_file(&bytes) {
+                let saved = load_weights_bytes(&bytes, &file.display().to_string(), spec).map_err(|e| match e {
+                    crate::approx::weights::WeightsError::Invalid { why, .. } => err(why),
+                    other => err(other.to_string()),
+                })?;
+                Ok(Self::value(saved))
+            } else {
+                let net = load_net_bytes(&bytes).map_err(|e| err(error_chain(&e)))?;
+                Self::greedy(net, spec)
+            }
         } else {
             let text = std::fs::read_to_string(&file).map_err(|e| err(e.to_string()))?;
             let policy = LearnedPolicy::from_json(&text).map_err(|e| err(e.to_string()))?;
@@ -95,6 +112,13 @@ impl PolicyExpert {
         })?;
         expert.path = file;
         Ok(expert)
+    }
+
+    /// Act greedily in a tabular or linear Q function read by
+    /// [`crate::approx::weights::load_weights`] (which checked it against the env).
+    pub fn value(saved: SavedQ) -> Self {
+        let SavedQ { q, approx, algo, .. } = saved;
+        Self { acting: Acting::Value { q, approx, algorithm: algo }, path: PathBuf::new() }
     }
 
     /// Use `policy` as an expert for an env of `spec`, checking that it was trained for it.
@@ -174,8 +198,11 @@ fn error_chain(e: &dyn std::error::Error) -> String {
     s
 }
 
-impl Expert for PolicyExpert {
-    fn label(&mut self, _sim: &dyn Simulator, obs: &[f32], _rng: &mut Rng) -> Result<Action, ExpertError> {
+impl PolicyExpert {
+    /// The saved policy's action for `obs`: its mode, or the greedy action of its Q function.
+    /// Errors only on an observation the approximator refuses (wrong length, a state index
+    /// outside `Discrete(n)`, a non-finite component for linear features).
+    pub fn act(&mut self, obs: &[f32]) -> Result<Action, ExpertError> {
         Ok(match &mut self.acting {
             Acting::Policy(p) => p.act_mode(obs),
             Acting::Greedy { model, encoder, features, q, .. } => {
@@ -189,7 +216,35 @@ impl Expert for PolicyExpert {
                 }
                 Action::Discrete(argmax(q))
             }
+            // a* = argmax_a q̂(s, a)
+            Acting::Value { q, .. } => Action::Discrete(q.greedy(obs).map_err(|e| ExpertError::Act {
+                expert: format!("policy:{}", self.path.display()),
+                why: format!("the Q function refuses observation {obs:?}: {e}"),
+            })?),
         })
+    }
+
+    /// The saved Q function of a tabular or linear value run (`None` for other runs), e.g. to
+    /// draw its greedy policy on a map.
+    pub fn q_function(&mut self) -> Option<&mut dyn QFunction> {
+        match &mut self.acting {
+            Acting::Value { q, .. } => Some(&mut **q),
+            _ => None,
+        }
+    }
+
+    /// The approximator spec of a tabular or linear value run (`None` for other runs).
+    pub fn approx(&self) -> Option<&FeatureSpec> {
+        match &self.acting {
+            Acting::Value { approx, .. } => Some(approx),
+            _ => None,
+        }
+    }
+}
+
+impl Expert for PolicyExpert {
+    fn label(&mut self, _sim: &dyn Simulator, obs: &[f32], _rng: &mut Rng) -> Result<Action, ExpertError> {
+        self.act(obs)
     }
     fn name(&self) -> String {
         match &self.acting {
@@ -199,7 +254,28 @@ impl Expert for PolicyExpert {
                 self.path.display(),
                 algorithm.as_deref().unwrap_or("saved")
             ),
+            Acting::Value { approx, algorithm, .. } => format!(
+                "policy:{} (greedy in a {} {approx} Q function)",
+                self.path.display(),
+                algorithm.as_deref().unwrap_or("saved")
+            ),
         }
+    }
+}
+
+/// The adapter from the saved-run loader to [`Policy`]: a loaded run acts deterministically
+/// ([`PolicyExpert::act`]) and ignores the generator.
+///
+/// # Panics
+/// If the saved Q function refuses an observation. Loading checked the approximator against the
+/// env's observation space, so this happens only for observations the env cannot produce (a
+/// non-finite component, a state index outside the space).
+impl Policy for PolicyExpert {
+    fn act(&mut self, obs: &[f32], _rng: &mut Rng) -> Action {
+        PolicyExpert::act(self, obs).unwrap_or_else(|e| panic!("{e}"))
+    }
+    fn name(&self) -> String {
+        Expert::name(self)
     }
 }
 
@@ -207,6 +283,8 @@ impl Expert for PolicyExpert {
 mod tests {
     use super::*;
     use crate::approx::nn::{save_net, Activation, MlpSpec, ModelSpec, NetHeader};
+    use crate::approx::weights::weights_bytes;
+    use crate::approx::TabularQ;
     use crate::env::Env;
 
     /// A random [4 → 16 → 2] Q-network for CartPole-v1, saved as a DQN run's model.
@@ -229,9 +307,9 @@ mod tests {
         let mut env = crate::envs::make("CartPole-v1").unwrap();
         let mut expert = PolicyExpert::load(dir.path(), env.spec()).unwrap();
         assert!(
-            expert.name().contains("model.safetensors") && expert.name().contains("dqn"),
+            Expert::name(&expert).contains("model.safetensors") && Expert::name(&expert).contains("dqn"),
             "{}",
-            expert.name()
+            Expert::name(&expert)
         );
         let mut rng = crate::rng::split(0, "test");
         let mut obs = vec![0.0; 4];
@@ -277,8 +355,54 @@ mod tests {
                 && e.contains(Q_NETWORK_FILE),
             "{e}"
         );
-        std::fs::write(empty.path().join(VALUE_WEIGHTS_FILE), b"x").unwrap();
-        let e = PolicyExpert::load(empty.path(), cp.spec()).err().unwrap().to_string();
         assert!(e.contains(VALUE_WEIGHTS_FILE) && e.contains("sarsa"), "{e}");
+    }
+
+    /// A tabular Q function for FrozenLake-v1, saved as a q-learning run's weights: action
+    /// `s % 4` is best in state `s`.
+    fn frozen_lake_run(dir: &Path) -> TabularQ {
+        let env = crate::envs::make("FrozenLake-v1").unwrap();
+        let mut q = TabularQ::new(16, 4, 0.0).unwrap();
+        for s in 0..16 {
+            q.update(&[s as f32], s % 4, 1.0, 1.0).unwrap();
+        }
+        let bytes = weights_bytes(&q, &FeatureSpec::Tabular, None, env.spec(), "q-learning").unwrap();
+        std::fs::write(dir.join(VALUE_WEIGHTS_FILE), bytes).unwrap();
+        q
+    }
+
+    #[test]
+    fn a_value_run_acts_greedily_as_expert_and_policy() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut q = frozen_lake_run(dir.path());
+        let env = crate::envs::make("FrozenLake-v1").unwrap();
+        let mut expert = PolicyExpert::load(dir.path(), env.spec()).unwrap();
+        let name = Expert::name(&expert);
+        assert!(name.contains(VALUE_WEIGHTS_FILE) && name.contains("q-learning") && name.contains("tabular"), "{name}");
+        assert_eq!(expert.approx(), Some(&FeatureSpec::Tabular));
+        let mut rng = crate::rng::split(0, "test");
+        for s in 0..16 {
+            let obs = [s as f32];
+            let want = Action::Discrete(q.greedy(&obs).unwrap());
+            assert_eq!(want, Action::Discrete(s % 4));
+            assert_eq!(expert.label(&*env, &obs, &mut rng).unwrap(), want);
+            assert_eq!(Policy::act(&mut expert, &obs, &mut rng), want);
+        }
+        // An observation the table refuses is an error, not a panic, on the expert path.
+        let e = expert.label(&*env, &[16.0], &mut rng).err().unwrap().to_string();
+        assert!(e.contains("16"), "{e}");
+        // The file itself loads too, and the Q function is reachable.
+        let mut by_file = PolicyExpert::load(&dir.path().join(VALUE_WEIGHTS_FILE), env.spec()).unwrap();
+        assert_eq!(by_file.q_function().unwrap().params(), q.params());
+        // Another env (same spaces, other id) is refused naming both ids and the file.
+        let other = crate::envs::make("FrozenLakeNotSlippery-v1").unwrap();
+        let e = PolicyExpert::load(dir.path(), other.spec()).err().unwrap().to_string();
+        assert!(
+            e.contains("FrozenLake-v1") && e.contains("FrozenLakeNotSlippery-v1") && e.contains(VALUE_WEIGHTS_FILE),
+            "{e}"
+        );
+        let taxi = crate::envs::make("CliffWalking-v0").unwrap();
+        let e = PolicyExpert::load(dir.path(), taxi.spec()).err().unwrap().to_string();
+        assert!(e.contains("FrozenLake-v1") && e.contains("CliffWalking-v0"), "{e}");
     }
 }
