@@ -5,6 +5,7 @@ mod config;
 mod output;
 mod plot;
 mod progress;
+mod render;
 
 use clap::{Parser, Subcommand};
 

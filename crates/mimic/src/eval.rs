@@ -16,7 +16,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::data::{Trajectory, TrajectoryBuilder, TrajectoryError};
-use crate::env::{Action, Env, EnvError};
+use crate::env::{Action, Env, EnvError, Step};
 use crate::policy::Policy;
 use crate::rng::Rng;
 
@@ -50,6 +50,20 @@ pub fn rollout_episode(
     seed: Option<u64>,
     rng: &mut Rng,
 ) -> Result<Trajectory, EvalError> {
+    rollout_episode_observed(env, policy, seed, rng, |_, _| {})
+}
+
+/// [`rollout_episode`], calling `observe(env, None)` after the reset and
+/// `observe(env, Some((action, step)))` after every step (the action as executed, clipped into a
+/// Box), e.g. to draw each frame with [`Env::render_text`]. The episode is the same as without
+/// an observer.
+pub fn rollout_episode_observed(
+    env: &mut dyn Env,
+    policy: &mut dyn Policy,
+    seed: Option<u64>,
+    rng: &mut Rng,
+    mut observe: impl FnMut(&dyn Env, Option<(&Action, &Step)>),
+) -> Result<Trajectory, EvalError> {
     let spec = env.spec();
     let mut builder = TrajectoryBuilder::new(&spec.observation_space, &spec.action_space);
     let mut obs = vec![0.0f32; spec.observation_space.flat_dim()];
@@ -57,14 +71,17 @@ pub fn rollout_episode(
     policy.reset();
     env.reset(seed, &mut obs)?;
     builder.start(&obs, seed).map_err(record_err(env))?;
+    observe(&*env, None);
     loop {
         // a_t ~ π(·|o_t); (r_t, o_{t+1}, terminated, truncated) = env.step(a_t)
         let action = policy.act(&obs, rng);
         let step = env.step(&action, &mut obs)?;
         // Record the action as executed (clipped into a Box, as Pendulum does).
+        let executed = space.clip(&action);
         builder
-            .push(&space.clip(&action), step.reward, &obs)
+            .push(&executed, step.reward, &obs)
             .map_err(record_err(env))?;
+        observe(&*env, Some((&executed, &step)));
         if step.done() {
             return builder
                 .finish(step.terminated, step.truncated)
@@ -190,5 +207,39 @@ impl ReturnStats {
             min_return: returns.iter().copied().fold(f64::INFINITY, f64::min),
             max_return: returns.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::RandomPolicy;
+
+    #[test]
+    fn the_observer_sees_the_reset_and_every_step_of_the_same_episode() {
+        let mut env = crate::envs::make("CartPole-v1").unwrap();
+        let space = env.spec().action_space.clone();
+        let mut policy = RandomPolicy::new(space);
+        let plain = rollout_episode(&mut *env, &mut policy, Some(3), &mut crate::rng::split(1, "test")).unwrap();
+        let (mut frames, mut actions, mut ret) = (Vec::new(), Vec::new(), 0.0);
+        let observed = rollout_episode_observed(
+            &mut *env,
+            &mut policy,
+            Some(3),
+            &mut crate::rng::split(1, "test"),
+            |env, step| {
+                frames.push(env.render_text());
+                if let Some((a, s)) = step {
+                    actions.push(a.clone());
+                    ret += s.reward;
+                }
+            },
+        )
+        .unwrap();
+        assert_eq!(observed, plain, "observing does not change the episode");
+        assert_eq!(frames.len(), plain.len() + 1, "one frame for the reset and one per step");
+        assert!(frames.iter().all(|f| f.contains("x=")), "{frames:?}");
+        assert_eq!(actions.len(), plain.len());
+        assert_eq!(ret, plain.rewards().iter().sum::<f64>());
     }
 }

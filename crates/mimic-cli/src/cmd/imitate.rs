@@ -470,32 +470,12 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
     Ok(())
 }
 
-/// What `mimic eval` reports for a BC or DAgger run, given optional demonstrations.
-#[derive(Serialize)]
-pub struct ImitationEval {
-    /// Mean return over the evaluation episodes.
-    pub mean_return: f64,
-    /// Population std of the returns.
-    pub std_return: f64,
-    /// Mean log π̂(a*|s) over the demonstrations (the imitation reward), if given.
-    pub mean_log_likelihood: Option<f64>,
-    /// Disagreement with the demonstrations' actions, if given.
-    pub disagreement: Option<f64>,
-}
-
-/// Evaluate a BC/DAgger run (used by `mimic eval --run`).
-pub fn eval_run(run: &Path, env_id: &str, episodes: usize, seed: u64, demos: Option<&Path>) -> Result<ImitationEval> {
-    let mut env = super::make_env(env_id)?;
-    let mut policy = load_policy(run, env_id)?;
-    let returns = dagger::evaluate(&mut *env, &mut policy, seed, episodes)?;
-    let (m, s) = mean_std(&returns);
-    let (ll, dis) = match demos {
-        Some(p) => {
-            let ds = mimic::data::read_dataset(p)?;
-            let d = Demos::from_dataset_for(&ds, env.spec()).with_context(|| format!("demonstrations {}", p.display()))?;
-            (Some(policy.mean_log_likelihood(d.obs(), d.labels())), Some(policy.disagreement(d.obs(), d.labels(), None, 0.1)))
-        }
-        None => (None, None),
-    };
-    Ok(ImitationEval { mean_return: m, std_return: s, mean_log_likelihood: ll, disagreement: dis })
+/// How well the policy of a BC/DAgger run fits expert demonstrations (for `mimic eval --demos`):
+/// the mean log-likelihood log π̂(a*|s) of their actions (the imitation reward) and the
+/// disagreement with them.
+pub fn demo_fit(run: &Path, env: &mimic::env::EnvSpec, demos: &Path) -> Result<(f64, f64)> {
+    let mut policy = load_policy(run, &env.id)?;
+    let ds = mimic::data::read_dataset(demos)?;
+    let d = Demos::from_dataset_for(&ds, env).with_context(|| format!("demonstrations {}", demos.display()))?;
+    Ok((policy.mean_log_likelihood(d.obs(), d.labels()), policy.disagreement(d.obs(), d.labels(), None, 0.1)))
 }

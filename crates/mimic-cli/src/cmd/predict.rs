@@ -177,7 +177,7 @@ pub fn run(args: Args) -> Result<()> {
         ("optimal", None, _) => {
             bail!("--policy optimal needs a tabular environment (it solves the MDP); {} is not one", args.env)
         }
-        (name, _, _) => super::rollout::build_policy(name, &args.env, &spec.action_space)
+        (name, _, _) => super::rollout::build_policy(name, &spec)
             .map_err(|e| anyhow::anyhow!("{e}; also: optimal (tabular envs)"))?,
     };
     let mut rng = mimic::rng::split(seed, "policy");

@@ -1,11 +1,19 @@
 //! `mimic rollout`: run a policy in an environment, report returns, optionally save trajectories.
+//!
+//! The policy is `random`, `heuristic` (the env's scripted controller), `policy:RUN` (a trained
+//! run folder, loaded by `mimic::experts::PolicyExpert`: a BC/DAgger policy, or greedy in a
+//! DQN/FQI/online-Q network or a tabular/linear Q function) or `actions:FILE` (replayed). With
+//! `--render` the first episode(s) are drawn frame by frame ([`crate::render`]).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use mimic::env::{Action, Space};
+use mimic::env::{Action, EnvSpec, Space};
+use mimic::experts::PolicyExpert;
 use mimic::policy::{Policy, RandomPolicy};
 use serde::Serialize;
+
+use crate::render::{RenderArgs, Renderer};
 
 /// Arguments of `mimic rollout`.
 #[derive(clap::Args)]
@@ -13,7 +21,8 @@ pub struct Args {
     /// Environment id (see `mimic envs`).
     #[arg(long)]
     env: String,
-    /// `random`, `heuristic`, or `actions:FILE` (a JSON array of actions replayed from reset(seed)).
+    /// `random`, `heuristic`, `policy:RUN` (a trained run folder, acting greedily/with its mode) or
+    /// `actions:FILE` (a JSON array of actions replayed from reset(seed)).
     #[arg(long, default_value = "random")]
     policy: String,
     /// Episodes to run (ignored by `actions:FILE`, which runs until its actions run out).
@@ -28,9 +37,11 @@ pub struct Args {
     /// Overwrite `--out` if it exists.
     #[arg(long)]
     force: bool,
-    /// Print one JSON object instead of text.
+    /// Print one JSON object instead of text (frames of --render then go to stderr).
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    render: RenderArgs,
 }
 
 #[derive(Serialize)]
@@ -89,15 +100,19 @@ pub fn read_actions(path: &Path, space: &Space) -> Result<Vec<Action>> {
         .collect()
 }
 
-/// Build the policy named by `spec` for env `id`.
-pub fn build_policy(spec: &str, id: &str, space: &Space) -> Result<Box<dyn Policy>> {
-    match spec {
-        "random" => Ok(Box::new(RandomPolicy::new(space.clone()))),
+/// Build the policy named by `name` (`random`, `heuristic`, `policy:RUN`) for the env of `env`.
+pub fn build_policy(name: &str, env: &EnvSpec) -> Result<Box<dyn Policy>> {
+    let id = env.id.as_str();
+    match name {
+        "random" => Ok(Box::new(RandomPolicy::new(env.action_space.clone()))),
         "heuristic" => mimic::envs::heuristic(id).with_context(|| {
             let with: Vec<&str> = mimic::envs::registry().filter(|e| mimic::envs::heuristic(e.id).is_some()).map(|e| e.id).collect();
             format!("{id} has no heuristic controller; environments with one: {}", with.join(", "))
         }),
-        other => bail!("unknown policy '{other}': expected random, heuristic or actions:FILE"),
+        other => match other.strip_prefix("policy:") {
+            Some(run) if !run.is_empty() => Ok(Box::new(PolicyExpert::load(Path::new(run), env)?)),
+            _ => bail!("unknown policy '{other}': expected random, heuristic, policy:RUN or actions:FILE"),
+        },
     }
 }
 
@@ -107,15 +122,38 @@ pub fn run(args: Args) -> Result<()> {
         crate::output::check_fresh(out, args.force)?;
     }
     let spec = env.spec().clone();
+    let mut renderer = Renderer::new(&args.render, args.json)?;
     let (trajectories, policy_name) = if let Some(file) = args.policy.strip_prefix("actions:") {
+        if renderer.is_some() {
+            bail!("--render draws random, heuristic and policy:RUN rollouts, not a replayed actions file");
+        }
         let actions = read_actions(Path::new(file), &spec.action_space)?;
         (mimic::eval::replay_actions(&mut *env, &actions, args.seed)?, format!("actions:{file}"))
     } else {
-        let mut policy = build_policy(&args.policy, &args.env, &spec.action_space)?;
+        let mut policy = build_policy(&args.policy, &spec)?;
         let mut rng = mimic::rng::split(args.seed, "policy");
         let name = policy.name();
-        (mimic::eval::rollouts(&mut *env, &mut *policy, args.episodes, args.seed, &mut rng)?, name)
+        // As `mimic::eval::rollouts`: episode k resets with seed + k, one generator throughout.
+        let mut trajectories = Vec::with_capacity(args.episodes);
+        for k in 0..args.episodes {
+            let seed = args.seed.wrapping_add(k as u64);
+            let mut draw = renderer.as_mut().filter(|r| r.draws(k));
+            let t = mimic::eval::rollout_episode_observed(&mut *env, &mut *policy, Some(seed), &mut rng, |env, step| {
+                if let Some(r) = draw.as_deref_mut() {
+                    r.observe(k, Some(seed), env, step);
+                }
+            })?;
+            if let Some(r) = draw {
+                let how = if t.terminated() { "terminated" } else { "truncated" };
+                r.end(t.total_reward(), t.len(), how);
+            }
+            trajectories.push(t);
+        }
+        (trajectories, name)
     };
+    if let Some(r) = renderer {
+        r.finish()?;
+    }
     let stats = mimic::eval::ReturnStats::from_trajectories(&trajectories)
         .context("the rollout produced no episodes (--episodes 0, or an empty actions file)")?;
     let steps: usize = trajectories.iter().map(|t| t.len()).sum();

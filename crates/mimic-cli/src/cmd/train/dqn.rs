@@ -17,12 +17,11 @@ use anyhow::{bail, Context, Result};
 use mimic::algos::dqn::{evaluate_greedy, Dqn, DqnConfig, DqnEvent};
 use mimic::algos::fqi::{self, FqiConfig};
 use mimic::algos::online_q::{online_q_iteration, OnlineQConfig};
-use mimic::approx::nn::{load_net, save_net, OptimizerConfig, QNet};
-use mimic::approx::regressor::Regressor;
+use mimic::approx::nn::{save_net, QNet};
 use mimic::env::Simulator;
 use serde::Serialize;
 
-use crate::output::{mean_std, Csv, RunDir, RunInfo};
+use crate::output::{Csv, RunDir, RunInfo};
 use crate::plot::{write_plot, Chart, Scale, Series};
 
 /// Arguments shared by `train dqn|fqi|online-q`.
@@ -423,32 +422,4 @@ pub fn online_q(args: Args) -> Result<()> {
         },
         args.json,
     )
-}
-
-/// What `mimic eval` reports for a dqn/fqi/online-q run.
-#[derive(Serialize)]
-pub struct QEval {
-    /// Mean greedy return.
-    pub mean_return: f64,
-    /// Population std.
-    pub std_return: f64,
-    /// Episodes.
-    pub episodes: usize,
-}
-
-/// Greedy evaluation of a network file of a run folder: `model.safetensors` (the final network)
-/// or `best.safetensors` (DQN's best periodic evaluation).
-pub fn eval_run(run: &Path, env_id: &str, file: &str, episodes: usize, seed: u64) -> Result<QEval> {
-    let mut env = super::super::make_env(env_id)?;
-    let path = run.join(file);
-    if !path.exists() && file == "best.safetensors" {
-        bail!("{} has no best.safetensors: only DQN runs with periodic evaluation (eval_freq > 0) keep a best network; evaluate the final one with --model final", run.display());
-    }
-    let net = load_net(&path)?;
-    net.check_env(env.spec()).with_context(|| format!("{}", path.display()))?;
-    let loss = net.header.loss.unwrap_or(mimic::approx::nn::Loss::Mse);
-    let q = QNet::new(net.header.encoder.clone(), Regressor::new(net.model, loss, OptimizerConfig::adam(), 1e-3)?)?;
-    let ev = evaluate_greedy(&q, &mut *env, episodes, seed, 0)?;
-    let (m, s) = mean_std(&ev.returns);
-    Ok(QEval { mean_return: m, std_return: s, episodes })
 }

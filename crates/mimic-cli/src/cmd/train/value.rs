@@ -5,17 +5,18 @@
 //! `mimic::algos::common::ControlConfig`), `metrics.csv` (per episode: episode, return, length,
 //! terminated, ε, α), `weights.safetensors` (the approximator's parameters as one f64 tensor `q`,
 //! with the approximator spec, bounds, number of actions, observation space and env in the
-//! metadata, checked on load) and `curve.png`/`curve.svg` (the learning curve). At the end the
+//! metadata, checked on load; the format is `mimic::approx::weights`, which `mimic eval` and
+//! `policy:RUN` load) and `curve.png`/`curve.svg` (the learning curve). At the end the
 //! greedy policy is run once from `reset(seed)`; on a tabular env with a grid layout its path and
 //! its policy are drawn on the map.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use mimic::algos::common::{ControlConfig, EpisodeStats, TrainLog};
 use mimic::algos::{expected_sarsa, q_learning, sarsa};
+use mimic::approx::weights::weights_bytes;
 use mimic::approx::{build_q, BoundsSpec, FeatureSpec, QFunction};
 use mimic::env::tabular::{GridLayout, TabularMdp};
 use mimic::env::{Action, Env, EnvSpec, Space};
@@ -27,11 +28,7 @@ use crate::plot::{write_plot, Chart, Scale, Series};
 /// The presets `--preset` names.
 const PRESETS: &str = "default, cliff-walking, mountain-car-tiles";
 
-/// Name of the weights file in a run folder.
-pub const WEIGHTS_FILE: &str = "weights.safetensors";
-
-/// The `format` entry of the weights' metadata.
-const WEIGHTS_FORMAT: &str = "mimic.qfunction.v1";
+pub use mimic::approx::weights::WEIGHTS_FILE;
 
 /// Which TD control algorithm.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -438,236 +435,9 @@ pub fn render_path(mdp: &TabularMdp, policy: &[usize], path: &[usize]) -> Option
     Some(out)
 }
 
-/// The weights file: the parameters as one f64 tensor `q` with a self-describing header.
-pub fn weights_bytes(
-    q: &dyn QFunction,
-    approx: &FeatureSpec,
-    bounds: Option<&BoundsSpec>,
-    env: &EnvSpec,
-    algo: &str,
-) -> Result<Vec<u8>> {
-    let n_actions = q.n_actions();
-    let params = q.params();
-    let (shape, layout) = match approx {
-        FeatureSpec::Tabular => {
-            (vec![params.len() / n_actions, n_actions], "state-major [n_states, n_actions]")
-        }
-        _ => (vec![n_actions, params.len() / n_actions], "action-major [n_actions, n_features]"),
-    };
-    let data: Vec<u8> = params.iter().flat_map(|x| x.to_le_bytes()).collect();
-    let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F64, shape, &data)?;
-    let meta: HashMap<String, String> = [
-        ("format", WEIGHTS_FORMAT.to_string()),
-        ("approx", approx.to_string()),
-        ("bounds", bounds.map(|b| b.to_string()).unwrap_or_default()),
-        ("n_actions", n_actions.to_string()),
-        ("observation_space", env.observation_space.to_string()),
-        ("env", env.id.clone()),
-        ("algo", algo.to_string()),
-        ("layout", layout.to_string()),
-        ("q", q.name()),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_string(), v))
-    .collect();
-    let raw = safetensors::serialize([("q", view)], Some(meta))?;
-    deterministic_header(&raw)
-}
-
-/// The same safetensors file with its JSON header's keys sorted (safetensors writes the metadata
-/// map in hash order, which differs between processes): same run, same bytes.
-fn deterministic_header(raw: &[u8]) -> Result<Vec<u8>> {
-    use std::collections::BTreeMap;
-    let n = u64::from_le_bytes(raw[..8].try_into().expect("8-byte length")) as usize;
-    let mut header: BTreeMap<String, serde_json::Value> = serde_json::from_slice(&raw[8..8 + n])?;
-    if let Some(m) = header.remove("__metadata__") {
-        let sorted: BTreeMap<String, String> = serde_json::from_value(m)?;
-        header.insert("__metadata__".into(), serde_json::to_value(sorted)?);
-    }
-    let mut h = serde_json::to_vec(&header)?;
-    // The data must start 8-byte aligned; safetensors pads the header with spaces.
-    while h.len() % 8 != 0 {
-        h.push(b' ');
-    }
-    let mut out = Vec::with_capacity(8 + h.len() + raw.len() - 8 - n);
-    out.extend_from_slice(&(h.len() as u64).to_le_bytes());
-    out.extend_from_slice(&h);
-    out.extend_from_slice(&raw[8 + n..]);
-    Ok(out)
-}
-
-/// Read `weights.safetensors` back into a Q function for `env`, checking the metadata (format,
-/// approximator, observation space, number of actions) and the tensor's dtype and shape.
-pub fn load_weights(path: &Path, env: &EnvSpec) -> Result<(Box<dyn QFunction>, FeatureSpec)> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let what = path.display();
-    let st = safetensors::SafeTensors::deserialize(&bytes)
-        .with_context(|| format!("{what} is not a safetensors file"))?;
-    let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)?;
-    let meta = header
-        .metadata()
-        .as_ref()
-        .with_context(|| format!("{what} has no metadata; it was not written by mimic train"))?;
-    let get = |k: &str| meta.get(k).with_context(|| format!("{what}: metadata has no '{k}' entry"));
-    if get("format")? != WEIGHTS_FORMAT {
-        bail!("{what}: format '{}' is not {WEIGHTS_FORMAT}", get("format")?);
-    }
-    let approx: FeatureSpec = get("approx")?.parse().with_context(|| format!("{what}: metadata 'approx'"))?;
-    let bounds: Option<BoundsSpec> = match get("bounds")?.as_str() {
-        "" => None,
-        b => Some(b.parse().with_context(|| format!("{what}: metadata 'bounds'"))?),
-    };
-    let space = get("observation_space")?;
-    if *space != env.observation_space.to_string() {
-        bail!(
-            "{what} was trained on observation space {space}, but {} has {}",
-            env.id,
-            env.observation_space
-        );
-    }
-    let n: usize = get("n_actions")?.parse().with_context(|| format!("{what}: metadata 'n_actions'"))?;
-    if n != n_actions(env)? {
-        bail!("{what} has {n} actions, but {} has {}", env.id, env.action_space);
-    }
-    let mut q = build_q(&approx, &env.observation_space, n, bounds.as_ref())?;
-    let t = st.tensor("q").with_context(|| format!("{what} has no tensor 'q'"))?;
-    let want = q.params().len();
-    if t.dtype() != safetensors::Dtype::F64
-        || t.shape().iter().product::<usize>() != want
-        || t.shape().len() != 2
-    {
-        bail!(
-            "{what}: tensor 'q' is {:?} {:?}, expected F64 with {want} entries for {approx} and {n} actions",
-            t.dtype(),
-            t.shape()
-        );
-    }
-    for (w, b) in q.params_mut().iter_mut().zip(t.data().chunks_exact(8)) {
-        *w = f64::from_le_bytes(b.try_into().expect("8-byte chunk"));
-    }
-    Ok((q, approx))
-}
-
-/// Arguments `mimic eval` passes on.
-pub struct EvalArgs<'a> {
-    /// The run folder.
-    pub run: &'a RunDir,
-    /// Episodes.
-    pub episodes: usize,
-    /// First reset seed (episode k: seed + k).
-    pub seed: u64,
-}
-
-/// What `mimic eval` reports for a value-based run.
-#[derive(Serialize)]
-pub struct EvalReport {
-    algo: String,
-    env: String,
-    approx: String,
-    episodes: usize,
-    seed: u64,
-    mean_return: f64,
-    std_return: f64,
-    min_return: f64,
-    max_return: f64,
-    mean_length: f64,
-    terminated: usize,
-    truncated: usize,
-    capped: usize,
-    policy_map: Option<String>,
-}
-
-/// Evaluate the greedy policy of a value-based run: `episodes` episodes, episode k reset with
-/// `seed + k`.
-pub fn evaluate(info: &RunInfo, args: &EvalArgs) -> Result<EvalReport> {
-    let mut env = super::super::make_env(&info.env)?;
-    let spec = env.spec().clone();
-    let (mut q, approx) = load_weights(&args.run.path(WEIGHTS_FILE), &spec)?;
-    let tabular = env.tabular().cloned();
-    let cap = step_cap(&spec, tabular.as_ref());
-    let (mut returns, mut lengths) = (Vec::with_capacity(args.episodes), Vec::with_capacity(args.episodes));
-    let (mut terminated, mut truncated, mut capped) = (0, 0, 0);
-    for k in 0..args.episodes {
-        let g = greedy_episode(&mut *env, &mut *q, Some(args.seed.wrapping_add(k as u64)), cap, None)?;
-        match g.end {
-            "terminated" => terminated += 1,
-            "truncated" => truncated += 1,
-            _ => capped += 1,
-        }
-        returns.push(g.ret);
-        lengths.push(g.length as f64);
-    }
-    let stats = mimic::eval::ReturnStats::from_returns(&returns, &lengths)
-        .context("--episodes 0: nothing to evaluate")?;
-    let policy_map = match &tabular {
-        Some(mdp) => mdp.render_policy(&greedy_policy(&mut *q, mdp.n_states())?),
-        None => None,
-    };
-    Ok(EvalReport {
-        algo: info.algo.clone(),
-        env: info.env.clone(),
-        approx: approx.to_string(),
-        episodes: stats.episodes,
-        seed: args.seed,
-        mean_return: stats.mean_return,
-        std_return: stats.std_return,
-        min_return: stats.min_return,
-        max_return: stats.max_return,
-        mean_length: stats.mean_length,
-        terminated,
-        truncated,
-        capped,
-        policy_map,
-    })
-}
-
-impl EvalReport {
-    /// The text form.
-    pub fn print(&self) {
-        println!(
-            "{} on {} with {}: greedy policy over {} episodes (seeds {}..): return {:.2} ± {:.2} (min {:.2}, max {:.2}), length {:.1}",
-            self.algo, self.env, self.approx, self.episodes, self.seed, self.mean_return, self.std_return, self.min_return, self.max_return, self.mean_length
-        );
-        println!(
-            "episodes terminated {}, truncated {}, capped {}",
-            self.terminated, self.truncated, self.capped
-        );
-        if let Some(m) = &self.policy_map {
-            println!("greedy policy:\n{m}");
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn weights_round_trip_and_are_checked_on_load() {
-        let env = mimic::envs::make("MountainCar-v0").unwrap();
-        let spec = env.spec().clone();
-        let approx: FeatureSpec = "tiles:4x3x5".parse().unwrap();
-        let mut q = build_q(&approx, &spec.observation_space, 3, None).unwrap();
-        for (i, w) in q.params_mut().iter_mut().enumerate() {
-            *w = i as f64 * 0.25 - 3.0;
-        }
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join(WEIGHTS_FILE);
-        std::fs::write(&p, weights_bytes(&*q, &approx, None, &spec, "sarsa").unwrap()).unwrap();
-        let (back, a) = load_weights(&p, &spec).unwrap();
-        assert_eq!(a, approx);
-        assert_eq!(back.params(), q.params());
-        // The same file for another env is refused with the reason.
-        let cp = mimic::envs::make("CartPole-v1").unwrap();
-        let e = load_weights(&p, cp.spec()).err().unwrap().to_string();
-        assert!(e.contains("observation space") && e.contains("CartPole-v1"), "{e}");
-        // A file without mimic's metadata is refused.
-        let data = vec![0u8; 8];
-        let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F64, vec![1], &data).unwrap();
-        std::fs::write(&p, safetensors::serialize([("q", view)], None).unwrap()).unwrap();
-        let e = load_weights(&p, &spec).err().unwrap().to_string();
-        assert!(e.contains("no metadata"), "{e}");
-    }
 
     #[test]
     fn path_is_drawn_on_the_map() {
