@@ -15,7 +15,8 @@
 //! - `mpc[:cem|mppi]`: sampling model-predictive control on a snapshot, for continuous actions
 //!   ([`mpc`]);
 //! - `policy:RUN`: a trained mimic policy saved in a run folder ([`saved`]): the policy of a BC or
-//!   DAgger run, or greedy `argmax_a Q(s, a)` in the Q-network of a DQN, FQI or online-Q run.
+//!   DAgger run, or greedy `argmax_a Q(s, a)` in the Q-network of a DQN, FQI or online-Q run or in
+//!   the tabular/linear Q function of a sarsa, q-learning or expected-sarsa run.
 //!
 //! Every expert built by [`build_expert`] is wrapped in [`Timed`], which measures the wall-clock
 //! time of each label ([`LabelStats`]): the point of learning from a slow expert is a policy that
@@ -198,7 +199,8 @@ pub enum ExpertSpec {
         /// CEM (default) or MPPI.
         method: MpcMethod,
     },
-    /// A trained policy or Q-network in a run folder (or its `policy.json` / `model.safetensors`).
+    /// A trained policy, Q-network or Q function in a run folder (or its `policy.json` /
+    /// `model.safetensors` / `weights.safetensors`).
     Policy {
         /// The run folder.
         run: PathBuf,
