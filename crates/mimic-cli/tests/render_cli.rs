@@ -62,7 +62,8 @@ fn rollout_render_prints_one_frame_more_than_steps() {
     assert_eq!(serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap(), plain);
     assert_eq!(frames(&String::from_utf8_lossy(&out.stderr), 1).len(), steps + 1);
     // --render-episodes N draws the first N episodes only.
-    let (out, _) = ok(&["rollout", "--env", "MountainCar-v0", "--episodes", "3", "--render", "--render-episodes", "2"]);
+    let (out, _) =
+        ok(&["rollout", "--env", "MountainCar-v0", "--episodes", "3", "--render", "--render-episodes", "2"]);
     assert_eq!(frames(&out, 1).len(), 201);
     assert_eq!(frames(&out, 2).len(), 201);
     assert!(frames(&out, 3).is_empty());
@@ -72,7 +73,14 @@ fn rollout_render_prints_one_frame_more_than_steps() {
     let dir = tempfile::tempdir().unwrap();
     let acts = dir.path().join("a.json");
     std::fs::write(&acts, "[0, 1]").unwrap();
-    let e = err_text(&["rollout", "--env", "CartPole-v1", "--policy", &format!("actions:{}", s(&acts)), "--render"]);
+    let e = err_text(&[
+        "rollout",
+        "--env",
+        "CartPole-v1",
+        "--policy",
+        &format!("actions:{}", s(&acts)),
+        "--render",
+    ]);
     assert!(e.contains("--render") && e.contains("actions"), "{e}");
 }
 
@@ -109,14 +117,34 @@ fn eval_render_for_a_value_run_and_a_dqn_run() {
     let dir = tempfile::tempdir().unwrap();
     let ql = dir.path().join("ql");
     ok_json(&[
-        "train", "q-learning", "--env", "FrozenLake-v1", "--approx", "tabular", "--episodes", "200", "--out", s(&ql),
+        "train",
+        "q-learning",
+        "--env",
+        "FrozenLake-v1",
+        "--approx",
+        "tabular",
+        "--episodes",
+        "200",
+        "--out",
+        s(&ql),
         "--json",
     ]);
     eval_renders_without_changing_numbers(s(&ql));
     let dqn = dir.path().join("dqn");
     ok_json(&[
-        "train", "dqn", "--env", "CartPole-v1", "--seed", "1", "--steps", "300", "--eval-episodes", "1", "--out",
-        s(&dqn), "--json",
+        "train",
+        "dqn",
+        "--env",
+        "CartPole-v1",
+        "--seed",
+        "1",
+        "--steps",
+        "300",
+        "--eval-episodes",
+        "1",
+        "--out",
+        s(&dqn),
+        "--json",
     ]);
     eval_renders_without_changing_numbers(s(&dqn));
 }
@@ -129,32 +157,101 @@ fn a_tabular_run_is_a_policy_for_rollout_collect_and_eval() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("ql");
     ok_json(&[
-        "train", "q-learning", "--env", "CliffWalking-v0", "--episodes", "500", "--seed", "0", "--out", s(&run),
+        "train",
+        "q-learning",
+        "--env",
+        "CliffWalking-v0",
+        "--episodes",
+        "500",
+        "--seed",
+        "0",
+        "--out",
+        s(&run),
         "--json",
     ]);
     let policy = format!("policy:{}", s(&run));
-    let r = ok_json(&["rollout", "--env", "CliffWalking-v0", "--policy", &policy, "--episodes", "3", "--seed", "5", "--json"]);
+    let r = ok_json(&[
+        "rollout",
+        "--env",
+        "CliffWalking-v0",
+        "--policy",
+        &policy,
+        "--episodes",
+        "3",
+        "--seed",
+        "5",
+        "--json",
+    ]);
     assert_eq!(r["mean_return"], -13.0, "{r}");
     assert_eq!(r["steps"], 39, "{r}");
     assert!(r["policy"].as_str().unwrap().contains("weights.safetensors"), "{r}");
     let demos = dir.path().join("demos.parquet");
     let c = ok_json(&[
-        "collect", "--env", "CliffWalking-v0", "--expert", &policy, "--episodes", "3", "--seed", "5", "--out", s(&demos),
+        "collect",
+        "--env",
+        "CliffWalking-v0",
+        "--expert",
+        &policy,
+        "--episodes",
+        "3",
+        "--seed",
+        "5",
+        "--out",
+        s(&demos),
         "--json",
     ]);
-    assert_eq!((&c["mean_return"], &c["steps"]), (&r["mean_return"], &r["steps"]), "collect {c} vs rollout {r}");
+    assert_eq!(
+        (&c["mean_return"], &c["steps"]),
+        (&r["mean_return"], &r["steps"]),
+        "collect {c} vs rollout {r}"
+    );
     assert!(c["expert"].as_str().unwrap().contains("q-learning"), "{c}");
     // eval runs the same loader on the same seeds.
     let e = ok_json(&["eval", "--run", s(&run), "--episodes", "3", "--seed", "5", "--json"]);
     assert_eq!(e["mean_return"], r["mean_return"]);
     assert_eq!(e["mean_length"], r["mean_length"]);
     // Rendering a rollout of it draws the grid.
-    let (out, _) = ok(&["rollout", "--env", "CliffWalking-v0", "--policy", &policy, "--episodes", "1", "--render"]);
+    let (out, _) =
+        ok(&["rollout", "--env", "CliffWalking-v0", "--policy", &policy, "--episodes", "1", "--render"]);
     assert_eq!(frames(&out, 1).len(), 14, "{out}");
     assert!(out.contains("episode 1 (seed 0): return -13 in 13 steps (terminated)"), "{out}");
     // The run is for CliffWalking-v0: another env is a clear error naming both.
     let e = err_text(&["rollout", "--env", "FrozenLake-v1", "--policy", &policy]);
     assert!(e.contains("CliffWalking-v0") && e.contains("FrozenLake-v1"), "{e}");
-    let e = err_text(&["collect", "--env", "CliffWalking-v1", "--expert", &policy, "--out", s(&dir.path().join("x.parquet"))]);
+    let e = err_text(&[
+        "collect",
+        "--env",
+        "CliffWalking-v1",
+        "--expert",
+        &policy,
+        "--out",
+        s(&dir.path().join("x.parquet")),
+    ]);
     assert!(e.contains("trained on CliffWalking-v0, not CliffWalking-v1"), "{e}");
+    // A greedy policy that loops (α = 0: Q stays 0, argmax picks ↑ and stays in the corner) ends
+    // at the step cap, 4 × 48 states, in rollout as in eval (CliffWalking has no time limit).
+    let stuck = dir.path().join("stuck");
+    ok_json(&[
+        "train",
+        "q-learning",
+        "--env",
+        "CliffWalking-v0",
+        "--episodes",
+        "1",
+        "--set",
+        "alpha=const:0",
+        "--out",
+        s(&stuck),
+        "--json",
+    ]);
+    let policy = format!("policy:{}", s(&stuck));
+    let r =
+        ok_json(&["rollout", "--env", "CliffWalking-v0", "--policy", &policy, "--episodes", "2", "--json"]);
+    assert_eq!(
+        (&r["steps"], &r["mean_return"]),
+        (&serde_json::json!(384), &serde_json::json!(-192.0)),
+        "{r}"
+    );
+    let e = ok_json(&["eval", "--run", s(&stuck), "--episodes", "2", "--json"]);
+    assert_eq!((&e["capped"], &e["mean_return"]), (&serde_json::json!(2), &serde_json::json!(-192.0)), "{e}");
 }

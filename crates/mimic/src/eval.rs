@@ -50,17 +50,20 @@ pub fn rollout_episode(
     seed: Option<u64>,
     rng: &mut Rng,
 ) -> Result<Trajectory, EvalError> {
-    rollout_episode_observed(env, policy, seed, rng, |_, _| {})
+    rollout_episode_observed(env, policy, seed, None, rng, |_, _| {})
 }
 
 /// [`rollout_episode`], calling `observe(env, None)` after the reset and
 /// `observe(env, Some((action, step)))` after every step (the action as executed, clipped into a
 /// Box), e.g. to draw each frame with [`Env::render_text`]. The episode is the same as without
-/// an observer.
+/// an observer. With `max_steps = Some(n)` the episode is cut after `n` steps, recorded as
+/// truncated (what a time limit does), for envs without a time limit of their own (CliffWalking)
+/// and policies that may loop; the observer's last step then has both flags false.
 pub fn rollout_episode_observed(
     env: &mut dyn Env,
     policy: &mut dyn Policy,
     seed: Option<u64>,
+    max_steps: Option<usize>,
     rng: &mut Rng,
     mut observe: impl FnMut(&dyn Env, Option<(&Action, &Step)>),
 ) -> Result<Trajectory, EvalError> {
@@ -72,6 +75,7 @@ pub fn rollout_episode_observed(
     env.reset(seed, &mut obs)?;
     builder.start(&obs, seed).map_err(record_err(env))?;
     observe(&*env, None);
+    let mut t = 0;
     loop {
         // a_t ~ π(·|o_t); (r_t, o_{t+1}, terminated, truncated) = env.step(a_t)
         let action = policy.act(&obs, rng);
@@ -82,9 +86,11 @@ pub fn rollout_episode_observed(
             .push(&executed, step.reward, &obs)
             .map_err(record_err(env))?;
         observe(&*env, Some((&executed, &step)));
-        if step.done() {
+        t += 1;
+        let capped = max_steps.is_some_and(|n| t >= n);
+        if step.done() || capped {
             return builder
-                .finish(step.terminated, step.truncated)
+                .finish(step.terminated, step.truncated || (capped && !step.terminated))
                 .map_err(record_err(env));
         }
     }
@@ -226,6 +232,7 @@ mod tests {
             &mut *env,
             &mut policy,
             Some(3),
+            None,
             &mut crate::rng::split(1, "test"),
             |env, step| {
                 frames.push(env.render_text());
@@ -241,5 +248,12 @@ mod tests {
         assert!(frames.iter().all(|f| f.contains("x=")), "{frames:?}");
         assert_eq!(actions.len(), plain.len());
         assert_eq!(ret, plain.rewards().iter().sum::<f64>());
+        // A step cap cuts the same episode short, as a truncation.
+        let n = plain.len() / 2;
+        let cut = rollout_episode_observed(&mut *env, &mut policy, Some(3), Some(n), &mut crate::rng::split(1, "test"), |_, _| {})
+            .unwrap();
+        assert_eq!(cut.len(), n);
+        assert!(cut.truncated() && !cut.terminated());
+        assert_eq!(cut.rewards(), &plain.rewards()[..n]);
     }
 }

@@ -152,7 +152,9 @@ fn episode(
 /// The policy file of a run of kind `algo`, with what saves it (for the error when it is missing).
 fn policy_file(dir: &Path, algo: &str, model: &str) -> Result<Option<PathBuf>> {
     let (file, what) = match algo {
-        a if Method::from_name(a).is_some() => (mimic::approx::weights::WEIGHTS_FILE, "its learned Q function"),
+        a if Method::from_name(a).is_some() => {
+            (mimic::approx::weights::WEIGHTS_FILE, "its learned Q function")
+        }
         "dqn" | "fqi" | "online-q" if model == "best" => {
             let p = dir.join("best.safetensors");
             if !p.is_file() {
@@ -191,7 +193,10 @@ pub fn run(args: Args) -> Result<()> {
     }
     let dqn_family = matches!(algo, "dqn" | "fqi" | "online-q");
     if args.demos.is_some() && !matches!(algo, "bc" | "dagger") {
-        bail!("--demos measures how a BC or DAgger policy fits demonstrations; {} is a {algo} run", args.run.display());
+        bail!(
+            "--demos measures how a BC or DAgger policy fits demonstrations; {} is a {algo} run",
+            args.run.display()
+        );
     }
     let mut env = super::make_env(&info.env)?;
     let spec: EnvSpec = env.spec().clone();
@@ -226,7 +231,8 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(r) = renderer {
         r.finish()?;
     }
-    let stats = mimic::eval::ReturnStats::from_returns(&returns, &lengths).context("no episodes to summarise")?;
+    let stats =
+        mimic::eval::ReturnStats::from_returns(&returns, &lengths).context("no episodes to summarise")?;
     let policy_map = match (&tabular, policy.q_function()) {
         (Some(mdp), Some(q)) => mdp.render_policy(&greedy_policy(q, mdp.n_states())?),
         _ => None,
@@ -279,7 +285,10 @@ pub fn run(args: Args) -> Result<()> {
         report.episodes,
         report.seed
     );
-    println!("episodes terminated {}, truncated {}, capped {}", report.terminated, report.truncated, report.capped);
+    println!(
+        "episodes terminated {}, truncated {}, capped {}",
+        report.terminated, report.truncated, report.capped
+    );
     if let Some(m) = &report.policy_map {
         println!("greedy policy:\n{m}");
     }

@@ -133,18 +133,26 @@ pub fn run(args: Args) -> Result<()> {
         let mut policy = build_policy(&args.policy, &spec)?;
         let mut rng = mimic::rng::split(args.seed, "policy");
         let name = policy.name();
-        // As `mimic::eval::rollouts`: episode k resets with seed + k, one generator throughout.
+        // As `mimic::eval::rollouts`: episode k resets with seed + k, one generator throughout. An
+        // env without a time limit (CliffWalking) gets the step cap of greedy evaluation for a
+        // saved policy, which is deterministic and may loop forever; it ends as truncated.
+        let cap = (args.policy.starts_with("policy:") && spec.max_episode_steps.is_none())
+            .then(|| super::train::value::step_cap(&spec, env.tabular()));
         let mut trajectories = Vec::with_capacity(args.episodes);
         for k in 0..args.episodes {
             let seed = args.seed.wrapping_add(k as u64);
             let mut draw = renderer.as_mut().filter(|r| r.draws(k));
-            let t = mimic::eval::rollout_episode_observed(&mut *env, &mut *policy, Some(seed), &mut rng, |env, step| {
+            let t = mimic::eval::rollout_episode_observed(&mut *env, &mut *policy, Some(seed), cap, &mut rng, |env, step| {
                 if let Some(r) = draw.as_deref_mut() {
                     r.observe(k, Some(seed), env, step);
                 }
             })?;
             if let Some(r) = draw {
-                let how = if t.terminated() { "terminated" } else { "truncated" };
+                let how = match (t.terminated(), cap) {
+                    (true, _) => "terminated",
+                    (false, Some(n)) if t.len() == n => "capped",
+                    _ => "truncated",
+                };
                 r.end(t.total_reward(), t.len(), how);
             }
             trajectories.push(t);

@@ -87,12 +87,15 @@ pub fn weights_bytes(
     let n_actions = q.n_actions();
     let params = q.params();
     let (shape, layout) = match approx {
-        FeatureSpec::Tabular => (vec![params.len() / n_actions, n_actions], "state-major [n_states, n_actions]"),
+        FeatureSpec::Tabular => {
+            (vec![params.len() / n_actions, n_actions], "state-major [n_states, n_actions]")
+        }
         _ => (vec![n_actions, params.len() / n_actions], "action-major [n_actions, n_features]"),
     };
     let data: Vec<u8> = params.iter().flat_map(|x| x.to_le_bytes()).collect();
     let write = |e: &dyn std::fmt::Display| WeightsError::Write(e.to_string());
-    let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F64, shape, &data).map_err(|e| write(&e))?;
+    let view =
+        safetensors::tensor::TensorView::new(safetensors::Dtype::F64, shape, &data).map_err(|e| write(&e))?;
     let meta: HashMap<String, String> = [
         ("format", WEIGHTS_FORMAT.to_string()),
         ("approx", approx.to_string()),
@@ -114,7 +117,8 @@ pub fn weights_bytes(
 /// The same safetensors file with its JSON header's keys sorted (safetensors writes the metadata
 /// map in hash order, which differs between processes): same run, same bytes.
 fn deterministic_header(raw: &[u8]) -> Result<Vec<u8>, serde_json::Error> {
-    let n = u64::from_le_bytes(raw[..8].try_into().expect("safetensors output starts with an 8-byte length")) as usize;
+    let n = u64::from_le_bytes(raw[..8].try_into().expect("safetensors output starts with an 8-byte length"))
+        as usize;
     let mut header: BTreeMap<String, serde_json::Value> = serde_json::from_slice(&raw[8..8 + n])?;
     if let Some(m) = header.remove("__metadata__") {
         let sorted: BTreeMap<String, String> = serde_json::from_value(m)?;
@@ -154,7 +158,8 @@ pub fn load_weights(path: &Path, env: &EnvSpec) -> Result<SavedQ, WeightsError> 
 /// actions) and the tensor's dtype and shape.
 pub fn load_weights_bytes(bytes: &[u8], what: &str, env: &EnvSpec) -> Result<SavedQ, WeightsError> {
     let bad = |why: String| WeightsError::Invalid { path: what.to_string(), why };
-    let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| bad(format!("not a safetensors file ({e})")))?;
+    let st = safetensors::SafeTensors::deserialize(bytes)
+        .map_err(|e| bad(format!("not a safetensors file ({e})")))?;
     let (_, header) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| bad(e.to_string()))?;
     let meta = header
         .metadata()
@@ -194,10 +199,14 @@ pub fn load_weights_bytes(bytes: &[u8], what: &str, env: &EnvSpec) -> Result<Sav
     if n != env_n {
         return Err(bad(format!("{n} actions, but {} has {}", env.id, env.action_space)));
     }
-    let mut q = build_q(&approx, &env.observation_space, n, bounds.as_ref()).map_err(|e| bad(e.to_string()))?;
+    let mut q =
+        build_q(&approx, &env.observation_space, n, bounds.as_ref()).map_err(|e| bad(e.to_string()))?;
     let t = st.tensor("q").map_err(|_| bad("no tensor 'q'".into()))?;
     let want = q.params().len();
-    if t.dtype() != safetensors::Dtype::F64 || t.shape().iter().product::<usize>() != want || t.shape().len() != 2 {
+    if t.dtype() != safetensors::Dtype::F64
+        || t.shape().iter().product::<usize>() != want
+        || t.shape().len() != 2
+    {
         return Err(bad(format!(
             "tensor 'q' is {:?} {:?}, expected F64 with {want} entries for {approx} and {n} actions",
             t.dtype(),

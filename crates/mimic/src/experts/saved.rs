@@ -54,11 +54,7 @@ enum Acting {
         q: Vec<f32>,
     },
     /// Greedy in a tabular or linear Q function: `argmax_a q̂(s, a)`.
-    Value {
-        q: Box<dyn QFunction>,
-        approx: FeatureSpec,
-        algorithm: Option<String>,
-    },
+    Value { q: Box<dyn QFunction>, approx: FeatureSpec, algorithm: Option<String> },
 }
 
 /// A saved policy (BC, DAgger), Q-network (DQN, FQI, online-Q) or tabular/linear Q function
@@ -73,7 +69,11 @@ impl PolicyExpert {
     /// `spec` (see the module docs for the files looked for).
     pub fn load(run: &Path, spec: &EnvSpec) -> Result<Self, ExpertError> {
         let file = if run.is_dir() {
-            match [POLICY_FILE, Q_NETWORK_FILE, VALUE_WEIGHTS_FILE].map(|f| run.join(f)).into_iter().find(|p| p.is_file()) {
+            match [POLICY_FILE, Q_NETWORK_FILE, VALUE_WEIGHTS_FILE]
+                .map(|f| run.join(f))
+                .into_iter()
+                .find(|p| p.is_file())
+            {
                 Some(file) => file,
                 None => {
                     let why = format!(
@@ -92,10 +92,11 @@ impl PolicyExpert {
         let mut expert = if is_safetensors {
             let bytes = std::fs::read(&file).map_err(|e| err(e.to_string()))?;
             if is_weights_file(&bytes) {
-                let saved = load_weights_bytes(&bytes, &file.display().to_string(), spec).map_err(|e| match e {
-                    crate::approx::weights::WeightsError::Invalid { why, .. } => err(why),
-                    other => err(other.to_string()),
-                })?;
+                let saved =
+                    load_weights_bytes(&bytes, &file.display().to_string(), spec).map_err(|e| match e {
+                        crate::approx::weights::WeightsError::Invalid { why, .. } => err(why),
+                        other => err(other.to_string()),
+                    })?;
                 Ok(Self::value(saved))
             } else {
                 let net = load_net_bytes(&bytes).map_err(|e| err(error_chain(&e)))?;
@@ -378,7 +379,10 @@ mod tests {
         let env = crate::envs::make("FrozenLake-v1").unwrap();
         let mut expert = PolicyExpert::load(dir.path(), env.spec()).unwrap();
         let name = Expert::name(&expert);
-        assert!(name.contains(VALUE_WEIGHTS_FILE) && name.contains("q-learning") && name.contains("tabular"), "{name}");
+        assert!(
+            name.contains(VALUE_WEIGHTS_FILE) && name.contains("q-learning") && name.contains("tabular"),
+            "{name}"
+        );
         assert_eq!(expert.approx(), Some(&FeatureSpec::Tabular));
         let mut rng = crate::rng::split(0, "test");
         for s in 0..16 {
@@ -398,7 +402,9 @@ mod tests {
         let other = crate::envs::make("FrozenLakeNotSlippery-v1").unwrap();
         let e = PolicyExpert::load(dir.path(), other.spec()).err().unwrap().to_string();
         assert!(
-            e.contains("FrozenLake-v1") && e.contains("FrozenLakeNotSlippery-v1") && e.contains(VALUE_WEIGHTS_FILE),
+            e.contains("FrozenLake-v1")
+                && e.contains("FrozenLakeNotSlippery-v1")
+                && e.contains(VALUE_WEIGHTS_FILE),
             "{e}"
         );
         let taxi = crate::envs::make("CliffWalking-v0").unwrap();
