@@ -20,6 +20,20 @@ use crate::env::{Action, Env, EnvError, Step};
 use crate::policy::Policy;
 use crate::rng::Rng;
 
+/// How many steps an episode may take when a learned or saved policy acts: the env's time limit,
+/// else (an env without one, e.g. CliffWalking) 4 × the number of states for a tabular env (a
+/// deterministic policy that has not reached a terminal state by then loops), else 10,000.
+///
+/// ```
+/// let env = mimic::envs::make("CliffWalking-v0").unwrap();
+/// assert_eq!(mimic::eval::episode_step_cap(env.spec(), env.tabular()), 4 * 48);
+/// let env = mimic::envs::make("CartPole-v1").unwrap();
+/// assert_eq!(mimic::eval::episode_step_cap(env.spec(), env.tabular()), 500);
+/// ```
+pub fn episode_step_cap(spec: &crate::env::EnvSpec, mdp: Option<&crate::env::tabular::TabularMdp>) -> usize {
+    spec.max_episode_steps.unwrap_or_else(|| mdp.map(|m| 4 * m.n_states()).unwrap_or(10_000))
+}
+
 /// Why a rollout failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum EvalError {

@@ -463,3 +463,28 @@ fn policy_classes_have_the_expected_names_and_spaces() {
     assert_eq!(p.name(), "learned:mlp[8]");
     assert_eq!(p.params().len(), 4 * 8 + 8 + 8 * 2 + 2);
 }
+
+#[test]
+fn rollouts_on_an_env_without_a_time_limit_stop_at_the_step_cap() {
+    // CliffWalking-v0 has no time limit, and an untrained learner's greedy actions usually loop
+    // (walking into a wall or the cliff, which sends it back to the start without ending the
+    // episode). β = 0 lets that learner act in round 1: each rollout and evaluation episode must
+    // end by termination or at the cap of 4 × 48 states, never hang.
+    let mut env = make("CliffWalking-v0").unwrap();
+    let mut expert = build_expert(&ExpertSpec::Optimal, &*env).unwrap();
+    let cfg = DaggerConfig {
+        rounds: 1,
+        beta: BetaSchedule::Constant { beta: 0.0 },
+        min_episodes: 2,
+        min_steps: 0,
+        eval_episodes: 2,
+        bc: BcConfig { epochs: 1, ..BcConfig::linear() },
+        ..DaggerConfig::default()
+    };
+    let out = dagger::train(cfg, &mut *env, &mut *expert, None, &mut split(4, "cap"), |_, _| {}).unwrap();
+    let r = &out.reports[0];
+    assert_eq!(r.episodes, 2);
+    assert!(r.new_labels <= 2 * 4 * 48, "{r:?}");
+    let (_, returns) = dagger::collect_demos(&mut *env, &mut *expert, 1, 0, None, &mut split(0, "x")).unwrap();
+    assert_eq!(returns, vec![-13.0], "the optimal expert walks the 13-step cliff path");
+}

@@ -505,6 +505,9 @@ impl DaggerTrainer {
         let mut obs = vec![0.0f32; self.spec.observation_space.flat_dim()];
         let (mut episodes, mut steps, mut expert_acts, mut budget_hit) = (0usize, 0usize, 0usize, false);
         let mut returns = Vec::new();
+        // Episodes end at the env's time limit; on an env without one, at a step cap (a learner
+        // that loops must not stall the round).
+        let cap = crate::eval::episode_step_cap(&self.spec, env.tabular());
         'rollouts: while episodes < self.cfg.min_episodes || steps < self.cfg.min_steps {
             let seed: u64 = self.streams.env.random();
             env.reset(Some(seed), &mut obs)?;
@@ -536,7 +539,7 @@ impl DaggerTrainer {
                 steps += 1;
                 ep_steps += 1;
                 ret += step.reward;
-                if step.done() {
+                if step.done() || ep_steps >= cap {
                     break;
                 }
             }
@@ -855,11 +858,12 @@ pub fn evaluate(
     let mut rng = split(seed, "evaluate");
     let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
     let mut out = Vec::with_capacity(episodes);
+    let cap = crate::eval::episode_step_cap(env.spec(), env.tabular());
     for k in 0..episodes {
         env.reset(Some(seed.wrapping_add(k as u64)), &mut obs)?;
         policy.reset();
         let mut ret = 0.0;
-        loop {
+        for _ in 0..cap {
             let a = policy.act(&obs, &mut rng);
             let s = env.step(&a, &mut obs)?;
             ret += s.reward;
@@ -886,11 +890,12 @@ pub fn collect_demos(
     let mut demos = Demos::for_spec(env.spec());
     let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
     let mut returns = Vec::new();
+    let cap = crate::eval::episode_step_cap(env.spec(), env.tabular());
     'episodes: for k in 0..episodes {
         env.reset(Some(seed.wrapping_add(k as u64)), &mut obs)?;
         expert.reset();
         let mut ret = 0.0;
-        loop {
+        for _ in 0..cap {
             if max_labels.is_some_and(|m| demos.len() >= m) {
                 break 'episodes;
             }
@@ -925,17 +930,20 @@ pub fn collect_dataset(
     let mut builder = TrajectoryBuilder::new(&spec.observation_space, &spec.action_space);
     let mut obs = vec![0.0f32; spec.observation_space.flat_dim()];
     let mut trajectories = Vec::with_capacity(episodes);
+    let cap = crate::eval::episode_step_cap(&spec, env.tabular());
     for k in 0..episodes {
         let s = seed.wrapping_add(k as u64);
         env.reset(Some(s), &mut obs)?;
         expert.reset();
         builder.start(&obs, Some(s)).map_err(|e| data_err(&e))?;
-        loop {
+        for t in 1..=cap {
             let a = expert.label(&*env, &obs, rng)?;
             let step = env.step(&a, &mut obs)?;
             builder.push(&a, step.reward, &obs).map_err(|e| data_err(&e))?;
-            if step.done() {
-                trajectories.push(builder.finish(step.terminated, step.truncated).map_err(|e| data_err(&e))?);
+            // At the step cap (envs without a time limit) the episode is recorded as truncated.
+            if step.done() || t == cap {
+                let truncated = step.truncated || !step.terminated;
+                trajectories.push(builder.finish(step.terminated, truncated).map_err(|e| data_err(&e))?);
                 break;
             }
         }

@@ -360,7 +360,7 @@ fn plot_curve(stem: &Path, title: &str, returns: &[f64]) -> Result<()> {
 /// CliffWalking) 4 × the number of states for a tabular env (a greedy policy that does not reach
 /// a terminal state by then loops), else 10000.
 pub fn step_cap(spec: &EnvSpec, mdp: Option<&TabularMdp>) -> usize {
-    spec.max_episode_steps.unwrap_or_else(|| mdp.map(|m| 4 * m.n_states()).unwrap_or(10_000))
+    mimic::eval::episode_step_cap(spec, mdp)
 }
 
 /// One greedy episode.
