@@ -46,6 +46,8 @@ enum Command {
 }
 
 fn main() {
+    // Training allocates and frees large tensors every step: keep freed memory (glibc).
+    mimic::approx::nn::keep_freed_memory();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Envs(a) => cmd::envs::run(a),

@@ -3,7 +3,10 @@
 //!
 //! `cargo bench -p mimic --bench nn`. Throughput is reported in FLOP (2 per multiply-add; the
 //! gradient step counts the target-network forward, the online forward and backward ≈ 2× forward),
-//! so criterion's "elem/s" is FLOP/s, to compare with one core's peak (~32 GFLOP/s, PEERS.md).
+//! so criterion's "elem/s" is FLOP/s. Compare it with what the same matrix library reaches on one
+//! large product on this core (`RAYON_NUM_THREADS=1 cargo run --release -p mimic --example
+//! dqn_results -- --speed` prints both: 84.5 GFLOP/s for 1024³ on the development machine's AMD
+//! EPYC core, where the 256-wide DQN step reached 45.8 GFLOP/s, 54%).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use mimic::approx::nn::{Activation, Loss, Mlp, MlpSpec, Model, ObsEncoder, OptimizerConfig, QNet, QNetwork};

@@ -133,6 +133,7 @@ fn speed() -> Result<(), Box<dyn std::error::Error>> {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    mimic::approx::nn::keep_freed_memory();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut envs = Vec::new();
     let mut seeds: Vec<u64> = (0..5).collect();

@@ -51,10 +51,7 @@ pub enum EvalError {
 }
 
 fn record_err(env: &dyn Env) -> impl Fn(TrajectoryError) -> EvalError + '_ {
-    move |source| EvalError::Record {
-        env: env.spec().id.clone(),
-        source,
-    }
+    move |source| EvalError::Record { env: env.spec().id.clone(), source }
 }
 
 /// Run one episode of `policy` in `env`, reset with `seed`, until `terminated` or `truncated`.
@@ -96,9 +93,7 @@ pub fn rollout_episode_observed(
         let step = env.step(&action, &mut obs)?;
         // Record the action as executed (clipped into a Box, as Pendulum does).
         let executed = space.clip(&action);
-        builder
-            .push(&executed, step.reward, &obs)
-            .map_err(record_err(env))?;
+        builder.push(&executed, step.reward, &obs).map_err(record_err(env))?;
         observe(&*env, Some((&executed, &step)));
         t += 1;
         let capped = max_steps.is_some_and(|n| t >= n);
@@ -141,31 +136,21 @@ pub fn replay_actions(
     for action in actions {
         if !in_episode {
             env.reset(Some(next_seed), &mut obs)?;
-            builder
-                .start(&obs, Some(next_seed))
-                .map_err(record_err(env))?;
+            builder.start(&obs, Some(next_seed)).map_err(record_err(env))?;
             next_seed = next_seed.wrapping_add(1);
             in_episode = true;
         }
         let step = env.step(action, &mut obs)?;
         // Record the action as executed (clipped into a Box, as Pendulum does).
-        builder
-            .push(&space.clip(action), step.reward, &obs)
-            .map_err(record_err(env))?;
+        builder.push(&space.clip(action), step.reward, &obs).map_err(record_err(env))?;
         if step.done() {
-            out.push(
-                builder
-                    .finish(step.terminated, step.truncated)
-                    .map_err(record_err(env))?,
-            );
+            out.push(builder.finish(step.terminated, step.truncated).map_err(record_err(env))?);
             in_episode = false;
         }
     }
     if actions.is_empty() {
         env.reset(Some(next_seed), &mut obs)?;
-        builder
-            .start(&obs, Some(next_seed))
-            .map_err(record_err(env))?;
+        builder.start(&obs, Some(next_seed)).map_err(record_err(env))?;
         in_episode = true;
     }
     if in_episode {
@@ -240,7 +225,8 @@ mod tests {
         let mut env = crate::envs::make("CartPole-v1").unwrap();
         let space = env.spec().action_space.clone();
         let mut policy = RandomPolicy::new(space);
-        let plain = rollout_episode(&mut *env, &mut policy, Some(3), &mut crate::rng::split(1, "test")).unwrap();
+        let plain =
+            rollout_episode(&mut *env, &mut policy, Some(3), &mut crate::rng::split(1, "test")).unwrap();
         let (mut frames, mut actions, mut ret) = (Vec::new(), Vec::new(), 0.0);
         let observed = rollout_episode_observed(
             &mut *env,
@@ -264,8 +250,15 @@ mod tests {
         assert_eq!(ret, plain.rewards().iter().sum::<f64>());
         // A step cap cuts the same episode short, as a truncation.
         let n = plain.len() / 2;
-        let cut = rollout_episode_observed(&mut *env, &mut policy, Some(3), Some(n), &mut crate::rng::split(1, "test"), |_, _| {})
-            .unwrap();
+        let cut = rollout_episode_observed(
+            &mut *env,
+            &mut policy,
+            Some(3),
+            Some(n),
+            &mut crate::rng::split(1, "test"),
+            |_, _| {},
+        )
+        .unwrap();
         assert_eq!(cut.len(), n);
         assert!(cut.truncated() && !cut.terminated());
         assert_eq!(cut.rewards(), &plain.rewards()[..n]);

@@ -485,6 +485,7 @@ fn rollouts_on_an_env_without_a_time_limit_stop_at_the_step_cap() {
     let r = &out.reports[0];
     assert_eq!(r.episodes, 2);
     assert!(r.new_labels <= 2 * 4 * 48, "{r:?}");
-    let (_, returns) = dagger::collect_demos(&mut *env, &mut *expert, 1, 0, None, &mut split(0, "x")).unwrap();
+    let (_, returns) =
+        dagger::collect_demos(&mut *env, &mut *expert, 1, 0, None, &mut split(0, "x")).unwrap();
     assert_eq!(returns, vec![-13.0], "the optimal expert walks the 13-step cliff path");
 }

@@ -747,8 +747,9 @@ impl LearnedPolicy {
         header.params = Vec::new();
         let desc = serde_json::to_string(&header).map_err(|e| PolicyError::Load(e.to_string()))?;
         let bytes: Vec<u8> = self.params.iter().flat_map(|p| p.to_le_bytes()).collect();
-        let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![self.params.len()], &bytes)
-            .map_err(|e| PolicyError::Load(e.to_string()))?;
+        let view =
+            safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![self.params.len()], &bytes)
+                .map_err(|e| PolicyError::Load(e.to_string()))?;
         let meta = std::collections::HashMap::from([
             (SAFETENSORS_KEY.to_string(), desc),
             ("mimic_version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
@@ -1058,4 +1059,3 @@ mod tests {
         assert!(LearnedPolicy::from_json("{}").is_err());
     }
 }
-

@@ -178,7 +178,7 @@ impl<M: Model> Regressor<M> {
         }
         let grad_norm = match self.max_grad_norm {
             Some(m) => clip_grad_norm(&mut self.grad, m),
-            None => self.grad.iter().map(|&g| (g as f64).powi(2)).sum::<f64>().sqrt() as f32,
+            None => crate::approx::nn::grad_norm(&self.grad),
         };
         if !grad_norm.is_finite() {
             return Err(NnError::NonFinite { loss: grad_norm });

@@ -172,6 +172,40 @@ impl Mlp {
         Ok(())
     }
 
+    /// The single-observation forward pass; [`Model::predict_one`] runs it with AVX2 where the CPU
+    /// has it (the same operations in the same order, so the same result, twice as wide).
+    #[inline(always)]
+    fn predict_one_generic(&self, x: &[f32], out: &mut [f32]) {
+        // Plain loop: h_j = b_j + Σ_i x_i W_ij (i outer, j inner: contiguous, vectorises).
+        let mut cur: SmallVec<[f32; 512]> = SmallVec::from_slice(x);
+        let mut next: SmallVec<[f32; 512]> = SmallVec::new();
+        let last = self.layers.len() - 1;
+        for (k, l) in self.layers.iter().enumerate() {
+            next.clear();
+            next.extend_from_slice(&self.params[l.b..l.b + l.d_out]);
+            for (i, &xi) in cur.iter().enumerate() {
+                if xi == 0.0 {
+                    continue;
+                }
+                let row = &self.params[l.w + i * l.d_out..l.w + (i + 1) * l.d_out];
+                for (h, &w) in next.iter_mut().zip(row) {
+                    *h += xi * w;
+                }
+            }
+            if k < last {
+                next.iter_mut().for_each(|h| *h = self.spec.activation.host(*h));
+            }
+            std::mem::swap(&mut cur, &mut next);
+        }
+        out.copy_from_slice(&cur);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn predict_one_avx2(&self, x: &[f32], out: &mut [f32]) {
+        self.predict_one_generic(x, out)
+    }
+
     fn upload(&self, dev: &burn::tensor::Device, grad: bool) -> Vec<(Tensor<2>, Tensor<2>)> {
         self.layers
             .iter()
@@ -246,28 +280,13 @@ impl Model for Mlp {
         Ok(())
     }
     fn predict_one(&self, x: &[f32], out: &mut [f32]) {
-        // Plain loop: h_j = b_j + Σ_i x_i W_ij (i outer, j inner: contiguous, vectorises).
-        let mut cur: SmallVec<[f32; 512]> = SmallVec::from_slice(x);
-        let mut next: SmallVec<[f32; 512]> = SmallVec::new();
-        let last = self.layers.len() - 1;
-        for (k, l) in self.layers.iter().enumerate() {
-            next.clear();
-            next.extend_from_slice(&self.params[l.b..l.b + l.d_out]);
-            for (i, &xi) in cur.iter().enumerate() {
-                if xi == 0.0 {
-                    continue;
-                }
-                let row = &self.params[l.w + i * l.d_out..l.w + (i + 1) * l.d_out];
-                for (h, &w) in next.iter_mut().zip(row) {
-                    *h += xi * w;
-                }
-            }
-            if k < last {
-                next.iter_mut().for_each(|h| *h = self.spec.activation.host(*h));
-            }
-            std::mem::swap(&mut cur, &mut next);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { self.predict_one_avx2(x, out) };
+            return;
         }
-        out.copy_from_slice(&cur);
+        self.predict_one_generic(x, out)
     }
     fn loss_grad(
         &self,

@@ -14,12 +14,15 @@
 //!   stays in this folder. [`QNet`] and [`PolicyNet`] implement them on any [`Model`].
 //! - [`save_net`] / [`load_net`]: safetensors files with a JSON header (architecture, observation and
 //!   action spaces, env id, mimic version) so that a file is self-describing.
+//! - [`keep_freed_memory`]: an opt-in glibc allocator setting for programs that train networks
+//!   (the backend's per-step tensors otherwise fault fresh pages in on every step).
 //!
 //! The host copy of the parameters is the single source of truth: a training step uploads it to the
 //! backend, runs forward and backward there, reads the gradient back and updates the host copy. That
 //! keeps single-observation action selection a plain loop over the weights (no framework call: a
 //! few µs), makes optimizer state trivially serializable, and keeps runs bit-identical for a seed.
 
+mod alloc;
 pub(crate) mod io;
 mod linear;
 mod loss;
@@ -27,13 +30,14 @@ mod mlp;
 mod nets;
 mod optim;
 
+pub use alloc::keep_freed_memory;
 pub use io::{load_net, load_net_bytes, net_to_bytes, save_net, AnyModel, LoadedNet, NetHeader, NetKind};
 pub use linear::LinearModel;
 pub use loss::{Loss, Targets};
 pub use mlp::{Activation, ComputeDevice, Mlp, MlpSpec};
 pub(crate) use nets::argmax;
 pub use nets::{ObsEncoder, PolicyNet, PolicyNetwork, QNet, QNetwork};
-pub use optim::{clip_grad_norm, Optimizer, OptimizerConfig, OptimizerState};
+pub use optim::{clip_grad_norm, grad_norm, Optimizer, OptimizerConfig, OptimizerState};
 
 use serde::{Deserialize, Serialize};
 

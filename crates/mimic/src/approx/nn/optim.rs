@@ -228,19 +228,21 @@ impl Optimizer {
                 let bc1 = 1.0 - beta1.powi(t);
                 let bc2_sqrt = (1.0 - beta2.powi(t)).sqrt();
                 let step_size = lr / bc1;
-                for (((p, &g0), m), v) in params.iter_mut().zip(grad).zip(s.m.iter_mut()).zip(s.v.iter_mut())
-                {
-                    let g = if decoupled {
-                        *p *= 1.0 - lr * weight_decay;
-                        g0
+                let k = AdamStep {
+                    beta1,
+                    beta2,
+                    eps,
+                    bc2_sqrt,
+                    step_size,
+                    decay: if decoupled {
+                        Decay::Decoupled(1.0 - lr * weight_decay)
+                    } else if weight_decay != 0.0 {
+                        Decay::L2(weight_decay)
                     } else {
-                        g0 + weight_decay * *p
-                    };
-                    *m = beta1 * *m + (1.0 - beta1) * g;
-                    *v = beta2 * *v + (1.0 - beta2) * g * g;
-                    let denom = v.sqrt() / bc2_sqrt + eps;
-                    *p -= step_size * *m / denom;
-                }
+                        Decay::None
+                    },
+                };
+                k.apply(params, grad, &mut s.m, &mut s.v);
             }
             OptimizerConfig::RmsProp { alpha, eps, momentum, centered, weight_decay } => {
                 for i in 0..params.len() {
@@ -274,7 +276,7 @@ impl Optimizer {
 /// assert!((g[0] - 0.6).abs() < 1e-6 && (g[1] - 0.8).abs() < 1e-6);
 /// ```
 pub fn clip_grad_norm(grad: &mut [f32], max_norm: f32) -> f32 {
-    let norm = grad.iter().map(|&g| (g as f64) * (g as f64)).sum::<f64>().sqrt() as f32;
+    let norm = grad_norm(grad);
     let coef = max_norm / (norm + 1e-6);
     if coef < 1.0 {
         grad.iter_mut().for_each(|g| *g *= coef);
@@ -282,9 +284,116 @@ pub fn clip_grad_norm(grad: &mut [f32], max_norm: f32) -> f32 {
     norm
 }
 
+/// How Adam's weight decay enters: not at all, as L2 in the gradient (Adam), or decoupled (AdamW,
+/// `p ← p · keep` first).
+#[derive(Clone, Copy)]
+enum Decay {
+    None,
+    L2(f32),
+    Decoupled(f32),
+}
+
+/// One Adam update's constants.
+#[derive(Clone, Copy)]
+struct AdamStep {
+    beta1: f32,
+    beta2: f32,
+    eps: f32,
+    bc2_sqrt: f32,
+    step_size: f32,
+    decay: Decay,
+}
+
+impl AdamStep {
+    /// `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`, `p ← p − step · m / (√v / √bc2 + ε)` over all
+    /// parameters. The loop runs with AVX2 where the CPU has it (chosen at run time): the same
+    /// IEEE operations element by element, so the result is identical, twice as wide as the
+    /// baseline SSE2 build (the update was a sixth of a DQN step with 4-256-256-2 networks).
+    fn apply(self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { self.apply_avx2(p, g, m, v) };
+            return;
+        }
+        self.apply_generic(p, g, m, v)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn apply_avx2(self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        self.apply_generic(p, g, m, v)
+    }
+
+    /// Branch-free loops (one per kind of decay) so that each one vectorises.
+    #[inline(always)]
+    fn apply_generic(self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        let AdamStep { beta1, beta2, eps, bc2_sqrt, step_size, decay } = self;
+        let update = |p: &mut f32, g: f32, m: &mut f32, v: &mut f32| {
+            *m = beta1 * *m + (1.0 - beta1) * g;
+            *v = beta2 * *v + (1.0 - beta2) * g * g;
+            let denom = v.sqrt() / bc2_sqrt + eps;
+            *p -= step_size * *m / denom;
+        };
+        let it = p.iter_mut().zip(g).zip(m.iter_mut().zip(v.iter_mut()));
+        match decay {
+            Decay::None => {
+                for ((p, &g), (m, v)) in it {
+                    update(p, g, m, v);
+                }
+            }
+            Decay::L2(wd) => {
+                for ((p, &g), (m, v)) in it {
+                    let g = g + wd * *p;
+                    update(p, g, m, v);
+                }
+            }
+            Decay::Decoupled(keep) => {
+                for ((p, &g), (m, v)) in it {
+                    *p *= keep;
+                    update(p, g, m, v);
+                }
+            }
+        }
+    }
+}
+
+/// The L2 norm of `grad`, summed in f64 with eight partial sums (so that the sum vectorises; a
+/// single running sum cannot be reordered).
+pub fn grad_norm(grad: &[f32]) -> f32 {
+    let chunks = grad.chunks_exact(8);
+    let mut tail = 0.0f64;
+    for &g in chunks.remainder() {
+        tail += (g as f64) * (g as f64);
+    }
+    let mut acc = [0.0f64; 8];
+    for c in chunks {
+        for j in 0..8 {
+            acc[j] += (c[j] as f64) * (c[j] as f64);
+        }
+    }
+    (acc.iter().sum::<f64>() + tail).sqrt() as f32
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The run-time choice of loop width (AVX2 or baseline) changes nothing: same bits.
+    #[test]
+    fn adam_update_is_the_same_with_and_without_avx2() {
+        let n = 1003;
+        let g: Vec<f32> = (0..n).map(|i| ((i * 37 % 101) as f32 - 50.0) * 1e-2).collect();
+        for decay in [Decay::None, Decay::L2(1e-2), Decay::Decoupled(0.999)] {
+            let k = AdamStep { beta1: 0.9, beta2: 0.999, eps: 1e-8, bc2_sqrt: 0.3, step_size: 1e-3, decay };
+            let (mut p1, mut m1, mut v1) = (vec![0.5f32; n], vec![0.1f32; n], vec![0.2f32; n]);
+            let (mut p2, mut m2, mut v2) = (p1.clone(), m1.clone(), v1.clone());
+            k.apply(&mut p1, &g, &mut m1, &mut v1);
+            k.apply_generic(&mut p2, &g, &mut m2, &mut v2);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!((bits(&p1), bits(&m1), bits(&v1)), (bits(&p2), bits(&m2), bits(&v2)));
+        }
+    }
 
     /// Golden numbers: `torch.optim.Adam([p], lr=0.1)` on p = [1.0, -2.0] with gradients
     /// [0.5, -1.0] then [0.2, 0.3]. Adam's first step moves each coordinate by lr·sign(g) (up to ε):
