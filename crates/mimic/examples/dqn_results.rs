@@ -11,7 +11,7 @@
 //! 1024×1024 product on this core: the practical peak that bounds any speed-up from arithmetic.
 //! Run it with `RAYON_NUM_THREADS=1` for one core.
 //!
-//! Each run evaluates greedily every `eval_freq` steps (the preset's: 10,000 steps, 20 episodes)
+//! Each run evaluates greedily every `eval_freq` steps (the preset's: 2,500 steps for CartPole, 10,000 otherwise; 20 episodes)
 //! and keeps the best network, as SB3's `EvalCallback` keeps `best_model.zip`. At the end the
 //! final and the best network are both evaluated on 20 episodes that the periodic evaluations did
 //! not use (seeds from 1,000,000 + seed, as `mimic train dqn` does). Prints one line per run (wall

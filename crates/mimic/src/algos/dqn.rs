@@ -235,7 +235,10 @@ pub const DQN_PRESETS: &[&str] = &["zoo", "cleanrl", "sb3"];
 const ZOO_ENVS: &[&str] = &["CartPole-v1", "MountainCar-v0", "Acrobot-v1"];
 
 impl DqnConfig {
-    /// rl-baselines3-zoo `hyperparams/dqn.yml`, CartPole-v1 (50k steps).
+    /// rl-baselines3-zoo `hyperparams/dqn.yml`, CartPole-v1 (50k steps). Training settings are the
+    /// zoo's; mimic's own periodic evaluation (which keeps the best network) runs every 2,500 steps
+    /// here, 20 times over the run: with the default 10,000 (5 evaluations) the best network scored
+    /// ≥ 475 on fresh episodes for 3 of seeds 0–4, with 2,500 for all 5 (docs/dqn.md).
     pub fn cartpole_zoo() -> Self {
         Self {
             total_timesteps: 50_000,
@@ -250,6 +253,7 @@ impl DqnConfig {
             exploration_fraction: 0.16,
             exploration_final_eps: 0.04,
             net_arch: vec![256, 256],
+            eval_freq: 2_500,
             ..Self::default()
         }
     }
