@@ -21,6 +21,8 @@ fn net(hidden: Vec<usize>) -> QNet<Mlp> {
 }
 
 fn bench(c: &mut Criterion) {
+    // As the `mimic` binary does at start-up (see `keep_freed_memory`): measure what users run.
+    mimic::approx::nn::keep_freed_memory();
     let b = 64;
     let obs: Vec<f32> = (0..b * 4).map(|i| ((i * 7919) % 200) as f32 / 100.0 - 1.0).collect();
     let actions: Vec<usize> = (0..b).map(|i| i % 2).collect();
