@@ -41,17 +41,18 @@ pub enum EvalError {
     #[error(transparent)]
     Env(#[from] EnvError),
     /// The recorded episode broke a trajectory invariant (e.g. a NaN observation or reward).
-    #[error("{env}: cannot record the episode: {source}")]
+    /// (The broken invariant is part of the message, not a `source`: chains print it once.)
+    #[error("{env}: cannot record the episode: {invariant}")]
     Record {
         /// env id
         env: String,
         /// the invariant broken
-        source: TrajectoryError,
+        invariant: TrajectoryError,
     },
 }
 
 fn record_err(env: &dyn Env) -> impl Fn(TrajectoryError) -> EvalError + '_ {
-    move |source| EvalError::Record { env: env.spec().id.clone(), source }
+    move |invariant| EvalError::Record { env: env.spec().id.clone(), invariant }
 }
 
 /// Run one episode of `policy` in `env`, reset with `seed`, until `terminated` or `truncated`.

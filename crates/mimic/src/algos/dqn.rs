@@ -98,7 +98,8 @@ pub enum DqnError {
         space: Space,
     },
     /// The loss became NaN or infinite; the run stops and nothing was changed by the bad step.
-    #[error("loss is not finite at timestep {timestep} (gradient step {update}): {source}; stopping (the last checkpoint is untouched; try a lower learning_rate or max_grad_norm)")]
+    /// The cause (`source`) is not repeated in the message: error chains print it after it.
+    #[error("loss is not finite at timestep {timestep} (gradient step {update}); the run stops and the last checkpoint is untouched (try a lower learning_rate or max_grad_norm)")]
     NonFinite {
         /// env timesteps so far
         timestep: u64,

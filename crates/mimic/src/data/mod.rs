@@ -28,13 +28,14 @@ pub enum DataError {
         /// the path looked for
         path: PathBuf,
     },
-    /// An operating-system error while reading or writing.
-    #[error("{path}: {source}")]
+    /// An operating-system error while reading or writing. The OS error is part of the message
+    /// (not a `source`), so that error chains print it once and flattened messages keep it.
+    #[error("{path}: {error}")]
     Io {
         /// the file
         path: PathBuf,
         /// the error
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The file does not start with Parquet's magic bytes `PAR1`.
     #[error("{path}: not a Parquet file ({why})")]

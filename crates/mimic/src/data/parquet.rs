@@ -191,7 +191,7 @@ fn io_err(path: &Path, e: std::io::Error) -> DataError {
     } else {
         DataError::Io {
             path: path.to_path_buf(),
-            source: e,
+            error: e,
         }
     }
 }
