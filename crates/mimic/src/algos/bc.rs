@@ -25,7 +25,8 @@
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
-use crate::approx::policy::{Adam, Labels, LearnedPolicy, Loss, PolicyClass, PolicyError};
+use crate::approx::nn::{Optimizer, OptimizerConfig};
+use crate::approx::policy::{Labels, LearnedPolicy, Loss, PolicyClass, PolicyError};
 use crate::env::{Action, EnvSpec, Space};
 use crate::rng::Rng;
 
@@ -444,7 +445,9 @@ pub fn train_weighted(
         policy.fit_features(&train_obs);
     }
 
-    let mut adam = Adam::new(cfg.lr as f32, policy.params().len());
+    // The shared optimizer (`approx::nn`): PyTorch's Adam with its default constants.
+    let mut adam = Optimizer::new(OptimizerConfig::adam(), policy.params().len())
+        .expect("Adam's default constants are valid");
     let mut grad = vec![0.0f32; policy.params().len()];
     let mut best: Option<(f64, usize, Vec<f32>)> = None;
     let mut report =
@@ -458,7 +461,7 @@ pub fn train_weighted(
         for batch in train_idx.chunks(cfg.batch_size) {
             let l = policy.weighted_loss_grad(obs, labels, batch, weights, cfg.l2 as f32, &mut grad);
             let params = policy.params_mut();
-            adam.step(params, &grad);
+            adam.step(cfg.lr as f32, params, &grad);
             sum += l * batch.len() as f64;
             mass += match weights {
                 None => batch.len() as f64,

@@ -17,7 +17,8 @@
 //!   (continuous maximum likelihood, what `imitation`'s BC minimises).
 //!
 //! plus `λ‖θ‖²` (L2) over all parameters. Gradients are computed by hand (backpropagation through
-//! tanh layers) into a flat parameter vector, so that [`Adam`] updates one slice; nothing here
+//! tanh layers) into a flat parameter vector, so that one optimizer step
+//! ([`crate::approx::nn::Optimizer`]) updates one slice; nothing here
 //! allocates per sample.
 //!
 //! Acting is deterministic by default (the argmax or the mean, clipped to the action bounds), the
@@ -874,38 +875,6 @@ fn tanh(x: f32) -> f32 {
 fn axpy(alpha: f32, x: &[f32], y: &mut [f32]) {
     for (yi, &xi) in y.iter_mut().zip(x) {
         *yi += alpha * xi;
-    }
-}
-
-/// Adam (Kingma & Ba 2015) on a flat parameter vector:
-/// `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`, `θ ← θ − α · m̂ / (√v̂ + ε)` with bias-corrected
-/// `m̂ = m/(1−β₁ᵗ)`, `v̂ = v/(1−β₂ᵗ)`; β₁ = 0.9, β₂ = 0.999, ε = 1e-8 (PyTorch's defaults).
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Adam {
-    lr: f32,
-    m: Vec<f32>,
-    v: Vec<f32>,
-    t: i32,
-}
-
-impl Adam {
-    /// Adam with step size `lr` for `n` parameters.
-    pub fn new(lr: f32, n: usize) -> Self {
-        Self { lr, m: vec![0.0; n], v: vec![0.0; n], t: 0 }
-    }
-    /// One update of `params` with gradient `grad`.
-    pub fn step(&mut self, params: &mut [f32], grad: &[f32]) {
-        const B1: f32 = 0.9;
-        const B2: f32 = 0.999;
-        const EPS: f32 = 1e-8;
-        self.t += 1;
-        let c1 = 1.0 - B1.powi(self.t);
-        let c2 = 1.0 - B2.powi(self.t);
-        for k in 0..params.len() {
-            self.m[k] = B1 * self.m[k] + (1.0 - B1) * grad[k];
-            self.v[k] = B2 * self.v[k] + (1.0 - B2) * grad[k] * grad[k];
-            params[k] -= self.lr * (self.m[k] / c1) / ((self.v[k] / c2).sqrt() + EPS);
-        }
     }
 }
 
