@@ -6,7 +6,7 @@
 //! - [`Dataset`]: trajectories with their metadata ([`DatasetMeta`]: ids, spaces, algorithm),
 //!   validated against the spaces, with per-episode statistics and flat [`Transitions`] for learners.
 //! - [`write_dataset`] / [`read_dataset`]: Parquet in Minari's Arrow layout, as one `.parquet` file
-//!   or as a Minari dataset directory (see [`parquet`](self::parquet) for the schema and padding).
+//!   or as a Minari dataset directory (see [`parquet`] for the schema and padding).
 
 pub mod dataset;
 pub mod parquet;

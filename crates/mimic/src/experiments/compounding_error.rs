@@ -4,7 +4,7 @@
 //!
 //! On [`Tightrope`] (see its docs for the design) with gust probability `ε`, for every horizon
 //! `T` of a grid and every seed, BC and DAgger are trained with the same learner class
-//! ([`TabularErm`] over the position) and the same number of expert labels:
+//! ([`TabularErm`](super::TabularErm) over the position) and the same number of expert labels:
 //! - BC: `M = (R+1)·m` expert episodes of `T` steps, ERM on all `M·T` labels;
 //! - DAgger: round 0 is `m` expert episodes, then `R` rounds of `m` episodes of the current
 //!   policy, labelled by the expert, with ERM on the aggregate after each round

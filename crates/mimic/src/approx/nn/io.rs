@@ -38,9 +38,9 @@ pub enum NetKind {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NetHeader {
-    /// Always [`NET_FORMAT`].
+    /// Always `mimic-net`.
     pub format: String,
-    /// [`NET_FORMAT_VERSION`] when written.
+    /// The format version when written (1).
     pub format_version: u32,
     /// `CARGO_PKG_VERSION` of the mimic that wrote it.
     pub mimic_version: String,
