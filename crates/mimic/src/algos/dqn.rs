@@ -580,6 +580,8 @@ pub struct Dqn<E: Simulator> {
     obs: Vec<f32>,
     batch: ReplayBatch,
     next_q: Vec<f32>,
+    /// Encoded s' for one-hot observations (reused across gradient steps).
+    next_features: Vec<f32>,
     next_q_online: Vec<f32>,
     y: Vec<f32>,
     actions: Vec<Action>,
@@ -673,6 +675,7 @@ impl<E: Simulator> Dqn<E> {
             obs: vec![0.0; n * obs_dim],
             batch: ReplayBatch::default(),
             next_q: Vec::new(),
+            next_features: Vec::new(),
             next_q_online: Vec::new(),
             y: Vec::new(),
             actions: vec![Action::Discrete(0); n],
@@ -911,13 +914,11 @@ impl<E: Simulator> Dqn<E> {
         let na = self.n_actions;
         self.replay.sample(b, &mut self.s.rng_replay, &mut self.batch)?;
         // Target network on s' (batched): Q_θ⁻(s', ·).
-        let enc = self.q.encoder().clone();
-        match enc {
+        match self.q.encoder() {
             ObsEncoder::Identity { .. } => self.target.predict(&self.batch.next_obs, b, &mut self.next_q)?,
-            ObsEncoder::OneHot { .. } => {
-                let mut f = Vec::new();
-                enc.encode_batch(&self.batch.next_obs, b, &mut f)?;
-                self.target.predict(&f, b, &mut self.next_q)?
+            enc @ ObsEncoder::OneHot { .. } => {
+                enc.encode_batch(&self.batch.next_obs, b, &mut self.next_features)?;
+                self.target.predict(&self.next_features, b, &mut self.next_q)?
             }
         }
         if self.cfg.double_dqn {
