@@ -32,6 +32,10 @@ impl Series {
     pub fn line(label: impl Into<String>, points: Vec<(f64, f64)>) -> Self {
         Self { label: label.into(), points, band: None, dashed: false }
     }
+    /// A line with a symmetric band (e.g. mean ± std over seeds).
+    pub fn with_band(label: impl Into<String>, points: Vec<(f64, f64)>, band: Vec<f64>) -> Self {
+        Self { band: Some(band), ..Self::line(label, points) }
+    }
 }
 
 /// Axis scales.
@@ -57,6 +61,13 @@ pub struct Chart<'a> {
     pub y_scale: Scale,
 }
 
+impl<'a> Chart<'a> {
+    /// A chart with linear axes.
+    pub fn linear(title: &'a str, x_label: &'a str, y_label: &'a str) -> Self {
+        Self { title, x_label, y_label, x_scale: Scale::Linear, y_scale: Scale::Linear }
+    }
+}
+
 fn palette(i: usize) -> RGBColor {
     const C: [RGBColor; 6] = [
         RGBColor(31, 119, 180),
@@ -69,7 +80,11 @@ fn palette(i: usize) -> RGBColor {
     C[i % C.len()]
 }
 
-fn draw<DB: DrawingBackend>(root: DrawingArea<DB, plotters::coord::Shift>, chart: &Chart, series: &[Series]) -> Result<()>
+fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    chart: &Chart,
+    series: &[Series],
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -81,7 +96,8 @@ where
             [(x, y - b), (x, y + b)]
         })
     });
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut x0, mut x1, mut y0, mut y1) =
+        (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
     for (x, y) in pts.filter(|(x, y)| x.is_finite() && y.is_finite()) {
         if chart.x_scale == Scale::Log && x <= 0.0 || chart.y_scale == Scale::Log && y <= 0.0 {
             continue;
@@ -126,8 +142,10 @@ where
             for (i, s) in series.iter().enumerate() {
                 let c = palette(i);
                 if let Some(band) = &s.band {
-                    let upper: Vec<(f64, f64)> = s.points.iter().zip(band).map(|(&(x, y), b)| (x, y + b)).collect();
-                    let lower: Vec<(f64, f64)> = s.points.iter().zip(band).rev().map(|(&(x, y), b)| (x, y - b)).collect();
+                    let upper: Vec<(f64, f64)> =
+                        s.points.iter().zip(band).map(|(&(x, y), b)| (x, y + b)).collect();
+                    let lower: Vec<(f64, f64)> =
+                        s.points.iter().zip(band).rev().map(|(&(x, y), b)| (x, y - b)).collect();
                     let poly: Vec<(f64, f64)> = upper.into_iter().chain(lower).collect();
                     ctx.draw_series(std::iter::once(Polygon::new(poly, c.mix(0.18))))
                         .map_err(|e| anyhow!("plot: {e}"))?;
@@ -153,7 +171,9 @@ where
         }};
     }
     match (chart.x_scale, chart.y_scale) {
-        (Scale::Linear, Scale::Linear) => body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(|e| anyhow!("plot: {e}"))?),
+        (Scale::Linear, Scale::Linear) => {
+            body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(|e| anyhow!("plot: {e}"))?)
+        }
         (Scale::Log, Scale::Linear) => {
             body!(b.build_cartesian_2d((x0..x1).log_scale(), y0..y1).map_err(|e| anyhow!("plot: {e}"))?)
         }

@@ -284,10 +284,7 @@ fn distribution_shift_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         },
         &[
             Series::line("exact (policy evaluation)", exact_pts),
-            Series {
-                band: Some(mc_band),
-                ..Series::line(format!("Monte-Carlo, mean ± std over {seeds} seeds"), mc_pts)
-            },
+            Series::with_band(format!("Monte-Carlo, mean ± std over {seeds} seeds"), mc_pts, mc_band),
             Series { dashed: true, ..Series::line("y = εγ/(1−γ)² (lecture)", lecture_pts) },
         ],
     )?;
@@ -305,10 +302,7 @@ fn distribution_shift_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         },
         &[
             Series::line("exact (all γ)", err_exact_pts),
-            Series {
-                band: Some(err_band),
-                ..Series::line(format!("Monte-Carlo, mean ± std over {seeds} seeds"), err_mc_pts)
-            },
+            Series::with_band(format!("Monte-Carlo, mean ± std over {seeds} seeds"), err_mc_pts, err_band),
             Series { dashed: true, ..Series::line("y = ε (lecture)", eps_line) },
         ],
     )?;
@@ -414,8 +408,8 @@ fn compounding_error_cmd(args: &Args, dir: &RunDir) -> Result<()> {
             y_scale: Scale::Log,
         },
         &[
-            Series { band: Some(bc_band), ..Series::line("BC (mean ± std)", bc_pts) },
-            Series { band: Some(dg_band), ..Series::line("DAgger (mean ± std)", dg_pts) },
+            Series::with_band("BC (mean ± std)", bc_pts, bc_band),
+            Series::with_band("DAgger (mean ± std)", dg_pts, dg_band),
             Series { dashed: true, ..Series::line(format!("BC fit ∝ T^{:.2}", b.slope), bc_fit_pts) },
             Series { dashed: true, ..Series::line(format!("DAgger fit ∝ T^{:.2}", d.slope), dg_fit_pts) },
         ],
@@ -536,27 +530,23 @@ fn dagger_regret_cmd(args: &Args, dir: &RunDir) -> Result<()> {
     writeln!(md, "![average regret](avg_regret.png)\n\n![online loss](online_loss.png)")?;
     write_plot(
         &dir.path("avg_regret"),
-        &Chart {
-            title: &format!("Average regret per round on {}", cfg.env),
-            x_label: "round n",
-            y_label: "average regret R_n / n (0-1 loss)",
-            x_scale: Scale::Linear,
-            y_scale: Scale::Linear,
-        },
+        &Chart::linear(
+            &format!("Average regret per round on {}", cfg.env),
+            "round n",
+            "average regret R_n / n (0-1 loss)",
+        ),
         &[
-            Series { band: Some(dg_band), ..Series::line("DAgger (mean ± std)", dg) },
-            Series { band: Some(bc_band), ..Series::line("BC, never updated (mean ± std)", bcp) },
+            Series::with_band("DAgger (mean ± std)", dg, dg_band),
+            Series::with_band("BC, never updated (mean ± std)", bcp, bc_band),
         ],
     )?;
     write_plot(
         &dir.path("online_loss"),
-        &Chart {
-            title: &format!("Online loss on each round's new data, {}", cfg.env),
-            x_label: "round i",
-            y_label: "ℓ_i(π̂_i): 0-1 loss on the states π̂_i visits",
-            x_scale: Scale::Linear,
-            y_scale: Scale::Linear,
-        },
+        &Chart::linear(
+            &format!("Online loss on each round's new data, {}", cfg.env),
+            "round i",
+            "ℓ_i(π̂_i): 0-1 loss on the states π̂_i visits",
+        ),
         &[Series::line("DAgger π̂_i", dl), Series::line("BC π_BC", bl)],
     )?;
     let last = |f: &dyn Fn(&dagger_regret::DaggerRun) -> &Vec<f64>| col(f, n - 1).0;
@@ -765,41 +755,35 @@ fn dagger_regret_trainer_cmd(args: &Args, dir: &RunDir, env: String) -> Result<(
     )?;
     write_plot(
         &dir.path("avg_regret"),
-        &Chart {
-            title: &format!("Average regret per round on {} (main DAgger trainer)", cfg.env),
-            x_label: "round n",
-            y_label: &format!("average regret R_n / n ({loss})"),
-            x_scale: Scale::Linear,
-            y_scale: Scale::Linear,
-        },
+        &Chart::linear(
+            &format!("Average regret per round on {} (main DAgger trainer)", cfg.env),
+            "round n",
+            &format!("average regret R_n / n ({loss})"),
+        ),
         &[
-            Series { band: Some(dg_band), ..Series::line("DAgger (mean ± std)", dg) },
-            Series { band: Some(bc_band), ..Series::line("BC, never updated (mean ± std)", bcp) },
+            Series::with_band("DAgger (mean ± std)", dg, dg_band),
+            Series::with_band("BC, never updated (mean ± std)", bcp, bc_band),
         ],
     )?;
     write_plot(
         &dir.path("avg_regret_01"),
-        &Chart {
-            title: &format!("Average 0-1 regret per round on {} (main DAgger trainer)", cfg.env),
-            x_label: "round n",
-            y_label: "average regret R_n / n (0-1 disagreement)",
-            x_scale: Scale::Linear,
-            y_scale: Scale::Linear,
-        },
+        &Chart::linear(
+            &format!("Average 0-1 regret per round on {} (main DAgger trainer)", cfg.env),
+            "round n",
+            "average regret R_n / n (0-1 disagreement)",
+        ),
         &[
-            Series { band: Some(dg01_band), ..Series::line("DAgger (mean ± std)", dg01) },
-            Series { band: Some(bc01_band), ..Series::line("BC, never updated (mean ± std)", bc01) },
+            Series::with_band("DAgger (mean ± std)", dg01, dg01_band),
+            Series::with_band("BC, never updated (mean ± std)", bc01, bc01_band),
         ],
     )?;
     write_plot(
         &dir.path("online_loss"),
-        &Chart {
-            title: &format!("Online loss on each round's new data, {}", cfg.env),
-            x_label: "round i",
-            y_label: &format!("ℓ_i: loss on round i's new data ({loss})"),
-            x_scale: Scale::Linear,
-            y_scale: Scale::Linear,
-        },
+        &Chart::linear(
+            &format!("Online loss on each round's new data, {}", cfg.env),
+            "round i",
+            &format!("ℓ_i: loss on round i's new data ({loss})"),
+        ),
         &[
             Series::line("DAgger ℓ_i(π̂_i)", dl),
             Series::line("BC ℓ_i(π_BC)", bl),

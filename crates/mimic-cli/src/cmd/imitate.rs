@@ -224,7 +224,7 @@ pub fn bc(args: BcArgs) -> Result<()> {
     }
     let title = format!("Behavior Cloning on {} ({} pairs)", args.env, demos.len());
     let chart =
-        Chart { title: &title, x_label: "epoch", y_label: "loss", x_scale: Scale::Linear, y_scale: Scale::Linear };
+        Chart::linear(&title, "epoch", "loss");
     write_plot(&run.path("curve"), &chart, &series)?;
     let returns = dagger::evaluate(&mut *env, &mut policy, 1_000_000, args.eval_episodes)?;
     let (m, s) = mean_std(&returns);

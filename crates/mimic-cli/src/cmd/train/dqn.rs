@@ -22,7 +22,7 @@ use mimic::env::Simulator;
 use serde::Serialize;
 
 use crate::output::{Csv, RunDir, RunInfo};
-use crate::plot::{write_plot, Chart, Scale, Series};
+use crate::plot::{write_plot, Chart, Series};
 
 /// Arguments shared by `train dqn|fqi|online-q`.
 #[derive(clap::Args)]
@@ -174,7 +174,7 @@ impl Metrics {
         }
         run.write("eval.csv", ev.as_str().as_bytes())?;
         let title = format!("DQN on {env}");
-        let chart = Chart { title: &title, x_label: "environment steps", y_label: "episode return", x_scale: Scale::Linear, y_scale: Scale::Linear };
+        let chart = Chart::linear(&title, "environment steps", "episode return");
         let mut series = vec![Series::line("training episodes", self.curve.clone())];
         if !self.evals.is_empty() {
             let mut s = Series::line("greedy evaluation (± std)", self.evals.iter().map(|e| (e.0, e.1)).collect());
@@ -346,7 +346,7 @@ pub fn fqi(args: Args) -> Result<()> {
     run.write("metrics.csv", csv.as_str().as_bytes())?;
     let pts: Vec<(f64, f64)> = iters.iter().map(|it| (it.iteration as f64, it.max_target_change as f64)).collect();
     let title = format!("Fitted Q-iteration on {}", args.env);
-    let chart = Chart { title: &title, x_label: "iteration k", y_label: "max |y_k − y_(k−1)| over the data", x_scale: Scale::Linear, y_scale: Scale::Linear };
+    let chart = Chart::linear(&title, "iteration k", "max |y_k − y_(k−1)| over the data");
     write_plot(&run.path("curve"), &chart, &[Series::line("Bellman residual (sup over data)", pts)])?;
     save_q(&q, &run, &spec, "fqi")?;
     let ev = evaluate_greedy(&q, &mut *env, args.eval_episodes, args.seed.wrapping_add(1_000_000), 0)?;
@@ -403,7 +403,7 @@ pub fn online_q(args: Args) -> Result<()> {
     pb.finish_and_clear();
     run.write("metrics.csv", csv.as_str().as_bytes())?;
     let title = format!("Online Q-iteration on {}", args.env);
-    let chart = Chart { title: &title, x_label: "environment steps", y_label: "episode return", x_scale: Scale::Linear, y_scale: Scale::Linear };
+    let chart = Chart::linear(&title, "environment steps", "episode return");
     write_plot(&run.path("curve"), &chart, &[Series::line("training episodes", curve)])?;
     save_q(&q, &run, &spec, "online-q")?;
     let ev = evaluate_greedy(&q, &mut *env, args.eval_episodes, args.seed.wrapping_add(1_000_000), 0)?;
