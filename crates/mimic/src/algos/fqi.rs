@@ -27,7 +27,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::dqn::{q_network_for, td_target, DqnError};
+use super::q_family::{q_network_for, td_target, DqnError};
 use crate::approx::fitted_q::{ActionLayout, FittedQ, FittedSettings, RegressorKind};
 use crate::approx::nn::{Activation, AnyModel, Loss, Model, OptimizerConfig, QNet, Targets};
 use crate::approx::regressor::{FitConfig, FitReport};

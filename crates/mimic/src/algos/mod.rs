@@ -10,6 +10,7 @@ pub mod fqi;
 pub mod lstd;
 pub mod mc;
 pub mod online_q;
+pub mod q_family;
 pub mod q_learning;
 pub mod sarsa;
 pub mod td;

@@ -13,7 +13,7 @@
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use super::dqn::{linear_epsilon, q_network_for, td_target, DqnError, EpisodeStats};
+use super::q_family::{linear_epsilon, q_network_for, td_target, DqnError, EpisodeStats};
 use crate::approx::nn::{Activation, AnyModel, Loss, OptimizerConfig, QNet, QNetwork};
 use crate::env::{Action, Env};
 use crate::rng::split;
