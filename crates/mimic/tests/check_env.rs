@@ -1,7 +1,7 @@
 //! The contract test: `check_env` over every built-in environment.
 
 use mimic::env::check::{check_env, CheckConfig};
-use mimic::envs::{make, registry};
+use mimic::envs::{make, make_with, registry};
 
 #[test]
 fn every_builtin_environment_satisfies_the_contract() {
@@ -27,6 +27,22 @@ fn every_builtin_environment_satisfies_the_contract() {
             assert!(report.episodes <= CheckConfig::default().steps, "{}: {report:?}", entry.id);
         }
     }
+}
+
+#[test]
+fn racing_variants_satisfy_the_contract() {
+    // Racing-v0 (oval, lidar, continuous) is in the registry above; its kwarg variants here.
+    for kw in [
+        "track=circuit,obs=camera",
+        "obs=state,actions=discrete",
+        "track=circuit,obs=lidar,beams=8,camera=64,control_hz=50,physics_hz=200",
+    ] {
+        let kwargs = kw.parse().unwrap();
+        let make = || make_with("Racing-v0", &kwargs).unwrap();
+        check_env(&make, &CheckConfig::default()).unwrap_or_else(|e| panic!("{kw}: {e}"));
+    }
+    let err = make_with("CartPole-v1", &"obs=camera".parse().unwrap()).err().unwrap().to_string();
+    assert!(err.contains("CartPole-v1 takes no kwargs") && err.contains("Racing-v0"), "{err}");
 }
 
 #[test]

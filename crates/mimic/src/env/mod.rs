@@ -201,6 +201,12 @@ pub trait Simulator: Env {
     fn restore(&mut self, snapshot: &Snapshot) -> Result<(), EnvError>;
     /// A boxed copy (for planners that search on threads).
     fn boxed_clone(&self) -> Box<dyn Simulator>;
+    /// The concrete environment, for env-specific experts and readers of env-specific per-step
+    /// information (e.g. `envs::racing::racing_env`); wrappers forward to what they wrap.
+    /// Default: `None`.
+    fn as_any(&self) -> Option<&dyn std::any::Any> {
+        None
+    }
 }
 
 impl<E: Env + ?Sized> Env for Box<E> {
@@ -233,6 +239,9 @@ impl<E: Simulator + ?Sized> Simulator for Box<E> {
     }
     fn boxed_clone(&self) -> Box<dyn Simulator> {
         (**self).boxed_clone()
+    }
+    fn as_any(&self) -> Option<&dyn std::any::Any> {
+        (**self).as_any()
     }
 }
 

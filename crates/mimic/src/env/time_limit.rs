@@ -84,4 +84,7 @@ impl<E: Simulator + Clone + 'static> Simulator for TimeLimit<E> {
     fn boxed_clone(&self) -> Box<dyn Simulator> {
         Box::new(self.clone())
     }
+    fn as_any(&self) -> Option<&dyn std::any::Any> {
+        self.inner.as_any()
+    }
 }

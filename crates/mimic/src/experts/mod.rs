@@ -14,6 +14,8 @@
 //!   snapshot ([`search`]), the lecture's "expert brute-force algorithm";
 //! - `mpc[:cem|mppi]`: sampling model-predictive control on a snapshot, for continuous actions
 //!   ([`mpc`]);
+//! - `mppi-race`: information-theoretic MPPI on `Racing-v0`'s vehicle model from the privileged
+//!   state, as AutoRally runs it ([`racing_mppi`]); `mpc:mppi` on `Racing-v0` builds it too;
 //! - `policy:RUN`: a trained mimic policy saved in a run folder ([`saved`]): the policy of a BC or
 //!   DAgger run, or greedy `argmax_a Q(s, a)` in the Q-network of a DQN, FQI or online-Q run or in
 //!   the tabular/linear Q function of a sarsa, q-learning or expected-sarsa run.
@@ -25,6 +27,7 @@
 pub mod heuristic;
 pub mod mpc;
 pub mod optimal;
+pub mod racing_mppi;
 pub mod saved;
 pub mod search;
 
@@ -40,6 +43,7 @@ use crate::rng::Rng;
 pub use heuristic::HeuristicExpert;
 pub use mpc::{MpcConfig, MpcExpert, MpcMethod};
 pub use optimal::OptimalExpert;
+pub use racing_mppi::{RacingMppiConfig, RacingMppiExpert};
 pub use saved::PolicyExpert;
 pub use search::{SearchConfig, SearchExpert};
 
@@ -141,7 +145,7 @@ pub enum ExpertError {
     },
     /// An expert string that does not parse.
     #[error(
-        "unknown expert '{0}': expected heuristic, optimal, search[:DEPTH], mpc[:cem|mppi] or policy:RUN"
+        "unknown expert '{0}': expected heuristic, optimal, search[:DEPTH], mpc[:cem|mppi], mppi-race or policy:RUN"
     )]
     Parse(String),
     /// An expert of a known kind with an argument it does not take (e.g. `search:0`).
@@ -210,6 +214,8 @@ pub enum ExpertSpec {
         /// CEM (default) or MPPI.
         method: MpcMethod,
     },
+    /// MPPI on `Racing-v0`'s vehicle model ([`racing_mppi`]).
+    RacingMppi,
     /// A trained policy, Q-network or Q function in a run folder (or its `policy.json` /
     /// `model.safetensors` / `weights.safetensors`).
     Policy {
@@ -247,7 +253,8 @@ impl FromStr for ExpertSpec {
                     why: format!("the MPC method is cem or mppi, not '{m}'"),
                 })
             }
-            ("heuristic" | "optimal", Some(a)) => {
+            ("mppi-race", None) => ExpertSpec::RacingMppi,
+            ("heuristic" | "optimal" | "mppi-race", Some(a)) => {
                 return Err(ExpertError::BadArg { spec: s.to_string(), why: format!("{head} takes no argument (':{a}')") })
             }
             ("mpc", None) | ("mpc", Some("cem")) => ExpertSpec::Mpc { method: MpcMethod::Cem },
@@ -267,6 +274,7 @@ impl std::fmt::Display for ExpertSpec {
             ExpertSpec::Search { depth: Some(d) } => write!(f, "search:{d}"),
             ExpertSpec::Mpc { method: MpcMethod::Cem } => write!(f, "mpc:cem"),
             ExpertSpec::Mpc { method: MpcMethod::Mppi } => write!(f, "mpc:mppi"),
+            ExpertSpec::RacingMppi => write!(f, "mppi-race"),
             ExpertSpec::Policy { run } => write!(f, "policy:{}", run.display()),
         }
     }
@@ -301,6 +309,10 @@ pub fn build_expert(spec: &ExpertSpec, env: &dyn Simulator) -> Result<Box<dyn Ex
                 cfg.depth = *d;
             }
             Box::new(Timed::new(SearchExpert::new(cfg, env)?))
+        }
+        ExpertSpec::RacingMppi => Box::new(Timed::new(RacingMppiExpert::new(RacingMppiConfig::default(), env)?)),
+        ExpertSpec::Mpc { method: MpcMethod::Mppi } if env.spec().id == crate::envs::racing::ID => {
+            Box::new(Timed::new(RacingMppiExpert::new(RacingMppiConfig::default(), env)?))
         }
         ExpertSpec::Mpc { method } => {
             let cfg = MpcConfig::for_env(&env.spec().id, *method);

@@ -1,0 +1,143 @@
+//! Racing-v0 and its MPPI expert: the expert laps the built-in tracks from the privileged state,
+//! deterministically for a seed and for any thread count.
+
+use mimic::env::{Action, Env, Simulator};
+use mimic::envs::make_with;
+use mimic::envs::racing::racing_env;
+use mimic::experts::{build_expert, Expert, ExpertSpec, RacingMppiConfig, RacingMppiExpert};
+use mimic::rng::split;
+
+/// What a driven episode did.
+#[derive(Debug)]
+struct Drive {
+    laps: u32,
+    crashed: bool,
+    steps: usize,
+    mean_speed: f64,
+    best_lap: Option<f64>,
+    ms_per_decision: f64,
+}
+
+fn drive(kwargs: &str, expert: &mut dyn Expert, seed: u64, steps: usize) -> Drive {
+    let mut env = make_with("Racing-v0", &kwargs.parse().unwrap()).unwrap();
+    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+    env.reset(Some(seed), &mut obs).unwrap();
+    expert.reset();
+    let mut rng = split(seed, "expert");
+    let (mut speed, mut n, mut best_lap) = (0.0, 0usize, None::<f64>);
+    let t0 = std::time::Instant::now();
+    for _ in 0..steps {
+        let a = expert.label(&*env, &obs, &mut rng).unwrap();
+        let s = env.step(&a, &mut obs).unwrap();
+        n += 1;
+        let info = racing_env(&*env).unwrap().info();
+        speed += info.speed;
+        if let Some(l) = info.last_lap_time {
+            best_lap = Some(best_lap.map_or(l, |b: f64| b.min(l)));
+        }
+        if s.done() {
+            break;
+        }
+    }
+    let info = racing_env(&*env).unwrap().info();
+    Drive {
+        laps: info.lap,
+        crashed: info.crashed,
+        steps: n,
+        mean_speed: speed / n as f64,
+        best_lap,
+        ms_per_decision: t0.elapsed().as_secs_f64() * 1e3 / n as f64,
+    }
+}
+
+#[test]
+fn mppi_laps_the_oval_and_the_circuit_without_crashing() {
+    // Seed 0, the full 60 s episode (1,200 steps at 20 Hz). Thresholds: no crash, and at least
+    // 4 laps of the 38 m oval (≥ 2.5 m/s average) and 1 of the 100 m circuit; a random or
+    // straight-ahead policy crashes within 2 s (see the env's unit tests).
+    for (kw, min_laps) in [("track=oval", 4), ("track=circuit", 1)] {
+        let env = make_with("Racing-v0", &kw.parse().unwrap()).unwrap();
+        let mut expert = build_expert(&ExpertSpec::RacingMppi, &*env).unwrap();
+        let d = drive(kw, &mut expert, 0, 1200);
+        let stats = expert.stats().unwrap();
+        eprintln!(
+            "{kw}: {} laps, best lap {:?} s, mean speed {:.2} m/s (target 5), {:.2} ms per step, {:.2} ms per label (Timed)",
+            d.laps,
+            d.best_lap,
+            d.mean_speed,
+            d.ms_per_decision,
+            stats.mean_secs() * 1e3
+        );
+        assert!(!d.crashed, "{kw}: {d:?}");
+        // Near the target speed over the whole episode, start from rest included (4.65 m/s on
+        // both tracks when written): a cautious planner that crawls does not pass.
+        assert!(d.mean_speed > 4.0, "{kw}: {d:?}");
+        assert!(d.laps >= min_laps, "{kw}: {d:?}");
+        assert_eq!(d.steps, 1200);
+    }
+}
+
+#[test]
+fn mppi_is_deterministic_for_a_seed_and_any_thread_count() {
+    let kw = "track=circuit";
+    let labels = |threads: usize| -> Vec<Action> {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut env = make_with("Racing-v0", &kw.parse().unwrap()).unwrap();
+            let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+            env.reset(Some(3), &mut obs).unwrap();
+            let cfg = RacingMppiConfig { samples: 300, ..RacingMppiConfig::default() };
+            let mut expert = RacingMppiExpert::new(cfg, &*env).unwrap();
+            let mut rng = split(3, "expert");
+            let mut out = Vec::new();
+            for _ in 0..30 {
+                let a = expert.label(&*env, &obs, &mut rng).unwrap();
+                env.step(&a, &mut obs).unwrap();
+                out.push(a);
+            }
+            out
+        })
+    };
+    let one = labels(1);
+    assert_eq!(one, labels(2));
+    assert_eq!(one, labels(3));
+    // A different label seed gives different (noisy) plans.
+    let mut env = make_with("Racing-v0", &kw.parse().unwrap()).unwrap();
+    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+    env.reset(Some(3), &mut obs).unwrap();
+    let cfg = RacingMppiConfig { samples: 300, ..RacingMppiConfig::default() };
+    let mut expert = RacingMppiExpert::new(cfg, &*env).unwrap();
+    let a = expert.label(&*env, &obs, &mut split(4, "expert")).unwrap();
+    assert_ne!(a, one[0]);
+}
+
+#[test]
+fn mppi_refuses_other_envs_and_the_env_is_untouched_by_labelling() {
+    let cart = mimic::envs::make("Pendulum-v1").unwrap();
+    let e = build_expert(&ExpertSpec::RacingMppi, &*cart).err().unwrap().to_string();
+    assert!(e.contains("mppi-race") && e.contains("Racing-v0"), "{e}");
+    assert_eq!("mppi-race".parse::<ExpertSpec>().unwrap(), ExpertSpec::RacingMppi);
+    assert_eq!(ExpertSpec::RacingMppi.to_string(), "mppi-race");
+
+    let mut env = make_with("Racing-v0", &"obs=camera".parse().unwrap()).unwrap();
+    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+    env.reset(Some(1), &mut obs).unwrap();
+    let before = env.snapshot();
+    let mut expert = build_expert(&"mpc:mppi".parse().unwrap(), &*env).unwrap();
+    assert_eq!(expert.name(), "mppi-race", "mpc:mppi on Racing-v0 is the racing MPPI");
+    expert.label(&*env, &obs, &mut split(0, "x")).unwrap();
+    assert_eq!(env.snapshot(), before);
+}
+
+#[test]
+fn discrete_actions_get_grid_labels() {
+    let mut env = make_with("Racing-v0", &"actions=discrete".parse().unwrap()).unwrap();
+    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+    env.reset(Some(0), &mut obs).unwrap();
+    let cfg = RacingMppiConfig { samples: 200, ..RacingMppiConfig::default() };
+    let mut expert = RacingMppiExpert::new(cfg, &*env).unwrap();
+    let a = expert.label(&*env, &obs, &mut split(0, "x")).unwrap();
+    assert!(env.spec().action_space.contains(&a), "{a:?}");
+    // From rest the expert accelerates: throttle +1 (index 3 i + 2).
+    assert_eq!(a.as_discrete().unwrap() % 3, 2, "{a:?}");
+}
