@@ -136,8 +136,17 @@ fn discrete_actions_get_grid_labels() {
     env.reset(Some(0), &mut obs).unwrap();
     let cfg = RacingMppiConfig { samples: 200, ..RacingMppiConfig::default() };
     let mut expert = RacingMppiExpert::new(cfg, &*env).unwrap();
-    let a = expert.label(&*env, &obs, &mut split(0, "x")).unwrap();
-    assert!(env.spec().action_space.contains(&a), "{a:?}");
-    // From rest the expert accelerates: throttle +1 (index 3 i + 2).
-    assert_eq!(a.as_discrete().unwrap() % 3, 2, "{a:?}");
+    let mut rng = split(0, "x");
+    let mut throttles = Vec::new();
+    for _ in 0..20 {
+        let a = expert.label(&*env, &obs, &mut rng).unwrap();
+        assert!(env.spec().action_space.contains(&a), "{a:?}");
+        throttles.push(a.as_discrete().unwrap() % 3);
+        env.step(&a, &mut obs).unwrap();
+    }
+    // From rest the warm-started plan builds up to full throttle (index 3 i + 2) and the car
+    // moves off.
+    assert!(throttles.contains(&2), "{throttles:?}");
+    let info = racing_env(&*env).unwrap().info();
+    assert!(info.speed > 0.1 && info.progress > 0.0, "{info:?}");
 }

@@ -60,10 +60,9 @@ impl EnvKwargs {
     pub fn check_keys(&self, env: &str, valid: &[&str]) -> Result<(), EnvError> {
         match self.pairs.iter().find(|(k, _)| !valid.contains(&k.as_str())) {
             None => Ok(()),
-            Some((k, _)) => Err(EnvError::Make(format!(
-                "{env}: unknown kwarg '{k}'; valid kwargs: {}",
-                valid.join(", ")
-            ))),
+            Some((k, _)) => {
+                Err(EnvError::Make(format!("{env}: unknown kwarg '{k}'; valid kwargs: {}", valid.join(", "))))
+            }
         }
     }
 }

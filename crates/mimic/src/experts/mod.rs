@@ -310,7 +310,9 @@ pub fn build_expert(spec: &ExpertSpec, env: &dyn Simulator) -> Result<Box<dyn Ex
             }
             Box::new(Timed::new(SearchExpert::new(cfg, env)?))
         }
-        ExpertSpec::RacingMppi => Box::new(Timed::new(RacingMppiExpert::new(RacingMppiConfig::default(), env)?)),
+        ExpertSpec::RacingMppi => {
+            Box::new(Timed::new(RacingMppiExpert::new(RacingMppiConfig::default(), env)?))
+        }
         ExpertSpec::Mpc { method: MpcMethod::Mppi } if env.spec().id == crate::envs::racing::ID => {
             Box::new(Timed::new(RacingMppiExpert::new(RacingMppiConfig::default(), env)?))
         }

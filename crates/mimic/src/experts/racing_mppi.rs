@@ -130,7 +130,7 @@ impl RacingMppiExpert {
         let (k, h) = (cfg.samples, cfg.horizon);
         Ok(Self {
             plan: vec![[0.0; 2]; h],
-            noise: vec![[0.0; 2]; k * h],
+            noise: vec![[0.0; 2]; k.max(2) * h],
             costs: vec![0.0; k],
             has_plan: false,
             cfg,
@@ -163,13 +163,15 @@ impl RacingMppiExpert {
         };
         let seg0 = env.segment();
         let plan = &self.plan;
-        self.noise.par_chunks_mut(h_len).zip(self.costs.par_iter_mut()).enumerate().for_each(
-            |(k, (eps, cost))| {
+        self.noise[..k_len * h_len]
+            .par_chunks_mut(h_len)
+            .zip(self.costs.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, (eps, cost))| {
                 let mut rng = Rng::seed_from_u64(seed);
                 rng.set_stream(k as u64);
                 *cost = rollout(cfg, &model, car, seg0, plan, eps, k == 0, &mut rng);
-            },
-        );
+            });
         let min = self.costs.iter().cloned().fold(f64::INFINITY, f64::min);
         let mut total = 0.0;
         for c in self.costs.iter_mut() {
@@ -194,6 +196,42 @@ impl RacingMppiExpert {
         self.plan[h_len - 1] = last;
         self.has_plan = true;
         now
+    }
+}
+
+impl RacingMppiExpert {
+    /// For `actions=discrete`: the grid action that, followed by the rest of the plan, has the
+    /// lowest cost (one noise-free rollout per grid action). Rounding the plan's first control to
+    /// the nearest grid point instead loses the throttle (a planned 0.4 rounds to coasting).
+    fn best_grid_action(&mut self, env: &Racing) -> usize {
+        let cfg = &self.cfg;
+        let sub = cfg.substeps.unwrap_or(env.config().substeps());
+        let model = Model {
+            params: env.params(),
+            track: env.track(),
+            substeps: sub,
+            h: env.config().dt() / sub as f64,
+            v_target: cfg.target_speed.unwrap_or(env.config().target_speed),
+        };
+        // `decide` has shifted the plan: the applied control is gone, plan[0] is the next one.
+        let h_len = self.plan.len();
+        let mut trial = std::mem::take(&mut self.noise);
+        let (head, eps) = trial.split_at_mut(h_len);
+        let mut best = (f64::INFINITY, 0);
+        for (i, s) in DISCRETE_STEER.iter().enumerate() {
+            for (j, t) in DISCRETE_THROTTLE.iter().enumerate() {
+                head[0] = [*s, *t];
+                head[1..].copy_from_slice(&self.plan[..h_len - 1]);
+                let mut rng = Rng::seed_from_u64(0);
+                let c =
+                    rollout(cfg, &model, env.car(), env.segment(), head, &mut eps[..h_len], true, &mut rng);
+                if c < best.0 {
+                    best = (c, i * DISCRETE_THROTTLE.len() + j);
+                }
+            }
+        }
+        self.noise = trial;
+        best.1
     }
 }
 
@@ -248,17 +286,7 @@ impl Expert for RacingMppiExpert {
         let env = racing_env(sim).ok_or_else(|| unfit("mppi-race", &sim.spec().id, format!("not {ID}")))?;
         let u = self.decide(env, env.car(), rng.next_u64());
         if env.config().discrete {
-            // The nearest point of the grid.
-            let mut best = (f64::INFINITY, 0);
-            for (i, s) in DISCRETE_STEER.iter().enumerate() {
-                for (j, t) in DISCRETE_THROTTLE.iter().enumerate() {
-                    let d = (s - u[0]).powi(2) + (t - u[1]).powi(2);
-                    if d < best.0 {
-                        best = (d, i * DISCRETE_THROTTLE.len() + j);
-                    }
-                }
-            }
-            return Ok(Action::Discrete(best.1));
+            return Ok(Action::Discrete(self.best_grid_action(env)));
         }
         Ok(Action::continuous(&[u[0] as f32, u[1] as f32]))
     }
