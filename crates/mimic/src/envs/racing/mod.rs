@@ -736,6 +736,23 @@ mod tests {
     }
 
     #[test]
+    fn render_draws_the_car_on_the_track_and_the_start_is_seeded() {
+        let mut env = Racing::new(&EnvKwargs::default()).unwrap();
+        let mut obs = vec![0.0; env.spec().observation_space.flat_dim()];
+        env.reset(Some(5), &mut obs).unwrap();
+        let text = env.render_text();
+        assert_eq!(text.matches('@').count(), 1, "{text}");
+        assert!(text.contains('.') && text.contains("lap 0 t=0.00s v=0.00 m/s"), "{text}");
+        let first = env.car();
+        env.reset(Some(5), &mut obs).unwrap();
+        assert_eq!(env.car(), first, "same seed, same start pose");
+        env.reset(Some(6), &mut obs).unwrap();
+        assert_ne!(env.car(), first);
+        let info = env.info();
+        assert!(info.offset.abs() <= START_OFFSET + 1e-9 && !info.crashed);
+    }
+
+    #[test]
     fn full_throttle_straight_ahead_crashes_at_the_first_turn_and_progress_is_the_reward() {
         let mut env = Racing::new(&EnvKwargs::default()).unwrap();
         let mut obs = vec![0.0; env.spec().observation_space.flat_dim()];
