@@ -17,6 +17,10 @@ fn every_builtin_environment_satisfies_the_contract() {
         "FrozenLake8x8-v1",
         "CliffWalking-v0",
         "DistributionShift-v0",
+        "Obstacle2D-v0",
+        "Obstacle2DGap-v0",
+        "MultiRoute-v0",
+        "Cue-v0",
     ] {
         assert!(ids.contains(&want), "{want} is not registered; registry has {ids:?}");
     }

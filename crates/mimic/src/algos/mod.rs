@@ -7,6 +7,7 @@ pub mod dagger;
 pub mod dqn;
 pub mod expected_sarsa;
 pub mod fqi;
+pub mod gated_dagger;
 pub mod lstd;
 pub mod mc;
 pub mod online_q;

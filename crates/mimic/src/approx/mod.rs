@@ -50,6 +50,7 @@
 pub mod features;
 pub mod fitted_q;
 pub mod kernel;
+pub mod mixture;
 pub mod knn;
 mod linear;
 pub mod nn;

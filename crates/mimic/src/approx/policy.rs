@@ -63,6 +63,13 @@ pub enum Loss {
     Mse,
     /// Negative log-likelihood under a diagonal Gaussian (continuous actions only).
     GaussianNll,
+    /// Negative log-likelihood under a mixture of `k` diagonal Gaussians (continuous actions
+    /// only): the network outputs mixing logits, means and log-stds
+    /// ([`crate::approx::mixture`]); the mode is the most likely component's mean.
+    GaussianMixture {
+        /// Number of components, at least 1.
+        k: usize,
+    },
 }
 
 impl Loss {
@@ -71,7 +78,17 @@ impl Loss {
         matches!(
             (self, space),
             (Loss::CrossEntropy, Space::Discrete(_)) | (Loss::Mse | Loss::GaussianNll, Space::Box(_))
-        )
+        ) || matches!((self, space), (Loss::GaussianMixture { k }, Space::Box(_)) if k >= 1)
+    }
+
+    /// The network's output width for an action space: the mixture's raw width for
+    /// [`Loss::GaussianMixture`], else the number of actions or the action dimension.
+    fn output_width(self, space: &Space) -> usize {
+        match (self, space) {
+            (_, Space::Discrete(d)) => d.n(),
+            (Loss::GaussianMixture { k }, Space::Box(b)) => crate::approx::mixture::width(k, b.dim()),
+            (_, Space::Box(b)) => b.dim(),
+        }
     }
 }
 
@@ -239,10 +256,7 @@ impl LearnedPolicy {
             Features::OneHot(n) => *n,
             Features::Standardize { mean, .. } => mean.len(),
         };
-        let n_out = match action_space {
-            Space::Discrete(d) => d.n(),
-            Space::Box(b) => b.dim(),
-        };
+        let n_out = loss.output_width(action_space);
         let mut sizes = vec![n_in];
         if let PolicyClass::Mlp { hidden } = &class {
             if let Some(index) = hidden.iter().position(|&h| h == 0) {
@@ -263,6 +277,17 @@ impl LearnedPolicy {
         }
         if loss == Loss::GaussianNll {
             params.extend(std::iter::repeat_n(0.0, n_out));
+        }
+        if let (Loss::GaussianMixture { k }, Space::Box(b)) = (loss, action_space) {
+            // Spread the components' mean biases over the action range so that they differ.
+            let bias0 = params.len() - n_out;
+            for c in 0..k {
+                for (j, (lo, hi)) in b.low().iter().zip(b.high()).enumerate() {
+                    let t = (c as f32 + 0.5) / k as f32;
+                    let v = if lo.is_finite() && hi.is_finite() { lo + t * (hi - lo) } else { t * 2.0 - 1.0 };
+                    params[bias0 + k + c * b.dim() + j] = v;
+                }
+            }
         }
         Ok(Self {
             class,
@@ -457,6 +482,11 @@ impl LearnedPolicy {
         let out = self.scratch.acts.last().expect("output layer");
         match &self.action_space {
             Space::Discrete(_) => Action::Discrete(argmax(out)),
+            Space::Box(b) if matches!(self.loss, Loss::GaussianMixture { .. }) => {
+                let mut v = ActionVec::from_elem(0.0, b.dim());
+                crate::approx::mixture::mode(out, &mut v);
+                Action::Continuous(b.low().iter().zip(b.high()).zip(v).map(|((lo, hi), x)| x.clamp(*lo, *hi)).collect())
+            }
             Space::Box(b) => {
                 let v: ActionVec = out
                     .iter()
@@ -488,6 +518,11 @@ impl LearnedPolicy {
                 }
                 Action::Discrete(n - 1)
             }
+            Space::Box(b) if matches!(self.loss, Loss::GaussianMixture { .. }) => {
+                let mut v = ActionVec::from_elem(0.0, b.dim());
+                crate::approx::mixture::sample(out, rng, &mut v);
+                Action::Continuous(b.low().iter().zip(b.high()).zip(v).map(|((lo, hi), x)| x.clamp(*lo, *hi)).collect())
+            }
             Space::Box(b) => {
                 let ls = &self.params[self.params.len() - n..];
                 let v: ActionVec = (0..n)
@@ -510,6 +545,11 @@ impl LearnedPolicy {
         let out = self.scratch.acts.last().expect("output layer");
         match a {
             Action::Discrete(i) if self.action_space.n().is_some() && *i < n => log_softmax_at(out, *i),
+            Action::Continuous(x)
+                if matches!(self.loss, Loss::GaussianMixture { .. }) && x.len() == self.action_space.flat_dim() =>
+            {
+                -crate::approx::mixture::nll(out, x)
+            }
             Action::Continuous(x) if self.action_space.n().is_none() && x.len() == n => {
                 let ls = &self.params[self.params.len() - n..];
                 (0..n)
@@ -538,6 +578,9 @@ impl LearnedPolicy {
                 let a = &values[i * dim..(i + 1) * dim];
                 let ls = self.log_std();
                 -(0..n).map(|j| gaussian_log_density(a[j] as f64, out[j] as f64, ls[j] as f64)).sum::<f64>()
+            }
+            (Loss::GaussianMixture { .. }, Labels::Continuous { dim, values }) => {
+                crate::approx::mixture::nll(out, &values[i * dim..(i + 1) * dim])
             }
             _ => f64::NAN,
         }
@@ -735,6 +778,9 @@ impl LearnedPolicy {
                             grad[n_params - n_out + k] += (1.0 - r * r * inv_var) * scale;
                         }
                     }
+                    (Loss::GaussianMixture { .. }, Labels::Continuous { dim, values }) => {
+                        crate::approx::mixture::nll_and_grad(out, &values[i * dim..(i + 1) * dim], delta);
+                    }
                     _ => {}
                 }
             }
@@ -810,10 +856,10 @@ impl LearnedPolicy {
             }
             _ => return Err(format!("features do not fit the observation space {}", self.observation_space)),
         };
-        let n_out = match &self.action_space {
-            Space::Discrete(d) => d.n(),
-            Space::Box(b) => b.dim(),
-        };
+        if !self.loss.fits(&self.action_space) {
+            return Err(format!("loss {:?} does not fit the action space {}", self.loss, self.action_space));
+        }
+        let n_out = self.loss.output_width(&self.action_space);
         if sizes[0] != n_in || sizes[sizes.len() - 1] != n_out {
             return Err(format!(
                 "layer sizes {sizes:?} do not start at {n_in} inputs and end at {n_out} outputs"
@@ -1087,9 +1133,10 @@ mod tests {
             PolicyClass::Mlp { hidden: vec![5] },
             Loss::GaussianNll,
             obs.clone(),
-            cont,
-            y,
+            cont.clone(),
+            y.clone(),
         );
+        finite_difference_check(PolicyClass::Mlp { hidden: vec![5] }, Loss::GaussianMixture { k: 2 }, obs.clone(), cont, y);
         finite_difference_check(
             PolicyClass::Linear,
             Loss::CrossEntropy,

@@ -4,13 +4,16 @@
 //! `MountainCarContinuous-v0`, `Acrobot-v1`, `Pendulum-v1`. Tabular MDPs with their full model
 //! (see [`crate::env::tabular`]): `FrozenLake-v1` (4x4, and `FrozenLake8x8-v1`; slippery or not),
 //! `CliffWalking-v0`, a configurable `GridWorld`, and the lecture's `DistributionShift-v0`.
-//! Fitted Q-iteration's benchmark: `CarOnHill-v0` ([`car_on_hill`], Ernst et al. 2005).
+//! Fitted Q-iteration's benchmark: `CarOnHill-v0` ([`car_on_hill`], Ernst et al. 2005). Tasks
+//! where imitation fails ([`failure`]): `Obstacle2D-v0`, `Obstacle2DGap-v0`, `MultiRoute-v0`,
+//! `Cue-v0`.
 //!
 //! [`make`] returns the environment wrapped in its [`TimeLimit`](crate::env::TimeLimit), as
 //! `gymnasium.make` does.
 
 pub mod car_on_hill;
 pub mod classic;
+pub mod failure;
 pub mod toytext;
 
 use crate::env::{EnvError, EnvSpec, Simulator};
@@ -36,6 +39,7 @@ pub struct Registered {
 /// Every built-in environment.
 pub fn registry() -> impl Iterator<Item = &'static Registered> {
     classic::ENTRIES.iter().chain(toytext::ENTRIES.iter()).chain(car_on_hill::ENTRIES.iter())
+        .chain(failure::ENTRIES.iter())
 }
 
 /// The specs of every built-in environment (for `mimic envs`).
