@@ -5,7 +5,7 @@
 //! 1. **Heads on a multimodal expert** ([`run_heads`]). On `Obstacle2D-v0` (the expert passes the
 //!    obstacle left or right, 50/50) BC with three heads on the same demonstrations: Gaussian/MSE
 //!    (today's continuous BC: the mean of the two sides, i.e. straight into the obstacle), a
-//!    Gaussian mixture of `k` components (NLL; acting by the most likely component's mean) and a
+//!    Gaussian mixture of `obstacle_mixture_k` components (NLL; acting by the most likely component's mean) and a
 //!    categorical head over a grid of `grid` steering values ([`Discretized`]; labels snapped to
 //!    the nearest grid point). Measured on report episodes: collision rate, goal rate, return and
 //!    the share of passes on the left (the expert's is 0.5). On `MultiRoute-v0` the same heads,
@@ -95,8 +95,12 @@ pub struct FailureModesConfig {
     /// BC settings of every head (the loss is set per head). Default: MLP 64×64, 200 epochs,
     /// lr 3e-3, batch 64, patience 30.
     pub bc: BcConfig,
-    /// Components of the mixture head. Default 3.
+    /// Components of the mixture head on `MultiRoute-v0` (three routes). Default 3.
     pub mixture_k: usize,
+    /// Components of the mixture head on `Obstacle2D-v0` (two sides). Default 2: with a third
+    /// component the one that fits the straight approach (steering ≈ 0) can stay the most
+    /// likely at the swerve, and its mean is the average that collides.
+    pub obstacle_mixture_k: usize,
     /// Grid values per action coordinate of the categorical head. Default 5 ({−1, −½, 0, ½, 1}).
     pub grid: usize,
     /// Frame-stack lengths of part 2. Default [1, 2, 4, 5, 8].
@@ -126,10 +130,13 @@ impl Default for FailureModesConfig {
             report_episodes: 100,
             bc: bc.clone(),
             mixture_k: 3,
+            obstacle_mixture_k: 2,
             grid: 5,
             history: vec![1, 2, 4, 5, 8],
             path_episodes: 10,
-            gated: GatedConfig { rounds: 8, bc: BcConfig { epochs: 100, ..bc }, ..GatedConfig::default() },
+            // 300 epochs (early stopping ends sooner): the first rounds hold a few hundred pairs,
+            // a few gradient steps per epoch.
+            gated: GatedConfig { rounds: 8, bc: BcConfig { epochs: 300, ..bc }, ..GatedConfig::default() },
             parts: [true; 3],
         }
     }
@@ -145,7 +152,7 @@ impl FailureModesConfig {
             report_episodes: 40,
             bc: BcConfig { epochs: 60, ..d.bc.clone() },
             history: vec![1, 5],
-            gated: GatedConfig { rounds: 4, ensemble: 3, bc: BcConfig { epochs: 40, ..d.bc }, ..d.gated },
+            gated: GatedConfig { rounds: 4, ensemble: 3, ..d.gated },
             ..d
         }
     }
@@ -155,7 +162,7 @@ impl FailureModesConfig {
         if self.seeds.is_empty() || self.demo_episodes == 0 || self.report_episodes == 0 {
             return bad("seeds, demo_episodes and report_episodes must be non-empty / at least 1".into());
         }
-        if self.mixture_k == 0 || self.grid < 2 || self.history.contains(&0) {
+        if self.mixture_k == 0 || self.obstacle_mixture_k == 0 || self.grid < 2 || self.history.contains(&0) {
             return bad(format!(
                 "mixture_k ≥ 1, grid ≥ 2 and history lengths ≥ 1 needed (got {}, {}, {:?})",
                 self.mixture_k, self.grid, self.history
@@ -360,7 +367,8 @@ pub fn run_heads(
                 paths.extend(expert_paths(id, &seeds, cfg.path_episodes)?);
             }
             for head in HEADS {
-                let mut pi = train_head(&cfg.bc, head, cfg.mixture_k, &demos, &grid, &mut rng)?;
+                let k = if ei == 0 { cfg.obstacle_mixture_k } else { cfg.mixture_k };
+                let mut pi = train_head(&cfg.bc, head, k, &demos, &grid, &mut rng)?;
                 let stochastic = ei == 1 && head != "mse";
                 pi.set_stochastic(stochastic);
                 let mut eval_env: Box<dyn Simulator> = if head == "categorical" {
