@@ -1177,7 +1177,7 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
             "## 1. Policy heads on a multimodal expert (`Obstacle2D-v0`)\n\nThe expert passes the obstacle on the \
              left or the right, 50/50. Heads: Gaussian/MSE, a mixture of {} Gaussians (NLL; acts by the most \
              likely component's mean), categorical over {} steering values.\n",
-            cfg.mixture_k, cfg.grid
+            cfg.obstacle_mixture_k, cfg.grid
         )?;
         writeln!(md, "| head | collision rate | goal rate | return | left share of passes (expert 0.5) |")?;
         writeln!(md, "|---|---|---|---|---|")?;
