@@ -5,6 +5,8 @@
 //! (see [`crate::env::tabular`]): `FrozenLake-v1` (4x4, and `FrozenLake8x8-v1`; slippery or not),
 //! `CliffWalking-v0`, a configurable `GridWorld`, and the lecture's `DistributionShift-v0`.
 //! Fitted Q-iteration's benchmark: `CarOnHill-v0` ([`car_on_hill`], Ernst et al. 2005).
+//! Tasks where imitation fails ([`failure`]): `Obstacle2D-v0`, `Obstacle2DGap-v0`,
+//! `MultiRoute-v0`, `Cue-v0`.
 //! The lecture's AutoRally example: `Racing-v0` ([`racing`]), which takes kwargs.
 //!
 //! Kwargs, the way `gym.make(id, **kwargs)` takes them: [`EnvKwargs`] parses `key=value` pairs
@@ -16,6 +18,7 @@
 
 pub mod car_on_hill;
 pub mod classic;
+pub mod failure;
 pub mod racing;
 pub mod toytext;
 
@@ -161,6 +164,7 @@ pub fn registry() -> impl Iterator<Item = &'static Registered> {
         .chain(toytext::ENTRIES.iter())
         .chain(car_on_hill::ENTRIES.iter())
         .chain(racing::ENTRIES.iter())
+        .chain(failure::ENTRIES.iter())
 }
 
 /// The specs of every built-in environment (for `mimic envs`).
