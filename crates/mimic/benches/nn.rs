@@ -1,5 +1,9 @@
-//! Neural-network speed: one DQN gradient step (batch 64, [256, 256], Adam, Huber, clipping) and
+//! Neural-network speed (issue 11's table; the PyTorch side is `bench/torch_nn.py`, same shapes):
+//! a supervised Adam step (forward, MSE, backward, Adam) on 4-256-256-2 at batch 64 and on
+//! 4-64-64-2 at batch 32, the same step through burn's autodiff (the accelerator path, for
+//! comparison), one DQN gradient step (batch 64, Adam, Huber, clipping, target forward) and
 //! single-observation action selection on a CartPole-sized network (4 inputs, 2 actions).
+//! Results and the machine they came from: `docs/nn.md`.
 //!
 //! `cargo bench -p mimic --bench nn`. Throughput is reported in FLOP (2 per multiply-add; the
 //! gradient step counts the target-network forward, the online forward and backward ≈ 2× forward),
@@ -9,7 +13,10 @@
 //! EPYC core, where the 256-wide DQN step reached 45.8 GFLOP/s, 54%).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use mimic::approx::nn::{Activation, Loss, Mlp, MlpSpec, Model, ObsEncoder, OptimizerConfig, QNet, QNetwork};
+use mimic::approx::nn::{
+    Activation, ComputeDevice, Loss, Mlp, MlpSpec, Model, ObsEncoder, OptimizerConfig, QNet, QNetwork,
+    Targets,
+};
 use mimic::approx::regressor::Regressor;
 
 fn net(hidden: Vec<usize>) -> QNet<Mlp> {
@@ -27,6 +34,31 @@ fn bench(c: &mut Criterion) {
     let obs: Vec<f32> = (0..b * 4).map(|i| ((i * 7919) % 200) as f32 / 100.0 - 1.0).collect();
     let actions: Vec<usize> = (0..b).map(|i| i % 2).collect();
     let targets: Vec<f32> = (0..b).map(|i| (i % 5) as f32).collect();
+
+    let mut g = c.benchmark_group("train_step_mse_adam");
+    for (hidden, n) in [(vec![256, 256], 64usize), (vec![64, 64], 32)] {
+        let spec = MlpSpec { input: 4, hidden: hidden.clone(), output: 2, activation: Activation::Relu };
+        let m = Mlp::new(spec, &mut mimic::rng::split(0, "init")).unwrap();
+        let fwd = m.mlp_spec().forward_flops() as u64;
+        let mut reg = Regressor::new(m, Loss::Mse, OptimizerConfig::adam(), 1e-3).unwrap();
+        let y: Vec<f32> = (0..n * 2).map(|i| (i % 3) as f32).collect();
+        let x = &obs[..n * 4];
+        g.throughput(Throughput::Elements(fwd * n as u64 * 3));
+        g.bench_function(BenchmarkId::new(format!("batch{n}"), format!("{hidden:?}")), |bch| {
+            bch.iter(|| reg.train_step(x, n, &Targets::Values(&y)).unwrap())
+        });
+        // The same forward + backward through burn's autodiff on the CPU (what every step cost
+        // before the fused host pass; the cuda/wgpu path runs this code on the device).
+        let m = reg.model().clone();
+        let mut grad = vec![0.0; m.params().len()];
+        g.bench_function(BenchmarkId::new(format!("burn_autodiff_batch{n}"), format!("{hidden:?}")), |bch| {
+            bch.iter(|| {
+                let mut head = |o: &[f32], d: &mut [f32]| Loss::Mse.eval(o, n, 2, &Targets::Values(&y), d).0;
+                m.grad_with_burn(ComputeDevice::Flex, x, n, &mut head, &mut grad).unwrap()
+            })
+        });
+    }
+    g.finish();
 
     let mut g = c.benchmark_group("dqn_gradient_step");
     for hidden in [vec![256, 256], vec![64, 64]] {
@@ -53,12 +85,16 @@ fn bench(c: &mut Criterion) {
             bch.iter(|| q.greedy_action(std::hint::black_box(&o)))
         });
         let mut out = Vec::new();
-        g.bench_function(BenchmarkId::new("burn_batch1", format!("{hidden:?}")), |bch| {
+        g.bench_function(BenchmarkId::new("host_batch1", format!("{hidden:?}")), |bch| {
             bch.iter(|| q.q_values_batch(std::hint::black_box(&o), 1, &mut out).unwrap())
         });
     }
     g.finish();
 }
 
-criterion_group!(benches, bench);
+criterion_group! {
+    name = benches;
+    config = Criterion::default().warm_up_time(std::time::Duration::from_secs(1)).measurement_time(std::time::Duration::from_secs(3));
+    targets = bench
+}
 criterion_main!(benches);

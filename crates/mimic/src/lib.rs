@@ -5,7 +5,7 @@
 //!
 //! The crate is organised by folders, each a layer; dependencies point one way
 //! (`env` ← `envs`, `data`, `approx`, `experts` ← `algos` ← `eval`): algorithms never name a
-//! concrete environment. See `ARCHITECTURE.md` in the repository for the code map.
+//! concrete environment; `tensor_io` (safetensors files) sits below `data` and `approx`. See `ARCHITECTURE.md` in the repository for the code map.
 #![warn(missing_docs)]
 
 pub mod algos;
@@ -23,3 +23,4 @@ pub mod policy;
 pub mod rng;
 pub mod schedule;
 pub mod seeds;
+pub mod tensor_io;

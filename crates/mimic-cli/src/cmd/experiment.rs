@@ -743,6 +743,7 @@ fn dagger_regret_trainer_cmd(args: &Args, dir: &RunDir, env: String) -> Result<(
         mimic::approx::policy::Loss::CrossEntropy => "cross-entropy, nats",
         mimic::approx::policy::Loss::Mse => "squared error",
         mimic::approx::policy::Loss::GaussianNll => "Gaussian NLL, nats",
+        mimic::approx::policy::Loss::Huber => "Huber",
     };
     let mut md = String::new();
     writeln!(md, "# DAgger as online learning: average regret per round on {}\n", cfg.env)?;

@@ -46,7 +46,8 @@ use std::time::Instant;
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use crate::approx::nn::io::{get_model, put_model, write_atomic, TensorReader, TensorWriter};
+use crate::approx::nn::io::{get_model, put_model};
+use crate::tensor_io::{write_atomic, TensorReader, TensorWriter};
 use crate::approx::nn::{
     Activation, AnyModel, Loss, MlpSpec, Model, ModelSpec, NetHeader, NetKind, NnError, ObsEncoder,
     OptimizerConfig, OptimizerState, QNet, QNetwork,
@@ -1091,7 +1092,7 @@ impl<E: Simulator> Dqn<E> {
         w.f32("optim.g", vec![st.g.len()], &st.g);
         w.f32("obs", vec![self.obs.len()], &self.obs);
         self.replay.write(&mut w, "replay.");
-        Ok(w.to_bytes()?)
+        Ok(w.to_bytes().map_err(NnError::from)?)
     }
 
     /// Write the checkpoint to `dir/checkpoint.safetensors` atomically (a crash or a later error
@@ -1100,14 +1101,16 @@ impl<E: Simulator> Dqn<E> {
         std::fs::create_dir_all(dir)
             .map_err(|source| NnError::Io { path: dir.display().to_string(), source })?;
         let path = dir.join("checkpoint.safetensors");
-        write_atomic(&path, &self.checkpoint()?)?;
+        write_atomic(&path, &self.checkpoint()?).map_err(NnError::from)?;
         Ok(path)
     }
 
     /// Continue from checkpoint bytes with fresh env copies (same id and count as saved); the run
     /// then continues exactly as if it had not stopped.
     pub fn resume(bytes: &[u8], envs: Vec<E>) -> Result<Self, DqnError> {
-        let ck = |e: NnError| DqnError::Checkpoint(e.to_string());
+        fn ck(e: impl std::fmt::Display) -> DqnError {
+            DqnError::Checkpoint(e.to_string())
+        }
         let r = TensorReader::parse(bytes).map_err(ck)?;
         let h: CheckpointHeader = serde_json::from_str(r.meta("mimic").map_err(ck)?)
             .map_err(|e| DqnError::Checkpoint(format!("header is not a mimic DQN checkpoint: {e}")))?;

@@ -1,37 +1,60 @@
-//! Learnable policy classes for imitation: linear and multilayer-perceptron maps from an
-//! observation to an action distribution, with the losses behavior cloning minimises.
+//! Learnable policies for imitation: a head on a model of the shared stack
+//! ([`crate::approx::nn`]), with the losses behavior cloning minimises.
 //!
 //! A [`LearnedPolicy`] is `π_θ(a | s)` built from
-//! 1. features `φ(s)`: a one-hot vector for a `Discrete(n)` observation (so a linear policy is a
-//!    table), the standardised observation `(s − μ) / σ` for a `Box` (μ, σ from the training data);
-//! 2. a network `f_θ(φ)`: [`PolicyClass::Linear`] (`f = Wφ + b`) or [`PolicyClass::Mlp`] (tanh
-//!    hidden layers of configurable sizes, then a linear output layer);
-//! 3. a head: for `Discrete(n)` actions the logits of a categorical distribution
-//!    `π(a|s) = softmax(f(φ(s)))_a`; for `Box` actions the mean `μ(s) = f(φ(s))` of a diagonal
-//!    Gaussian with a state-independent `log σ` (as in Stable-Baselines3).
+//! 1. features `φ(s)`: a one-hot vector for a `Discrete(n)` observation ([`crate::approx::nn::one_hot`];
+//!    a linear policy is then a table), the standardised observation `(s − μ) / σ` for a `Box` (μ, σ
+//!    from the training data);
+//! 2. a network `f_θ(φ)` on the crate's one MLP ([`MlpLayout`]): [`PolicyClass::Linear`]
+//!    (`f = φW + b`, no hidden layer) or [`PolicyClass::Mlp`] (tanh hidden layers of configurable
+//!    sizes, then a linear output layer), initialised as PyTorch's `nn.Linear`;
+//! 3. a [`PolicyHead`] on the raw outputs: for `Discrete(n)` actions the logits of a categorical
+//!    distribution `π(a|s) = softmax(f(φ(s)))_a`; for `Box` actions the mean `μ(s) = f(φ(s))` of a
+//!    diagonal Gaussian, with a state-independent `log σ` (as in Stable-Baselines3, initialised to
+//!    0) when trained by likelihood, σ = 1 when trained by MSE.
 //!
-//! The supervised losses of behavior cloning ([`Loss`]), per sample, averaged over a minibatch:
+//! The supervised losses of behavior cloning ([`Loss`], the one loss enum of
+//! [`crate::approx::nn`]), per sample, averaged over a minibatch:
 //! - cross-entropy `−log softmax(f)_{a*}` (discrete: maximum likelihood of the expert's action);
 //! - mean squared error `(1/d) Σ_j (μ_j − a*_j)²` (continuous);
 //! - Gaussian negative log-likelihood `Σ_j [(a*_j − μ_j)² / (2σ_j²) + log σ_j + ½ log 2π]`
 //!   (continuous maximum likelihood, what `imitation`'s BC minimises).
 //!
-//! plus `λ‖θ‖²` (L2) over all parameters. Gradients are computed by hand (backpropagation through
-//! tanh layers) into a flat parameter vector, so that one optimizer step
-//! ([`crate::approx::nn::Optimizer`]) updates one slice; nothing here
-//! allocates per sample.
+//! plus `λ‖θ‖²` (L2) over all parameters. A training step is one batched pass of the model
+//! ([`MlpLayout::grad_with`]: fused host forward and backward) with the head's loss and gradient on
+//! the raw outputs; the parameters are one flat vector (network in [`MlpLayout`]'s layout, then the
+//! head's own parameters, `log σ`), so that one optimizer step ([`crate::approx::nn::Optimizer`])
+//! updates one slice.
+//!
+//! **Adding a head** (e.g. a Gaussian mixture, `approx/mixture.rs`): a head is (output width, loss
+//! and gradient on the model's raw outputs, mode/sample/log-probability on the raw outputs). Add a
+//! [`PolicyHead`] variant and fill in its arm of the six methods of `impl PolicyHead`
+//! (`for_loss`, `width`, `n_params`, `loss_row`, `mode`, `sample`, `log_prob`); nothing else in
+//! this file or in BC/DAgger depends on the head.
 //!
 //! Acting is deterministic by default (the argmax or the mean, clipped to the action bounds), the
 //! decision rule of ERM; [`LearnedPolicy::set_stochastic`] makes [`Policy::act`] sample instead.
+//!
+//! Files: [`LearnedPolicy::to_json`] and [`LearnedPolicy::to_safetensors`] write `layout_version`
+//! 1 (weights `[d_in, d_out]`, the layout of [`MlpLayout`] and of DQN's network files). Files
+//! written before the shared stack (no `layout_version`: weights stored `[d_out, d_in]`) load and
+//! are converted on reading, so old `policy.json`/`policy.safetensors` run folders keep working.
 
 use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
+use smallvec::SmallVec;
 
+pub use crate::approx::nn::Loss;
+use crate::approx::nn::{cross_entropy_row, gaussian_log_density, gaussian_nll_row, log_softmax_at};
+use crate::approx::nn::{one_hot, Activation, MlpLayout, MlpSpec, MlpWork};
 use crate::env::{Action, ActionVec, Space};
 use crate::numeric::argmax;
 use crate::policy::Policy;
 use crate::rng::Rng;
+
+/// The `layout_version` this mimic writes (see the module docs).
+pub const POLICY_LAYOUT_VERSION: u32 = 1;
 
 /// Which function class the policy network belongs to.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -50,28 +73,6 @@ impl PolicyClass {
     /// An MLP with two hidden layers of 32 units (imitation's `FeedForward32Policy`).
     pub fn mlp32() -> Self {
         PolicyClass::Mlp { hidden: vec![32, 32] }
-    }
-}
-
-/// The supervised loss that behavior cloning minimises.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Loss {
-    /// Cross-entropy of the expert's discrete action (discrete actions only).
-    CrossEntropy,
-    /// Mean squared error of the mean action (continuous actions only).
-    Mse,
-    /// Negative log-likelihood under a diagonal Gaussian (continuous actions only).
-    GaussianNll,
-}
-
-impl Loss {
-    /// Whether the loss fits an action space.
-    pub fn fits(self, space: &Space) -> bool {
-        matches!(
-            (self, space),
-            (Loss::CrossEntropy, Space::Discrete(_)) | (Loss::Mse | Loss::GaussianNll, Space::Box(_))
-        )
     }
 }
 
@@ -108,6 +109,13 @@ impl Labels {
     /// No samples.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+    /// Sample `i` as a head reads it.
+    pub fn row(&self, i: usize) -> LabelRef<'_> {
+        match self {
+            Labels::Discrete(v) => LabelRef::Class(v[i]),
+            Labels::Continuous { dim, values } => LabelRef::Vector(&values[i * dim..(i + 1) * dim]),
+        }
     }
     /// Sample `i` as an [`Action`].
     pub fn get(&self, i: usize) -> Action {
@@ -181,6 +189,146 @@ pub enum PolicyError {
     Load(String),
 }
 
+/// Whether a loss fits an action space (cross-entropy for discrete actions; MSE and Gaussian NLL
+/// for continuous ones).
+pub fn loss_fits(loss: Loss, space: &Space) -> bool {
+    PolicyHead::for_loss(loss, space).is_some()
+}
+
+/// One sample's label, as a head reads it.
+#[derive(Clone, Copy, Debug)]
+pub enum LabelRef<'a> {
+    /// A discrete action index.
+    Class(usize),
+    /// A continuous action.
+    Vector(&'a [f32]),
+}
+
+/// How a policy turns the model's raw outputs into an action distribution, a loss and actions
+/// (see the module docs: a head is its width, its loss and gradient on the raw outputs, and
+/// mode/sample/log-probability).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PolicyHead {
+    /// Logits of a categorical distribution (cross-entropy).
+    Categorical,
+    /// A Gaussian mean with σ = 1 (trained by MSE; sampling and log-probabilities use σ = 1).
+    UnitGaussian,
+    /// A diagonal Gaussian with a state-independent learned `log σ` (Gaussian NLL).
+    Gaussian,
+}
+
+impl PolicyHead {
+    /// The head a loss implies on an action space (`None`: the loss does not fit it).
+    pub fn for_loss(loss: Loss, space: &Space) -> Option<Self> {
+        match (loss, space) {
+            (Loss::CrossEntropy, Space::Discrete(_)) => Some(PolicyHead::Categorical),
+            (Loss::Mse, Space::Box(_)) => Some(PolicyHead::UnitGaussian),
+            (Loss::GaussianNll, Space::Box(_)) => Some(PolicyHead::Gaussian),
+            _ => None,
+        }
+    }
+    /// Raw outputs the model must produce: actions (categorical) or action dimensions.
+    pub fn width(self, space: &Space) -> usize {
+        match space {
+            Space::Discrete(d) => d.n(),
+            Space::Box(b) => b.dim(),
+        }
+    }
+    /// The head's own parameters after the network's (`log σ` of the Gaussian).
+    pub fn n_params(self, width: usize) -> usize {
+        match self {
+            PolicyHead::Gaussian => width,
+            PolicyHead::Categorical | PolicyHead::UnitGaussian => 0,
+        }
+    }
+    /// The loss of one sample on its raw outputs `out`; with `grad = Some((d_out, d_head))` it
+    /// also adds `scale · ∂ℓ/∂out` and `scale · ∂ℓ/∂head_params`. A label of the wrong kind gives
+    /// NaN.
+    pub fn loss_row(
+        self,
+        out: &[f32],
+        label: LabelRef<'_>,
+        head_params: &[f32],
+        scale: f32,
+        grad: Option<(&mut [f32], &mut [f32])>,
+    ) -> f64 {
+        let n = out.len();
+        match (self, label) {
+            (PolicyHead::Categorical, LabelRef::Class(c)) => match grad {
+                Some((d, _)) => cross_entropy_row(out, c, scale, d),
+                None => -log_softmax_at(out, c),
+            },
+            (PolicyHead::UnitGaussian, LabelRef::Vector(a)) => {
+                if let Some((d, _)) = grad {
+                    for k in 0..n {
+                        d[k] += scale * 2.0 * (out[k] - a[k]) / n as f32;
+                    }
+                }
+                (0..n).map(|j| (out[j] as f64 - a[j] as f64).powi(2)).sum::<f64>() / n as f64
+            }
+            (PolicyHead::Gaussian, LabelRef::Vector(a)) => match grad {
+                Some((d, dh)) => gaussian_nll_row(out, a, head_params, scale, d, dh),
+                None => -(0..n)
+                    .map(|j| gaussian_log_density(a[j] as f64, out[j] as f64, head_params[j] as f64))
+                    .sum::<f64>(),
+            },
+            _ => f64::NAN,
+        }
+    }
+    /// The mode: the argmax action (lowest index on ties) or the mean clipped to the bounds.
+    pub fn mode(self, out: &[f32], space: &Space) -> Action {
+        match space {
+            Space::Discrete(_) => Action::Discrete(argmax(out)),
+            Space::Box(b) => Action::Continuous(
+                out.iter().zip(b.low().iter().zip(b.high())).map(|(x, (lo, hi))| x.clamp(*lo, *hi)).collect(),
+            ),
+        }
+    }
+    /// A draw: categorical on the softmax, or the Gaussian, clipped to the bounds.
+    pub fn sample(self, out: &[f32], head_params: &[f32], space: &Space, rng: &mut Rng) -> Action {
+        match space {
+            Space::Discrete(_) => {
+                let m = out.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
+                let z: f64 = out.iter().map(|&x| (x as f64 - m).exp()).sum();
+                let mut u = rng.random::<f64>() * z;
+                for (i, &x) in out.iter().enumerate() {
+                    u -= (x as f64 - m).exp();
+                    if u < 0.0 {
+                        return Action::Discrete(i);
+                    }
+                }
+                Action::Discrete(out.len() - 1)
+            }
+            Space::Box(b) => {
+                let v: ActionVec = (0..out.len())
+                    .map(|j| {
+                        let sigma =
+                            if self == PolicyHead::Gaussian { (head_params[j] as f64).exp() } else { 1.0 };
+                        let e: f64 = StandardNormal.sample(rng);
+                        ((out[j] as f64 + sigma * e) as f32).clamp(b.low()[j], b.high()[j])
+                    })
+                    .collect();
+                Action::Continuous(v)
+            }
+        }
+    }
+    /// `log π(a|s)` from the raw outputs; an action of the wrong kind or size gives `-∞`.
+    pub fn log_prob(self, out: &[f32], head_params: &[f32], a: &Action) -> f64 {
+        let n = out.len();
+        match (self, a) {
+            (PolicyHead::Categorical, Action::Discrete(i)) if *i < n => log_softmax_at(out, *i),
+            (PolicyHead::UnitGaussian | PolicyHead::Gaussian, Action::Continuous(x)) if x.len() == n => (0
+                ..n)
+                .map(|j| {
+                    let ls = if self == PolicyHead::Gaussian { head_params[j] as f64 } else { 0.0 };
+                    gaussian_log_density(x[j] as f64, out[j] as f64, ls)
+                })
+                .sum(),
+            _ => f64::NEG_INFINITY,
+        }
+    }
+}
+
 /// How observations become network inputs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 enum Features {
@@ -190,8 +338,32 @@ enum Features {
     Standardize { mean: Vec<f32>, inv_std: Vec<f32> },
 }
 
+impl Features {
+    fn width(&self) -> usize {
+        match self {
+            Features::OneHot(n) => *n,
+            Features::Standardize { mean, .. } => mean.len(),
+        }
+    }
+    /// Encode one observation (the acting path: an index outside the one-hot rule gives zeros;
+    /// batches are checked by [`LearnedPolicy::check_batch`]).
+    fn encode(&self, obs: &[f32], out: &mut [f32]) {
+        match self {
+            Features::OneHot(n) => {
+                let _ = one_hot(obs[0], *n, out);
+            }
+            Features::Standardize { mean, inv_std } => {
+                for j in 0..mean.len() {
+                    out[j] = (obs[j] - mean[j]) * inv_std[j];
+                }
+            }
+        }
+    }
+}
+
 /// A learnable policy `π_θ(a|s)`: features, network and head (see the module docs).
 #[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(try_from = "PolicyRepr")]
 pub struct LearnedPolicy {
     class: PolicyClass,
     loss: Loss,
@@ -202,24 +374,118 @@ pub struct LearnedPolicy {
     features: Features,
     /// Layer sizes: input, hidden..., output.
     sizes: Vec<usize>,
-    /// Flat parameters: per layer `W` (out × in, row-major) then `b` (out); then `log σ`
-    /// (Gaussian head only).
+    /// Flat parameters: the network in [`MlpLayout`]'s layout (per layer `W` `[d_in, d_out]`
+    /// row-major, then `b`), then the head's (`log σ`, Gaussian head only).
     params: Vec<f32>,
     stochastic: bool,
+    /// [`POLICY_LAYOUT_VERSION`] (absent in files written before the shared stack).
+    layout_version: u32,
+    #[serde(skip)]
+    head: PolicyHeadSlot,
+    #[serde(skip)]
+    net: NetSlot,
     #[serde(skip)]
     scratch: Scratch,
 }
 
-/// Per-layer activations and deltas, reused across samples.
+/// The head, derived from the loss and the action space (rebuilt on load).
+#[derive(Clone, Copy, Debug)]
+struct PolicyHeadSlot(PolicyHead);
+
+impl Default for PolicyHeadSlot {
+    fn default() -> Self {
+        PolicyHeadSlot(PolicyHead::Categorical)
+    }
+}
+
+/// The network's layout, derived from `sizes` (rebuilt on load).
+#[derive(Clone, Debug)]
+struct NetSlot(MlpLayout);
+
+impl Default for NetSlot {
+    fn default() -> Self {
+        NetSlot(
+            MlpLayout::new(MlpSpec { input: 1, hidden: Vec::new(), output: 1, activation: Activation::Tanh })
+                .expect("a 1-1 layout is valid"),
+        )
+    }
+}
+
+/// The batch inputs and the model's work buffers, reused across steps.
 #[derive(Clone, Debug, Default)]
 struct Scratch {
-    acts: Vec<Vec<f32>>,
-    deltas: Vec<Vec<f32>>,
+    x: Vec<f32>,
+    work: MlpWork,
+}
+
+/// What a policy file holds; [`LearnedPolicy`] is read through it (old layouts are converted and
+/// every invariant is checked: see [`LearnedPolicy::from_json`]).
+#[derive(Deserialize)]
+struct PolicyRepr {
+    class: PolicyClass,
+    loss: Loss,
+    observation_space: Space,
+    action_space: Space,
+    env_id: Option<String>,
+    features: Features,
+    sizes: Vec<usize>,
+    params: Vec<f32>,
+    stochastic: bool,
+    #[serde(default)]
+    layout_version: u32,
+}
+
+impl TryFrom<PolicyRepr> for LearnedPolicy {
+    type Error = String;
+    fn try_from(r: PolicyRepr) -> Result<Self, String> {
+        let inconsistent = |why: String| format!("saved policy is inconsistent: {why}");
+        if r.layout_version > POLICY_LAYOUT_VERSION {
+            return Err(format!(
+                "policy layout_version {} is newer than this mimic ({POLICY_LAYOUT_VERSION}): upgrade mimic",
+                r.layout_version
+            ));
+        }
+        let head = PolicyHead::for_loss(r.loss, &r.action_space).ok_or_else(|| {
+            inconsistent(format!("loss {:?} does not fit the action space {}", r.loss, r.action_space))
+        })?;
+        let mut p = LearnedPolicy {
+            class: r.class,
+            loss: r.loss,
+            observation_space: r.observation_space,
+            action_space: r.action_space,
+            env_id: r.env_id,
+            features: r.features,
+            sizes: r.sizes,
+            params: r.params,
+            stochastic: r.stochastic,
+            layout_version: POLICY_LAYOUT_VERSION,
+            head: PolicyHeadSlot(head),
+            net: NetSlot::default(),
+            scratch: Scratch::default(),
+        };
+        p.check_invariants().map_err(inconsistent)?;
+        p.net = NetSlot(MlpLayout::new(p.mlp_spec()).map_err(|e| inconsistent(e.to_string()))?);
+        if r.layout_version == 0 {
+            // Written before the shared stack: each weight was stored [d_out, d_in]; transpose.
+            let mut off = 0;
+            for w in p.sizes.clone().windows(2) {
+                let (ni, no) = (w[0], w[1]);
+                let old = p.params[off..off + ni * no].to_vec();
+                for o in 0..no {
+                    for i in 0..ni {
+                        p.params[off + i * no + o] = old[o * ni + i];
+                    }
+                }
+                off += ni * no + no;
+            }
+        }
+        Ok(p)
+    }
 }
 
 impl LearnedPolicy {
-    /// A freshly initialised policy: Glorot-uniform weights, zero biases, output layer scaled by
-    /// 0.1, `log σ = 0`; features standardise with mean 0 and std 1 until
+    /// A freshly initialised policy: PyTorch's `nn.Linear` initialisation for every layer
+    /// ([`MlpLayout::init`]), `log σ = 0`; features standardise with mean 0 and std 1 until
     /// [`fit_features`](Self::fit_features) is called.
     pub fn new(
         class: PolicyClass,
@@ -228,22 +494,14 @@ impl LearnedPolicy {
         action_space: &Space,
         rng: &mut Rng,
     ) -> Result<Self, PolicyError> {
-        if !loss.fits(action_space) {
-            return Err(PolicyError::LossSpace { loss, space: action_space.clone() });
-        }
+        let head = PolicyHead::for_loss(loss, action_space)
+            .ok_or_else(|| PolicyError::LossSpace { loss, space: action_space.clone() })?;
         let features = match observation_space {
             Space::Discrete(d) => Features::OneHot(d.n()),
             Space::Box(b) => Features::Standardize { mean: vec![0.0; b.dim()], inv_std: vec![1.0; b.dim()] },
         };
-        let n_in = match &features {
-            Features::OneHot(n) => *n,
-            Features::Standardize { mean, .. } => mean.len(),
-        };
-        let n_out = match action_space {
-            Space::Discrete(d) => d.n(),
-            Space::Box(b) => b.dim(),
-        };
-        let mut sizes = vec![n_in];
+        let n_out = head.width(action_space);
+        let mut sizes = vec![features.width()];
         if let PolicyClass::Mlp { hidden } = &class {
             if let Some(index) = hidden.iter().position(|&h| h == 0) {
                 return Err(PolicyError::EmptyLayer { index });
@@ -251,19 +509,15 @@ impl LearnedPolicy {
             sizes.extend_from_slice(hidden);
         }
         sizes.push(n_out);
-        let mut params = Vec::new();
-        let layers = sizes.len() - 1;
-        for l in 0..layers {
-            let (i, o) = (sizes[l], sizes[l + 1]);
-            let limit = (6.0 / (i + o) as f64).sqrt() * if l + 1 == layers { 0.1 } else { 1.0 };
-            for _ in 0..i * o {
-                params.push(rng.random_range(-limit..=limit) as f32);
-            }
-            params.extend(std::iter::repeat_n(0.0, o));
-        }
-        if loss == Loss::GaussianNll {
-            params.extend(std::iter::repeat_n(0.0, n_out));
-        }
+        let spec = MlpSpec {
+            input: sizes[0],
+            hidden: sizes[1..sizes.len() - 1].to_vec(),
+            output: n_out,
+            activation: Activation::Tanh,
+        };
+        let net = MlpLayout::new(spec).map_err(|e| PolicyError::Shape(e.to_string()))?;
+        let mut params = vec![0.0; net.n_params() + head.n_params(n_out)];
+        net.init(&mut params[..net.n_params()], rng);
         Ok(Self {
             class,
             loss,
@@ -274,8 +528,30 @@ impl LearnedPolicy {
             sizes,
             params,
             stochastic: false,
+            layout_version: POLICY_LAYOUT_VERSION,
+            head: PolicyHeadSlot(head),
+            net: NetSlot(net),
             scratch: Scratch::default(),
         })
+    }
+
+    fn mlp_spec(&self) -> MlpSpec {
+        MlpSpec {
+            input: self.sizes[0],
+            hidden: self.sizes[1..self.sizes.len() - 1].to_vec(),
+            output: self.sizes[self.sizes.len() - 1],
+            activation: Activation::Tanh,
+        }
+    }
+
+    /// The head on the network's outputs.
+    pub fn head(&self) -> PolicyHead {
+        self.head.0
+    }
+
+    /// The network's layout (shared with every other learner: [`MlpLayout`]).
+    pub fn layout(&self) -> &MlpLayout {
+        &self.net.0
     }
 
     /// Set the standardisation of `Box` observations from data (`obs` flat, row-major):
@@ -320,29 +596,6 @@ impl LearnedPolicy {
     /// assert_eq!(pi.standardization().unwrap().0, &[8.0, 0.5]);
     /// pi.output(&[3.0, -4.0], &mut after);
     /// assert!((before[0] - after[0]).abs() < 1e-5);
-    /// ```
-    pub fn refit_features(&mut self, obs: &[f32]) {
-        let Some((old_mean, old_inv)) = self.standardization().map(|(m, s)| (m.to_vec(), s.to_vec())) else {
-            return;
-        };
-        self.fit_features(obs);
-        let (new_mean, new_inv) = match &self.features {
-            Features::Standardize { mean, inv_std } => (mean.clone(), inv_std.clone()),
-            Features::OneHot(_) => return,
-        };
-        let (ni, no) = (self.sizes[0], self.sizes[1]);
-        let (w, b) = self.params[..ni * no + no].split_at_mut(ni * no);
-        for o in 0..no {
-            let row = &mut w[o * ni..(o + 1) * ni];
-            let mut shift = 0.0f64;
-            for j in 0..ni {
-                // W·diag(a)·(μ' − μ), accumulated with the old row.
-                shift += row[j] as f64 * old_inv[j] as f64 * (new_mean[j] as f64 - old_mean[j] as f64);
-                row[j] = (row[j] as f64 * old_inv[j] as f64 / new_inv[j] as f64) as f32;
-            }
-            b[o] = (b[o] as f64 + shift) as f32;
-        }
-    }
 
     /// The standardisation of `Box` observations, `(mean, inv_std)` per coordinate; `None` for
     /// one-hot (`Discrete`) features.
@@ -398,149 +651,106 @@ impl LearnedPolicy {
         self.observation_space.flat_dim()
     }
 
+    /// Refit the standardisation of `Box` observations to `obs` (as [`fit_features`](Self::fit_features))
+    /// **without changing the function**: the first layer is re-expressed in the new coordinates,
+    /// `W' = diag(inv_std / inv_std') · W`, `b' = b + (mean' − mean) · diag(inv_std) · W` (weights
+    /// `[d_in, d_out]`), so that `((s − mean')·inv_std') W' + b' = ((s − mean)·inv_std) W + b` for
+    /// every `s` (up to rounding).
+    ///
+    /// This is what a warm start under a changed normaliser means: DAgger's `π̂_{i+1}` starts
+    /// from `π̂_i`'s function (not from its raw weights read in shifted coordinates) while its
+    /// inputs are standardised with the statistics of the aggregate D. No effect for one-hot
+    /// features or empty `obs`.
+    ///
+    /// ```
+    /// use mimic::approx::policy::{LearnedPolicy, Loss, PolicyClass};
+    /// use mimic::env::Space;
+    /// let obs_space = Space::flat_box(vec![-10.0; 2], vec![10.0; 2]);
+    /// let rng = &mut mimic::rng::split(0, "doc");
+    /// let mut pi = LearnedPolicy::new(PolicyClass::Mlp { hidden: vec![8] }, Loss::Mse, &obs_space,
+    ///     &Space::flat_box(vec![-1.0], vec![1.0]), rng).unwrap();
+    /// pi.fit_features(&[0.0, 1.0, 2.0, 5.0]);
+    /// let (mut before, mut after) = ([0.0f32], [0.0f32]);
+    /// pi.output(&[3.0, -4.0], &mut before);
+    /// pi.refit_features(&[7.0, 0.0, 9.0, 0.5, 8.0, 1.0]);
+    /// assert_eq!(pi.standardization().unwrap().0, &[8.0, 0.5]);
+    /// pi.output(&[3.0, -4.0], &mut after);
+    /// assert!((before[0] - after[0]).abs() < 1e-5);
+    /// ```
+    pub fn refit_features(&mut self, obs: &[f32]) {
+        let Some((old_mean, old_inv)) = self.standardization().map(|(m, s)| (m.to_vec(), s.to_vec())) else {
+            return;
+        };
+        self.fit_features(obs);
+        let (new_mean, new_inv) = match &self.features {
+            Features::Standardize { mean, inv_std } => (mean.clone(), inv_std.clone()),
+            Features::OneHot(_) => return,
+        };
+        let (ni, no) = (self.sizes[0], self.sizes[1]);
+        let (w, b) = self.params[..ni * no + no].split_at_mut(ni * no);
+        for o in 0..no {
+            // (μ' − μ)·diag(a)·W, accumulated with the old weights.
+            let shift: f64 = (0..ni)
+                .map(|j| w[j * no + o] as f64 * old_inv[j] as f64 * (new_mean[j] as f64 - old_mean[j] as f64))
+                .sum();
+            b[o] = (b[o] as f64 + shift) as f32;
+        }
+        for j in 0..ni {
+            let s = old_inv[j] as f64 / new_inv[j] as f64;
+            for v in &mut w[j * no..(j + 1) * no] {
+                *v = (*v as f64 * s) as f32;
+            }
+        }
+    }
+
     fn log_std(&self) -> &[f32] {
-        let n = self.n_outputs();
-        &self.params[self.params.len() - n..]
+        &self.params[self.net.0.n_params()..]
     }
 
-    fn ensure_scratch(&mut self) {
-        if self.scratch.acts.len() != self.sizes.len() {
-            self.scratch.acts = self.sizes.iter().map(|&s| vec![0.0; s]).collect();
-            self.scratch.deltas = self.sizes.iter().map(|&s| vec![0.0; s]).collect();
-        }
+    /// The raw outputs for one observation (features, then the network's host loop: no
+    /// allocation for networks up to 512 wide).
+    fn forward_into(&self, obs: &[f32], out: &mut [f32]) {
+        let mut x: SmallVec<[f32; 64]> = SmallVec::from_elem(0.0, self.sizes[0]);
+        self.features.encode(obs, &mut x);
+        self.net.0.forward_one(&self.params[..self.net.0.n_params()], &x, out);
     }
 
-    /// Forward pass for one observation into the scratch activations; returns nothing, the
-    /// output is `scratch.acts.last()`.
-    fn forward(&mut self, obs: &[f32]) {
-        self.ensure_scratch();
-        let Scratch { acts, .. } = &mut self.scratch;
-        match &self.features {
-            Features::OneHot(n) => {
-                acts[0].iter_mut().for_each(|v| *v = 0.0);
-                let i = (obs[0].max(0.0) as usize).min(n - 1);
-                acts[0][i] = 1.0;
-            }
-            Features::Standardize { mean, inv_std } => {
-                for j in 0..mean.len() {
-                    acts[0][j] = (obs[j] - mean[j]) * inv_std[j];
-                }
-            }
-        }
-        let layers = self.sizes.len() - 1;
-        let mut off = 0;
-        for l in 0..layers {
-            let (ni, no) = (self.sizes[l], self.sizes[l + 1]);
-            let (w, b) = (&self.params[off..off + ni * no], &self.params[off + ni * no..off + ni * no + no]);
-            let (lo, hi) = acts.split_at_mut(l + 1);
-            let (x, y) = (&lo[l], &mut hi[0]);
-            for o in 0..no {
-                y[o] = b[o] + dot(&w[o * ni..(o + 1) * ni], x);
-            }
-            if l + 1 < layers {
-                y.iter_mut().for_each(|v| *v = tanh(*v));
-            }
-            off += ni * no + no;
-        }
+    fn forward(&self, obs: &[f32]) -> SmallVec<[f32; 16]> {
+        let mut out: SmallVec<[f32; 16]> = SmallVec::from_elem(0.0, self.n_outputs());
+        self.forward_into(obs, &mut out);
+        out
     }
 
     /// The network output `f_θ(φ(s))` (logits or mean) for one observation, into `out`.
     pub fn output(&mut self, obs: &[f32], out: &mut [f32]) {
-        self.forward(obs);
-        out.copy_from_slice(self.scratch.acts.last().expect("output layer"));
+        self.forward_into(obs, out);
     }
 
     /// The mode of `π(·|s)`: the argmax action (lowest index on ties) or the mean clipped to the
     /// action bounds.
     pub fn act_mode(&mut self, obs: &[f32]) -> Action {
-        self.forward(obs);
-        let out = self.scratch.acts.last().expect("output layer");
-        match &self.action_space {
-            Space::Discrete(_) => Action::Discrete(argmax(out)),
-            Space::Box(b) => {
-                let v: ActionVec = out
-                    .iter()
-                    .zip(b.low().iter().zip(b.high()))
-                    .map(|(x, (lo, hi))| x.clamp(*lo, *hi))
-                    .collect();
-                Action::Continuous(v)
-            }
-        }
+        let out = self.forward(obs);
+        self.head.0.mode(&out, &self.action_space)
     }
 
     /// A draw from `π(·|s)`: categorical on the softmax, or the Gaussian (σ = 1 for an MSE policy),
     /// clipped to the bounds.
     pub fn act_sample(&mut self, obs: &[f32], rng: &mut Rng) -> Action {
-        self.forward(obs);
-        let n = self.n_outputs();
-        let gaussian = self.loss == Loss::GaussianNll;
-        let out = self.scratch.acts.last().expect("output layer");
-        match &self.action_space {
-            Space::Discrete(_) => {
-                let m = out.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
-                let z: f64 = out.iter().map(|&x| (x as f64 - m).exp()).sum();
-                let mut u = rng.random::<f64>() * z;
-                for (i, &x) in out.iter().enumerate() {
-                    u -= (x as f64 - m).exp();
-                    if u < 0.0 {
-                        return Action::Discrete(i);
-                    }
-                }
-                Action::Discrete(n - 1)
-            }
-            Space::Box(b) => {
-                let ls = &self.params[self.params.len() - n..];
-                let v: ActionVec = (0..n)
-                    .map(|j| {
-                        let sigma = if gaussian { (ls[j] as f64).exp() } else { 1.0 };
-                        let e: f64 = StandardNormal.sample(rng);
-                        ((out[j] as f64 + sigma * e) as f32).clamp(b.low()[j], b.high()[j])
-                    })
-                    .collect();
-                Action::Continuous(v)
-            }
-        }
+        let out = self.forward(obs);
+        self.head.0.sample(&out, self.log_std(), &self.action_space, rng)
     }
 
     /// `log π(a|s)`. For an MSE-trained policy the Gaussian has σ = 1 (documented convention).
     /// An action of the wrong kind gives `-∞`.
     pub fn log_prob(&mut self, obs: &[f32], a: &Action) -> f64 {
-        self.forward(obs);
-        let n = self.n_outputs();
-        let out = self.scratch.acts.last().expect("output layer");
-        match a {
-            Action::Discrete(i) if self.action_space.n().is_some() && *i < n => log_softmax_at(out, *i),
-            Action::Continuous(x) if self.action_space.n().is_none() && x.len() == n => {
-                let ls = &self.params[self.params.len() - n..];
-                (0..n)
-                    .map(|j| {
-                        let log_sigma = if self.loss == Loss::GaussianNll { ls[j] as f64 } else { 0.0 };
-                        gaussian_log_density(x[j] as f64, out[j] as f64, log_sigma)
-                    })
-                    .sum()
-            }
-            _ => f64::NEG_INFINITY,
-        }
+        let out = self.forward(obs);
+        self.head.0.log_prob(&out, self.log_std(), a)
     }
 
     /// The per-sample loss of this policy on one `(s, a*)` pair (no L2 term).
     fn sample_loss(&mut self, obs: &[f32], labels: &Labels, i: usize) -> f64 {
-        self.forward(obs);
-        let n = self.n_outputs();
-        let out = self.scratch.acts.last().expect("output layer");
-        match (self.loss, labels) {
-            (Loss::CrossEntropy, Labels::Discrete(y)) => -log_softmax_at(out, y[i]),
-            (Loss::Mse, Labels::Continuous { dim, values }) => {
-                let a = &values[i * dim..(i + 1) * dim];
-                (0..n).map(|j| (out[j] as f64 - a[j] as f64).powi(2)).sum::<f64>() / n as f64
-            }
-            (Loss::GaussianNll, Labels::Continuous { dim, values }) => {
-                let a = &values[i * dim..(i + 1) * dim];
-                let ls = self.log_std();
-                -(0..n).map(|j| gaussian_log_density(a[j] as f64, out[j] as f64, ls[j] as f64)).sum::<f64>()
-            }
-            _ => f64::NAN,
-        }
+        let out = self.forward(obs);
+        self.head.0.loss_row(&out, labels.row(i), self.log_std(), 1.0, None)
     }
 
     /// Check that `obs` (flat) and `labels` describe the same number of samples of this policy's
@@ -554,6 +764,14 @@ impl LearnedPolicy {
             )));
         }
         let n = obs.len() / d;
+        if let Features::OneHot(k) = &self.features {
+            let mut v: SmallVec<[f32; 64]> = SmallVec::from_elem(0.0, *k);
+            if let Some((i, e)) =
+                obs.iter().enumerate().find_map(|(i, &o)| one_hot(o, *k, &mut v).err().map(|e| (i, e)))
+            {
+                return Err(PolicyError::Shape(format!("observation {i}: {e}")));
+            }
+        }
         if labels.len() != n {
             return Err(PolicyError::Shape(format!("{n} observations but {} labels", labels.len())));
         }
@@ -666,7 +884,7 @@ impl LearnedPolicy {
     }
 
     /// Add the gradient of the mean loss over `idx` plus `l2 · ‖θ‖²` into `grad` (zeroed here);
-    /// returns the mean loss (without the L2 term). Backpropagation through the tanh layers.
+    /// returns the mean loss (without the L2 term).
     pub fn loss_grad(
         &mut self,
         obs: &[f32],
@@ -681,7 +899,11 @@ impl LearnedPolicy {
     /// [`loss_grad`](Self::loss_grad) of the weighted objective `(1/|idx|) Σ_{i∈idx} w_i ℓ_i +
     /// l2 · ‖θ‖²` (`weights`: one entry per sample of the batch; `None`: all 1). With weights of
     /// mean 1 over a data set, a uniformly drawn minibatch gives an unbiased gradient of the
-    /// weighted risk `Σ_i w_i ℓ_i / Σ_i w_i`. Returns `(1/|idx|) Σ w_i ℓ_i`.
+    /// weighted risk `Σ_i w_i ℓ_i / Σ_i w_i`. Returns `(1/|idx|) Σ w_i ℓ_i` (NaN, with `grad`
+    /// unspecified, when the loss is not finite).
+    ///
+    /// One batched pass of the shared MLP ([`MlpLayout::grad_with`]) with the head's loss and
+    /// gradient on the raw outputs.
     pub fn weighted_loss_grad(
         &mut self,
         obs: &[f32],
@@ -692,87 +914,51 @@ impl LearnedPolicy {
         grad: &mut [f32],
     ) -> f64 {
         grad.iter_mut().for_each(|g| *g = 0.0);
-        self.ensure_scratch();
         let d = self.obs_dim();
+        let n_in = self.sizes[0];
         let n_out = self.n_outputs();
-        let layers = self.sizes.len() - 1;
-        let inv_b = 1.0 / idx.len().max(1) as f32;
-        let n_params = self.params.len();
-        let mut total = 0.0;
-        for &i in idx {
-            let x = &obs[i * d..(i + 1) * d];
-            // Sample i's share of the minibatch gradient: w_i / |idx| (1 / |idx| unweighted).
-            let w_i = weights.map_or(1.0, |w| w[i]);
-            let scale = w_i * inv_b;
-            total += w_i as f64 * self.sample_loss(x, labels, i); // runs the forward pass
-                                                                  // δ_L = ∂ℓ/∂f at the output layer.
-            {
-                let out = &self.scratch.acts[layers];
-                let delta = &mut self.scratch.deltas[layers];
-                match (self.loss, labels) {
-                    (Loss::CrossEntropy, Labels::Discrete(y)) => {
-                        // ∂(−log softmax_y)/∂f_k = p_k − 1[k = y]
-                        let m = out.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
-                        let z: f32 = out.iter().map(|&v| (v - m).exp()).sum();
-                        for k in 0..n_out {
-                            delta[k] = (out[k] - m).exp() / z - if k == y[i] { 1.0 } else { 0.0 };
-                        }
-                    }
-                    (Loss::Mse, Labels::Continuous { dim, values }) => {
-                        let a = &values[i * dim..(i + 1) * dim];
-                        for k in 0..n_out {
-                            delta[k] = 2.0 * (out[k] - a[k]) / n_out as f32;
-                        }
-                    }
-                    (Loss::GaussianNll, Labels::Continuous { dim, values }) => {
-                        let a = &values[i * dim..(i + 1) * dim];
-                        for k in 0..n_out {
-                            let ls = self.params[n_params - n_out + k];
-                            let inv_var = (-2.0 * ls).exp();
-                            let r = a[k] - out[k];
-                            delta[k] = -r * inv_var; // ∂/∂μ of (a−μ)²/(2σ²)
-                                                     // ∂/∂log σ of (a−μ)²/(2σ²) + log σ = 1 − (a−μ)²/σ²
-                            grad[n_params - n_out + k] += (1.0 - r * r * inv_var) * scale;
-                        }
-                    }
-                    _ => {}
+        let b = idx.len();
+        let inv_b = 1.0 / b.max(1) as f32;
+        let mut scratch = std::mem::take(&mut self.scratch);
+        scratch.x.clear();
+        scratch.x.resize(b * n_in, 0.0);
+        for (row, &i) in scratch.x.chunks_exact_mut(n_in.max(1)).zip(idx) {
+            self.features.encode(&obs[i * d..(i + 1) * d], row);
+        }
+        let n_net = self.net.0.n_params();
+        let (net_p, head_p) = self.params.split_at(n_net);
+        let (g_net, g_head) = grad.split_at_mut(n_net);
+        let head = self.head.0;
+        let mut total = 0.0f64;
+        let r = self.net.0.grad_with(
+            net_p,
+            &scratch.x,
+            b,
+            &mut |out, dout| {
+                for ((k, &i), (o, d)) in
+                    idx.iter().enumerate().zip(out.chunks_exact(n_out).zip(dout.chunks_exact_mut(n_out)))
+                {
+                    debug_assert_eq!(o.len(), n_out, "row {k}");
+                    // Sample i's share of the minibatch gradient: w_i / |idx| (1 / |idx| unweighted).
+                    let w_i = weights.map_or(1.0, |w| w[i]);
+                    total +=
+                        w_i as f64 * head.loss_row(o, labels.row(i), head_p, w_i * inv_b, Some((d, g_head)));
                 }
-            }
-            // Backward through the layers: ∂ℓ/∂W_l = δ_l h_{l−1}ᵀ, δ_{l−1} = (W_lᵀ δ_l) ⊙ (1 − h²).
-            let mut off_end = n_params - if self.loss == Loss::GaussianNll { n_out } else { 0 };
-            for l in (0..layers).rev() {
-                let (ni, no) = (self.sizes[l], self.sizes[l + 1]);
-                let off = off_end - (ni * no + no);
-                let (acts, deltas) = (&self.scratch.acts, &mut self.scratch.deltas);
-                let (dlo, dhi) = deltas.split_at_mut(l + 1);
-                let delta = &dhi[0];
-                let h = &acts[l];
-                for o in 0..no {
-                    let g = delta[o] * scale;
-                    axpy(g, h, &mut grad[off + o * ni..off + (o + 1) * ni]);
-                    grad[off + ni * no + o] += g;
-                }
-                if l > 0 {
-                    // δ_{l−1} = (W_lᵀ δ_l) ⊙ (1 − h²), accumulated row by row of W_l (contiguous).
-                    let w = &self.params[off..off + ni * no];
-                    let prev = &mut dlo[l];
-                    prev.iter_mut().for_each(|p| *p = 0.0);
-                    for o in 0..no {
-                        axpy(delta[o], &w[o * ni..(o + 1) * ni], prev);
-                    }
-                    for (p, &hk) in prev.iter_mut().zip(h) {
-                        *p *= 1.0 - hk * hk;
-                    }
-                }
-                off_end = off;
-            }
+                (total * inv_b as f64) as f32
+            },
+            g_net,
+            &mut scratch.work,
+        );
+        self.scratch = scratch;
+        if r.is_err() {
+            return f64::NAN;
         }
         if l2 > 0.0 {
             for (g, p) in grad.iter_mut().zip(&self.params) {
                 *g += 2.0 * l2 * p;
             }
         }
-        total / idx.len().max(1) as f64
+        total / b.max(1) as f64
     }
 
     /// Write the policy as JSON.
@@ -780,16 +966,13 @@ impl LearnedPolicy {
         serde_json::to_string(self).expect("a policy serialises")
     }
 
-    /// Read a policy written by [`to_json`](Self::to_json), checking its invariants: layer sizes
-    /// that fit the spaces, the features and the class, a parameter count that fits the sizes, a
-    /// loss that fits the action space and finite feature scaling. Anything else is an error
-    /// (never a panic, and never a policy that would panic when it acts).
+    /// Read a policy written by [`to_json`](Self::to_json) (by this mimic, or by one from before
+    /// the shared stack: its weights are converted), checking its invariants: layer sizes that fit
+    /// the spaces, the features and the class, a parameter count that fits the sizes, a loss that
+    /// fits the action space and finite feature scaling. Anything else is an error (never a panic,
+    /// and never a policy that would panic when it acts).
     pub fn from_json(text: &str) -> Result<Self, PolicyError> {
-        let p: Self =
-            serde_json::from_str(text).map_err(|e| PolicyError::Load(format!("not a mimic policy: {e}")))?;
-        p.check_invariants()
-            .map_err(|why| PolicyError::Load(format!("saved policy is inconsistent: {why}")))?;
-        Ok(p)
+        serde_json::from_str(text).map_err(|e| PolicyError::Load(format!("not a mimic policy: {e}")))
     }
 
     /// Everything [`from_json`](Self::from_json) checks.
@@ -824,7 +1007,7 @@ impl LearnedPolicy {
             PolicyClass::Mlp { hidden } if hidden[..] == sizes[1..sizes.len() - 1] => {}
             c => return Err(format!("layer sizes {sizes:?} do not fit the class {c:?}")),
         }
-        if !self.loss.fits(&self.action_space) {
+        if !loss_fits(self.loss, &self.action_space) {
             return Err(format!("loss {:?} does not fit the action space {}", self.loss, self.action_space));
         }
         let mut want = 0usize;
@@ -851,12 +1034,13 @@ pub const SAFETENSORS_KEY: &str = "mimic_policy";
 impl LearnedPolicy {
     /// The policy as a safetensors file: one `params` tensor (f32, little-endian; the flat layout
     /// documented on the struct) and, in the metadata under [`SAFETENSORS_KEY`], the JSON of
-    /// everything else (class, loss, spaces, env id, feature scaling, layer sizes), plus
-    /// `mimic_version`, so the file describes itself.
+    /// everything else (class, loss, spaces, env id, feature scaling, layer sizes, layout
+    /// version), plus `mimic_version`, so the file describes itself.
     pub fn to_safetensors(&self) -> Result<Vec<u8>, PolicyError> {
-        let mut header = self.clone();
-        header.params = Vec::new();
-        let desc = serde_json::to_string(&header).map_err(|e| PolicyError::Load(e.to_string()))?;
+        let mut desc: serde_json::Value =
+            serde_json::to_value(self).map_err(|e| PolicyError::Load(e.to_string()))?;
+        desc["params"] = serde_json::Value::Array(Vec::new());
+        let desc = desc.to_string();
         let bytes: Vec<u8> = self.params.iter().flat_map(|p| p.to_le_bytes()).collect();
         let view =
             safetensors::tensor::TensorView::new(safetensors::Dtype::F32, vec![self.params.len()], &bytes)
@@ -866,13 +1050,14 @@ impl LearnedPolicy {
             ("mimic_version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
         ]);
         // Sorted header keys: the same policy gives the same bytes in every process.
-        crate::approx::nn::io::safetensors_bytes(vec![("params".to_string(), view)], &meta)
+        crate::tensor_io::safetensors_bytes(vec![("params".to_string(), view)], &meta)
             .map_err(PolicyError::Load)
     }
 
-    /// Read a policy written by [`to_safetensors`](Self::to_safetensors), checking its invariants.
+    /// Read a policy written by [`to_safetensors`](Self::to_safetensors) (old layouts are converted,
+    /// as for [`from_json`](Self::from_json)), checking its invariants.
     pub fn from_safetensors(bytes: &[u8]) -> Result<Self, PolicyError> {
-        crate::approx::nn::io::guard_load(|| Self::from_safetensors_inner(bytes), PolicyError::Load)?
+        crate::tensor_io::guard_load(|| Self::from_safetensors_inner(bytes), PolicyError::Load)?
     }
 
     fn from_safetensors_inner(bytes: &[u8]) -> Result<Self, PolicyError> {
@@ -891,10 +1076,13 @@ impl LearnedPolicy {
         }
         let params: Vec<f32> =
             t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-        let mut p: Self = serde_json::from_str(&desc).map_err(|e| bad(e.to_string()))?;
-        p.params = params;
-        // Same invariant checks as JSON loading.
-        Self::from_json(&p.to_json())
+        let mut v: serde_json::Value = serde_json::from_str(&desc).map_err(|e| bad(e.to_string()))?;
+        if !v.is_object() {
+            return Err(bad("the policy description is not a JSON object".into()));
+        }
+        v["params"] = serde_json::to_value(params).map_err(|e| bad(e.to_string()))?;
+        // Same conversion and invariant checks as JSON loading.
+        serde_json::from_value(v).map_err(|e| bad(e.to_string()))
     }
 }
 
@@ -914,95 +1102,9 @@ impl Policy for LearnedPolicy {
     }
 }
 
-fn log_softmax_at(out: &[f32], i: usize) -> f64 {
-    let m = out.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
-    let z: f64 = out.iter().map(|&x| (x as f64 - m).exp()).sum();
-    out[i] as f64 - m - z.ln()
-}
-
-fn gaussian_log_density(x: f64, mu: f64, log_sigma: f64) -> f64 {
-    let r = (x - mu) * (-log_sigma).exp();
-    -0.5 * r * r - log_sigma - 0.5 * (2.0 * std::f64::consts::PI).ln()
-}
-
-/// `Σ_k a_k b_k` with eight independent partial sums, so that the compiler vectorises it (a single
-/// running sum cannot be reordered); the partial sums are added pairwise.
-#[inline]
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let mut tail = 0.0;
-    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
-        tail += x * y;
-    }
-    let mut acc = [0.0f32; 8];
-    for (x, y) in ca.zip(cb) {
-        for j in 0..8 {
-            acc[j] += x[j] * y[j];
-        }
-    }
-    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
-}
-
-/// `tanh x` as a rational function, branch-free so that a layer's activations vectorise (glibc's
-/// scalar `tanhf` took two thirds of a BC step): `x·P(x²)/Q(x²)` with P of degree 6 and Q of degree 3
-/// in x², on `x` clamped to ±7.9053 where `tanh` rounds to ±1 in f32 (the approximation Eigen uses
-/// for `tanh` on floats). Largest absolute error 4e-7 over ℝ (a few ulp near ±1; 2e-7 relative
-/// near 0), checked against f64 `tanh` by a test.
-#[inline]
-fn tanh(x: f32) -> f32 {
-    const A: [f32; 7] = [
-        4.893_524_6e-3,
-        6.372_619_3e-4,
-        1.485_722_4e-5,
-        5.122_297e-8,
-        -8.604_671_5e-11,
-        2.000_187_9e-13,
-        -2.760_768_5e-16,
-    ];
-    const B: [f32; 4] = [4.893_525e-3, 2.268_434_6e-3, 1.185_347_1e-4, 1.198_258_4e-6];
-    let x = x.clamp(-7.905_311, 7.905_311);
-    let x2 = x * x;
-    let mut p = A[6];
-    for &c in A[..6].iter().rev() {
-        p = p * x2 + c;
-    }
-    let mut q = B[3];
-    for &c in B[..3].iter().rev() {
-        q = q * x2 + c;
-    }
-    x * p / q
-}
-
-/// `y ← y + α x` (contiguous: vectorises).
-#[inline]
-fn axpy(alpha: f32, x: &[f32], y: &mut [f32]) {
-    for (yi, &xi) in y.iter_mut().zip(x) {
-        *yi += alpha * xi;
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn rational_tanh_is_within_its_error_bound() {
-        let mut worst: f64 = 0.0;
-        for i in -2_000_000..=2_000_000 {
-            let x = i as f32 * 5e-6; // ±10 in steps of 5e-6
-            let e = (tanh(x) as f64 - (x as f64).tanh()).abs();
-            worst = worst.max(e);
-            assert!(tanh(x).abs() <= 1.0, "{x}");
-        }
-        assert!(worst < 4.5e-7, "largest error {worst}");
-        assert_eq!(tanh(0.0), 0.0);
-        assert_eq!(tanh(f32::INFINITY), 1.0);
-        assert_eq!(tanh(-1e30), -1.0);
-        // Near 0 the error is relative: tanh x ≈ x.
-        assert!(((tanh(1e-5) - 1e-5) / 1e-5).abs() < 1e-6);
-    }
 
     #[test]
     fn safetensors_round_trip_keeps_the_policy_and_rejects_garbage() {
@@ -1131,5 +1233,41 @@ mod tests {
         let back = LearnedPolicy::from_json(&p.to_json()).unwrap();
         assert_eq!(back.params(), p.params());
         assert!(LearnedPolicy::from_json("{}").is_err());
+    }
+
+    /// A file from before the shared stack (no `layout_version`, weights `[d_out, d_in]`) loads
+    /// into the same function: its weights are transposed on reading.
+    #[test]
+    fn old_layout_files_are_converted() {
+        let mut rng = crate::rng::split(2, "test");
+        let obs = Space::flat_box(vec![-1.0; 3], vec![1.0; 3]);
+        let mut p = LearnedPolicy::new(
+            PolicyClass::Mlp { hidden: vec![4] },
+            Loss::CrossEntropy,
+            &obs,
+            &Space::discrete(2),
+            &mut rng,
+        )
+        .unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(&p.to_json()).unwrap();
+        assert_eq!(v["layout_version"], 1);
+        v.as_object_mut().unwrap().remove("layout_version");
+        let mut old = p.params().to_vec();
+        let mut off = 0;
+        for (ni, no) in [(3usize, 4usize), (4, 2)] {
+            for o in 0..no {
+                for i in 0..ni {
+                    old[off + o * ni + i] = p.params()[off + i * no + o];
+                }
+            }
+            off += ni * no + no;
+        }
+        v["params"] = serde_json::to_value(&old).unwrap();
+        let mut q = LearnedPolicy::from_json(&v.to_string()).unwrap();
+        assert_eq!(q.params(), p.params());
+        assert_eq!(q.act_mode(&[0.2, -0.5, 0.9]), p.act_mode(&[0.2, -0.5, 0.9]));
+        v["layout_version"] = 7.into();
+        let e = LearnedPolicy::from_json(&v.to_string()).unwrap_err().to_string();
+        assert!(e.contains("newer"), "{e}");
     }
 }

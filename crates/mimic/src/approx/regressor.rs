@@ -1,5 +1,5 @@
 //! Supervised regression by minibatch gradient descent, shared by fitted Q-iteration, DQN and
-//! online Q-learning (behavior cloning trains its own [`crate::approx::policy`] models).
+//! online Q-learning (behavior cloning trains [`crate::approx::policy`] heads on the same MLP).
 //!
 //! A [`Regressor`] is a [`Model`] (an [`Mlp`](crate::approx::nn::Mlp) on burn, or a
 //! [`LinearModel`](crate::approx::nn::LinearModel)) with a loss and an optimizer. It fits
@@ -406,6 +406,7 @@ impl Gathered {
         let kind = match t {
             Targets::Values(_) => 1,
             Targets::Selected { .. } => 2,
+            Targets::Classes(_) => 3,
         };
         Self {
             x: Vec::with_capacity(rows * d_in),
@@ -433,11 +434,13 @@ impl Gathered {
                 self.classes.extend(rows.iter().map(|&r| index[r]));
                 self.values.extend(rows.iter().map(|&r| value[r]));
             }
+            Targets::Classes(c) => self.classes.extend(rows.iter().map(|&r| c[r])),
         }
     }
     fn targets(&self) -> Targets<'_> {
         match self.kind {
             1 => Targets::Values(&self.values),
+            3 => Targets::Classes(&self.classes),
             _ => Targets::Selected { index: &self.classes, value: &self.values },
         }
     }

@@ -111,7 +111,7 @@ pub fn weights_bytes(
     .map(|(k, v)| (k.to_string(), v))
     .collect();
     // Sorted header keys: the same run gives the same bytes.
-    crate::approx::nn::io::safetensors_bytes(vec![("q".to_string(), view)], &meta)
+    crate::tensor_io::safetensors_bytes(vec![("q".to_string(), view)], &meta)
         .map_err(WeightsError::Write)
 }
 
@@ -137,7 +137,7 @@ pub fn load_weights(path: &Path, env: &EnvSpec) -> Result<SavedQ, WeightsError> 
 /// actions) and the tensor's dtype and shape.
 pub fn load_weights_bytes(bytes: &[u8], what: &str, env: &EnvSpec) -> Result<SavedQ, WeightsError> {
     // A panic in a decoder becomes an error naming the file (see `guard_load`).
-    crate::approx::nn::io::guard_load(
+    crate::tensor_io::guard_load(
         || load_weights_inner(bytes, what, env),
         |why| WeightsError::Invalid { path: what.to_string(), why },
     )?

@@ -11,8 +11,8 @@
 
 use rand::Rng as _;
 
-use crate::approx::nn::io::{TensorReader, TensorWriter};
 use crate::approx::nn::NnError;
+use crate::tensor_io::{TensorReader, TensorWriter};
 use crate::rng::Rng;
 
 /// A ring buffer of discrete-action transitions (see the module docs).
@@ -273,7 +273,7 @@ mod tests {
                 m.truncate(rng.random_range(0..m.len()));
             }
             let r = std::panic::catch_unwind(|| {
-                TensorReader::parse(&m).and_then(|r| ReplayBuffer::read(&r, "replay."))
+                TensorReader::parse(&m).map_err(NnError::from).and_then(|r| ReplayBuffer::read(&r, "replay."))
             });
             match r {
                 Ok(Ok(_)) => {}

@@ -7,20 +7,18 @@
 //! trained on. Loading checks every tensor's presence and shape against the header, and
 //! [`LoadedNet::check_env`] checks the env, so a corrupted or mismatched file is a clear error.
 //!
-//! Every safetensors file mimic writes goes through [`safetensors_bytes`], which sorts the JSON
-//! header's keys (the safetensors crate writes its metadata map in hash order, which changes from
-//! one process to the next): the same run gives the same bytes. Every safetensors reader goes
-//! through [`guard_load`], which turns a panic inside a decoder into an error naming the file.
+//! The bytes are written and read by [`crate::tensor_io`] (sorted header keys, so the same run
+//! gives the same bytes; a panic inside a decoder becomes an error naming the file).
 
-use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Deserialize, Serialize};
 
-use super::{LinearModel, Loss, LossValue, Mlp, Model, ModelSpec, NnError, ObsEncoder, Targets};
+use super::{LinearModel, Loss, Mlp, Model, ModelSpec, NnError, ObsEncoder};
 use crate::env::{EnvSpec, Space};
 use crate::rng::Rng;
+pub use crate::tensor_io::{guard_load, safetensors_bytes};
+use crate::tensor_io::{write_atomic, TensorReader, TensorWriter};
 
 /// The `format` string of mimic network files.
 pub const NET_FORMAT: &str = "mimic-net";
@@ -153,15 +151,14 @@ impl Model for AnyModel {
     fn predict_one(&self, x: &[f32], out: &mut [f32]) {
         self.inner().predict_one(x, out)
     }
-    fn loss_grad(
+    fn grad_with(
         &self,
         x: &[f32],
         n: usize,
-        targets: &Targets<'_>,
-        loss: Loss,
+        head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
         grad: &mut [f32],
-    ) -> Result<LossValue, NnError> {
-        self.inner().loss_grad(x, n, targets, loss, grad)
+    ) -> Result<f32, NnError> {
+        self.inner().grad_with(x, n, head, grad)
     }
     fn spec(&self) -> ModelSpec {
         self.inner().spec()
@@ -225,12 +222,12 @@ pub fn net_to_bytes(header: &NetHeader, model: &dyn Model) -> Result<Vec<u8>, Nn
     let mut w = TensorWriter::default();
     w.meta("mimic", serde_json::to_string(header).map_err(|e| NnError::File(e.to_string()))?);
     put_model(&mut w, "", model);
-    w.to_bytes()
+    Ok(w.to_bytes()?)
 }
 
 /// Write a network file (atomically: a temporary file renamed into place).
 pub fn save_net(path: &Path, header: &NetHeader, model: &dyn Model) -> Result<(), NnError> {
-    write_atomic(path, &net_to_bytes(header, model)?)
+    Ok(write_atomic(path, &net_to_bytes(header, model)?)?)
 }
 
 /// Read a network from safetensors bytes, checking header and tensors.
@@ -268,99 +265,6 @@ pub fn load_net(path: &Path) -> Result<LoadedNet, NnError> {
         .map_err(|e| NnError::File(format!("{}: {e}", path.display())))
 }
 
-/// Safetensors bytes of `tensors` (name, view) and `metadata`, with the JSON header's keys sorted
-/// (tensors and `__metadata__` entries alike), so that equal inputs give equal bytes in every
-/// process. The layout is what [`safetensors::serialize`] writes (data 8-byte aligned, header
-/// padded with spaces); only the order of the header's keys is fixed.
-///
-/// ```
-/// use mimic::approx::nn::io::safetensors_bytes;
-/// use safetensors::tensor::{Dtype, TensorView};
-/// let data = [0u8; 8];
-/// let meta: std::collections::BTreeMap<String, String> =
-///     (0..20).map(|i| (format!("key{i}"), i.to_string())).collect();
-/// let a = safetensors_bytes(vec![("x".to_string(), TensorView::new(Dtype::F32, vec![2], &data).unwrap())], &meta).unwrap();
-/// let b = safetensors_bytes(vec![("x".to_string(), TensorView::new(Dtype::F32, vec![2], &data).unwrap())], &meta).unwrap();
-/// assert_eq!(a, b);
-/// let text = String::from_utf8_lossy(&a[8..]);
-/// assert!(text.find("\"key0\"").unwrap() < text.find("\"key1\"").unwrap());
-/// ```
-pub fn safetensors_bytes(
-    tensors: Vec<(String, TensorView<'_>)>,
-    metadata: &BTreeMap<String, String>,
-) -> Result<Vec<u8>, String> {
-    let meta: HashMap<String, String> = metadata.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
-    let raw = safetensors::serialize(tensors, if meta.is_empty() { None } else { Some(meta) })
-        .map_err(|e| format!("writing safetensors: {e}"))?;
-    sorted_header(&raw).ok_or_else(|| "writing safetensors: the serializer's header is not JSON".to_string())
-}
-
-/// The same safetensors bytes with the header's JSON keys sorted (`None` if `raw` is malformed).
-fn sorted_header(raw: &[u8]) -> Option<Vec<u8>> {
-    let n = usize::try_from(u64::from_le_bytes(raw.get(..8)?.try_into().ok()?)).ok()?;
-    let body = raw.get(8..8usize.checked_add(n)?)?;
-    // serde_json's `Value` keeps objects in a BTreeMap (no `preserve_order`): keys come out sorted
-    // at every depth.
-    let header: serde_json::Value = serde_json::from_slice(body).ok()?;
-    let mut h = serde_json::to_vec(&header).ok()?;
-    // The data must start 8-byte aligned; safetensors pads the header with spaces.
-    while h.len() % 8 != 0 {
-        h.push(b' ');
-    }
-    let mut out = Vec::with_capacity(8 + h.len() + raw.len() - 8 - n);
-    out.extend_from_slice(&(h.len() as u64).to_le_bytes());
-    out.extend_from_slice(&h);
-    out.extend_from_slice(&raw[8 + n..]);
-    Some(out)
-}
-
-thread_local! {
-    /// Set while [`guard_load`] runs a loader on this thread: its panics are turned into errors,
-    /// so the panic hook stays quiet for them.
-    static IN_GUARDED_LOAD: std::cell::Cell<u32> = const { std::cell::Cell::new(0) };
-}
-
-/// Run a file decoder, turning a panic inside it (a dependency's decoder indexing out of bounds on
-/// corrupted bytes) into `Err(err(reason))`; the caller's error names the file.
-///
-/// Loaders validate what they can first; this is the boundary for what cannot be validated from
-/// outside (e.g. the parquet crate's RLE decoder). The first call installs a panic hook once per
-/// process that stays silent for panics raised inside `guard_load` *on the same thread* and hands
-/// every other panic to the hook that was installed before it (the default one prints as usual),
-/// so other threads' real panics are reported unchanged. A program that installs its own hook
-/// later replaces this one; a guarded panic then prints its message once but is still returned as
-/// an error. Needs `panic = "unwind"` (the default); with `panic = "abort"` nothing can be caught.
-///
-/// ```
-/// use mimic::approx::nn::io::guard_load;
-/// let r: Result<u8, String> = guard_load(|| -> u8 { panic!("decoder bug") }, |why| format!("x.bin: {why}"));
-/// let e = r.unwrap_err();
-/// assert!(e.starts_with("x.bin: corrupt data") && e.contains("decoder bug"), "{e}");
-/// assert_eq!(guard_load(|| 3, |why| why), Ok(3));
-/// ```
-pub fn guard_load<T, E>(load: impl FnOnce() -> T, err: impl FnOnce(String) -> E) -> Result<T, E> {
-    static HOOK: std::sync::Once = std::sync::Once::new();
-    HOOK.call_once(|| {
-        let previous = std::panic::take_hook();
-        std::panic::set_hook(Box::new(move |info| {
-            if IN_GUARDED_LOAD.with(|g| g.get()) == 0 {
-                previous(info);
-            }
-        }));
-    });
-    IN_GUARDED_LOAD.with(|g| g.set(g.get() + 1));
-    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(load));
-    IN_GUARDED_LOAD.with(|g| g.set(g.get() - 1));
-    r.map_err(|payload| {
-        let why = payload
-            .downcast_ref::<&str>()
-            .map(|s| s.to_string())
-            .or_else(|| payload.downcast_ref::<String>().cloned())
-            .unwrap_or_else(|| "unknown panic".into());
-        err(format!("corrupt data (the decoder failed: {why})"))
-    })
-}
-
 pub(crate) fn put_model(w: &mut TensorWriter, prefix: &str, model: &dyn Model) {
     let p = model.params();
     for (name, shape, off) in model.param_tensors() {
@@ -375,124 +279,6 @@ pub(crate) fn get_model(r: &TensorReader<'_>, prefix: &str, model: &mut dyn Mode
         model.params_mut()[off..off + v.len()].copy_from_slice(&v);
     }
     Ok(())
-}
-
-/// Write bytes to `path` through a temporary file in the same folder, so that a crash never leaves
-/// a half-written file in place of a good one.
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), NnError> {
-    let io = |source| NnError::Io { path: path.display().to_string(), source };
-    let tmp = path.with_extension("tmp-write");
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(io)
-}
-
-/// Collects named tensors and metadata, then serializes them as safetensors.
-#[derive(Default)]
-pub(crate) struct TensorWriter {
-    entries: Vec<(String, Dtype, Vec<usize>, Vec<u8>)>,
-    meta: BTreeMap<String, String>,
-}
-
-impl TensorWriter {
-    pub(crate) fn meta(&mut self, key: &str, value: String) {
-        self.meta.insert(key.into(), value);
-    }
-    pub(crate) fn f32(&mut self, name: &str, shape: Vec<usize>, v: &[f32]) {
-        self.entries.push((name.into(), Dtype::F32, shape, v.iter().flat_map(|x| x.to_le_bytes()).collect()));
-    }
-    pub(crate) fn u32(&mut self, name: &str, v: &[u32]) {
-        self.entries.push((
-            name.into(),
-            Dtype::U32,
-            vec![v.len()],
-            v.iter().flat_map(|x| x.to_le_bytes()).collect(),
-        ));
-    }
-    pub(crate) fn u8(&mut self, name: &str, v: &[u8]) {
-        self.entries.push((name.into(), Dtype::U8, vec![v.len()], v.to_vec()));
-    }
-    pub(crate) fn to_bytes(&self) -> Result<Vec<u8>, NnError> {
-        let views = self
-            .entries
-            .iter()
-            .map(|(n, d, s, b)| TensorView::new(*d, s.clone(), b).map(|v| (n.clone(), v)))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| NnError::File(format!("building safetensors: {e}")))?;
-        safetensors_bytes(views, &self.meta).map_err(NnError::File)
-    }
-}
-
-/// Reads named tensors and metadata from safetensors bytes, with errors naming what is wrong.
-pub(crate) struct TensorReader<'a> {
-    st: SafeTensors<'a>,
-    meta: HashMap<String, String>,
-}
-
-impl<'a> TensorReader<'a> {
-    pub(crate) fn parse(bytes: &'a [u8]) -> Result<Self, NnError> {
-        let bad = |e: safetensors::SafeTensorError| {
-            NnError::File(format!("not a valid safetensors file (corrupted or truncated?): {e}"))
-        };
-        guard_load(
-            || {
-                let (_, md) = SafeTensors::read_metadata(bytes).map_err(bad)?;
-                let meta = md.metadata().clone().unwrap_or_default();
-                let st = SafeTensors::deserialize(bytes).map_err(bad)?;
-                Ok(Self { st, meta })
-            },
-            NnError::File,
-        )?
-    }
-    pub(crate) fn meta(&self, key: &str) -> Result<&str, NnError> {
-        self.meta
-            .get(key)
-            .map(|s| s.as_str())
-            .ok_or_else(|| NnError::File(format!("file has no '{key}' header: not written by mimic")))
-    }
-    fn raw(&self, name: &str, dtype: Dtype, shape: Option<&[usize]>) -> Result<&'a [u8], NnError> {
-        let t = self.st.tensor(name).map_err(|_| {
-            NnError::File(format!("tensor '{name}' is missing; the file has {:?}", self.st.names()))
-        })?;
-        if t.dtype() != dtype {
-            return Err(NnError::File(format!(
-                "tensor '{name}' has dtype {:?}, expected {dtype:?}",
-                t.dtype()
-            )));
-        }
-        if let Some(s) = shape {
-            if t.shape() != s {
-                return Err(NnError::File(format!(
-                    "tensor '{name}' has shape {:?}, but the architecture needs {s:?}",
-                    t.shape()
-                )));
-            }
-        }
-        Ok(t.data())
-    }
-    pub(crate) fn f32(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>, NnError> {
-        Ok(self
-            .raw(name, Dtype::F32, Some(shape))?
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
-            .collect())
-    }
-    pub(crate) fn f32_any(&self, name: &str) -> Result<Vec<f32>, NnError> {
-        Ok(self
-            .raw(name, Dtype::F32, None)?
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
-            .collect())
-    }
-    pub(crate) fn u32(&self, name: &str) -> Result<Vec<u32>, NnError> {
-        Ok(self
-            .raw(name, Dtype::U32, None)?
-            .chunks_exact(4)
-            .map(|c| u32::from_le_bytes(c.try_into().unwrap()))
-            .collect())
-    }
-    pub(crate) fn u8(&self, name: &str) -> Result<Vec<u8>, NnError> {
-        Ok(self.raw(name, Dtype::U8, None)?.to_vec())
-    }
 }
 
 #[cfg(test)]

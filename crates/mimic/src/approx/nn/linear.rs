@@ -6,7 +6,7 @@
 
 use rand::Rng as _;
 
-use super::{check_len, Loss, LossValue, Model, ModelSpec, NnError, Targets};
+use super::{check_len, Model, ModelSpec, NnError};
 use crate::rng::Rng;
 
 /// `y = xW + b` with `W` stored `[d_in, d_out]` row-major, then `b` (the same layout as one
@@ -77,20 +77,18 @@ impl Model for LinearModel {
             }
         }
     }
-    fn loss_grad(
+    fn grad_with(
         &self,
         x: &[f32],
         n: usize,
-        targets: &Targets<'_>,
-        loss: Loss,
+        head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
         grad: &mut [f32],
-    ) -> Result<LossValue, NnError> {
+    ) -> Result<f32, NnError> {
         check_len("gradient buffer", grad.len(), self.params.len())?;
-        loss.check(targets, n, self.d_out)?;
         let mut out = Vec::with_capacity(n * self.d_out);
         self.predict(x, n, &mut out)?;
         let mut dout = vec![0.0; n * self.d_out];
-        let (l, mean_output) = loss.eval(&out, n, self.d_out, targets, &mut dout);
+        let l = head(&out, &mut dout);
         if !l.is_finite() {
             return Err(NnError::NonFinite { loss: l });
         }
@@ -109,7 +107,7 @@ impl Model for LinearModel {
                 *g += d;
             }
         }
-        Ok(LossValue { loss: l, mean_output })
+        Ok(l)
     }
     fn spec(&self) -> ModelSpec {
         ModelSpec::Linear { input: self.d_in, output: self.d_out }

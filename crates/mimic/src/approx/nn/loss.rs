@@ -1,12 +1,16 @@
 //! Losses on a batch of outputs, with their gradient with respect to the outputs.
 //!
-//! Each loss is the mean over the batch, as PyTorch's default `reduction="mean"`:
+//! The one set of losses of the crate. Each is the mean over the batch, as PyTorch's default
+//! `reduction="mean"`:
 //! - `Mse`: `mean (o − y)²` (`torch.nn.MSELoss`; no ½, so gradients match PyTorch's);
 //! - `Huber`: `mean h(o − y)`, `h(d) = ½d²` for `|d| ≤ 1`, `|d| − ½` otherwise
-//!   (`F.smooth_l1_loss`, which SB3's DQN uses).
-//!
-//! Behavior cloning's cross-entropy and Gaussian NLL live with its policies, in
-//! [`crate::approx::policy::Loss`].
+//!   (`F.smooth_l1_loss`, which SB3's DQN uses);
+//! - `CrossEntropy`: `mean −log softmax(o)_c` over rows with class `c` (`F.cross_entropy` on
+//!   logits; [`cross_entropy_row`]);
+//! - `GaussianNll`: `mean Σ_j [(y_j − μ_j)² / (2σ_j²) + log σ_j + ½ log 2π]` for a diagonal
+//!   Gaussian with mean `o` and a log σ that the caller's head owns ([`gaussian_nll_row`]; the
+//!   Gaussian policy head of [`crate::approx::policy`] uses it with a state-independent log σ,
+//!   as Stable-Baselines3 and `imitation` do).
 //!
 //! With `Targets::Selected { index, value }` only output `index[i]` of row `i` enters the loss:
 //! the regression `½Σ(Q(s_i, a_i) − y_i)²` of fitted Q-iteration and DQN.
@@ -20,6 +24,8 @@ use super::NnError;
 pub enum Targets<'a> {
     /// Real targets, `n × d_out`.
     Values(&'a [f32]),
+    /// One class index per row (cross-entropy).
+    Classes(&'a [usize]),
     /// Only output `index[i]` of row `i` is fit to `value[i]` (FQI, DQN).
     Selected {
         /// output index per row
@@ -37,6 +43,10 @@ pub enum Loss {
     Mse,
     /// Huber with δ = 1 (= PyTorch's smooth L1), as SB3's DQN.
     Huber,
+    /// Cross-entropy of a class index against logits (discrete actions).
+    CrossEntropy,
+    /// Negative log-likelihood under a diagonal Gaussian (a head that owns log σ).
+    GaussianNll,
 }
 
 impl std::fmt::Display for Loss {
@@ -44,6 +54,8 @@ impl std::fmt::Display for Loss {
         f.write_str(match self {
             Loss::Mse => "mse",
             Loss::Huber => "huber",
+            Loss::CrossEntropy => "cross_entropy",
+            Loss::GaussianNll => "gaussian_nll",
         })
     }
 }
@@ -64,9 +76,23 @@ fn elementwise(loss: Loss, d: f32) -> (f32, f32) {
 impl Loss {
     /// Check that this loss fits these targets for `n` rows of `d_out` outputs.
     pub fn check(&self, targets: &Targets<'_>, n: usize, d_out: usize) -> Result<(), NnError> {
-        match targets {
-            Targets::Values(v) => super::check_len("value targets", v.len(), n * d_out),
-            Targets::Selected { index, value } => {
+        match (self, targets) {
+            (Loss::GaussianNll, _) => Err(NnError::Config {
+                name: "loss",
+                value: "gaussian_nll".into(),
+                why: "the Gaussian NLL needs a head that owns log σ (approx::policy's Gaussian head)",
+            }),
+            (Loss::CrossEntropy, Targets::Classes(c)) => {
+                super::check_len("class targets", c.len(), n)?;
+                check_indices(c, d_out)
+            }
+            (Loss::CrossEntropy, _) | (_, Targets::Classes(_)) => Err(NnError::Config {
+                name: "loss",
+                value: self.to_string(),
+                why: "cross-entropy takes class targets, and class targets need cross-entropy",
+            }),
+            (_, Targets::Values(v)) => super::check_len("value targets", v.len(), n * d_out),
+            (_, Targets::Selected { index, value }) => {
                 super::check_len("selected indices", index.len(), n)?;
                 super::check_len("selected values", value.len(), n)?;
                 check_indices(index, d_out)
@@ -101,6 +127,12 @@ impl Loss {
                 }
                 return ((total * inv as f64) as f32, (mean_out * inv as f64) as f32);
             }
+            Targets::Classes(c) => {
+                for (i, (o, d)) in out.chunks_exact(d_out).zip(dout.chunks_exact_mut(d_out)).enumerate() {
+                    total += cross_entropy_row(o, c[i], inv_n, d);
+                    mean_out += o.iter().map(|&x| x as f64).sum::<f64>() / d_out as f64;
+                }
+            }
             Targets::Selected { index, value } => {
                 for i in 0..n {
                     let o = out[i * d_out + index[i]];
@@ -113,6 +145,53 @@ impl Loss {
         }
         ((total * inv_n as f64) as f32, (mean_out * inv_n as f64) as f32)
     }
+}
+
+/// `−log softmax(o)_c` of one row of logits, adding `scale · ∂/∂o` (`softmax(o) − e_c`) into
+/// `d`. Computed with the maximum subtracted (no overflow); returns the loss in f64.
+pub fn cross_entropy_row(o: &[f32], c: usize, scale: f32, d: &mut [f32]) -> f64 {
+    let m = o.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+    let z: f32 = o.iter().map(|&v| (v - m).exp()).sum();
+    for (k, (dk, &ok)) in d.iter_mut().zip(o).enumerate() {
+        *dk += scale * ((ok - m).exp() / z - if k == c { 1.0 } else { 0.0 });
+    }
+    let mf = m as f64;
+    let zf: f64 = o.iter().map(|&x| (x as f64 - mf).exp()).sum();
+    -(o[c] as f64 - mf - zf.ln())
+}
+
+/// `−log N(y; μ, diag σ²) = Σ_j [(y_j − μ_j)² / (2σ_j²) + log σ_j + ½ log 2π]` of one row, adding
+/// `scale · ∂/∂μ` into `d_mu` and `scale · ∂/∂log σ` (`1 − (y − μ)²/σ²`) into `d_log_std`.
+pub fn gaussian_nll_row(
+    mu: &[f32],
+    y: &[f32],
+    log_std: &[f32],
+    scale: f32,
+    d_mu: &mut [f32],
+    d_log_std: &mut [f32],
+) -> f64 {
+    let mut total = 0.0;
+    for j in 0..mu.len() {
+        let inv_var = (-2.0 * log_std[j]).exp();
+        let r = y[j] - mu[j];
+        d_mu[j] += -r * inv_var * scale;
+        d_log_std[j] += (1.0 - r * r * inv_var) * scale;
+        total -= gaussian_log_density(y[j] as f64, mu[j] as f64, log_std[j] as f64);
+    }
+    total
+}
+
+/// `log N(x; μ, σ²)` for one coordinate, with `log σ` given.
+pub fn gaussian_log_density(x: f64, mu: f64, log_sigma: f64) -> f64 {
+    let r = (x - mu) * (-log_sigma).exp();
+    -0.5 * r * r - log_sigma - 0.5 * (2.0 * std::f64::consts::PI).ln()
+}
+
+/// `log softmax(o)_i` in f64.
+pub fn log_softmax_at(o: &[f32], i: usize) -> f64 {
+    let m = o.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64;
+    let z: f64 = o.iter().map(|&x| (x as f64 - m).exp()).sum();
+    o[i] as f64 - m - z.ln()
 }
 
 fn check_indices(idx: &[usize], d_out: usize) -> Result<(), NnError> {
@@ -164,7 +243,46 @@ mod tests {
     }
 
     #[test]
+    fn cross_entropy_gradient_and_known_value() {
+        let out = [0.3, -1.2, 2.5, 0.1, 0.7, -0.4];
+        check_grad(Loss::CrossEntropy, &out, 2, 3, &Targets::Classes(&[2, 0]));
+        let mut g = [0.0; 2];
+        // Equal logits: −log ½ = ln 2 (F.cross_entropy gives the same).
+        let (l, _) = Loss::CrossEntropy.eval(&[1.0, 1.0], 1, 2, &Targets::Classes(&[1]), &mut g);
+        assert!((l - std::f32::consts::LN_2).abs() < 1e-6);
+        assert!((g[0] - 0.5).abs() < 1e-6 && (g[1] + 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn gaussian_nll_row_matches_finite_differences() {
+        let (mu, y, ls) = ([0.3f32, -1.0], [0.5f32, 0.2], [0.1f32, -0.4]);
+        let (mut dm, mut dl) = ([0.0; 2], [0.0; 2]);
+        let l0 = gaussian_nll_row(&mu, &y, &ls, 1.0, &mut dm, &mut dl);
+        // σ = 1, y = μ: ½ log 2π per coordinate.
+        let (mut a, mut b) = ([0.0; 1], [0.0; 1]);
+        let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+        assert!((gaussian_nll_row(&[1.0], &[1.0], &[0.0], 1.0, &mut a, &mut b) - half_log_2pi).abs() < 1e-12);
+        for j in 0..2 {
+            let h = 1e-3f32;
+            let f = |mu: &[f32], ls: &[f32]| gaussian_nll_row(mu, &y, ls, 1.0, &mut [0.0; 2], &mut [0.0; 2]);
+            let (mut mp, mut mm) = (mu, mu);
+            mp[j] += h;
+            mm[j] -= h;
+            assert!(((f(&mp, &ls) - f(&mm, &ls)) / (2.0 * h as f64) - dm[j] as f64).abs() < 1e-3);
+            let (mut lp, mut lm) = (ls, ls);
+            lp[j] += h;
+            lm[j] -= h;
+            assert!(((f(&mu, &lp) - f(&mu, &lm)) / (2.0 * h as f64) - dl[j] as f64).abs() < 1e-3);
+        }
+        assert!(l0.is_finite());
+    }
+
+    #[test]
     fn mismatches_are_errors() {
+        assert!(Loss::CrossEntropy.check(&Targets::Classes(&[3]), 1, 3).is_err());
+        assert!(Loss::CrossEntropy.check(&Targets::Values(&[0.0, 0.0]), 1, 2).is_err());
+        assert!(Loss::Mse.check(&Targets::Classes(&[0]), 1, 2).is_err());
+        assert!(Loss::GaussianNll.check(&Targets::Values(&[0.0]), 1, 1).is_err());
         assert!(Loss::Mse.check(&Targets::Values(&[0.0]), 1, 2).is_err());
         assert!(Loss::Mse.check(&Targets::Selected { index: &[2], value: &[0.0] }, 1, 2).is_err());
     }

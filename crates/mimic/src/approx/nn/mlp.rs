@@ -1,17 +1,35 @@
-//! A multi-layer perceptron whose forward and backward passes run on burn 0.22.
+//! The multi-layer perceptron of every learner (DQN, FQI, online Q-learning, BC, DAgger).
 //!
 //! `h₀ = x`, `hₗ = σ(hₗ₋₁ Wₗ + bₗ)` for hidden layers, `y = h_{L−1} W_L + b_L` (no activation on
-//! the output), with `Wₗ` stored `[d_in, d_out]` row-major (burn's `Linear` layout). Weights are
-//! initialised as PyTorch's `nn.Linear`: `W, b ~ U(−1/√fan_in, 1/√fan_in)`, from an explicit
-//! [`Rng`]. Batched passes (training, target-network evaluation) run on burn's `flex` CPU backend
-//! (autodiff for the gradient); a single observation is a plain loop over the host weights.
+//! the output), with `Wₗ` stored `[d_in, d_out]` row-major (burn's `Linear` layout), then `bₗ`.
+//! [`MlpLayout`] is the one implementation: it owns no parameters and runs on any flat slice in
+//! that layout, so an [`Mlp`] (layout + parameters, a [`Model`]) and a policy
+//! ([`crate::approx::policy::LearnedPolicy`]: layout + parameters + a head's own parameters such
+//! as a Gaussian's log σ) share it.
+//!
+//! Initialisation is PyTorch's default for `torch.nn.Linear` (`reset_parameters`:
+//! `kaiming_uniform_(weight, a=√5)`, i.e. `U(−1/√fan_in, 1/√fan_in)`, and the bias
+//! `U(−1/√fan_in, 1/√fan_in)`), drawn layer by layer, weight then bias, from an explicit [`Rng`].
+//!
+//! Where the passes run:
+//! - On the CPU (`ComputeDevice::Flex`, the default) the batched forward and backward passes are a
+//!   fused host loop over the parameters where they live (no copy into a framework, no per-op
+//!   dispatch: burn's per-operation overhead dominates the small networks RL uses). Rows are
+//!   processed four at a time so that each weight row is read once per four samples; loops run
+//!   with AVX2 where the CPU has it (chosen at run time, same IEEE operations in the same order,
+//!   so the same bits as the baseline build).
+//! - On `cuda`/`wgpu` (cargo features of those names) the batched passes run on burn with
+//!   autodiff. [`Mlp::grad_with_burn`] runs the same burn pass on the CPU; the tests check that the
+//!   fused host gradient agrees with it and with finite differences for every activation.
+//! - A single observation ([`Model::predict_one`]) is always the host loop: a few µs, no
+//!   framework call.
 
 use burn::tensor::{activation, Tensor, TensorData};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use smallvec::SmallVec;
 
-use super::{check_len, Loss, LossValue, Model, ModelSpec, NnError, Targets};
+use super::{check_len, Model, ModelSpec, NnError};
 use crate::rng::Rng;
 
 /// Hidden-layer nonlinearity.
@@ -21,18 +39,34 @@ pub enum Activation {
     /// `max(0, x)` (SB3's default for DQN).
     #[default]
     Relu,
-    /// `tanh(x)`.
+    /// `tanh(x)` (the host passes use [`tanh`], a rational approximation within 4.5e-7).
     Tanh,
     /// No nonlinearity (a deep linear network).
     Identity,
 }
 
 impl Activation {
+    #[inline(always)]
     fn host(self, x: f32) -> f32 {
         match self {
             Activation::Relu => x.max(0.0),
-            Activation::Tanh => x.tanh(),
+            Activation::Tanh => tanh(x),
             Activation::Identity => x,
+        }
+    }
+    /// `σ'` written in terms of the activation's output `h = σ(z)`.
+    #[inline(always)]
+    fn derivative_from_output(self, h: f32) -> f32 {
+        match self {
+            Activation::Relu => {
+                if h > 0.0 {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+            Activation::Tanh => 1.0 - h * h,
+            Activation::Identity => 1.0,
         }
     }
     fn tensor(self, x: Tensor<2>) -> Tensor<2> {
@@ -44,6 +78,40 @@ impl Activation {
     }
 }
 
+/// `tanh x` as a rational function, branch-free so that a layer's activations vectorise (glibc's
+/// scalar `tanhf` took two thirds of a BC step): `x·P(x²)/Q(x²)` with P of degree 6 and Q of degree 3
+/// in x², on `x` clamped to ±7.9053 where `tanh` rounds to ±1 in f32 (the approximation Eigen uses
+/// for `tanh` on floats). Largest absolute error 4.5e-7 over ℝ, checked against f64 `tanh` by a
+/// test.
+///
+/// ```
+/// let t = mimic::approx::nn::tanh(0.5);
+/// assert!((t as f64 - 0.5f64.tanh()).abs() < 4.5e-7);
+/// ```
+#[inline]
+pub fn tanh(x: f32) -> f32 {
+    const A: [f32; 7] = [
+        4.893_524_6e-3,
+        6.372_619_3e-4,
+        1.485_722_4e-5,
+        5.122_297e-8,
+        -8.604_671_5e-11,
+        2.000_187_9e-13,
+        -2.760_768_5e-16,
+    ];
+    const B: [f32; 4] = [4.893_525e-3, 2.268_434_6e-3, 1.185_347_1e-4, 1.198_258_4e-6];
+    let x = x.clamp(-7.905_311, 7.905_311);
+    let x2 = x * x;
+    let mut p = A[6];
+    for &c in A[..6].iter().rev() {
+        p = p * x2 + c;
+    }
+    let mut q = B[3];
+    for &c in B[..3].iter().rev() {
+        q = q * x2 + c;
+    }
+    x * p / q
+}
 /// Where batched passes run. Only `flex` (CPU) is built by default; `cuda` and `wgpu` need mimic's
 /// cargo features of those names.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -156,7 +224,7 @@ impl MlpSpec {
     }
 }
 
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Layer {
     d_in: usize,
     d_out: usize,
@@ -164,29 +232,36 @@ struct Layer {
     b: usize,
 }
 
-/// A multi-layer perceptron (see the module docs).
-#[derive(Clone, Debug)]
-pub struct Mlp {
+/// The layer layout of an MLP and the one implementation of its passes (see the module docs).
+/// It owns no parameters: every pass takes the flat parameter slice (length
+/// [`n_params`](Self::n_params)).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MlpLayout {
     spec: MlpSpec,
     layers: Vec<Layer>,
-    params: Vec<f32>,
-    device: ComputeDevice,
+    n_params: usize,
 }
 
-impl Mlp {
-    /// A network with PyTorch's default initialisation drawn from `rng`.
-    pub fn new(spec: MlpSpec, rng: &mut Rng) -> Result<Self, NnError> {
-        let mut m = Self::zeros(spec)?;
-        for l in m.layers.clone() {
-            let bound = 1.0 / (l.d_in as f32).sqrt();
-            for p in &mut m.params[l.w..l.b + l.d_out] {
-                *p = rng.random_range(-bound..bound);
-            }
-        }
-        Ok(m)
+/// Work buffers of the batched host passes, reused from one call to the next (no allocation per
+/// step once they have grown to the batch size).
+#[derive(Debug, Default)]
+pub struct MlpWork {
+    /// `acts[0]` is the input batch, `acts[l]` the output of layer `l`.
+    acts: Vec<Vec<f32>>,
+    delta: Vec<f32>,
+    prev: Vec<f32>,
+}
+
+impl Clone for MlpWork {
+    /// Buffers are scratch: a clone starts empty.
+    fn clone(&self) -> Self {
+        Self::default()
     }
-    /// A network with every parameter zero (to be filled by [`Model::params_mut`]).
-    pub fn zeros(spec: MlpSpec) -> Result<Self, NnError> {
+}
+
+impl MlpLayout {
+    /// The layout of `spec` (checked by [`MlpSpec::validate`]).
+    pub fn new(spec: MlpSpec) -> Result<Self, NnError> {
         spec.validate()?;
         let mut layers = Vec::new();
         let mut off = 0;
@@ -194,38 +269,80 @@ impl Mlp {
             layers.push(Layer { d_in: w[0], d_out: w[1], w: off, b: off + w[0] * w[1] });
             off += w[0] * w[1] + w[1];
         }
-        Ok(Self { spec, layers, params: vec![0.0; off], device: ComputeDevice::Flex })
+        Ok(Self { spec, layers, n_params: off })
     }
     /// The sizes and activation.
-    pub fn mlp_spec(&self) -> &MlpSpec {
+    pub fn spec(&self) -> &MlpSpec {
         &self.spec
     }
-    /// Run batched passes on `device` (checked now).
-    pub fn set_device(&mut self, device: ComputeDevice) -> Result<(), NnError> {
-        device.burn()?;
-        self.device = device;
-        Ok(())
+    /// Number of parameters.
+    pub fn n_params(&self) -> usize {
+        self.n_params
+    }
+    /// Input width.
+    pub fn input_dim(&self) -> usize {
+        self.spec.input
+    }
+    /// Output width.
+    pub fn output_dim(&self) -> usize {
+        self.spec.output
+    }
+    /// Offsets of layer `l`'s weight `[d_in, d_out]` and bias `[d_out]` in the flat parameters.
+    pub fn layer_offsets(&self, l: usize) -> Option<(usize, usize)> {
+        self.layers.get(l).map(|x| (x.w, x.b))
+    }
+    /// PyTorch's default initialisation of `torch.nn.Linear` (see the module docs) into `params`.
+    pub fn init(&self, params: &mut [f32], rng: &mut Rng) {
+        for l in &self.layers {
+            // kaiming_uniform_(a=√5): gain √(2/(1+5)), bound gain·√(3/fan_in) = 1/√fan_in.
+            let bound = 1.0 / (l.d_in as f32).sqrt();
+            for p in &mut params[l.w..l.b + l.d_out] {
+                *p = rng.random_range(-bound..bound);
+            }
+        }
+    }
+    /// The named tensors `(name, shape, offset)`: `layers.{i}.weight` `[d_in, d_out]`,
+    /// `layers.{i}.bias`.
+    pub fn param_tensors(&self) -> Vec<(String, Vec<usize>, usize)> {
+        let mut v = Vec::new();
+        for (i, l) in self.layers.iter().enumerate() {
+            v.push((format!("layers.{i}.weight"), vec![l.d_in, l.d_out], l.w));
+            v.push((format!("layers.{i}.bias"), vec![l.d_out], l.b));
+        }
+        v
     }
 
-    /// The single-observation forward pass; [`Model::predict_one`] runs it with AVX2 where the CPU
-    /// has it (the same operations in the same order, so the same result, twice as wide).
+    /// Outputs for one input: a plain loop over the weights, AVX2 where the CPU has it.
+    pub fn forward_one(&self, params: &[f32], x: &[f32], out: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { self.forward_one_avx2(params, x, out) };
+            return;
+        }
+        self.forward_one_generic(params, x, out)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn forward_one_avx2(&self, params: &[f32], x: &[f32], out: &mut [f32]) {
+        self.forward_one_generic(params, x, out)
+    }
+
     #[inline(always)]
-    fn predict_one_generic(&self, x: &[f32], out: &mut [f32]) {
-        // Plain loop: h_j = b_j + Σ_i x_i W_ij (i outer, j inner: contiguous, vectorises).
+    fn forward_one_generic(&self, params: &[f32], x: &[f32], out: &mut [f32]) {
+        // h_j = b_j + Σ_i x_i W_ij (i outer, j inner: contiguous, vectorises).
         let mut cur: SmallVec<[f32; 512]> = SmallVec::from_slice(x);
         let mut next: SmallVec<[f32; 512]> = SmallVec::new();
         let last = self.layers.len() - 1;
         for (k, l) in self.layers.iter().enumerate() {
             next.clear();
-            next.extend_from_slice(&self.params[l.b..l.b + l.d_out]);
+            next.extend_from_slice(&params[l.b..l.b + l.d_out]);
             for (i, &xi) in cur.iter().enumerate() {
                 if xi == 0.0 {
                     continue;
                 }
-                let row = &self.params[l.w + i * l.d_out..l.w + (i + 1) * l.d_out];
-                for (h, &w) in next.iter_mut().zip(row) {
-                    *h += xi * w;
-                }
+                axpy(xi, &params[l.w + i * l.d_out..l.w + (i + 1) * l.d_out], &mut next);
             }
             if k < last {
                 next.iter_mut().for_each(|h| *h = self.spec.activation.host(*h));
@@ -235,14 +352,272 @@ impl Mlp {
         out.copy_from_slice(&cur);
     }
 
+    /// Outputs for a batch of `n` inputs (`n × d_in`), computed into `work`; returns them
+    /// (`n × d_out`).
+    pub fn forward_batch<'w>(
+        &self,
+        params: &[f32],
+        x: &[f32],
+        n: usize,
+        work: &'w mut MlpWork,
+    ) -> Result<&'w [f32], NnError> {
+        check_len("input batch", x.len(), n * self.spec.input)?;
+        check_len("parameters", params.len(), self.n_params)?;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { self.forward_batch_avx2(params, x, n, work) };
+            return Ok(&work.acts[self.layers.len()]);
+        }
+        self.forward_batch_generic(params, x, n, work);
+        Ok(&work.acts[self.layers.len()])
+    }
+
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn predict_one_avx2(&self, x: &[f32], out: &mut [f32]) {
-        self.predict_one_generic(x, out)
+    unsafe fn forward_batch_avx2(&self, params: &[f32], x: &[f32], n: usize, work: &mut MlpWork) {
+        self.forward_batch_generic(params, x, n, work)
+    }
+
+    #[inline(always)]
+    fn forward_batch_generic(&self, params: &[f32], x: &[f32], n: usize, work: &mut MlpWork) {
+        let n_layers = self.layers.len();
+        work.acts.resize_with(n_layers + 1, Vec::new);
+        work.acts[0].clear();
+        work.acts[0].extend_from_slice(x);
+        for (k, l) in self.layers.iter().enumerate() {
+            let (lo, hi) = work.acts.split_at_mut(k + 1);
+            let (h, y) = (&lo[k], &mut hi[0]);
+            y.resize(n * l.d_out, 0.0);
+            dense_forward(&params[l.w..l.b], &params[l.b..l.b + l.d_out], h, l.d_in, l.d_out, y);
+            if k + 1 < n_layers {
+                let act = self.spec.activation;
+                y.iter_mut().for_each(|v| *v = act.host(*v));
+            }
+        }
+    }
+
+    /// One training pass: forward on the batch `x` (`n` rows), then `head(outputs, dL/doutputs)`
+    /// (the head writes the gradient of its loss with respect to the raw outputs and returns the
+    /// loss), then backward: `grad` (length [`n_params`](Self::n_params)) receives `∂L/∂θ`.
+    /// A non-finite loss is an error and leaves `grad` unspecified.
+    pub fn grad_with(
+        &self,
+        params: &[f32],
+        x: &[f32],
+        n: usize,
+        head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
+        grad: &mut [f32],
+        work: &mut MlpWork,
+    ) -> Result<f32, NnError> {
+        check_len("gradient buffer", grad.len(), self.n_params)?;
+        self.forward_batch(params, x, n, work)?;
+        let d_out = self.spec.output;
+        let mut delta = std::mem::take(&mut work.delta);
+        delta.clear();
+        delta.resize(n * d_out, 0.0);
+        let loss = head(&work.acts[self.layers.len()], &mut delta);
+        work.delta = delta;
+        if !loss.is_finite() {
+            return Err(NnError::NonFinite { loss });
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { self.backward_avx2(params, n, grad, work) };
+            return Ok(loss);
+        }
+        self.backward_generic(params, n, grad, work);
+        Ok(loss)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn backward_avx2(&self, params: &[f32], n: usize, grad: &mut [f32], work: &mut MlpWork) {
+        self.backward_generic(params, n, grad, work)
+    }
+
+    /// `∂L/∂Wₗ = hₗ₋₁ᵀ δₗ`, `∂L/∂bₗ = Σ_rows δₗ`, `δₗ₋₁ = (δₗ Wₗᵀ) ⊙ σ'(hₗ₋₁)`, from `work.delta`
+    /// (`δ_L = ∂L/∂y`) and the activations of the forward pass.
+    #[inline(always)]
+    fn backward_generic(&self, params: &[f32], n: usize, grad: &mut [f32], work: &mut MlpWork) {
+        grad.fill(0.0);
+        let act = self.spec.activation;
+        for (k, l) in self.layers.iter().enumerate().rev() {
+            let h = &work.acts[k];
+            let delta = &work.delta;
+            let (gw, gb) = grad[l.w..l.b + l.d_out].split_at_mut(l.d_in * l.d_out);
+            dense_backward_params(h, delta, l.d_in, l.d_out, gw, gb);
+            if k > 0 {
+                let w = &params[l.w..l.b];
+                work.prev.clear();
+                work.prev.resize(n * l.d_in, 0.0);
+                for ((pr, dr), hr) in work
+                    .prev
+                    .chunks_exact_mut(l.d_in)
+                    .zip(delta.chunks_exact(l.d_out))
+                    .zip(h.chunks_exact(l.d_in))
+                {
+                    for (i, (p, &hv)) in pr.iter_mut().zip(hr).enumerate() {
+                        *p = dot(&w[i * l.d_out..(i + 1) * l.d_out], dr) * act.derivative_from_output(hv);
+                    }
+                }
+                std::mem::swap(&mut work.delta, &mut work.prev);
+            }
+        }
+    }
+}
+
+/// `y = x W + b` for the rows of `x` (`d_in` wide), four rows per pass over `W` (each weight row
+/// is loaded once for four samples).
+#[inline(always)]
+fn dense_forward(w: &[f32], b: &[f32], x: &[f32], d_in: usize, d_out: usize, y: &mut [f32]) {
+    for (xr, yr) in x.chunks(4 * d_in).zip(y.chunks_mut(4 * d_out)) {
+        for row in yr.chunks_exact_mut(d_out) {
+            row.copy_from_slice(b);
+        }
+        if yr.len() == 4 * d_out {
+            let (y0, rest) = yr.split_at_mut(d_out);
+            let (y1, rest) = rest.split_at_mut(d_out);
+            let (y2, y3) = rest.split_at_mut(d_out);
+            for i in 0..d_in {
+                let wi = &w[i * d_out..(i + 1) * d_out];
+                let (a0, a1, a2, a3) = (xr[i], xr[d_in + i], xr[2 * d_in + i], xr[3 * d_in + i]);
+                for ((((o0, o1), o2), o3), &wj) in
+                    y0.iter_mut().zip(y1.iter_mut()).zip(y2.iter_mut()).zip(y3.iter_mut()).zip(wi)
+                {
+                    *o0 += a0 * wj;
+                    *o1 += a1 * wj;
+                    *o2 += a2 * wj;
+                    *o3 += a3 * wj;
+                }
+            }
+        } else {
+            for (xrow, yrow) in xr.chunks_exact(d_in).zip(yr.chunks_exact_mut(d_out)) {
+                for (i, &a) in xrow.iter().enumerate() {
+                    axpy(a, &w[i * d_out..(i + 1) * d_out], yrow);
+                }
+            }
+        }
+    }
+}
+
+/// `gW = hᵀ δ`, `gb = Σ_rows δ` (accumulated into zeroed buffers), four rows per pass over `gW`.
+#[inline(always)]
+fn dense_backward_params(
+    h: &[f32],
+    delta: &[f32],
+    d_in: usize,
+    d_out: usize,
+    gw: &mut [f32],
+    gb: &mut [f32],
+) {
+    for dr in delta.chunks_exact(d_out) {
+        for (g, &d) in gb.iter_mut().zip(dr) {
+            *g += d;
+        }
+    }
+    for (hr, dr) in h.chunks(4 * d_in).zip(delta.chunks(4 * d_out)) {
+        if dr.len() == 4 * d_out {
+            let (d0, rest) = dr.split_at(d_out);
+            let (d1, rest) = rest.split_at(d_out);
+            let (d2, d3) = rest.split_at(d_out);
+            for i in 0..d_in {
+                let (a0, a1, a2, a3) = (hr[i], hr[d_in + i], hr[2 * d_in + i], hr[3 * d_in + i]);
+                let gi = &mut gw[i * d_out..(i + 1) * d_out];
+                for ((((g, &e0), &e1), &e2), &e3) in gi.iter_mut().zip(d0).zip(d1).zip(d2).zip(d3) {
+                    *g += a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3;
+                }
+            }
+        } else {
+            for (hrow, drow) in hr.chunks_exact(d_in).zip(dr.chunks_exact(d_out)) {
+                for (i, &a) in hrow.iter().enumerate() {
+                    axpy(a, drow, &mut gw[i * d_out..(i + 1) * d_out]);
+                }
+            }
+        }
+    }
+}
+
+/// `Σ_k a_k b_k` with eight independent partial sums, so that the compiler vectorises it (a single
+/// running sum cannot be reordered); the partial sums are added pairwise.
+#[inline(always)]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let mut tail = 0.0;
+    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
+        tail += x * y;
+    }
+    let mut acc = [0.0f32; 8];
+    for (x, y) in ca.zip(cb) {
+        for j in 0..8 {
+            acc[j] += x[j] * y[j];
+        }
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+/// `y ← y + α x` (contiguous: vectorises).
+#[inline(always)]
+fn axpy(alpha: f32, x: &[f32], y: &mut [f32]) {
+    for (yi, &xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
+}
+
+/// A multi-layer perceptron: an [`MlpLayout`] with its parameters (see the module docs).
+#[derive(Debug)]
+pub struct Mlp {
+    layout: MlpLayout,
+    params: Vec<f32>,
+    device: ComputeDevice,
+    work: std::sync::Mutex<MlpWork>,
+}
+
+impl Clone for Mlp {
+    fn clone(&self) -> Self {
+        Self {
+            layout: self.layout.clone(),
+            params: self.params.clone(),
+            device: self.device,
+            work: Default::default(),
+        }
+    }
+}
+
+impl Mlp {
+    /// A network with PyTorch's default initialisation drawn from `rng`.
+    pub fn new(spec: MlpSpec, rng: &mut Rng) -> Result<Self, NnError> {
+        let mut m = Self::zeros(spec)?;
+        m.layout.init(&mut m.params, rng);
+        Ok(m)
+    }
+    /// A network with every parameter zero (to be filled by [`Model::params_mut`]).
+    pub fn zeros(spec: MlpSpec) -> Result<Self, NnError> {
+        let layout = MlpLayout::new(spec)?;
+        let params = vec![0.0; layout.n_params()];
+        Ok(Self { layout, params, device: ComputeDevice::Flex, work: Default::default() })
+    }
+    /// The sizes and activation.
+    pub fn mlp_spec(&self) -> &MlpSpec {
+        self.layout.spec()
+    }
+    /// The layout (the passes over any parameter slice).
+    pub fn layout(&self) -> &MlpLayout {
+        &self.layout
+    }
+    /// Run batched passes on `device` (checked now).
+    pub fn set_device(&mut self, device: ComputeDevice) -> Result<(), NnError> {
+        device.burn()?;
+        self.device = device;
+        Ok(())
     }
 
     fn upload(&self, dev: &burn::tensor::Device, grad: bool) -> Vec<(Tensor<2>, Tensor<2>)> {
-        self.layers
+        self.layout
+            .layers
             .iter()
             .map(|l| {
                 let w = Tensor::<2>::from_data(
@@ -268,10 +643,50 @@ impl Mlp {
         for (l, (w, b)) in ws.iter().enumerate() {
             h = h.matmul(w.clone()).add(b.clone());
             if l < last {
-                h = self.spec.activation.tensor(h);
+                h = self.layout.spec.activation.tensor(h);
             }
         }
         h
+    }
+
+    /// [`Model::grad_with`] on burn with autodiff, on `device` (the accelerator path, and the
+    /// reference the fused host gradient is tested against).
+    pub fn grad_with_burn(
+        &self,
+        device: ComputeDevice,
+        x: &[f32],
+        n: usize,
+        head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
+        grad: &mut [f32],
+    ) -> Result<f32, NnError> {
+        let (d_in, d_out) = (self.layout.spec.input, self.layout.spec.output);
+        check_len("input batch", x.len(), n * d_in)?;
+        check_len("gradient buffer", grad.len(), self.params.len())?;
+        let dev = device.burn()?.autodiff();
+        let ws = self.upload(&dev, true);
+        let xt = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [n, d_in]), &dev);
+        let out = self.forward_tensor(xt, &ws);
+        // The head's loss is evaluated on the host; its gradient ∂L/∂out is pushed back through the
+        // network as the vector-Jacobian product of Σ out ⊙ ∂L/∂out.
+        let out_host = to_vec(out.clone().detach())?;
+        let mut dout = vec![0.0; n * d_out];
+        let l = head(&out_host, &mut dout);
+        if !l.is_finite() {
+            return Err(NnError::NonFinite { loss: l });
+        }
+        let dt = Tensor::<2>::from_data(TensorData::new(dout, [n, d_out]), &dev);
+        let grads = out.mul(dt).sum().backward();
+        for (layer, (w, b)) in self.layout.layers.iter().zip(&ws) {
+            let gw = w
+                .grad(&grads)
+                .map(to_vec)
+                .transpose()?
+                .unwrap_or_else(|| vec![0.0; layer.d_in * layer.d_out]);
+            let gb = b.grad(&grads).map(to_vec).transpose()?.unwrap_or_else(|| vec![0.0; layer.d_out]);
+            grad[layer.w..layer.b].copy_from_slice(&gw);
+            grad[layer.b..layer.b + layer.d_out].copy_from_slice(&gb);
+        }
+        Ok(l)
     }
 }
 
@@ -283,10 +698,10 @@ fn to_vec(t: Tensor<2>) -> Result<Vec<f32>, NnError> {
 
 impl Model for Mlp {
     fn input_dim(&self) -> usize {
-        self.spec.input
+        self.layout.spec.input
     }
     fn output_dim(&self) -> usize {
-        self.spec.output
+        self.layout.spec.output
     }
     fn params(&self) -> &[f32] {
         &self.params
@@ -295,80 +710,52 @@ impl Model for Mlp {
         &mut self.params
     }
     fn param_tensors(&self) -> Vec<(String, Vec<usize>, usize)> {
-        let mut v = Vec::new();
-        for (i, l) in self.layers.iter().enumerate() {
-            v.push((format!("layers.{i}.weight"), vec![l.d_in, l.d_out], l.w));
-            v.push((format!("layers.{i}.bias"), vec![l.d_out], l.b));
-        }
-        v
+        self.layout.param_tensors()
     }
     fn predict(&self, x: &[f32], n: usize, out: &mut Vec<f32>) -> Result<(), NnError> {
-        check_len("input batch", x.len(), n * self.spec.input)?;
+        check_len("input batch", x.len(), n * self.layout.spec.input)?;
         if n == 0 {
             out.clear();
             return Ok(());
         }
+        if self.device == ComputeDevice::Flex {
+            let mut work = self.work.lock().unwrap_or_else(|e| e.into_inner());
+            let y = self.layout.forward_batch(&self.params, x, n, &mut work)?;
+            out.clear();
+            out.extend_from_slice(y);
+            return Ok(());
+        }
         let dev = self.device.burn()?;
         let ws = self.upload(&dev, false);
-        let xt = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [n, self.spec.input]), &dev);
+        let xt = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [n, self.layout.spec.input]), &dev);
         *out = to_vec(self.forward_tensor(xt, &ws))?;
         Ok(())
     }
     fn predict_one(&self, x: &[f32], out: &mut [f32]) {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { self.predict_one_avx2(x, out) };
-            return;
-        }
-        self.predict_one_generic(x, out)
+        self.layout.forward_one(&self.params, x, out)
     }
-    fn loss_grad(
+    fn grad_with(
         &self,
         x: &[f32],
         n: usize,
-        targets: &Targets<'_>,
-        loss: Loss,
+        head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
         grad: &mut [f32],
-    ) -> Result<LossValue, NnError> {
-        let (d_in, d_out) = (self.spec.input, self.spec.output);
-        check_len("input batch", x.len(), n * d_in)?;
-        check_len("gradient buffer", grad.len(), self.params.len())?;
-        loss.check(targets, n, d_out)?;
-        let dev = self.device.burn()?.autodiff();
-        let ws = self.upload(&dev, true);
-        let xt = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [n, d_in]), &dev);
-        let out = self.forward_tensor(xt, &ws);
-        // The loss is evaluated on the host (one implementation for every model); its gradient
-        // ∂L/∂out is pushed back through the network as the vector-Jacobian product of Σ out ⊙ ∂L/∂out.
-        let out_host = to_vec(out.clone().detach())?;
-        let mut dout = vec![0.0; n * d_out];
-        let (l, mean_output) = loss.eval(&out_host, n, d_out, targets, &mut dout);
-        if !l.is_finite() {
-            return Err(NnError::NonFinite { loss: l });
+    ) -> Result<f32, NnError> {
+        if self.device != ComputeDevice::Flex {
+            return self.grad_with_burn(self.device, x, n, head, grad);
         }
-        let dt = Tensor::<2>::from_data(TensorData::new(dout, [n, d_out]), &dev);
-        let grads = out.mul(dt).sum().backward();
-        for (layer, (w, b)) in self.layers.iter().zip(&ws) {
-            let gw = w
-                .grad(&grads)
-                .map(to_vec)
-                .transpose()?
-                .unwrap_or_else(|| vec![0.0; layer.d_in * layer.d_out]);
-            let gb = b.grad(&grads).map(to_vec).transpose()?.unwrap_or_else(|| vec![0.0; layer.d_out]);
-            grad[layer.w..layer.b].copy_from_slice(&gw);
-            grad[layer.b..layer.b + layer.d_out].copy_from_slice(&gb);
-        }
-        Ok(LossValue { loss: l, mean_output })
+        let mut work = self.work.lock().unwrap_or_else(|e| e.into_inner());
+        self.layout.grad_with(&self.params, x, n, head, grad, &mut work)
     }
     fn spec(&self) -> ModelSpec {
-        ModelSpec::Mlp(self.spec.clone())
+        ModelSpec::Mlp(self.layout.spec.clone())
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::approx::nn::{Loss, Targets};
 
     fn net(act: Activation) -> Mlp {
         let spec = MlpSpec { input: 3, hidden: vec![5, 4], output: 2, activation: act };
@@ -376,14 +763,31 @@ mod tests {
     }
 
     #[test]
+    fn rational_tanh_is_within_its_error_bound() {
+        let mut worst: f64 = 0.0;
+        for i in -2_000_000..=2_000_000 {
+            let x = i as f32 * 5e-6; // ±10 in steps of 5e-6
+            let e = (tanh(x) as f64 - (x as f64).tanh()).abs();
+            worst = worst.max(e);
+            assert!(tanh(x).abs() <= 1.0, "{x}");
+        }
+        assert!(worst < 4.5e-7, "largest error {worst}");
+        assert_eq!(tanh(0.0), 0.0);
+        assert_eq!(tanh(f32::INFINITY), 1.0);
+        assert_eq!(tanh(-1e30), -1.0);
+        assert!(((tanh(1e-5) - 1e-5) / 1e-5).abs() < 1e-6);
+    }
+
+    #[test]
     fn batched_and_single_forward_agree() {
         for act in [Activation::Relu, Activation::Tanh, Activation::Identity] {
             let m = net(act);
-            let x = [0.5, -1.0, 2.0, 0.1, 0.2, -0.3];
+            // 5 rows: one block of four and a remainder row.
+            let x: Vec<f32> = (0..15).map(|i| (i as f32 * 0.37).sin() * 2.0).collect();
             let mut out = Vec::new();
-            m.predict(&x, 2, &mut out).unwrap();
+            m.predict(&x, 5, &mut out).unwrap();
             let mut one = [0.0; 2];
-            for i in 0..2 {
+            for i in 0..5 {
                 m.predict_one(&x[i * 3..(i + 1) * 3], &mut one);
                 for j in 0..2 {
                     assert!((one[j] - out[i * 2 + j]).abs() < 1e-5, "{act:?}");
@@ -392,23 +796,63 @@ mod tests {
         }
     }
 
+    /// The fused host gradient agrees with burn's autodiff and with central finite differences,
+    /// for every activation, on a batch that is not a multiple of four rows.
     #[test]
-    fn gradient_matches_finite_differences() {
-        let m = net(Activation::Tanh);
-        let x = [0.5, -1.0, 2.0, 0.1, 0.2, -0.3];
-        let t = Targets::Values(&[1.0, 0.0, -1.0, 0.5]);
-        let mut g = vec![0.0; m.params().len()];
-        m.loss_grad(&x, 2, &t, Loss::Mse, &mut g).unwrap();
-        let mut scratch = vec![0.0; g.len()];
-        for j in (0..g.len()).step_by(3) {
-            let (mut a, mut b) = (m.clone(), m.clone());
-            a.params_mut()[j] += 1e-2;
-            b.params_mut()[j] -= 1e-2;
-            let la = a.loss_grad(&x, 2, &t, Loss::Mse, &mut scratch).unwrap().loss;
-            let lb = b.loss_grad(&x, 2, &t, Loss::Mse, &mut scratch).unwrap().loss;
-            let fd = (la - lb) / 2e-2;
-            assert!((fd - g[j]).abs() < 1e-3 + 1e-2 * fd.abs(), "param {j}: {fd} vs {}", g[j]);
+    fn host_gradient_matches_burn_and_finite_differences() {
+        for act in [Activation::Relu, Activation::Tanh, Activation::Identity] {
+            let m = net(act);
+            let n = 6;
+            let x: Vec<f32> = (0..n * 3).map(|i| (i as f32 * 0.71).cos() * 1.5).collect();
+            let y: Vec<f32> = (0..n * 2).map(|i| (i as f32 * 0.3).sin()).collect();
+            let t = Targets::Values(&y);
+            let mut g_host = vec![0.0; m.params().len()];
+            let l_host = m.loss_grad(&x, n, &t, Loss::Huber, &mut g_host).unwrap().loss;
+            let mut g_burn = vec![0.0; m.params().len()];
+            let mut head = |o: &[f32], d: &mut [f32]| Loss::Huber.eval(o, n, 2, &t, d).0;
+            let l_burn = m.grad_with_burn(ComputeDevice::Flex, &x, n, &mut head, &mut g_burn).unwrap();
+            assert!((l_host - l_burn).abs() < 1e-5, "{act:?}: loss {l_host} vs {l_burn}");
+            for (j, (a, b)) in g_host.iter().zip(&g_burn).enumerate() {
+                assert!((a - b).abs() < 1e-5 + 1e-4 * b.abs(), "{act:?} param {j}: host {a} vs burn {b}");
+            }
+            let mut scratch = vec![0.0; g_host.len()];
+            let mut g = vec![0.0; g_host.len()];
+            m.loss_grad(&x, n, &t, Loss::Mse, &mut g).unwrap();
+            for j in 0..g_host.len() {
+                let (mut a, mut b) = (m.clone(), m.clone());
+                a.params_mut()[j] += 1e-2;
+                b.params_mut()[j] -= 1e-2;
+                let la = a.loss_grad(&x, n, &t, Loss::Mse, &mut scratch).unwrap().loss;
+                let lb = b.loss_grad(&x, n, &t, Loss::Mse, &mut scratch).unwrap().loss;
+                let fd = (la - lb) / 2e-2;
+                // ReLU kinks make a few finite differences one-sided; the burn check above is exact.
+                let tol = if act == Activation::Relu { 2e-2 } else { 2e-3 };
+                assert!((fd - g[j]).abs() < tol + 1e-2 * fd.abs(), "{act:?} param {j}: {fd} vs {}", g[j]);
+            }
         }
+    }
+
+    #[test]
+    fn host_passes_are_the_same_with_and_without_avx2() {
+        let m = net(Activation::Tanh);
+        let n = 7;
+        let x: Vec<f32> = (0..n * 3).map(|i| (i as f32 * 0.71).cos() * 1.5).collect();
+        let (mut w1, mut w2) = (MlpWork::default(), MlpWork::default());
+        let a = m.layout.forward_batch(&m.params, &x, n, &mut w1).unwrap().to_vec();
+        m.layout.forward_batch_generic(&m.params, &x, n, &mut w2);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a), bits(&w2.acts[3]));
+        let mut g1 = vec![0.0; m.params.len()];
+        let mut g2 = vec![0.0; m.params.len()];
+        let mut head = |o: &[f32], d: &mut [f32]| {
+            d.copy_from_slice(o);
+            1.0
+        };
+        m.layout.grad_with(&m.params, &x, n, &mut head, &mut g1, &mut w1).unwrap();
+        m.layout.forward_batch_generic(&m.params, &x, n, &mut w2);
+        w2.delta = w2.acts[3].clone();
+        m.layout.backward_generic(&m.params, n, &mut g2, &mut w2);
+        assert_eq!(bits(&g1), bits(&g2));
     }
 
     #[test]

@@ -2,25 +2,35 @@
 //!
 //! The pieces, each in its own file:
 //! - [`Model`]: a differentiable map from inputs (`n × d_in` `f32`, row-major) to outputs
-//!   (`n × d_out`), with its parameters in one flat host vector. Two implementations:
-//!   [`Mlp`] (a multi-layer perceptron; forward and backward run on burn 0.22's `flex` CPU backend
-//!   with autodiff) and [`LinearModel`] (`y = W x + b`, gradients by hand).
-//! - [`Loss`]: MSE and Huber (PyTorch's `smooth_l1_loss`), computed on the host from the outputs,
-//!   with their gradient `∂L/∂outputs`; a model back-propagates that.
-//! - [`OptimizerConfig`] / [`Optimizer`]: Adam, AdamW and RMSProp with PyTorch's update equations
-//!   (and state that a checkpoint can carry), and [`clip_grad_norm`] (global L2 norm, as
+//!   (`n × d_out`), with its parameters in one flat host vector. Training goes through one
+//!   method, [`Model::grad_with`]: forward on a batch, a *head* turns the raw outputs into a loss and
+//!   `∂L/∂outputs`, backward gives `∂L/∂θ`. Implementations: [`Mlp`] (the one multi-layer
+//!   perceptron, on [`MlpLayout`]: fused host passes on the CPU, burn with autodiff on `cuda`/`wgpu`;
+//!   the host gradient is tested against burn's) and [`LinearModel`] (`y = W x + b`).
+//! - [`Loss`]: the one set of losses (MSE, Huber = PyTorch's `smooth_l1_loss`, cross-entropy,
+//!   Gaussian negative log-likelihood), with their gradients on the raw outputs.
+//! - [`OptimizerConfig`] / [`Optimizer`]: Adam, AdamW, SGD and RMSProp with PyTorch's update
+//!   equations (and state that a checkpoint can carry), and [`clip_grad_norm`] (global L2 norm, as
 //!   `torch.nn.utils.clip_grad_norm_`).
-//! - [`QNetwork`]: the small trait Q-learning algorithms use, so that a backend upgrade stays in
-//!   this folder. [`QNet`] implements it on any [`Model`].
-//! - [`save_net`] / [`load_net`]: safetensors files with a JSON header (architecture, observation and
-//!   action spaces, env id, mimic version) so that a file is self-describing.
-//! - [`keep_freed_memory`]: an opt-in glibc allocator setting for programs that train networks
-//!   (the backend's per-step tensors otherwise fault fresh pages in on every step).
+//! - [`QNetwork`]: the small trait Q-learning algorithms use; [`QNet`] implements it on any
+//!   [`Model`]. Policies with categorical and Gaussian heads on the same [`MlpLayout`] are in
+//!   [`crate::approx::policy`].
+//! - [`one_hot`]: the one one-hot rule (an index that is not an integer in `0..n` is an error).
+//! - [`save_net`] / [`load_net`]: safetensors files (through [`crate::tensor_io`]) with a JSON header
+//!   (architecture, observation and action spaces, env id, mimic version) so that a file is
+//!   self-describing.
+//! - [`keep_freed_memory`]: an opt-in glibc allocator setting for programs that train networks.
 //!
-//! The host copy of the parameters is the single source of truth: a training step uploads it to the
-//! backend, runs forward and backward there, reads the gradient back and updates the host copy. That
-//! keeps single-observation action selection a plain loop over the weights (no framework call: a
-//! few µs), makes optimizer state trivially serializable, and keeps runs bit-identical for a seed.
+//! Parameters live where training happens: on the CPU the host vector is the single source of
+//! truth, the fused passes read it in place and the optimizer updates it in place, so nothing is
+//! copied per step; single-observation action selection is a plain loop over the same weights (no
+//! framework call: a few µs), optimizer state is trivially serializable, and runs are
+//! bit-identical for a seed.
+//!
+//! A *head* (what [`Model::grad_with`] takes) is `FnMut(outputs, d_outputs) -> loss`: it reads the
+//! model's raw outputs (`n × d_out`), writes the gradient of its loss with respect to them, and
+//! returns the loss. A policy head is that plus how it acts (mode, sample, log-probability) on the
+//! same raw outputs; see [`crate::approx::policy`].
 
 mod alloc;
 pub mod io;
@@ -33,9 +43,9 @@ mod optim;
 pub use alloc::keep_freed_memory;
 pub use io::{load_net, load_net_bytes, net_to_bytes, save_net, AnyModel, LoadedNet, NetHeader, NetKind};
 pub use linear::LinearModel;
-pub use loss::{Loss, Targets};
-pub use mlp::{Activation, ComputeDevice, Mlp, MlpSpec, MAX_PARAMS};
-pub use nets::{ObsEncoder, QNet, QNetwork};
+pub use loss::{cross_entropy_row, gaussian_log_density, gaussian_nll_row, log_softmax_at, Loss, Targets};
+pub use mlp::{tanh, Activation, ComputeDevice, Mlp, MlpLayout, MlpSpec, MlpWork, MAX_PARAMS};
+pub use nets::{one_hot, ObsEncoder, QNet, QNetwork};
 pub use optim::{clip_grad_norm, grad_norm, Optimizer, OptimizerConfig, OptimizerState};
 
 use serde::{Deserialize, Serialize};
@@ -62,6 +72,16 @@ pub enum NnError {
         index: usize,
         /// number of outputs
         d_out: usize,
+    },
+    /// A `Discrete(n)` observation that is not an integer in `0..n` (the one-hot rule).
+    #[error(
+        "one-hot index {value} is not an integer in 0..{n} (observation outside its Discrete({n}) space)"
+    )]
+    OneHot {
+        /// the number that should hold the index
+        value: f32,
+        /// the number of states
+        n: usize,
     },
     /// The loss or a gradient became NaN or infinite.
     #[error("non-finite loss {loss} (NaN or infinite): stopping; parameters were left unchanged")]
@@ -93,6 +113,15 @@ pub enum NnError {
     },
 }
 
+impl From<crate::tensor_io::TensorIoError> for NnError {
+    fn from(e: crate::tensor_io::TensorIoError) -> Self {
+        match e {
+            crate::tensor_io::TensorIoError::File(m) => NnError::File(m),
+            crate::tensor_io::TensorIoError::Io { path, source } => NnError::Io { path, source },
+        }
+    }
+}
+
 /// A differentiable model with its parameters in one flat host vector.
 ///
 /// Inputs are `n × input_dim()` row-major, outputs `n × output_dim()`. `loss_grad` evaluates the
@@ -112,9 +141,20 @@ pub trait Model: Send {
     fn predict(&self, x: &[f32], n: usize, out: &mut Vec<f32>) -> Result<(), NnError>;
     /// Outputs for one input (a plain loop over the weights: cheap, no framework call).
     fn predict_one(&self, x: &[f32], out: &mut [f32]);
+    /// One training pass on a batch of `n` inputs: forward, then `head(outputs, d_outputs)` writes
+    /// `∂L/∂outputs` (`n × d_out`) and returns the loss, then backward writes `∂L/∂θ` into `grad`
+    /// (length `params().len()`). A non-finite loss is [`NnError::NonFinite`].
+    fn grad_with(
+        &self,
+        x: &[f32],
+        n: usize,
+        head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
+        grad: &mut [f32],
+    ) -> Result<f32, NnError>;
     /// Loss on a batch and its gradient with respect to the parameters (written into `grad`,
-    /// length `params().len()`). Also returns the mean of the outputs the loss looked at
-    /// (for `Targets::Selected`: the mean of the selected outputs, DQN's "mean Q").
+    /// length `params().len()`): [`Model::grad_with`] with `loss` as the head. Also returns the
+    /// mean of the outputs the loss looked at (for `Targets::Selected`: the mean of the selected
+    /// outputs, DQN's "mean Q").
     fn loss_grad(
         &self,
         x: &[f32],
@@ -122,7 +162,23 @@ pub trait Model: Send {
         targets: &Targets<'_>,
         loss: Loss,
         grad: &mut [f32],
-    ) -> Result<LossValue, NnError>;
+    ) -> Result<LossValue, NnError> {
+        let d_out = self.output_dim();
+        check_len("input batch", x.len(), n * self.input_dim())?;
+        loss.check(targets, n, d_out)?;
+        let mut mean_output = 0.0;
+        let l = self.grad_with(
+            x,
+            n,
+            &mut |out, dout| {
+                let (l, m) = loss.eval(out, n, d_out, targets, dout);
+                mean_output = m;
+                l
+            },
+            grad,
+        )?;
+        Ok(LossValue { loss: l, mean_output })
+    }
     /// A description for headers (architecture).
     fn spec(&self) -> ModelSpec;
 }

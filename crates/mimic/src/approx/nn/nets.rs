@@ -2,8 +2,8 @@
 //! [`QNet`].
 //!
 //! Observations go through an [`ObsEncoder`] first: a `Discrete(n)` observation (one number holding
-//! the index) becomes a one-hot vector of length `n`, as SB3's `preprocess_obs` does; `Box`
-//! observations pass through.
+//! the index) becomes a one-hot vector of length `n` ([`one_hot`], the crate's one one-hot rule), as
+//! SB3's `preprocess_obs` does; `Box` observations pass through.
 
 use serde::{Deserialize, Serialize};
 use smallvec::SmallVec;
@@ -22,7 +22,7 @@ pub enum ObsEncoder {
         /// observation width
         dim: usize,
     },
-    /// `Discrete(n)` index → one-hot of length `n` (an out-of-range index gives all zeros).
+    /// `Discrete(n)` index → one-hot of length `n` ([`one_hot`]).
     OneHot {
         /// number of states
         n: usize,
@@ -51,16 +51,15 @@ impl ObsEncoder {
             ObsEncoder::OneHot { n } => *n,
         }
     }
-    /// Encode one observation into `out` (length `feature_dim()`).
+    /// Encode one observation into `out` (length `feature_dim()`): the acting path, which cannot
+    /// fail. An index that breaks [`one_hot`]'s rule (impossible for an observation of the space
+    /// the network was checked against) gives the all-zero vector here; every batch path
+    /// ([`encode_batch`](Self::encode_batch): training, batched prediction) returns the error.
     pub fn encode(&self, obs: &[f32], out: &mut [f32]) {
         match self {
             ObsEncoder::Identity { .. } => out.copy_from_slice(obs),
             ObsEncoder::OneHot { n } => {
-                out.fill(0.0);
-                let i = obs[0];
-                if i >= 0.0 && (i as usize) < *n {
-                    out[i as usize] = 1.0;
-                }
+                let _ = one_hot(obs[0], *n, out);
             }
         }
     }
@@ -70,9 +69,36 @@ impl ObsEncoder {
         let f = self.feature_dim();
         out.resize(n * f, 0.0);
         for (o, e) in obs.chunks_exact(self.obs_dim()).zip(out.chunks_exact_mut(f)) {
-            self.encode(o, e);
+            match self {
+                ObsEncoder::Identity { .. } => e.copy_from_slice(o),
+                ObsEncoder::OneHot { n } => one_hot(o[0], *n, e)?,
+            }
         }
         Ok(())
+    }
+}
+
+/// The one one-hot rule: write the one-hot vector of `index` (an observation's number holding a
+/// `Discrete(n)` index) into `out` (length `n`). An index that is not an integer in `0..n` (negative,
+/// fractional, NaN, `≥ n`) is an error ([`NnError::OneHot`]), and `out` is then all zeros.
+///
+/// ```
+/// use mimic::approx::nn::one_hot;
+/// let mut v = [9.0; 3];
+/// one_hot(2.0, 3, &mut v).unwrap();
+/// assert_eq!(v, [0.0, 0.0, 1.0]);
+/// assert!(one_hot(3.0, 3, &mut v).is_err());
+/// assert!(one_hot(-1.0, 3, &mut v).is_err() && one_hot(0.5, 3, &mut v).is_err());
+/// assert_eq!(v, [0.0; 3]);
+/// ```
+pub fn one_hot(index: f32, n: usize, out: &mut [f32]) -> Result<(), NnError> {
+    check_len("one-hot vector", out.len(), n)?;
+    out.fill(0.0);
+    if index >= 0.0 && index.fract() == 0.0 && (index as usize) < n {
+        out[index as usize] = 1.0;
+        Ok(())
+    } else {
+        Err(NnError::OneHot { value: index, n })
     }
 }
 

@@ -1,0 +1,211 @@
+//! The shared neural-network stack (issue 11): one MLP for every learner, PyTorch's
+//! initialisation, one one-hot rule, gradients checked against burn's autodiff and finite
+//! differences, and run folders written before the change still loading.
+
+use std::path::{Path, PathBuf};
+
+use mimic::approx::nn::{
+    one_hot, Activation, ComputeDevice, LinearModel, Loss, Mlp, MlpSpec, Model, NnError, ObsEncoder, Targets,
+};
+use mimic::approx::policy::{Labels, LearnedPolicy, PolicyClass};
+use mimic::env::{Action, Env, Space};
+use mimic::experts::PolicyExpert;
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/old_runs")
+}
+
+/// The one one-hot rule: an index that is not an integer in `0..n` is an error on every batch
+/// path (network encoder, policy batches), never a silently clamped or zeroed feature.
+#[test]
+fn one_hot_out_of_range_is_an_error_everywhere() {
+    let mut v = [0.0f32; 4];
+    for bad in [4.0, -1.0, 1.5, f32::NAN, 1e9] {
+        let e = one_hot(bad, 4, &mut v).unwrap_err();
+        assert!(matches!(e, NnError::OneHot { n: 4, .. }), "{bad}: {e}");
+        assert!(e.to_string().contains("0..4"), "{e}");
+    }
+    one_hot(3.0, 4, &mut v).unwrap();
+    assert_eq!(v, [0.0, 0.0, 0.0, 1.0]);
+    let enc = ObsEncoder::OneHot { n: 4 };
+    let mut out = Vec::new();
+    assert!(enc.encode_batch(&[0.0, 3.0], 2, &mut out).is_ok());
+    assert!(matches!(enc.encode_batch(&[0.0, 4.0], 2, &mut out), Err(NnError::OneHot { .. })));
+    let p = LearnedPolicy::new(
+        PolicyClass::Linear,
+        Loss::CrossEntropy,
+        &Space::discrete(4),
+        &Space::discrete(2),
+        &mut mimic::rng::split(0, "test"),
+    )
+    .unwrap();
+    let e = p.check_batch(&[1.0, 4.0], &Labels::Discrete(vec![0, 1])).unwrap_err().to_string();
+    assert!(e.contains("observation 1") && e.contains("0..4"), "{e}");
+}
+
+/// PyTorch's `nn.Linear.reset_parameters`: weight and bias ~ U(−1/√fan_in, 1/√fan_in), for DQN's
+/// networks and BC's policies alike (one initialisation).
+#[test]
+fn initialisation_is_pytorchs_for_every_learner() {
+    let spec = MlpSpec { input: 16, hidden: vec![64], output: 4, activation: Activation::Relu };
+    let m = Mlp::new(spec, &mut mimic::rng::split(0, "init")).unwrap();
+    let p = LearnedPolicy::new(
+        PolicyClass::Mlp { hidden: vec![64] },
+        Loss::CrossEntropy,
+        &Space::flat_box(vec![-1.0; 16], vec![1.0; 16]),
+        &Space::discrete(4),
+        &mut mimic::rng::split(0, "init"),
+    )
+    .unwrap();
+    for params in [m.params(), p.params()] {
+        for (range, fan_in) in [(0..16 * 64 + 64, 16.0f32), (16 * 64 + 64..params.len(), 64.0)] {
+            let bound = 1.0 / fan_in.sqrt();
+            let xs = &params[range];
+            assert!(xs.iter().all(|x| x.abs() <= bound), "bound {bound}");
+            // U(−b, b) has variance b²/3; over ≥ 260 draws the sample variance is within 25%.
+            let var = xs.iter().map(|x| (x * x) as f64).sum::<f64>() / xs.len() as f64;
+            let want = (bound * bound / 3.0) as f64;
+            assert!((var / want - 1.0).abs() < 0.25, "variance {var} vs {want}");
+        }
+    }
+}
+
+/// BC's policy network *is* the MLP of the Q-networks: with the same parameters a policy's raw
+/// outputs and an `Mlp`'s outputs are the same numbers.
+#[test]
+fn a_policy_network_is_the_shared_mlp() {
+    let obs = Space::flat_box(vec![-1.0; 3], vec![1.0; 3]);
+    let mut p = LearnedPolicy::new(
+        PolicyClass::Mlp { hidden: vec![5, 4] },
+        Loss::CrossEntropy,
+        &obs,
+        &Space::discrete(2),
+        &mut mimic::rng::split(4, "test"),
+    )
+    .unwrap();
+    let mut m = Mlp::zeros(p.layout().spec().clone()).unwrap();
+    assert_eq!(m.mlp_spec().activation, Activation::Tanh);
+    m.params_mut().copy_from_slice(p.params());
+    let x = [0.3, -0.7, 0.9];
+    let (mut a, mut b) = ([0.0f32; 2], [0.0f32; 2]);
+    p.output(&x, &mut a); // features: mean 0, std 1 until fitted
+    m.predict_one(&x, &mut b);
+    assert_eq!(a, b);
+}
+
+/// Every layer kind's gradient: the fused host pass of the MLP against burn's autodiff (the GPU
+/// path) and against central finite differences, for each activation; the linear model against
+/// finite differences; and every loss.
+#[test]
+fn gradient_check_of_every_layer_and_loss() {
+    let n = 5;
+    let x: Vec<f32> = (0..n * 3).map(|i| ((i * 7 % 11) as f32 - 5.0) * 0.25).collect();
+    let y: Vec<f32> = (0..n * 2).map(|i| ((i * 3 % 5) as f32 - 2.0) * 0.5).collect();
+    let classes = [0usize, 1, 1, 0, 1];
+    for act in [Activation::Relu, Activation::Tanh, Activation::Identity] {
+        let spec = MlpSpec { input: 3, hidden: vec![6, 4], output: 2, activation: act };
+        let m = Mlp::new(spec, &mut mimic::rng::split(9, "init")).unwrap();
+        for (loss, t) in [
+            (Loss::Mse, Targets::Values(&y)),
+            (Loss::Huber, Targets::Values(&y)),
+            (Loss::CrossEntropy, Targets::Classes(&classes)),
+        ] {
+            let mut g = vec![0.0; m.params().len()];
+            let l = m.loss_grad(&x, n, &t, loss, &mut g).unwrap().loss;
+            let mut gb = vec![0.0; g.len()];
+            let mut head = |o: &[f32], d: &mut [f32]| loss.eval(o, n, 2, &t, d).0;
+            let lb = m.grad_with_burn(ComputeDevice::Flex, &x, n, &mut head, &mut gb).unwrap();
+            assert!((l - lb).abs() < 1e-5, "{act:?} {loss}: {l} vs burn {lb}");
+            for j in 0..g.len() {
+                assert!(
+                    (g[j] - gb[j]).abs() < 1e-5 + 1e-4 * gb[j].abs(),
+                    "{act:?} {loss} θ{j}: {} vs burn {}",
+                    g[j],
+                    gb[j]
+                );
+            }
+            if act != Activation::Relu {
+                // (ReLU's kinks make finite differences one-sided; burn's exact gradient covers it.)
+                let mut scratch = vec![0.0; g.len()];
+                for j in 0..g.len() {
+                    let (mut a, mut b) = (m.clone(), m.clone());
+                    a.params_mut()[j] += 1e-2;
+                    b.params_mut()[j] -= 1e-2;
+                    let fd = (a.loss_grad(&x, n, &t, loss, &mut scratch).unwrap().loss
+                        - b.loss_grad(&x, n, &t, loss, &mut scratch).unwrap().loss)
+                        / 2e-2;
+                    assert!(
+                        (fd - g[j]).abs() < 2e-3 + 1e-2 * fd.abs(),
+                        "{act:?} {loss} θ{j}: fd {fd} vs {}",
+                        g[j]
+                    );
+                }
+            }
+        }
+    }
+    let mut lm = LinearModel::new(3, 2, &mut mimic::rng::split(1, "init")).unwrap();
+    let t = Targets::Values(&y);
+    let mut g = vec![0.0; lm.params().len()];
+    lm.loss_grad(&x, n, &t, Loss::Mse, &mut g).unwrap();
+    let mut scratch = g.clone();
+    for j in 0..g.len() {
+        let v = lm.params()[j];
+        lm.params_mut()[j] = v + 1e-2;
+        let la = lm.loss_grad(&x, n, &t, Loss::Mse, &mut scratch).unwrap().loss;
+        lm.params_mut()[j] = v - 1e-2;
+        let lb = lm.loss_grad(&x, n, &t, Loss::Mse, &mut scratch).unwrap().loss;
+        lm.params_mut()[j] = v;
+        assert!(((la - lb) / 2e-2 - g[j]).abs() < 2e-3, "linear θ{j}");
+    }
+}
+
+/// Observations and actions of a rollout written by the old binary.
+fn rollout(dir: &Path) -> Vec<(Vec<f32>, Action)> {
+    let d = mimic::data::read_dataset(dir.join("rollout.parquet")).unwrap();
+    let mut v = Vec::new();
+    for t in d.trajectories() {
+        for k in 0..t.len() {
+            v.push((t.obs(k).to_vec(), t.actions().get(k).unwrap()));
+        }
+    }
+    assert!(v.len() > 20, "{} steps", v.len());
+    v
+}
+
+/// Run folders written by mimic before the shared stack (crates/mimic/tests/fixtures/old_runs,
+/// made with the binary of commit 9dd7949: a BC MLP policy on CartPole, a Gaussian-NLL policy on
+/// Pendulum, a DQN network on CartPole) still load, and act as they did then: every action of a
+/// rollout recorded with the old binary is reproduced.
+#[test]
+fn run_folders_from_before_the_shared_stack_still_load_and_act_the_same() {
+    for (run, env) in
+        [("bc_cartpole", "CartPole-v1"), ("bc_pendulum", "Pendulum-v1"), ("dqn_cartpole", "CartPole-v1")]
+    {
+        let dir = fixtures().join(run);
+        let spec = mimic::envs::make(env).unwrap().spec().clone();
+        let mut expert = PolicyExpert::load(&dir, &spec).unwrap_or_else(|e| panic!("{run}: {e}"));
+        let steps = rollout(&dir);
+        let mut worst = 0.0f32;
+        for (k, (obs, a)) in steps.iter().enumerate() {
+            let b = expert.act(obs).unwrap();
+            match (a, &b) {
+                (Action::Discrete(x), Action::Discrete(y)) => assert_eq!(x, y, "{run} step {k}"),
+                (Action::Continuous(x), Action::Continuous(y)) => {
+                    for (p, q) in x.iter().zip(y.iter()) {
+                        worst = worst.max((p - q).abs());
+                    }
+                }
+                _ => panic!("{run} step {k}: {a:?} vs {b:?}"),
+            }
+        }
+        // The old and new host loops sum in different orders: continuous means agree to rounding.
+        assert!(worst < 1e-4, "{run}: largest action difference {worst}");
+        if run.starts_with("bc") {
+            let js =
+                LearnedPolicy::from_json(&std::fs::read_to_string(dir.join("policy.json")).unwrap()).unwrap();
+            let st = LearnedPolicy::from_safetensors(&std::fs::read(dir.join("policy.safetensors")).unwrap())
+                .unwrap();
+            assert_eq!(js.params(), st.params(), "{run}: policy.json and policy.safetensors agree");
+        }
+    }
+}
