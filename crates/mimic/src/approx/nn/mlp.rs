@@ -12,9 +12,11 @@
 //! `U(−1/√fan_in, 1/√fan_in)`), drawn layer by layer, weight then bias, from an explicit [`Rng`].
 //!
 //! Where the passes run:
-//! - On the CPU (`ComputeDevice::Flex`, the default) the batched forward and backward passes are a
-//!   fused host loop over the parameters where they live (no copy into a framework, no per-op
-//!   dispatch: burn's per-operation overhead dominates the small networks RL uses). Rows are
+//! - On the CPU (`ComputeDevice::Flex`, the default) small batched passes (up to
+//!   [`HOST_PASS_MAX_FLOPS`] per forward pass) are a fused host loop over the parameters where
+//!   they live (no copy into a framework, no per-op dispatch: burn's per-operation overhead
+//!   dominates the small networks RL uses); larger ones run on burn's matrix products, which beat
+//!   this loop there. Rows are
 //!   processed four at a time so that each weight row is read once per four samples; loops run
 //!   with AVX2 where the CPU has it (chosen at run time, same IEEE operations in the same order,
 //!   so the same bits as the baseline build).
@@ -567,6 +569,11 @@ fn axpy(alpha: f32, x: &[f32], y: &mut [f32]) {
     }
 }
 
+/// The largest batch forward pass (FLOPs, 2 per multiply-add) that [`Mlp`] runs on the fused host
+/// loop on the CPU; above it batched passes run on burn (see [`Mlp::host_pass`]). Policies
+/// ([`crate::approx::policy`]) always run the host loop.
+pub const HOST_PASS_MAX_FLOPS: usize = 300_000;
+
 /// A multi-layer perceptron: an [`MlpLayout`] with its parameters (see the module docs).
 #[derive(Debug)]
 pub struct Mlp {
@@ -607,6 +614,13 @@ impl Mlp {
     /// The layout (the passes over any parameter slice).
     pub fn layout(&self) -> &MlpLayout {
         &self.layout
+    }
+    /// Whether a batch of `n` rows runs the fused host pass on the CPU: when one forward pass of
+    /// the batch is at most [`HOST_PASS_MAX_FLOPS`] (where burn's per-operation overhead
+    /// dominates); larger batches go through burn's matrix products (measured in `docs/nn.md`:
+    /// burn was 3× faster on 4-256-256-2 at batch 64, the two were equal on 4-64-64-2 at batch 32).
+    pub fn host_pass(&self, n: usize) -> bool {
+        self.layout.spec.forward_flops().saturating_mul(n) <= HOST_PASS_MAX_FLOPS
     }
     /// Run batched passes on `device` (checked now).
     pub fn set_device(&mut self, device: ComputeDevice) -> Result<(), NnError> {
@@ -718,7 +732,7 @@ impl Model for Mlp {
             out.clear();
             return Ok(());
         }
-        if self.device == ComputeDevice::Flex {
+        if self.device == ComputeDevice::Flex && self.host_pass(n) {
             let mut work = self.work.lock().unwrap_or_else(|e| e.into_inner());
             let y = self.layout.forward_batch(&self.params, x, n, &mut work)?;
             out.clear();
@@ -741,7 +755,7 @@ impl Model for Mlp {
         head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
         grad: &mut [f32],
     ) -> Result<f32, NnError> {
-        if self.device != ComputeDevice::Flex {
+        if self.device != ComputeDevice::Flex || !self.host_pass(n) {
             return self.grad_with_burn(self.device, x, n, head, grad);
         }
         let mut work = self.work.lock().unwrap_or_else(|e| e.into_inner());
