@@ -293,6 +293,11 @@ fn bc_and_dagger_runs_from_the_command_line() {
         "--json",
     ]);
     assert_eq!(v["rounds"], 2, "{v}");
+    // The per-round return is measured on selection episodes, and its column says so.
+    let metrics = std::fs::read_to_string(dg.join("metrics.csv")).unwrap();
+    let header = metrics.lines().next().unwrap();
+    assert!(header.split(',').any(|c| c == "select_return"), "{header}");
+    assert!(!header.split(',').any(|c| c == "eval_return"), "{header}");
     // Demonstrations for another env are a clear error.
     let err = err_text(&[
         "bc",

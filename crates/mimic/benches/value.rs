@@ -6,12 +6,12 @@
 //! coded Sarsa with the same algorithm in NumPy.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use mimic::algos::common::{ControlConfig, EpisodeStats};
+use mimic::algos::common::{ControlConfig, ValueEpisode};
 use mimic::algos::{q_learning, sarsa};
 use mimic::approx::{build_q, TabularQ};
 use mimic::envs::make;
 
-fn ignore(_: &EpisodeStats) {}
+fn ignore(_: &ValueEpisode) {}
 
 fn tabular_q_learning(c: &mut Criterion) {
     // ControlConfig::default(): α = 0.1, ε = 0.1, γ = 0.99; 200 episodes of at most 200 steps.

@@ -5,7 +5,7 @@
 //!
 //! `cargo run --release -p mimic --example tile_sarsa -- [EPISODES [SEED]]` (default 500, 0).
 
-use mimic::algos::common::{ControlConfig, EpisodeStats};
+use mimic::algos::common::{ControlConfig, ValueEpisode};
 use mimic::algos::sarsa;
 use mimic::approx::build_q;
 
@@ -19,7 +19,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let cfg = ControlConfig { episodes, seed, ..ControlConfig::mountain_car_tiles() };
     let mut rng = mimic::rng::split(seed, "train:sarsa");
     let t = std::time::Instant::now();
-    let log = sarsa::train(&cfg, &mut env, &mut *q, &mut rng, |_: &EpisodeStats| {})?;
+    let log = sarsa::train(&cfg, &mut env, &mut *q, &mut rng, |_: &ValueEpisode| {})?;
     let seconds = t.elapsed().as_secs_f64();
     let tail = &log.lengths[log.lengths.len().saturating_sub(100)..];
     let mean_len = tail.iter().sum::<usize>() as f64 / tail.len().max(1) as f64;

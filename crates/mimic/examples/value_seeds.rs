@@ -15,7 +15,7 @@
 //!
 //! `cargo run --release -p mimic --example value_seeds` (prints one line per setting, then JSON).
 
-use mimic::algos::common::{ControlConfig, EpisodeStats, TrainLog};
+use mimic::algos::common::{ControlConfig, TrainLog, ValueEpisode};
 use mimic::algos::{q_learning, sarsa};
 use mimic::approx::{build_q, BoundsSpec, FeatureSpec};
 use mimic::schedule::ScheduleConfig;
@@ -43,7 +43,7 @@ fn run(s: &Setting, seed: u64) -> Result<TrainLog, Box<dyn std::error::Error>> {
     let mut q = build_q(&spec, &env.spec().observation_space, n_actions, bounds.as_ref())?;
     let cfg = ControlConfig { seed, ..s.cfg.clone() };
     let mut rng = mimic::rng::split(seed, &format!("train:{}", s.algo));
-    let ignore = |_: &EpisodeStats| {};
+    let ignore = |_: &ValueEpisode| {};
     Ok(match s.algo {
         "sarsa" => sarsa::train(&cfg, &mut env, &mut *q, &mut rng, ignore)?,
         _ => q_learning::train(&cfg, &mut env, &mut *q, &mut rng, ignore)?,

@@ -3,7 +3,9 @@
 //! (S&B's random walk when driven by a uniform policy), a two-step MDP for exact targets, the
 //! cliff-walking grid of S&B Example 6.6 and a 1-d continuous corridor for linear approximation.
 
-use mimic::algos::common::{greedy_episode, Clock, ControlConfig, EpisodeStats};
+mod support;
+
+use mimic::algos::common::{Clock, ControlConfig, ValueEpisode};
 use mimic::algos::lstd::{LstdAccumulator, LstdConfig};
 use mimic::algos::mc::McConfig;
 use mimic::algos::td::TdConfig;
@@ -193,7 +195,7 @@ fn rng(seed: u64) -> mimic::rng::Rng {
     mimic::rng::split(seed, "test")
 }
 
-fn ignore(_: &EpisodeStats) {}
+fn ignore(_: &ValueEpisode) {}
 
 // ------------------------------------------------------------------------------------ TD(0)
 
@@ -451,7 +453,7 @@ type Train = fn(
     &mut dyn Env,
     &mut dyn QFunction,
     &mut mimic::rng::Rng,
-    fn(&EpisodeStats),
+    fn(&ValueEpisode),
 ) -> Result<mimic::algos::common::TrainLog, AlgoError>;
 
 fn run_cliff(train: Train, seed: u64) -> (f64, f64, TabularQ) {
@@ -461,7 +463,7 @@ fn run_cliff(train: Train, seed: u64) -> (f64, f64, TabularQ) {
     assert_eq!(log.returns.len(), 500);
     let online = log.returns[400..].iter().sum::<f64>() / 100.0;
     let mut env = TimeLimit::new(Cliff::new(), 100);
-    let (greedy, _) = greedy_episode(&mut env, &mut q, Some(0)).unwrap();
+    let (greedy, _, _) = support::greedy(&mut env, &mut q, 0);
     (online, greedy, q)
 }
 
@@ -470,7 +472,7 @@ fn q_train(
     e: &mut dyn Env,
     q: &mut dyn QFunction,
     r: &mut mimic::rng::Rng,
-    f: fn(&EpisodeStats),
+    f: fn(&ValueEpisode),
 ) -> Result<mimic::algos::common::TrainLog, AlgoError> {
     q_learning::train(c, e, q, r, f)
 }
@@ -479,7 +481,7 @@ fn s_train(
     e: &mut dyn Env,
     q: &mut dyn QFunction,
     r: &mut mimic::rng::Rng,
-    f: fn(&EpisodeStats),
+    f: fn(&ValueEpisode),
 ) -> Result<mimic::algos::common::TrainLog, AlgoError> {
     sarsa::train(c, e, q, r, f)
 }
@@ -488,7 +490,7 @@ fn e_train(
     e: &mut dyn Env,
     q: &mut dyn QFunction,
     r: &mut mimic::rng::Rng,
-    f: fn(&EpisodeStats),
+    f: fn(&ValueEpisode),
 ) -> Result<mimic::algos::common::TrainLog, AlgoError> {
     expected_sarsa::train(c, e, q, r, f)
 }
@@ -530,7 +532,7 @@ fn linear_semi_gradient_sarsa_and_q_learning_on_corridor() {
         let cfg = ControlConfig { episodes: 200, gamma: 1.0, ..control(200, 0.1 / 4.0, 0.1, 1.0) };
         let log = train(&cfg, &mut Corridor::new(), &mut *q, &mut rng(7), ignore).unwrap();
         let mut env = TimeLimit::new(Corridor::new(), 100);
-        let (ret, len) = greedy_episode(&mut env, &mut *q, Some(0)).unwrap();
+        let (ret, len, _) = support::greedy(&mut env, &mut *q, 0);
         assert_eq!((ret, len), (-10.0, 10), "{}: last returns {:?}", q.name(), &log.returns[190..]);
     }
 }

@@ -1,7 +1,9 @@
 //! The value-based algorithms on the real toy-text environments, checked against the exact
 //! dynamic-programming solutions of their models (`mimic::env::dp`).
 
-use mimic::algos::common::{greedy_episode, Clock, ControlConfig, EpisodeStats};
+mod support;
+
+use mimic::algos::common::{Clock, ControlConfig, ValueEpisode};
 use mimic::algos::lstd::LstdConfig;
 use mimic::algos::mc::McConfig;
 use mimic::algos::td::TdConfig;
@@ -18,7 +20,7 @@ fn rng(seed: u64) -> mimic::rng::Rng {
     mimic::rng::split(seed, "test")
 }
 
-fn ignore(_: &EpisodeStats) {}
+fn ignore(_: &ValueEpisode) {}
 
 #[test]
 fn q_learning_with_alpha_one_recovers_q_star_on_cliff_walking() {
@@ -67,8 +69,7 @@ fn example_6_6_on_the_real_cliff_walking() {
         }
         .unwrap();
         online.push(log.returns[400..].iter().sum::<f64>() / 100.0);
-        let (greedy, _) =
-            greedy_episode(&mut TimeLimit::new(CliffWalking::new(false), 100), &mut q, Some(0)).unwrap();
+        let (greedy, _, _) = support::greedy(&mut TimeLimit::new(CliffWalking::new(false), 100), &mut q, 0);
         if algo == 0 {
             assert_eq!(greedy, -13.0);
         } else {
@@ -158,7 +159,7 @@ fn q_learning_finds_the_optimal_path_on_deterministic_frozen_lake() {
     };
     let mut q = TabularQ::new(16, 4, 0.0).unwrap();
     q_learning::train(&cfg, &mut TimeLimit::new(env.clone(), 100), &mut q, &mut rng(14), ignore).unwrap();
-    let (ret, len) = greedy_episode(&mut TimeLimit::new(env.clone(), 100), &mut q, Some(0)).unwrap();
+    let (ret, len, _) = support::greedy(&mut TimeLimit::new(env.clone(), 100), &mut q, 0);
     assert_eq!((ret, len), (1.0, 6));
     let policy: Vec<usize> = (0..16).map(|s| argmax(q.row(s).unwrap())).collect();
     let v = dp::evaluate_deterministic(env.mdp(), &policy, 0.9, &dp::DpConfig::default()).unwrap();
@@ -226,4 +227,20 @@ fn lstd_with_default_config_solves_every_tabular_env() {
             "{id}: exact LSTD should be singular"
         );
     }
+}
+
+/// Greedy evaluation of a value-based learner's Q ends even on an env without a time limit: an
+/// all-zero Q on CliffWalking-v0 (no `TimeLimit`) always picks action 0 (up) and sits in the top
+/// row corner forever. The old `algos::common::greedy_episode` looped here without end; the one
+/// evaluation loop (`mimic::eval::evaluate_with`) cuts the episode at `episode_step_cap`
+/// (4 × 48 states) and records it as capped.
+#[test]
+fn greedy_evaluation_of_a_never_ending_policy_is_capped() {
+    let mut env = CliffWalking::new(false);
+    let cap = mimic::eval::episode_step_cap(mimic::env::Env::spec(&env), mimic::env::Env::tabular(&env));
+    assert_eq!(cap, 192);
+    let mut q = TabularQ::new(48, 4, 0.0).unwrap();
+    let (ret, len, end) = support::greedy(&mut env, &mut q, 0);
+    assert_eq!((len, end), (192, mimic::eval::EpisodeEnd::Capped));
+    assert_eq!(ret, -192.0);
 }

@@ -5,7 +5,7 @@
 
 mod support;
 
-use mimic::algos::common::{ControlConfig, EpisodeStats, TrainLog};
+use mimic::algos::common::{ControlConfig, TrainLog, ValueEpisode};
 use mimic::algos::{q_learning, sarsa};
 use mimic::approx::{build_q, BoundsSpec, FeatureSpec};
 use mimic::schedule::ScheduleConfig;
@@ -27,7 +27,7 @@ fn train(
     let mut q = build_q(&spec, &env.spec().observation_space, n, bounds.as_ref()).unwrap();
     let cfg = ControlConfig { seed, ..cfg.clone() };
     let mut rng = mimic::rng::split(seed, &format!("train:{algo}"));
-    let ignore = |_: &EpisodeStats| {};
+    let ignore = |_: &ValueEpisode| {};
     match algo {
         "sarsa" => sarsa::train(&cfg, &mut env, &mut *q, &mut rng, ignore).unwrap(),
         _ => q_learning::train(&cfg, &mut env, &mut *q, &mut rng, ignore).unwrap(),

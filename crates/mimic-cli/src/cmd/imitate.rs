@@ -409,7 +409,9 @@ fn write_dagger_outputs(run: &RunDir, env: &str, reports: &[RoundReport]) -> Res
         "online_loss",
         "online_disagreement",
         "train_loss",
-        "eval_return",
+        // The greedy return on the run's selection episodes (what picks the best round); reported
+        // numbers come from the report episodes (`final_report`), not from this column.
+        "select_return",
         "expert_secs_per_label",
     ]);
     let opt = |x: Option<f64>| x.map(|v| v.to_string()).unwrap_or_default();
@@ -554,8 +556,8 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
     pb.set_position(trainer.rounds_done() as u64);
     if !args.json {
         println!(
-            "{:>5} {:>6} {:>8} {:>8} {:>12} {:>12} {:>10}",
-            "round", "β", "labels", "|D|", "online loss", "disagree", "return"
+            "{:>5} {:>6} {:>8} {:>8} {:>12} {:>12} {:>13}",
+            "round", "β", "labels", "|D|", "online loss", "disagree", "select_return"
         );
     }
     let fmt = |x: Option<f64>, p: usize| x.map(|v| format!("{v:.p$}")).unwrap_or_else(|| "-".into());
@@ -566,7 +568,7 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
             crate::progress::println(
                 &pb,
                 &format!(
-                    "{:>5} {:>6.3} {:>8} {:>8} {:>12} {:>12} {:>10}  (resumed)",
+                    "{:>5} {:>6.3} {:>8} {:>8} {:>12} {:>12} {:>13}  (resumed)",
                     r.round,
                     r.beta,
                     r.labels_used,
@@ -589,7 +591,7 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
             crate::progress::println(
                 &pb,
                 &format!(
-                    "{:>5} {:>6.3} {:>8} {:>8} {:>12} {:>12} {:>10}",
+                    "{:>5} {:>6.3} {:>8} {:>8} {:>12} {:>12} {:>13}",
                     r.round,
                     r.beta,
                     r.labels_used,

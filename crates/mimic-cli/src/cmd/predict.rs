@@ -191,7 +191,7 @@ pub fn run(args: Args) -> Result<()> {
         } as u64,
         "episodes",
     );
-    let tick = |_: &mimic::algos::common::EpisodeStats| pb.inc(1);
+    let tick = |_: &mimic::algos::common::ValueEpisode| pb.inc(1);
     let (mut v, log): (Box<dyn ValueFunction>, _) = match &cfg {
         Cfg::Mc(c) => {
             let mut v = build_v(&approx, &spec.observation_space, bounds.as_ref()).map_err(with_flag)?;

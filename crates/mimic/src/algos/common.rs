@@ -10,13 +10,14 @@ use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
 use crate::approx::{ApproxError, QFunction};
-use crate::env::{Action, Env, EnvError, Space};
+use crate::env::{Env, EnvError, Space};
 use crate::rng::Rng;
 use crate::schedule::{Schedule, ScheduleConfig, ScheduleError};
 
-/// What one finished episode looked like.
+/// One finished training episode of a classical value-based learner (TD, Monte-Carlo, LSTD,
+/// Sarsa, Q-learning, Expected Sarsa): return, length, and the ε and α in effect at its end.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeStats {
+pub struct ValueEpisode {
     /// Episode number, from 0.
     pub episode: usize,
     /// Undiscounted sum of rewards.
@@ -43,7 +44,7 @@ pub struct TrainLog {
 }
 
 impl TrainLog {
-    pub(crate) fn push(&mut self, s: &EpisodeStats) {
+    pub(crate) fn push(&mut self, s: &ValueEpisode) {
         self.returns.push(s.ret);
         self.lengths.push(s.length);
     }
@@ -134,28 +135,6 @@ pub fn epsilon_greedy(
         Ok(rng.random_range(0..q.n_actions()))
     } else {
         q.greedy(obs)
-    }
-}
-
-/// Run one episode acting greedily (ε = 0); returns (undiscounted return, length). The env must
-/// end episodes itself (a terminal state or a [`TimeLimit`](crate::env::TimeLimit)).
-pub fn greedy_episode(
-    env: &mut dyn Env,
-    q: &mut dyn QFunction,
-    seed: Option<u64>,
-) -> Result<(f64, usize), AlgoError> {
-    discrete_actions(env, q)?;
-    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
-    env.reset(seed, &mut obs)?;
-    let (mut ret, mut len) = (0.0, 0);
-    loop {
-        let a = q.greedy(&obs)?;
-        let step = env.step(&Action::Discrete(a), &mut obs)?;
-        ret += step.reward;
-        len += 1;
-        if step.done() {
-            return Ok((ret, len));
-        }
     }
 }
 

@@ -9,7 +9,7 @@
 //! ε in the expectation is the rate of the step at which `A'` would be chosen. Bootstrapping
 //! stops only when the episode **terminated**; on truncation the expectation is still added.
 
-use crate::algos::common::{discrete_actions, epsilon_greedy, rates, ControlConfig, EpisodeStats, TrainLog};
+use crate::algos::common::{discrete_actions, epsilon_greedy, rates, ControlConfig, TrainLog, ValueEpisode};
 use crate::algos::AlgoError;
 use crate::approx::QFunction;
 use crate::env::{Action, Env};
@@ -34,7 +34,7 @@ pub fn train(
     env: &mut dyn Env,
     q: &mut dyn QFunction,
     rng: &mut Rng,
-    mut on_episode: impl FnMut(&EpisodeStats),
+    mut on_episode: impl FnMut(&ValueEpisode),
 ) -> Result<TrainLog, AlgoError> {
     cfg.validate()?;
     let n_actions = discrete_actions(env, q)?;
@@ -68,7 +68,7 @@ pub fn train(
             q.update(&obs, a, target, alpha)?;
             if step.done() {
                 let stats =
-                    EpisodeStats { episode, ret, length, terminated: step.terminated, epsilon: eps, alpha };
+                    ValueEpisode { episode, ret, length, terminated: step.terminated, epsilon: eps, alpha };
                 log.push(&stats);
                 on_episode(&stats);
                 break;

@@ -20,7 +20,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::algos::common::{check_gamma, EpisodeStats, TrainLog};
+use crate::algos::common::{check_gamma, TrainLog, ValueEpisode};
 use crate::algos::AlgoError;
 use crate::approx::{FeatureBuf, FeatureVec, Features};
 use crate::env::Env;
@@ -172,7 +172,7 @@ pub fn predict(
     policy: &mut dyn Policy,
     features: &dyn Features,
     rng: &mut Rng,
-    mut on_episode: impl FnMut(&EpisodeStats),
+    mut on_episode: impl FnMut(&ValueEpisode),
 ) -> Result<(Vec<f64>, TrainLog), AlgoError> {
     let mut acc = LstdAccumulator::new(features.dim(), cfg.gamma)?;
     let dim = env.spec().observation_space.flat_dim();
@@ -194,7 +194,7 @@ pub fn predict(
             let phi_next = features.eval(&next_obs, &mut buf_next)?;
             acc.add(phi, step.reward, phi_next, step.terminated);
             if step.done() {
-                let stats = EpisodeStats {
+                let stats = ValueEpisode {
                     episode,
                     ret,
                     length,

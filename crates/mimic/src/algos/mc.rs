@@ -21,7 +21,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::algos::common::{check_gamma, Clock, EpisodeStats, TrainLog};
+use crate::algos::common::{check_gamma, Clock, TrainLog, ValueEpisode};
 use crate::algos::AlgoError;
 use crate::approx::{discrete_index, ValueFunction};
 use crate::env::Env;
@@ -62,7 +62,7 @@ pub fn predict(
     policy: &mut dyn Policy,
     v: &mut dyn ValueFunction,
     rng: &mut Rng,
-    mut on_episode: impl FnMut(&EpisodeStats),
+    mut on_episode: impl FnMut(&ValueEpisode),
 ) -> Result<TrainLog, AlgoError> {
     check_gamma(cfg.gamma)?;
     if let Some(a) = &cfg.alpha {
@@ -149,7 +149,7 @@ pub fn predict(
                 }
             }
         }
-        let stats = EpisodeStats {
+        let stats = ValueEpisode {
             episode,
             ret: rewards.iter().sum(),
             length: len,

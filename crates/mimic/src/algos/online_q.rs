@@ -13,7 +13,7 @@
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use super::q_family::{linear_epsilon, q_network_for, td_target, DqnError, EpisodeStats};
+use super::q_family::{linear_epsilon, q_network_for, td_target, DqnEpisode, DqnError};
 use crate::approx::nn::{Activation, AnyModel, Loss, OptimizerConfig, QNet, QNetwork};
 use crate::env::{Action, Env};
 use crate::rng::split;
@@ -76,7 +76,7 @@ impl OnlineQConfig {
 pub fn online_q_iteration<E: Env + ?Sized>(
     env: &mut E,
     cfg: &OnlineQConfig,
-    mut on_episode: impl FnMut(&EpisodeStats),
+    mut on_episode: impl FnMut(&DqnEpisode),
 ) -> Result<QNet<AnyModel>, DqnError> {
     let spec = env.spec().clone();
     let mut q = q_network_for(
@@ -126,7 +126,7 @@ pub fn online_q_iteration<E: Env + ?Sized>(
         len += 1;
         if s.done() {
             episodes += 1;
-            on_episode(&EpisodeStats {
+            on_episode(&DqnEpisode {
                 timestep: t + 1,
                 episode: episodes,
                 ret,

@@ -113,9 +113,10 @@ pub fn linear_epsilon(initial: f64, fin: f64, fraction: f64, t: u64, total: u64)
     }
 }
 
-/// One finished training episode.
+/// One finished training episode of a Q-network learner (DQN, online Q-iteration): when it ended
+/// in env timesteps, on which env copy, its return and length.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeStats {
+pub struct DqnEpisode {
     /// Env timesteps when it ended.
     pub timestep: u64,
     /// Episode number, from 1.

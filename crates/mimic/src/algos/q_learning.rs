@@ -8,7 +8,7 @@
 //! The behaviour policy is ε-greedy in Q. Bootstrapping stops only when the episode
 //! **terminated**; on truncation (time limit) the target still includes `γ max_a Q(S',a)`.
 
-use crate::algos::common::{discrete_actions, epsilon_greedy, rates, ControlConfig, EpisodeStats, TrainLog};
+use crate::algos::common::{discrete_actions, epsilon_greedy, rates, ControlConfig, TrainLog, ValueEpisode};
 use crate::algos::AlgoError;
 use crate::approx::QFunction;
 use crate::env::{Action, Env};
@@ -24,7 +24,7 @@ pub fn train(
     env: &mut dyn Env,
     q: &mut dyn QFunction,
     rng: &mut Rng,
-    mut on_episode: impl FnMut(&EpisodeStats),
+    mut on_episode: impl FnMut(&ValueEpisode),
 ) -> Result<TrainLog, AlgoError> {
     cfg.validate()?;
     let n_actions = discrete_actions(env, q)?;
@@ -58,7 +58,7 @@ pub fn train(
             q.update(&obs, a, target, alpha)?;
             if step.done() {
                 let stats =
-                    EpisodeStats { episode, ret, length, terminated: step.terminated, epsilon: eps, alpha };
+                    ValueEpisode { episode, ret, length, terminated: step.terminated, epsilon: eps, alpha };
                 log.push(&stats);
                 on_episode(&stats);
                 break;

@@ -11,7 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::algos::common::{check_gamma, Clock, EpisodeStats, TrainLog};
+use crate::algos::common::{check_gamma, Clock, TrainLog, ValueEpisode};
 use crate::algos::AlgoError;
 use crate::approx::ValueFunction;
 use crate::env::Env;
@@ -49,7 +49,7 @@ pub fn predict(
     policy: &mut dyn Policy,
     v: &mut dyn ValueFunction,
     rng: &mut Rng,
-    mut on_episode: impl FnMut(&EpisodeStats),
+    mut on_episode: impl FnMut(&ValueEpisode),
 ) -> Result<TrainLog, AlgoError> {
     check_gamma(cfg.gamma)?;
     cfg.alpha.validate()?;
@@ -76,7 +76,7 @@ pub fn predict(
             v.update(&obs, target, alpha)?;
             if step.done() {
                 let stats =
-                    EpisodeStats { episode, ret, length, terminated: step.terminated, epsilon: 0.0, alpha };
+                    ValueEpisode { episode, ret, length, terminated: step.terminated, epsilon: 0.0, alpha };
                 log.push(&stats);
                 on_episode(&stats);
                 break;

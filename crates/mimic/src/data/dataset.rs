@@ -87,9 +87,9 @@ fn check_dataset_id(id: &str) -> Result<(), DataError> {
     Ok(())
 }
 
-/// Per-episode statistics (Minari's episode metadata `rewards_{sum,mean,std,max,min}`).
+/// Statistics of one stored trajectory (Minari's episode metadata `rewards_{sum,mean,std,max,min}`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeStats {
+pub struct TrajectoryStats {
     /// Steps `T`.
     pub length: usize,
     /// Undiscounted return `Σ r_t` (`rewards_sum`).
@@ -110,7 +110,7 @@ pub struct EpisodeStats {
     pub seed: Option<u64>,
 }
 
-impl EpisodeStats {
+impl TrajectoryStats {
     /// Statistics of one trajectory.
     pub fn of(t: &Trajectory) -> Self {
         let r = t.rewards();
@@ -282,8 +282,8 @@ impl Dataset {
         self.total_steps
     }
     /// Statistics of each episode, in order.
-    pub fn episode_stats(&self) -> Vec<EpisodeStats> {
-        self.trajectories.iter().map(EpisodeStats::of).collect()
+    pub fn episode_stats(&self) -> Vec<TrajectoryStats> {
+        self.trajectories.iter().map(TrajectoryStats::of).collect()
     }
 
     /// Every transition in episode and step order, borrowed (no allocation per transition).

@@ -17,7 +17,7 @@ pub mod replay;
 pub mod trajectory;
 
 pub use collect::{collect_episodes, CollectError, Collection};
-pub use dataset::{Dataset, DatasetMeta, EpisodeStats, Transition, Transitions};
+pub use dataset::{Dataset, DatasetMeta, TrajectoryStats, Transition, Transitions};
 pub use parquet::{read_dataset, write_dataset};
 pub use trajectory::{ActionRef, Actions, Trajectory, TrajectoryBuilder, TrajectoryError};
 

@@ -63,7 +63,7 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 use serde_json::{json, Map, Value};
 
-use super::dataset::{Dataset, DatasetMeta, EpisodeStats};
+use super::dataset::{Dataset, DatasetMeta, TrajectoryStats};
 use super::trajectory::{Actions, Trajectory};
 use super::DataError;
 use crate::env::{BoxSpace, Discrete, Space};
@@ -396,7 +396,7 @@ fn minari_metadata(dataset: &Dataset) -> Map<String, Value> {
 
 /// Per-episode metadata: Minari's `{"id", "total_steps", "seed"}` plus its `rewards_*` statistics.
 fn episode_metadata(id: usize, t: &Trajectory) -> Value {
-    let s = EpisodeStats::of(t);
+    let s = TrajectoryStats::of(t);
     let mut m = Map::new();
     m.insert("id".into(), json!(id));
     m.insert("total_steps".into(), json!(t.len()));

@@ -180,7 +180,10 @@ impl ReplayBuffer {
         );
     }
 
-    pub(crate) fn read(r: &TensorReader<'_>, prefix: &str) -> Result<Self, NnError> {
+    /// Read a buffer saved by `write`, checked against the env it is for: every stored action
+    /// must be below `n_actions` (a corrupted or foreign checkpoint is an error, not an index out
+    /// of range later in training).
+    pub(crate) fn read(r: &TensorReader<'_>, prefix: &str, n_actions: usize) -> Result<Self, NnError> {
         let ring = r.u32(&format!("{prefix}ring"))?;
         if ring.len() != 4 {
             return Err(NnError::File("replay buffer header is corrupted".into()));
@@ -197,6 +200,11 @@ impl ReplayBuffer {
             return Err(NnError::File(
                 "replay buffer arrays disagree with its header (corrupted checkpoint)".into(),
             ));
+        }
+        if let Some((i, &a)) = b.actions.iter().enumerate().find(|(_, &a)| a as usize >= n_actions) {
+            return Err(NnError::File(format!(
+                "replay buffer row {i} has action {a}, but the env has {n_actions} actions (corrupted checkpoint, or one made on another env)"
+            )));
         }
         b.terminated = flags.iter().map(|f| f & 1 != 0).collect();
         b.truncated = flags.iter().map(|f| f & 2 != 0).collect();
@@ -248,7 +256,7 @@ mod tests {
         b.write(&mut w, "replay.");
         let bytes = w.to_bytes().unwrap();
         let r = TensorReader::parse(&bytes).unwrap();
-        assert_eq!(ReplayBuffer::read(&r, "replay.").unwrap(), b);
+        assert_eq!(ReplayBuffer::read(&r, "replay.", 2).unwrap(), b);
     }
 
     /// Bit flips and truncations of a saved buffer: `Ok` or `Err`, never a panic (issue 10 §2.4).
@@ -273,7 +281,7 @@ mod tests {
                 m.truncate(rng.random_range(0..m.len()));
             }
             let r = std::panic::catch_unwind(|| {
-                TensorReader::parse(&m).and_then(|r| ReplayBuffer::read(&r, "replay."))
+                TensorReader::parse(&m).and_then(|r| ReplayBuffer::read(&r, "replay.", 3))
             });
             match r {
                 Ok(Ok(_)) => {}
@@ -282,6 +290,23 @@ mod tests {
             }
         }
         assert!(errors > 30, "{errors} of 300 mutations were errors");
+    }
+
+    /// A stored action index ≥ the env's number of actions is refused on reading (before, it was
+    /// accepted and would have indexed past the Q-values in the first gradient step).
+    #[test]
+    fn stored_actions_are_checked_against_the_env() {
+        let mut b = ReplayBuffer::new(4, 1).unwrap();
+        for a in [0, 1, 2] {
+            b.push(&[0.0], a, 0.0, &[1.0], false, false).unwrap();
+        }
+        let mut w = TensorWriter::default();
+        b.write(&mut w, "replay.");
+        let bytes = w.to_bytes().unwrap();
+        let r = TensorReader::parse(&bytes).unwrap();
+        assert_eq!(ReplayBuffer::read(&r, "replay.", 3).unwrap(), b);
+        let e = ReplayBuffer::read(&r, "replay.", 2).unwrap_err().to_string();
+        assert!(e.contains("row 2 has action 2") && e.contains("2 actions"), "{e}");
     }
 
     #[test]

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use mimic::algos::common::{ControlConfig, EpisodeStats, TrainLog};
+use mimic::algos::common::{ControlConfig, TrainLog, ValueEpisode};
 use mimic::algos::{expected_sarsa, q_learning, sarsa};
 use mimic::approx::weights::weights_bytes;
 use mimic::approx::{build_q, BoundsSpec, FeatureSpec, QFunction};
@@ -64,7 +64,7 @@ impl Method {
         env: &mut dyn Env,
         q: &mut dyn QFunction,
         rng: &mut mimic::rng::Rng,
-        on_episode: impl FnMut(&EpisodeStats),
+        on_episode: impl FnMut(&ValueEpisode),
     ) -> Result<TrainLog, mimic::algos::AlgoError> {
         match self {
             Method::Sarsa => sarsa::train(cfg, env, q, rng, on_episode),
@@ -214,7 +214,7 @@ pub fn run(method: Method, args: Args) -> Result<()> {
 
     // Train, one progress tick per episode with the running mean return of the last 100.
     let pb = crate::progress::bar(cfg.episodes as u64, "episodes");
-    let mut episodes: Vec<EpisodeStats> = Vec::with_capacity(cfg.episodes);
+    let mut episodes: Vec<ValueEpisode> = Vec::with_capacity(cfg.episodes);
     let mut rng = mimic::rng::split(cfg.seed, &format!("train:{}", method.name()));
     let started = Instant::now();
     let log = method

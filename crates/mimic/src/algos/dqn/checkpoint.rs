@@ -164,7 +164,7 @@ impl<E: Simulator> Dqn<E> {
             g: r.f32_any("optim.g").map_err(ck)?,
         };
         d.q.regressor_mut().optimizer_mut().set_state(st).map_err(ck)?;
-        d.replay = ReplayBuffer::read(&r, "replay.").map_err(ck)?;
+        d.replay = ReplayBuffer::read(&r, "replay.", d.n_actions).map_err(ck)?;
         if d.replay.obs_dim() != d.spec.observation_space.flat_dim()
             || d.replay.capacity() != d.cfg.buffer_size
         {

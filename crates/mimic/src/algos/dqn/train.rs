@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::checkpoint::Resumable;
 use super::{Dqn, DqnConfig, DqnState, EvalStats};
-use crate::algos::q_family::{bad, td_target, DqnError, EpisodeStats};
+use crate::algos::q_family::{bad, td_target, DqnEpisode, DqnError};
 use crate::approx::nn::{AnyModel, MlpSpec, Model, ModelSpec, NnError, ObsEncoder, QNet, QNetwork};
 use crate::approx::regressor::Regressor;
 use crate::data::replay::{ReplayBatch, ReplayBuffer};
@@ -46,7 +46,7 @@ pub struct LogStats {
 #[derive(Clone, Debug, PartialEq)]
 pub enum DqnEvent {
     /// An episode ended.
-    Episode(EpisodeStats),
+    Episode(DqnEpisode),
     /// A periodic report.
     Log(LogStats),
     /// A periodic evaluation (only with an eval env).
@@ -222,7 +222,7 @@ impl<E: Simulator> Dqn<E> {
             if te || tr {
                 self.s.pending_reset[i] = true;
                 self.s.episodes += 1;
-                let e = EpisodeStats {
+                let e = DqnEpisode {
                     timestep: self.s.num_timesteps + real,
                     episode: self.s.episodes,
                     ret: self.s.ep_return[i],
