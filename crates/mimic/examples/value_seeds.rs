@@ -9,8 +9,8 @@
 //! 4. CartPole-v1, Q-learning with the order-2 Fourier basis over bounds `_,-3:3,_,-3.5:3.5`,
 //!    α = 0.003, ε = 0.1, γ = 0.99.
 //!
-//! Each run uses the generators `mimic train` uses (env reset seed = seed, exploration
-//! `split(seed, "train:ALGO")`), so `mimic train sarsa --env MountainCar-v0 --approx tiles:8x8x8
+//! Each run uses the generators `mimic train` uses (episode k reset with the run's training seed
+//! seed·10⁶ + k, exploration `split(seed, "train:ALGO")`), so `mimic train sarsa --env MountainCar-v0 --approx tiles:8x8x8
 //! --set alpha=const:0.0125 --episodes 500 --seed K` reproduces seed K of row 1 exactly.
 //!
 //! `cargo run --release -p mimic --example value_seeds` (prints one line per setting, then JSON).

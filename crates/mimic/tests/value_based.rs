@@ -592,3 +592,79 @@ fn config_serde_and_errors() {
             .unwrap_err();
     assert!(err.to_string().contains("not a state index in 0..5"), "{err}");
 }
+
+// ------------------------------------------------------------------------------ episode seeds
+
+/// An env that records the seed of every reset (the house rule: training episodes take their
+/// seeds from `mimic::seeds`' Train range).
+struct SeedRecorder<E> {
+    inner: E,
+    seeds: Vec<Option<u64>>,
+}
+
+impl<E: Env> Env for SeedRecorder<E> {
+    fn spec(&self) -> &EnvSpec {
+        self.inner.spec()
+    }
+    fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError> {
+        self.seeds.push(seed);
+        self.inner.reset(seed, obs)
+    }
+    fn step(&mut self, action: &Action, obs: &mut [f32]) -> Result<Step, EnvError> {
+        self.inner.step(action, obs)
+    }
+}
+
+/// Every training episode of Sarsa, Q-learning, Expected Sarsa, TD(0) and Monte-Carlo is reset
+/// with the run's Train seed `k` (`seed · 10⁶ + k`), never with `None` or a Select/Report seed.
+/// Before, episode 0 was reset with `cfg.seed` itself and the rest with `None`: the first
+/// assertion failed on that code.
+#[test]
+fn training_episodes_take_train_seeds() {
+    use mimic::seeds::{EpisodeSeeds, Purpose};
+    let run = 7;
+    let expect: Vec<Option<u64>> =
+        (0..4).map(|k| Some(EpisodeSeeds::new(run).unwrap().seed(Purpose::Train, k).unwrap())).collect();
+    let check = |name: &str, seeds: &[Option<u64>]| {
+        assert_eq!(seeds, &expect[..], "{name}");
+        for s in seeds {
+            assert_eq!(EpisodeSeeds::purpose_of(s.unwrap()), Some(Purpose::Train), "{name}");
+        }
+    };
+    let cfg = ControlConfig { seed: run, ..control(4, 0.1, 0.1, 1.0) };
+    type Control = fn(
+        &ControlConfig,
+        &mut dyn Env,
+        &mut dyn QFunction,
+        &mut mimic::rng::Rng,
+        fn(&ValueEpisode),
+    ) -> Result<mimic::algos::common::TrainLog, AlgoError>;
+    let algos: [(&str, Control); 3] = [
+        ("sarsa", |c, e, q, r, f| sarsa::train(c, e, q, r, f)),
+        ("q_learning", |c, e, q, r, f| q_learning::train(c, e, q, r, f)),
+        ("expected_sarsa", |c, e, q, r, f| expected_sarsa::train(c, e, q, r, f)),
+    ];
+    for (name, train) in algos {
+        let mut env = SeedRecorder { inner: Chain::new(3, 1), seeds: Vec::new() };
+        let mut q = TabularQ::new(3, 2, 0.0).unwrap();
+        train(&cfg, &mut env, &mut q, &mut rng(0), ignore).unwrap();
+        check(name, &env.seeds);
+    }
+    let mut env = SeedRecorder { inner: Chain::new(3, 1), seeds: Vec::new() };
+    let td_cfg = TdConfig { episodes: 4, seed: run, ..TdConfig::default() };
+    td::predict(&td_cfg, &mut env, &mut always(1), &mut TabularV::new(3, 0.0).unwrap(), &mut rng(0), ignore)
+        .unwrap();
+    check("td", &env.seeds);
+    let mut env = SeedRecorder { inner: Chain::new(3, 1), seeds: Vec::new() };
+    let mc_cfg = McConfig { episodes: 4, seed: run, ..McConfig::default() };
+    mc::predict(&mc_cfg, &mut env, &mut always(1), &mut TabularV::new(3, 0.0).unwrap(), &mut rng(0), ignore)
+        .unwrap();
+    check("mc", &env.seeds);
+    // A run seed outside the scheme is a config error naming the field, not a wrapped seed.
+    let bad = ControlConfig { seed: 1_000_000_000_000, ..control(1, 0.1, 0.1, 1.0) };
+    let mut env = Chain::new(3, 1);
+    let e = sarsa::train(&bad, &mut env, &mut TabularQ::new(3, 2, 0.0).unwrap(), &mut rng(0), ignore)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("seed"), "{e}");
+}

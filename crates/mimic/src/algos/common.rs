@@ -13,6 +13,7 @@ use crate::approx::{ApproxError, QFunction};
 use crate::env::{Env, EnvError, Space};
 use crate::rng::Rng;
 use crate::schedule::{Schedule, ScheduleConfig, ScheduleError};
+use crate::seeds::{EpisodeSeeds, Purpose};
 
 /// One finished training episode of a classical value-based learner (TD, Monte-Carlo, LSTD,
 /// Sarsa, Q-learning, Expected Sarsa): return, length, and the ε and α in effect at its end.
@@ -97,6 +98,22 @@ impl From<EnvError> for AlgoError {
     }
 }
 
+/// The run's episode seeds for `episodes` training episodes ([`crate::seeds`]): episode `k` is
+/// reset with [`Purpose::Train`] seed `k` of run seed `seed` (`seed · 10⁶ + k`), so no training
+/// episode is ever a selection or report episode. An error names the field for a run seed of
+/// 10¹² or more, or more than 10⁶ episodes.
+pub(crate) fn train_seeds(seed: u64, episodes: usize) -> Result<EpisodeSeeds, AlgoError> {
+    let s = EpisodeSeeds::new(seed).map_err(|e| AlgoError::Config(format!("seed: {e}")))?;
+    s.check_count(Purpose::Train, episodes as u64)
+        .map_err(|e| AlgoError::Config(format!("episodes: {e}")))?;
+    Ok(s)
+}
+
+/// The reset seed of training episode `k` (see [`train_seeds`]).
+pub(crate) fn train_seed(seeds: &EpisodeSeeds, k: usize) -> Result<u64, AlgoError> {
+    seeds.seed(Purpose::Train, k as u64).map_err(|e| AlgoError::Config(format!("episodes: {e}")))
+}
+
 /// Check a discount factor: `0 <= γ <= 1`.
 pub(crate) fn check_gamma(gamma: f64) -> Result<(), AlgoError> {
     if !(0.0..=1.0).contains(&gamma) {
@@ -154,8 +171,8 @@ pub struct ControlConfig {
     pub epsilon: ScheduleConfig,
     /// What the schedules count. Default `steps` (SB3 counts timesteps).
     pub clock: Clock,
-    /// Seed of the environment's first reset (Gymnasium `reset(seed=...)`); later episodes continue
-    /// its generator. Default 0.
+    /// Run seed (below 10¹²): episode `k` is reset with the run's training episode seed `k`
+    /// (`seed · 10⁶ + k`, [`crate::seeds`]; Gymnasium's `reset(seed=...)`). Default 0.
     pub seed: u64,
 }
 

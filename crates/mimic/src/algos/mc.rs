@@ -21,7 +21,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::algos::common::{check_gamma, Clock, TrainLog, ValueEpisode};
+use crate::algos::common::{check_gamma, train_seed, train_seeds, Clock, TrainLog, ValueEpisode};
 use crate::algos::AlgoError;
 use crate::approx::{discrete_index, ValueFunction};
 use crate::env::Env;
@@ -44,7 +44,8 @@ pub struct McConfig {
     pub first_visit: bool,
     /// What the α schedule counts. Default `episodes` (updates happen at episode ends).
     pub clock: Clock,
-    /// Seed of the environment's first reset. Default 0.
+    /// Run seed (below 10¹²): episode `k` is reset with the run's training episode seed `k`
+    /// (`seed · 10⁶ + k`, [`crate::seeds`]). Default 0.
     pub seed: u64,
 }
 
@@ -65,6 +66,7 @@ pub fn predict(
     mut on_episode: impl FnMut(&ValueEpisode),
 ) -> Result<TrainLog, AlgoError> {
     check_gamma(cfg.gamma)?;
+    let seeds = train_seeds(cfg.seed, cfg.episodes)?;
     if let Some(a) = &cfg.alpha {
         a.validate()?;
     }
@@ -91,7 +93,7 @@ pub fn predict(
 
     for episode in 0..cfg.episodes {
         // Generate an episode following π: S_0, A_0, R_1, ..., S_{T-1}, A_{T-1}, R_T
-        env.reset(if episode == 0 { Some(cfg.seed) } else { None }, &mut obs)?;
+        env.reset(Some(train_seed(&seeds, episode)?), &mut obs)?;
         policy.reset();
         observations.clear();
         rewards.clear();

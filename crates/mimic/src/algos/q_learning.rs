@@ -8,7 +8,9 @@
 //! The behaviour policy is ε-greedy in Q. Bootstrapping stops only when the episode
 //! **terminated**; on truncation (time limit) the target still includes `γ max_a Q(S',a)`.
 
-use crate::algos::common::{discrete_actions, epsilon_greedy, rates, ControlConfig, TrainLog, ValueEpisode};
+use crate::algos::common::{
+    discrete_actions, epsilon_greedy, rates, train_seed, train_seeds, ControlConfig, TrainLog, ValueEpisode,
+};
 use crate::algos::AlgoError;
 use crate::approx::QFunction;
 use crate::env::{Action, Env};
@@ -27,6 +29,7 @@ pub fn train(
     mut on_episode: impl FnMut(&ValueEpisode),
 ) -> Result<TrainLog, AlgoError> {
     cfg.validate()?;
+    let seeds = train_seeds(cfg.seed, cfg.episodes)?;
     let n_actions = discrete_actions(env, q)?;
     let dim = env.spec().observation_space.flat_dim();
     let (mut obs, mut next_obs) = (vec![0.0f32; dim], vec![0.0f32; dim]);
@@ -35,7 +38,7 @@ pub fn train(
 
     for episode in 0..cfg.episodes {
         // Initialize S
-        env.reset(if episode == 0 { Some(cfg.seed) } else { None }, &mut obs)?;
+        env.reset(Some(train_seed(&seeds, episode)?), &mut obs)?;
         let (mut ret, mut length) = (0.0, 0);
         loop {
             let (alpha, eps) = rates(cfg, log.steps, episode)?;

@@ -8,7 +8,9 @@
 //! Bootstrapping stops only when the episode **terminated** (target `R`); on truncation
 //! (time limit) the target is still `R + γ Q(S',A')`, with `A'` drawn as usual.
 
-use crate::algos::common::{discrete_actions, epsilon_greedy, rates, ControlConfig, TrainLog, ValueEpisode};
+use crate::algos::common::{
+    discrete_actions, epsilon_greedy, rates, train_seed, train_seeds, ControlConfig, TrainLog, ValueEpisode,
+};
 use crate::algos::AlgoError;
 use crate::approx::QFunction;
 use crate::env::{Action, Env};
@@ -27,6 +29,7 @@ pub fn train(
     mut on_episode: impl FnMut(&ValueEpisode),
 ) -> Result<TrainLog, AlgoError> {
     cfg.validate()?;
+    let seeds = train_seeds(cfg.seed, cfg.episodes)?;
     discrete_actions(env, q)?;
     let dim = env.spec().observation_space.flat_dim();
     let (mut obs, mut next_obs) = (vec![0.0f32; dim], vec![0.0f32; dim]);
@@ -34,7 +37,7 @@ pub fn train(
 
     for episode in 0..cfg.episodes {
         // Initialize S; choose A from S using the policy derived from Q (ε-greedy)
-        env.reset(if episode == 0 { Some(cfg.seed) } else { None }, &mut obs)?;
+        env.reset(Some(train_seed(&seeds, episode)?), &mut obs)?;
         let (_, eps) = rates(cfg, log.steps, episode)?;
         let mut a = epsilon_greedy(q, &obs, eps, rng)?;
         let (mut ret, mut length) = (0.0, 0);

@@ -11,7 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::algos::common::{check_gamma, Clock, TrainLog, ValueEpisode};
+use crate::algos::common::{check_gamma, train_seed, train_seeds, Clock, TrainLog, ValueEpisode};
 use crate::algos::AlgoError;
 use crate::approx::ValueFunction;
 use crate::env::Env;
@@ -31,7 +31,8 @@ pub struct TdConfig {
     pub alpha: ScheduleConfig,
     /// What the α schedule counts. Default `steps`.
     pub clock: Clock,
-    /// Seed of the environment's first reset. Default 0.
+    /// Run seed (below 10¹²): episode `k` is reset with the run's training episode seed `k`
+    /// (`seed · 10⁶ + k`, [`crate::seeds`]). Default 0.
     pub seed: u64,
 }
 
@@ -52,6 +53,7 @@ pub fn predict(
     mut on_episode: impl FnMut(&ValueEpisode),
 ) -> Result<TrainLog, AlgoError> {
     check_gamma(cfg.gamma)?;
+    let seeds = train_seeds(cfg.seed, cfg.episodes)?;
     cfg.alpha.validate()?;
     let dim = env.spec().observation_space.flat_dim();
     let (mut obs, mut next_obs) = (vec![0.0f32; dim], vec![0.0f32; dim]);
@@ -59,7 +61,7 @@ pub fn predict(
 
     for episode in 0..cfg.episodes {
         // Initialize S
-        env.reset(if episode == 0 { Some(cfg.seed) } else { None }, &mut obs)?;
+        env.reset(Some(train_seed(&seeds, episode)?), &mut obs)?;
         policy.reset();
         let (mut ret, mut length) = (0.0, 0);
         loop {
