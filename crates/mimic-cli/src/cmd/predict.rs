@@ -50,7 +50,8 @@ pub struct Args {
     /// Episodes (the config's `episodes`).
     #[arg(long)]
     episodes: Option<usize>,
-    /// Seed: the env's first reset and the policy's generator.
+    /// Seed: the run seed (TD and MC reset episode k with training seed seed·10⁶ + k,
+    /// `mimic::seeds`; LSTD resets its first episode with it) and the policy's generator.
     #[arg(long)]
     seed: Option<u64>,
     /// A TOML file of the method's config keys (McConfig, TdConfig or LstdConfig).

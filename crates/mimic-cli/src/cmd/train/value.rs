@@ -91,7 +91,8 @@ pub struct Args {
     /// Episodes (the config's `episodes`).
     #[arg(long)]
     episodes: Option<usize>,
-    /// Seed: the env's first reset (the config's `seed`) and the exploration generator.
+    /// Seed: the run seed (the config's `seed`; episode k is reset with training seed
+    /// seed·10⁶ + k, `mimic::seeds`) and the exploration generator.
     #[arg(long)]
     seed: Option<u64>,
     /// The run folder to create.
