@@ -372,7 +372,7 @@ fn a_second_writer_of_one_folder_fails_clearly() {
             "--env",
             "CliffWalking-v0",
             "--episodes",
-            "100000000",
+            "1000000", // the most a run has (10⁶ training-episode seeds, mimic::seeds)
             "--seed",
             "1",
             "--out",
