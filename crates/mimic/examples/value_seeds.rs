@@ -9,13 +9,13 @@
 //! 4. CartPole-v1, Q-learning with the order-2 Fourier basis over bounds `_,-3:3,_,-3.5:3.5`,
 //!    α = 0.003, ε = 0.1, γ = 0.99.
 //!
-//! Each run uses the generators `mimic train` uses (env reset seed = seed, exploration
-//! `split(seed, "train:ALGO")`), so `mimic train sarsa --env MountainCar-v0 --approx tiles:8x8x8
+//! Each run uses the generators `mimic train` uses (episode k reset with the run's training seed
+//! seed·10⁶ + k, exploration `split(seed, "train:ALGO")`), so `mimic train sarsa --env MountainCar-v0 --approx tiles:8x8x8
 //! --set alpha=const:0.0125 --episodes 500 --seed K` reproduces seed K of row 1 exactly.
 //!
 //! `cargo run --release -p mimic --example value_seeds` (prints one line per setting, then JSON).
 
-use mimic::algos::common::{ControlConfig, EpisodeStats, TrainLog};
+use mimic::algos::common::{ControlConfig, TrainLog, ValueEpisode};
 use mimic::algos::{q_learning, sarsa};
 use mimic::approx::{build_q, BoundsSpec, FeatureSpec};
 use mimic::schedule::ScheduleConfig;
@@ -43,7 +43,7 @@ fn run(s: &Setting, seed: u64) -> Result<TrainLog, Box<dyn std::error::Error>> {
     let mut q = build_q(&spec, &env.spec().observation_space, n_actions, bounds.as_ref())?;
     let cfg = ControlConfig { seed, ..s.cfg.clone() };
     let mut rng = mimic::rng::split(seed, &format!("train:{}", s.algo));
-    let ignore = |_: &EpisodeStats| {};
+    let ignore = |_: &ValueEpisode| {};
     Ok(match s.algo {
         "sarsa" => sarsa::train(&cfg, &mut env, &mut *q, &mut rng, ignore)?,
         _ => q_learning::train(&cfg, &mut env, &mut *q, &mut rng, ignore)?,

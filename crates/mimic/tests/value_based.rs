@@ -3,7 +3,9 @@
 //! (S&B's random walk when driven by a uniform policy), a two-step MDP for exact targets, the
 //! cliff-walking grid of S&B Example 6.6 and a 1-d continuous corridor for linear approximation.
 
-use mimic::algos::common::{greedy_episode, Clock, ControlConfig, EpisodeStats};
+mod support;
+
+use mimic::algos::common::{Clock, ControlConfig, ValueEpisode};
 use mimic::algos::lstd::{LstdAccumulator, LstdConfig};
 use mimic::algos::mc::McConfig;
 use mimic::algos::td::TdConfig;
@@ -193,7 +195,7 @@ fn rng(seed: u64) -> mimic::rng::Rng {
     mimic::rng::split(seed, "test")
 }
 
-fn ignore(_: &EpisodeStats) {}
+fn ignore(_: &ValueEpisode) {}
 
 // ------------------------------------------------------------------------------------ TD(0)
 
@@ -451,7 +453,7 @@ type Train = fn(
     &mut dyn Env,
     &mut dyn QFunction,
     &mut mimic::rng::Rng,
-    fn(&EpisodeStats),
+    fn(&ValueEpisode),
 ) -> Result<mimic::algos::common::TrainLog, AlgoError>;
 
 fn run_cliff(train: Train, seed: u64) -> (f64, f64, TabularQ) {
@@ -461,7 +463,7 @@ fn run_cliff(train: Train, seed: u64) -> (f64, f64, TabularQ) {
     assert_eq!(log.returns.len(), 500);
     let online = log.returns[400..].iter().sum::<f64>() / 100.0;
     let mut env = TimeLimit::new(Cliff::new(), 100);
-    let (greedy, _) = greedy_episode(&mut env, &mut q, Some(0)).unwrap();
+    let (greedy, _, _) = support::greedy(&mut env, &mut q, 0);
     (online, greedy, q)
 }
 
@@ -470,7 +472,7 @@ fn q_train(
     e: &mut dyn Env,
     q: &mut dyn QFunction,
     r: &mut mimic::rng::Rng,
-    f: fn(&EpisodeStats),
+    f: fn(&ValueEpisode),
 ) -> Result<mimic::algos::common::TrainLog, AlgoError> {
     q_learning::train(c, e, q, r, f)
 }
@@ -479,7 +481,7 @@ fn s_train(
     e: &mut dyn Env,
     q: &mut dyn QFunction,
     r: &mut mimic::rng::Rng,
-    f: fn(&EpisodeStats),
+    f: fn(&ValueEpisode),
 ) -> Result<mimic::algos::common::TrainLog, AlgoError> {
     sarsa::train(c, e, q, r, f)
 }
@@ -488,7 +490,7 @@ fn e_train(
     e: &mut dyn Env,
     q: &mut dyn QFunction,
     r: &mut mimic::rng::Rng,
-    f: fn(&EpisodeStats),
+    f: fn(&ValueEpisode),
 ) -> Result<mimic::algos::common::TrainLog, AlgoError> {
     expected_sarsa::train(c, e, q, r, f)
 }
@@ -530,7 +532,7 @@ fn linear_semi_gradient_sarsa_and_q_learning_on_corridor() {
         let cfg = ControlConfig { episodes: 200, gamma: 1.0, ..control(200, 0.1 / 4.0, 0.1, 1.0) };
         let log = train(&cfg, &mut Corridor::new(), &mut *q, &mut rng(7), ignore).unwrap();
         let mut env = TimeLimit::new(Corridor::new(), 100);
-        let (ret, len) = greedy_episode(&mut env, &mut *q, Some(0)).unwrap();
+        let (ret, len, _) = support::greedy(&mut env, &mut *q, 0);
         assert_eq!((ret, len), (-10.0, 10), "{}: last returns {:?}", q.name(), &log.returns[190..]);
     }
 }
@@ -589,4 +591,80 @@ fn config_serde_and_errors() {
         q_learning::train(&ControlConfig::default(), &mut Cliff::new(), &mut small, &mut rng(0), ignore)
             .unwrap_err();
     assert!(err.to_string().contains("not a state index in 0..5"), "{err}");
+}
+
+// ------------------------------------------------------------------------------ episode seeds
+
+/// An env that records the seed of every reset (the house rule: training episodes take their
+/// seeds from `mimic::seeds`' Train range).
+struct SeedRecorder<E> {
+    inner: E,
+    seeds: Vec<Option<u64>>,
+}
+
+impl<E: Env> Env for SeedRecorder<E> {
+    fn spec(&self) -> &EnvSpec {
+        self.inner.spec()
+    }
+    fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError> {
+        self.seeds.push(seed);
+        self.inner.reset(seed, obs)
+    }
+    fn step(&mut self, action: &Action, obs: &mut [f32]) -> Result<Step, EnvError> {
+        self.inner.step(action, obs)
+    }
+}
+
+/// Every training episode of Sarsa, Q-learning, Expected Sarsa, TD(0) and Monte-Carlo is reset
+/// with the run's Train seed `k` (`seed · 10⁶ + k`), never with `None` or a Select/Report seed.
+/// Before, episode 0 was reset with `cfg.seed` itself and the rest with `None`: the first
+/// assertion failed on that code.
+#[test]
+fn training_episodes_take_train_seeds() {
+    use mimic::seeds::{EpisodeSeeds, Purpose};
+    let run = 7;
+    let expect: Vec<Option<u64>> =
+        (0..4).map(|k| Some(EpisodeSeeds::new(run).unwrap().seed(Purpose::Train, k).unwrap())).collect();
+    let check = |name: &str, seeds: &[Option<u64>]| {
+        assert_eq!(seeds, &expect[..], "{name}");
+        for s in seeds {
+            assert_eq!(EpisodeSeeds::purpose_of(s.unwrap()), Some(Purpose::Train), "{name}");
+        }
+    };
+    let cfg = ControlConfig { seed: run, ..control(4, 0.1, 0.1, 1.0) };
+    type Control = fn(
+        &ControlConfig,
+        &mut dyn Env,
+        &mut dyn QFunction,
+        &mut mimic::rng::Rng,
+        fn(&ValueEpisode),
+    ) -> Result<mimic::algos::common::TrainLog, AlgoError>;
+    let algos: [(&str, Control); 3] = [
+        ("sarsa", |c, e, q, r, f| sarsa::train(c, e, q, r, f)),
+        ("q_learning", |c, e, q, r, f| q_learning::train(c, e, q, r, f)),
+        ("expected_sarsa", |c, e, q, r, f| expected_sarsa::train(c, e, q, r, f)),
+    ];
+    for (name, train) in algos {
+        let mut env = SeedRecorder { inner: Chain::new(3, 1), seeds: Vec::new() };
+        let mut q = TabularQ::new(3, 2, 0.0).unwrap();
+        train(&cfg, &mut env, &mut q, &mut rng(0), ignore).unwrap();
+        check(name, &env.seeds);
+    }
+    let mut env = SeedRecorder { inner: Chain::new(3, 1), seeds: Vec::new() };
+    let td_cfg = TdConfig { episodes: 4, seed: run, ..TdConfig::default() };
+    td::predict(&td_cfg, &mut env, &mut always(1), &mut TabularV::new(3, 0.0).unwrap(), &mut rng(0), ignore)
+        .unwrap();
+    check("td", &env.seeds);
+    let mut env = SeedRecorder { inner: Chain::new(3, 1), seeds: Vec::new() };
+    let mc_cfg = McConfig { episodes: 4, seed: run, ..McConfig::default() };
+    mc::predict(&mc_cfg, &mut env, &mut always(1), &mut TabularV::new(3, 0.0).unwrap(), &mut rng(0), ignore)
+        .unwrap();
+    check("mc", &env.seeds);
+    // A run seed outside the scheme is a config error naming the field, not a wrapped seed.
+    let bad = ControlConfig { seed: 1_000_000_000_000, ..control(1, 0.1, 0.1, 1.0) };
+    let mut env = Chain::new(3, 1);
+    let e = sarsa::train(&bad, &mut env, &mut TabularQ::new(3, 2, 0.0).unwrap(), &mut rng(0), ignore)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("seed"), "{e}");
 }

@@ -50,7 +50,8 @@ pub struct Args {
     /// Episodes (the config's `episodes`).
     #[arg(long)]
     episodes: Option<usize>,
-    /// Seed: the env's first reset and the policy's generator.
+    /// Seed: the run seed (TD and MC reset episode k with training seed seed·10⁶ + k,
+    /// `mimic::seeds`; LSTD resets its first episode with it) and the policy's generator.
     #[arg(long)]
     seed: Option<u64>,
     /// A TOML file of the method's config keys (McConfig, TdConfig or LstdConfig).
@@ -191,7 +192,7 @@ pub fn run(args: Args) -> Result<()> {
         } as u64,
         "episodes",
     );
-    let tick = |_: &mimic::algos::common::EpisodeStats| pb.inc(1);
+    let tick = |_: &mimic::algos::common::ValueEpisode| pb.inc(1);
     let (mut v, log): (Box<dyn ValueFunction>, _) = match &cfg {
         Cfg::Mc(c) => {
             let mut v = build_v(&approx, &spec.observation_space, bounds.as_ref()).map_err(with_flag)?;

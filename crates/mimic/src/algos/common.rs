@@ -10,13 +10,15 @@ use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
 use crate::approx::{ApproxError, QFunction};
-use crate::env::{Action, Env, EnvError, Space};
+use crate::env::{Env, EnvError, Space};
 use crate::rng::Rng;
 use crate::schedule::{Schedule, ScheduleConfig, ScheduleError};
+use crate::seeds::{EpisodeSeeds, Purpose};
 
-/// What one finished episode looked like.
+/// One finished training episode of a classical value-based learner (TD, Monte-Carlo, LSTD,
+/// Sarsa, Q-learning, Expected Sarsa): return, length, and the ε and α in effect at its end.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeStats {
+pub struct ValueEpisode {
     /// Episode number, from 0.
     pub episode: usize,
     /// Undiscounted sum of rewards.
@@ -43,7 +45,7 @@ pub struct TrainLog {
 }
 
 impl TrainLog {
-    pub(crate) fn push(&mut self, s: &EpisodeStats) {
+    pub(crate) fn push(&mut self, s: &ValueEpisode) {
         self.returns.push(s.ret);
         self.lengths.push(s.length);
     }
@@ -96,6 +98,22 @@ impl From<EnvError> for AlgoError {
     }
 }
 
+/// The run's episode seeds for `episodes` training episodes ([`crate::seeds`]): episode `k` is
+/// reset with [`Purpose::Train`] seed `k` of run seed `seed` (`seed · 10⁶ + k`), so no training
+/// episode is ever a selection or report episode. An error names the field for a run seed of
+/// 10¹² or more, or more than 10⁶ episodes.
+pub(crate) fn train_seeds(seed: u64, episodes: usize) -> Result<EpisodeSeeds, AlgoError> {
+    let s = EpisodeSeeds::new(seed).map_err(|e| AlgoError::Config(format!("seed: {e}")))?;
+    s.check_count(Purpose::Train, episodes as u64)
+        .map_err(|e| AlgoError::Config(format!("episodes: {e}")))?;
+    Ok(s)
+}
+
+/// The reset seed of training episode `k` (see [`train_seeds`]).
+pub(crate) fn train_seed(seeds: &EpisodeSeeds, k: usize) -> Result<u64, AlgoError> {
+    seeds.seed(Purpose::Train, k as u64).map_err(|e| AlgoError::Config(format!("episodes: {e}")))
+}
+
 /// Check a discount factor: `0 <= γ <= 1`.
 pub(crate) fn check_gamma(gamma: f64) -> Result<(), AlgoError> {
     if !(0.0..=1.0).contains(&gamma) {
@@ -137,28 +155,6 @@ pub fn epsilon_greedy(
     }
 }
 
-/// Run one episode acting greedily (ε = 0); returns (undiscounted return, length). The env must
-/// end episodes itself (a terminal state or a [`TimeLimit`](crate::env::TimeLimit)).
-pub fn greedy_episode(
-    env: &mut dyn Env,
-    q: &mut dyn QFunction,
-    seed: Option<u64>,
-) -> Result<(f64, usize), AlgoError> {
-    discrete_actions(env, q)?;
-    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
-    env.reset(seed, &mut obs)?;
-    let (mut ret, mut len) = (0.0, 0);
-    loop {
-        let a = q.greedy(&obs)?;
-        let step = env.step(&Action::Discrete(a), &mut obs)?;
-        ret += step.reward;
-        len += 1;
-        if step.done() {
-            return Ok((ret, len));
-        }
-    }
-}
-
 /// Configuration of the one-step TD control algorithms ([`sarsa`](super::sarsa),
 /// [`q_learning`](super::q_learning), [`expected_sarsa`](super::expected_sarsa)).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -175,8 +171,8 @@ pub struct ControlConfig {
     pub epsilon: ScheduleConfig,
     /// What the schedules count. Default `steps` (SB3 counts timesteps).
     pub clock: Clock,
-    /// Seed of the environment's first reset (Gymnasium `reset(seed=...)`); later episodes continue
-    /// its generator. Default 0.
+    /// Run seed (below 10¹²): episode `k` is reset with the run's training episode seed `k`
+    /// (`seed · 10⁶ + k`, [`crate::seeds`]; Gymnasium's `reset(seed=...)`). Default 0.
     pub seed: u64,
 }
 
