@@ -200,15 +200,18 @@ def main():
     args = ap.parse_args()
     if args.threads > 0:
         th.set_num_threads(args.threads)
-    kind = "release" if "/release/" in args.mimic else "DEBUG (timings not representative)"
+    kind = "DEBUG (timings not representative)" if "/debug/" in args.mimic else "release"
 
     import imitation, gymnasium
     print(f"imitation {imitation.__version__}, gymnasium {gymnasium.__version__}, torch {th.__version__}, "
           f"torch threads {th.get_num_threads()}")
     print(f"mimic binary: {args.mimic} [{kind}]")
 
+    load0 = os.getloadavg()[0]
     im = run_imitation(args.seed)
     mm = run_mimic(args.mimic, args.seed)
+    print(f"load average {load0:.1f} at start, {os.getloadavg()[0]:.1f} at end "
+          "(imitation then mimic, one after the other)")
     print(f"imitation: {im['n_transitions']} transitions, {im['dagger_rounds']} DAgger rounds; "
           f"mimic runs in {mm['dir']}")
 

@@ -13,12 +13,13 @@ MountainCar-v0 and Acrobot-v1; `cleanrl` (CleanRL dqn.py's defaults on CartPole-
 same arithmetic). Neither side evaluates during training (mimic runs with eval_freq=0), so both
 time the same work.
 
-Setup (CPU torch wheels are large, ~200 MB; a virtual env keeps gymnasium for the rest intact):
-    python3 -m venv --system-site-packages ~/.cache/sb3venv
-    ~/.cache/sb3venv/bin/pip install torch --index-url https://download.pytorch.org/whl/cpu
-    ~/.cache/sb3venv/bin/pip install stable-baselines3
-    cargo build --release -p mimic --example dqn_results
-    (or point MIMIC_DQN_EXE at another build of that example)
+Setup (the peers venv of /work/shared/reference/PEERS.md; torch from PyPI pulls its CUDA
+libraries, about 6 GB in all; imitation pins gymnasium 0.29.1 there):
+    python3.11 -m venv ~/.cache/sb3venv
+    ~/.cache/sb3venv/bin/pip install torch stable-baselines3==2.2.1 imitation==1.0.1 \
+        "gymnasium[classic-control]" scikit-learn minari
+    cargo build --release --workspace --examples
+    (or point MIMIC_DQN_EXE at another build of the dqn_results example)
 Run:
     ~/.cache/sb3venv/bin/python bench/sb3_dqn.py [--env CartPole-v1] [--preset zoo|cleanrl] [--seeds 0,1,2] [--threads 1]
 """
@@ -105,7 +106,8 @@ def main():
     p.add_argument("--threads", type=int, default=1, help="torch and rayon threads (default 1)")
     p.add_argument("--skip-sb3", action="store_true")
     a = p.parse_args()
-    print(f"preset {a.preset}, {a.threads} thread(s)")
+    print(f"preset {a.preset}, {a.threads} thread(s); load average {os.getloadavg()[0]:.1f} at start "
+          "(the ratio is fair only if the load stays level: mimic and SB3 run one after the other)")
     print(f"{'who':<6} {'env':<15} {'seed':>4} {'wall s':>8} {'steps/s':>9} {'updates':>8} {'eval return':>14}")
     totals = {"mimic": 0.0, "sb3": 0.0}
     for seed in [int(s) for s in a.seeds.split(",")]:
@@ -119,7 +121,8 @@ def main():
             print(f"{who:<6} {r['env']:<15} {r['seed']:>4} {r['wall_s']:>8.1f} {r['steps_per_s']:>9.0f} "
                   f"{r['updates']:>8} {r['mean_return']:>8.1f} ± {r['std_return']:<5.1f}")
         if not a.skip_sb3:
-            print(f"       wall-time ratio sb3 / mimic = {rows[1][1]['wall_s'] / m['wall_s']:.2f}", flush=True)
+            print(f"       wall-time ratio sb3 / mimic = {rows[1][1]['wall_s'] / m['wall_s']:.2f} "
+                  f"(load average {os.getloadavg()[0]:.1f})", flush=True)
     if not a.skip_sb3:
         print(f"total wall: sb3 {totals['sb3']:.1f} s, mimic {totals['mimic']:.1f} s, "
               f"ratio {totals['sb3'] / totals['mimic']:.2f}")
