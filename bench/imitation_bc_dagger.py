@@ -33,6 +33,7 @@ Matched settings (see /work/shared/reference/PEERS.md)
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -91,11 +92,11 @@ def run_imitation(seed):
     expert = HeuristicCartPole(venv.observation_space, venv.action_space)
     out = {}
 
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     trajs = rollout.rollout(
         expert, venv, rollout.make_sample_until(min_timesteps=None, min_episodes=EXPERT_EPISODES), rng=rng
     )
-    out["collect"] = time.perf_counter() - t
+    out["collect"], out["collect_cpu"] = time.perf_counter() - t, time.process_time() - c
     transitions = rollout.flatten_trajectories(trajs)
     expert_ret = float(np.mean([np.sum(tr.rews) for tr in trajs]))
     out["collect_return"] = expert_ret
@@ -108,9 +109,9 @@ def run_imitation(seed):
         rng=rng,
         batch_size=BATCH,
     )
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     trainer.train(n_epochs=BC_EPOCHS, progress_bar=False, log_interval=10**9)
-    out["bc"] = time.perf_counter() - t
+    out["bc"], out["bc_cpu"] = time.perf_counter() - t, time.process_time() - c
     out["bc_return"], _ = evaluate_policy(trainer.policy, venv, n_eval_episodes=EVAL_EPISODES)
 
     dagger_bc = bc.BC(
@@ -123,13 +124,13 @@ def run_imitation(seed):
         dagger = SimpleDAggerTrainer(
             venv=venv, scratch_dir=tmp, expert_policy=expert, bc_trainer=dagger_bc, rng=rng
         )
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         dagger.train(
             total_timesteps=DAGGER_TOTAL_STEPS,
             rollout_round_min_timesteps=DAGGER_MIN_STEPS,
             bc_train_kwargs={"n_epochs": DAGGER_BC_EPOCHS, "progress_bar": False, "log_interval": 10**9},
         )
-        out["dagger"] = time.perf_counter() - t
+        out["dagger"], out["dagger_cpu"] = time.perf_counter() - t, time.process_time() - c
         out["dagger_rounds"] = dagger.round_num
         out["dagger_return"], _ = evaluate_policy(dagger.policy, venv, n_eval_episodes=EVAL_EPISODES)
     return out
@@ -142,9 +143,11 @@ def default_mimic():
 
 
 def mimic_cmd(binary, args):
-    t = time.perf_counter()
+    # Wall and CPU seconds (user + system, from the child's rusage) of the whole CLI process.
+    t, r0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
     p = subprocess.run([binary] + args, capture_output=True, text=True)
-    dt = time.perf_counter() - t
+    dt, r1 = time.perf_counter() - t, resource.getrusage(resource.RUSAGE_CHILDREN)
+    mimic_cmd.cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
     if p.returncode != 0:
         sys.exit(f"mimic {' '.join(args)} failed ({p.returncode}):\n{p.stderr}\n{p.stdout}")
     try:
@@ -166,6 +169,7 @@ def run_mimic(binary, seed):
     out["collect"], j = mimic_cmd(binary, [
         "collect", "--env", ENV_ID, "--expert", "heuristic", "--episodes", str(EXPERT_EPISODES),
         "--seed", str(seed), "--out", demos, "--json"])
+    out["collect_cpu"] = mimic_cmd.cpu
     out["collect_return"] = j.get("mean_return", float("nan"))
     bc_dir = os.path.join(d, "bc")
     # --eval-episodes 0: no evaluation inside the timed phase (mimic eval below).
@@ -174,6 +178,7 @@ def run_mimic(binary, seed):
         "--set", f"epochs={BC_EPOCHS}", "--set", f"batch_size={BATCH}",
         "--set", "validation_fraction=0.0", "--set", "patience=1000",
         "--seed", str(seed), "--eval-episodes", "0", "--out", bc_dir, "--json"])
+    out["bc_cpu"] = mimic_cmd.cpu
     out["bc_return"] = mimic_eval(binary, bc_dir, seed)
     dg_dir = os.path.join(d, "dagger")
     out["dagger"], j = mimic_cmd(binary, [
@@ -184,6 +189,7 @@ def run_mimic(binary, seed):
         "--set", f"bc.epochs={DAGGER_BC_EPOCHS}", "--set", f"bc.batch_size={BATCH}",
         "--set", "bc.validation_fraction=0.0", "--set", "bc.patience=1000",
         "--seed", str(seed), "--out", dg_dir, "--json"])
+    out["dagger_cpu"] = mimic_cmd.cpu
     out["dagger_json_return"] = j.get("mean_return")
     out["dagger_return"] = mimic_eval(binary, dg_dir, seed)
     out["dir"] = d
@@ -217,11 +223,13 @@ def main():
 
     rows = [("collect", "collect_return"), ("bc", "bc_return"), ("dagger", "dagger_return")]
     print()
-    print(f"{'tool':<10} {'phase':<8} {'wall s':>9} {'mean return':>12} {'ratio':>8}")
+    print(f"{'tool':<10} {'phase':<8} {'wall s':>9} {'CPU s':>9} {'mean return':>12} {'wall ratio':>11} {'CPU ratio':>10}")
     for phase, rk in rows:
         ratio = im[phase] / mm[phase] if mm[phase] > 0 else float("nan")
-        print(f"{'imitation':<10} {phase:<8} {im[phase]:>9.3f} {im[rk]:>12.1f} {ratio:>7.1f}x")
-        print(f"{'mimic':<10} {phase:<8} {mm[phase]:>9.3f} {mm[rk]:>12.1f} {'':>8}")
+        cratio = im[phase + "_cpu"] / mm[phase + "_cpu"] if mm[phase + "_cpu"] > 0 else float("nan")
+        print(f"{'imitation':<10} {phase:<8} {im[phase]:>9.3f} {im[phase + '_cpu']:>9.3f} {im[rk]:>12.1f} "
+              f"{ratio:>10.1f}x {cratio:>9.1f}x")
+        print(f"{'mimic':<10} {phase:<8} {mm[phase]:>9.3f} {mm[phase + '_cpu']:>9.3f} {mm[rk]:>12.1f}")
     print("\nratio = imitation wall time / mimic wall time (mimic times are whole CLI processes, "
           "including start-up and Parquet I/O; mimic dagger includes its per-round 10-episode evals)")
 

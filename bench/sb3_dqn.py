@@ -26,6 +26,7 @@ Run:
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -66,9 +67,9 @@ def run_sb3(env_id, seed, threads, preset):
     steps = hp.pop("n_timesteps")
     env = gym.make(env_id)
     model = DQN("MlpPolicy", env, policy_kwargs=dict(net_arch=arch), seed=seed, verbose=0, device="cpu", **hp)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=steps)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     eval_env = gym.make(env_id)
     returns = []
     obs, _ = eval_env.reset(seed=1_000_000 + seed)
@@ -81,7 +82,7 @@ def run_sb3(env_id, seed, threads, preset):
             done = term or trunc
         returns.append(ret)
         obs, _ = eval_env.reset()
-    return dict(env=env_id, seed=seed, wall_s=wall, timesteps=model.num_timesteps,
+    return dict(env=env_id, seed=seed, wall_s=wall, cpu_s=cpu, timesteps=model.num_timesteps,
                 steps_per_s=model.num_timesteps / wall, updates=model._n_updates,
                 mean_return=float(np.mean(returns)), std_return=float(np.std(returns)))
 
@@ -93,9 +94,15 @@ def run_mimic(env_id, seed, threads, preset):
     if not os.path.exists(exe):
         sys.exit(f"{exe} not found: run `cargo build --release -p mimic --example dqn_results` first")
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     out = subprocess.run([exe, "--env", env_id, "--seeds", str(seed), "--preset", preset, "--json",
                           "eval_freq=0"], check=True, capture_output=True, text=True, env=env).stdout
-    return json.loads(out.strip().splitlines()[-1])
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    r = json.loads(out.strip().splitlines()[-1])
+    # CPU seconds of the whole process (training, start-up and its final evaluation): on a shared
+    # machine CPU time is what the load does not stretch; wall_s is the trainer's own wall time.
+    r["cpu_s"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return r
 
 
 def main():
@@ -108,24 +115,29 @@ def main():
     a = p.parse_args()
     print(f"preset {a.preset}, {a.threads} thread(s); load average {os.getloadavg()[0]:.1f} at start "
           "(the ratio is fair only if the load stays level: mimic and SB3 run one after the other)")
-    print(f"{'who':<6} {'env':<15} {'seed':>4} {'wall s':>8} {'steps/s':>9} {'updates':>8} {'eval return':>14}")
-    totals = {"mimic": 0.0, "sb3": 0.0}
+    print(f"{'who':<6} {'env':<15} {'seed':>4} {'wall s':>8} {'CPU s':>8} {'steps/s':>9} {'updates':>8} {'eval return':>14}")
+    totals = {"mimic": [0.0, 0.0], "sb3": [0.0, 0.0]}
     for seed in [int(s) for s in a.seeds.split(",")]:
         m = run_mimic(a.env, seed, a.threads, a.preset)
         rows = [("mimic", m)]
         if not a.skip_sb3:
             rows.append(("sb3", run_sb3(a.env, seed, a.threads, a.preset)))
         for who, r in rows:
-            totals[who] += r["wall_s"]
+            totals[who][0] += r["wall_s"]
+            totals[who][1] += r["cpu_s"]
         for who, r in rows:
-            print(f"{who:<6} {r['env']:<15} {r['seed']:>4} {r['wall_s']:>8.1f} {r['steps_per_s']:>9.0f} "
+            print(f"{who:<6} {r['env']:<15} {r['seed']:>4} {r['wall_s']:>8.1f} {r['cpu_s']:>8.1f} {r['steps_per_s']:>9.0f} "
                   f"{r['updates']:>8} {r['mean_return']:>8.1f} ± {r['std_return']:<5.1f}")
         if not a.skip_sb3:
-            print(f"       wall-time ratio sb3 / mimic = {rows[1][1]['wall_s'] / m['wall_s']:.2f} "
+            s3 = rows[1][1]
+            print(f"       ratio sb3 / mimic: wall {s3['wall_s'] / m['wall_s']:.2f}, CPU {s3['cpu_s'] / m['cpu_s']:.2f} "
                   f"(load average {os.getloadavg()[0]:.1f})", flush=True)
     if not a.skip_sb3:
-        print(f"total wall: sb3 {totals['sb3']:.1f} s, mimic {totals['mimic']:.1f} s, "
-              f"ratio {totals['sb3'] / totals['mimic']:.2f}")
+        (sw, sc), (mw, mc) = totals["sb3"], totals["mimic"]
+        print(f"total: sb3 {sw:.1f} s wall / {sc:.1f} s CPU, mimic {mw:.1f} s wall / {mc:.1f} s CPU; "
+              f"ratio wall {sw / mw:.2f}, CPU {sc / mc:.2f}")
+    print(f"load average {os.getloadavg()[0]:.1f} at end; CPU time is the fair measure when the load moves "
+          "(the mimic column includes its process start-up and final 20-episode evaluation)")
 
 
 if __name__ == "__main__":

@@ -665,6 +665,56 @@ fn directory_metadata_errors() {
     assert!(matches!(e, DataError::NotFound { .. }) && e.to_string().contains("data/1"), "{e}");
 }
 
+/// Minari's `recover_environment()` is `gymnasium.make(EnvSpec.from_json(env_spec))`: the spec
+/// must carry the entry point and kwargs that Gymnasium registers (before, `entry_point` was null
+/// and Minari failed with "CartPole-v1 registered but entry_point is not specified"); mimic's own
+/// envs name the Python package's `mimic:MimicEnv`.
+#[test]
+fn env_spec_carries_the_entry_point_that_minari_makes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let spec_of = |ds: &Dataset, name: &str| -> serde_json::Value {
+        let d = tmp.path().join(name);
+        write_dataset(&d, ds, false).unwrap();
+        let meta: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("data/metadata.json")).unwrap()).unwrap();
+        serde_json::from_str(meta["env_spec"].as_str().unwrap()).unwrap()
+    };
+    let empty = |id: &str| {
+        let env = mimic::envs::make(id).unwrap();
+        Dataset::new(DatasetMeta::new("test/empty-v0", env.spec()), vec![]).unwrap()
+    };
+    // Exactly gymnasium.spec("CartPole-v1").to_json() of Gymnasium 1.4.0.
+    assert_eq!(
+        spec_of(&empty("CartPole-v1"), "cartpole"),
+        serde_json::json!({"id": "CartPole-v1", "entry_point": "gymnasium.envs.classic_control.cartpole:CartPoleEnv",
+            "reward_threshold": 475.0, "nondeterministic": false, "max_episode_steps": 500, "order_enforce": true,
+            "disable_env_checker": false, "kwargs": {}, "additional_wrappers": [],
+            "vector_entry_point": "gymnasium.envs.classic_control.cartpole:CartPoleVectorEnv"})
+    );
+    let fl = spec_of(&empty("FrozenLake8x8-v1"), "frozenlake");
+    assert_eq!(fl["entry_point"], "gymnasium.envs.toy_text.frozen_lake:FrozenLakeEnv");
+    assert_eq!(
+        (fl["kwargs"].clone(), fl["max_episode_steps"].as_u64()),
+        (serde_json::json!({"map_name": "8x8"}), Some(200))
+    );
+    let ns = spec_of(&empty("FrozenLakeNotSlippery-v1"), "notslippery");
+    assert_eq!(ns["kwargs"], serde_json::json!({"map_name": "4x4", "is_slippery": false}));
+    for id in ["MountainCar-v0", "MountainCarContinuous-v0", "Acrobot-v1", "Pendulum-v1", "CliffWalking-v1"] {
+        let s = spec_of(&empty(id), id);
+        assert!(s["entry_point"].as_str().unwrap().starts_with("gymnasium.envs."), "{id}: {s}");
+    }
+    // mimic's own envs resolve through the Python package.
+    let own = spec_of(&chain_dataset(1, 0), "chain");
+    assert_eq!(
+        (own["entry_point"].as_str(), own["kwargs"].clone()),
+        (Some("mimic:MimicEnv"), serde_json::json!({"id": "Chain-v0"}))
+    );
+    assert_eq!(own["max_episode_steps"].as_u64(), Some(6));
+    // And mimic still reads its own files back.
+    let d = tmp.path().join("cartpole");
+    assert_eq!(read_dataset(&d).unwrap().meta().env_id, "CartPole-v1");
+}
+
 /// The Minari layout, checked from Rust: file names, metadata keys, padding rows.
 #[test]
 fn directory_layout_is_minari_s() {

@@ -38,8 +38,9 @@
 //! The metadata JSON has Minari's keys: `dataset_id`, `total_episodes`, `total_steps`,
 //! `data_format: "parquet"`, `observation_space` and `action_space` (strings in Minari's
 //! `serialize_space` format, with `Infinity` for infinite bounds as Python's `json` writes it),
-//! `env_spec` (a Gymnasium `EnvSpec.to_json()` string with `id` and `max_episode_steps`; no entry
-//! point), `algorithm_name`, `author` (a list), `minari_version` (the Minari release whose format this
+//! `env_spec` (a Gymnasium `EnvSpec.to_json()` string: `id`, `max_episode_steps`, and the entry
+//! point and kwargs that Gymnasium registers for the env, or the Python package's `mimic:MimicEnv`
+//! for mimic's own envs, so that Minari's `recover_environment()` works), `algorithm_name`, `author` (a list), `minari_version` (the Minari release whose format this
 //! is) and `mimic_version`.
 //!
 //! Writes are atomic: the output is written under a temporary name in the same folder and renamed
@@ -354,19 +355,61 @@ fn space_from_minari(s: &str) -> Result<Space, String> {
     }
 }
 
-/// Gymnasium's `EnvSpec.to_json()` for an env mimic knows only by id and time limit.
+/// Gymnasium's registration of the envs that mimic reproduces number for number (Gymnasium
+/// 1.x's `gymnasium.spec(id)`): entry point, vector entry point, reward threshold and kwargs, so
+/// that Minari's `recover_environment()` makes the same env. `FrozenLake*NotSlippery-v1` are
+/// Gymnasium's `FrozenLake` with `is_slippery=False` (mimic's ids; Gymnasium registers no such id).
+fn gymnasium_registration(id: &str) -> Option<(&'static str, Option<&'static str>, Option<f64>, Value)> {
+    const FL: &str = "gymnasium.envs.toy_text.frozen_lake:FrozenLakeEnv";
+    const CW: &str = "gymnasium.envs.toy_text.cliffwalking:CliffWalkingEnv";
+    Some(match id {
+        "CartPole-v1" => (
+            "gymnasium.envs.classic_control.cartpole:CartPoleEnv",
+            Some("gymnasium.envs.classic_control.cartpole:CartPoleVectorEnv"),
+            Some(475.0),
+            json!({}),
+        ),
+        "MountainCar-v0" => {
+            ("gymnasium.envs.classic_control.mountain_car:MountainCarEnv", None, Some(-110.0), json!({}))
+        }
+        "MountainCarContinuous-v0" => (
+            "gymnasium.envs.classic_control.continuous_mountain_car:Continuous_MountainCarEnv",
+            None,
+            Some(90.0),
+            json!({}),
+        ),
+        "Acrobot-v1" => ("gymnasium.envs.classic_control.acrobot:AcrobotEnv", None, Some(-100.0), json!({})),
+        "Pendulum-v1" => ("gymnasium.envs.classic_control.pendulum:PendulumEnv", None, None, json!({})),
+        "FrozenLake-v1" => (FL, None, Some(0.7), json!({"map_name": "4x4"})),
+        "FrozenLake8x8-v1" => (FL, None, Some(0.85), json!({"map_name": "8x8"})),
+        "FrozenLakeNotSlippery-v1" => (FL, None, None, json!({"map_name": "4x4", "is_slippery": false})),
+        "FrozenLake8x8NotSlippery-v1" => (FL, None, None, json!({"map_name": "8x8", "is_slippery": false})),
+        "CliffWalking-v1" => (CW, None, None, json!({})),
+        "CliffWalkingSlippery-v1" => (CW, None, None, json!({"is_slippery": true})),
+        _ => return None,
+    })
+}
+
+/// Gymnasium's `EnvSpec.to_json()` for the dataset's env. Envs that Gymnasium has get its
+/// registration ([`gymnasium_registration`]); mimic's own envs get the Python package's entry
+/// point (`mimic:MimicEnv` with `kwargs = {"id": ...}`), which `pip install ./crates/mimic-py`
+/// provides. Either way Minari's `recover_environment()` can make the env.
 fn env_spec_json(meta: &DatasetMeta) -> String {
+    let (entry, vector_entry, threshold, kwargs) =
+        gymnasium_registration(&meta.env_id).unwrap_or_else(|| {
+            ("mimic:MimicEnv", Some("mimic:MimicVectorEnv"), None, json!({ "id": meta.env_id }))
+        });
     json!({
         "id": meta.env_id,
-        "entry_point": null,
-        "reward_threshold": null,
+        "entry_point": entry,
+        "reward_threshold": threshold,
         "nondeterministic": false,
         "max_episode_steps": meta.max_episode_steps,
         "order_enforce": true,
         "disable_env_checker": false,
-        "kwargs": {},
+        "kwargs": kwargs,
         "additional_wrappers": [],
-        "vector_entry_point": null,
+        "vector_entry_point": vector_entry,
     })
     .to_string()
 }

@@ -12,7 +12,8 @@
 //! returns the reset observation with reward 0 and both flags false. So a learner sees every final
 //! observation in the ordinary observation buffer, and must not store the transition from a final
 //! observation to the next reset observation (use [`VecEnv::autoreset_mask`], true for copies
-//! whose step was a reset, to skip them).
+//! whose step was a reset, to skip them). Adapters that want Gymnasium's `SAME_STEP` mode
+//! (Stable-Baselines3's `VecEnv`) call [`VecEnv::reset_ended`] after each step.
 //!
 //! ## Seeding
 //! `reset(Some(s))` seeds copy `i` with `s + i`, as Gymnasium's vector envs do for an integer seed.
@@ -198,6 +199,32 @@ impl<E: Env> VecEnv<E> {
                 .try_for_each(one)
         }
     }
+
+    /// Gymnasium's `AutoresetMode.SAME_STEP`, for adapters that want it (Stable-Baselines3's
+    /// `VecEnv`): reset now every copy whose episode ended at the last step, copying its final
+    /// observation into row `i` of `final_obs` (`num_envs × obs_dim`; other rows untouched) and
+    /// putting the reset observation in the observation buffer. Rewards and flags keep the ending
+    /// step's values; the next [`step`](Self::step) then steps every copy with its action.
+    pub fn reset_ended(&mut self, final_obs: &mut [f32]) -> Result<(), EnvError> {
+        let d = self.obs_dim;
+        if final_obs.len() != self.obs.len() {
+            return Err(EnvError::Make(format!(
+                "{}: final_obs holds {} numbers, the observations {}",
+                self.spec.id,
+                final_obs.len(),
+                self.obs.len()
+            )));
+        }
+        for (i, env) in self.envs.iter_mut().enumerate() {
+            if self.needs_reset[i] {
+                let row = i * d..(i + 1) * d;
+                final_obs[row.clone()].copy_from_slice(&self.obs[row.clone()]);
+                env.reset(None, &mut self.obs[row])?;
+                self.needs_reset[i] = false;
+            }
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]
@@ -260,6 +287,28 @@ mod tests {
         v.step(&a).unwrap();
         assert_eq!(v.autoreset_mask(), &[false, true]);
         assert_eq!(v.obs(0), &[1.0, 2.0]);
+    }
+
+    #[test]
+    fn same_step_autoreset_resets_ended_copies_at_once() {
+        let mut v = VecEnv::new(vec![Counter::new(2), Counter::new(3)]).unwrap();
+        v.reset(Some(0)).unwrap();
+        let a = vec![Action::Discrete(0); 2];
+        let mut fin = vec![-1.0; 4];
+        v.step(&a).unwrap();
+        v.reset_ended(&mut fin).unwrap();
+        assert_eq!(fin, [-1.0; 4]); // nothing ended
+        v.step(&a).unwrap(); // copy 0 terminates at t = 2
+        v.reset_ended(&mut fin).unwrap();
+        assert_eq!(&fin[..2], &[2.0, 1.0]); // its final observation
+        assert_eq!(&fin[2..], &[-1.0, -1.0]);
+        assert_eq!(v.obs(0), &[0.0, 2.0]); // already reset
+        assert_eq!((v.terminated(), v.rewards()), (&[true, false][..], &[1.0, 1.0][..]));
+        // The next step acts on the fresh episode: no ignored action, no zero-reward step.
+        v.step(&a).unwrap();
+        assert_eq!(v.autoreset_mask(), &[false, false]);
+        assert_eq!((v.obs(0), v.rewards()), (&[1.0, 2.0][..], &[1.0, 1.0][..]));
+        assert!(v.reset_ended(&mut [0.0; 3]).is_err());
     }
 
     #[test]
