@@ -20,10 +20,10 @@ use std::sync::Mutex;
 
 use mimic::algos::dagger::{DaggerConfig, DaggerTrainer};
 use mimic::data::{Actions, Dataset, DatasetMeta, Trajectory};
-use mimic::seeds::EpisodeSeeds;
 use mimic::env::vector::VecEnv;
 use mimic::env::{Action, ActionVec, EnvSpec, Simulator, Space};
 use mimic::experts::{Expert, ExpertError, ExpertSpec, PolicyExpert};
+use mimic::seeds::EpisodeSeeds;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
@@ -86,7 +86,9 @@ fn to_action(space: &Space, a: &Bound<'_, PyAny>) -> PyResult<Action> {
     match space {
         Space::Discrete(_) => {
             if let Ok(i) = a.extract::<i64>() {
-                return usize::try_from(i).map(Action::Discrete).map_err(|_| msg(format!("action {i} is negative")));
+                return usize::try_from(i)
+                    .map(Action::Discrete)
+                    .map_err(|_| msg(format!("action {i} is negative")));
             }
             // A one-element array, e.g. `np.array([1])`.
             let v: Vec<i64> = a
@@ -101,7 +103,10 @@ fn to_action(space: &Space, a: &Bound<'_, PyAny>) -> PyResult<Action> {
         }
         Space::Box(b) => {
             let v: Vec<f32> = if let Ok(arr) = a.cast::<PyArray1<f32>>() {
-                arr.readonly().as_slice().map(|s| s.to_vec()).unwrap_or_else(|_| arr.to_vec().unwrap_or_default())
+                arr.readonly()
+                    .as_slice()
+                    .map(|s| s.to_vec())
+                    .unwrap_or_else(|_| arr.to_vec().unwrap_or_default())
             } else if let Ok(x) = a.extract::<f32>() {
                 vec![x]
             } else {
@@ -113,7 +118,12 @@ fn to_action(space: &Space, a: &Bound<'_, PyAny>) -> PyResult<Action> {
                     .map_err(|_| msg(format!("a Box action must be a sequence of floats, got {a}")))?
             };
             if v.len() != b.dim() {
-                return Err(msg(format!("action has {} numbers, the action space {} has {}", v.len(), space, b.dim())));
+                return Err(msg(format!(
+                    "action has {} numbers, the action space {} has {}",
+                    v.len(),
+                    space,
+                    b.dim()
+                )));
             }
             Ok(Action::Continuous(ActionVec::from_vec(v)))
         }
@@ -196,18 +206,24 @@ fn fill_actions(space: &Space, n: usize, actions: &Bound<'_, PyAny>, out: &mut V
                     return Err(msg(format!("got {} actions for {n} copies", s.len())));
                 }
                 for &i in s {
-                    out.push(Action::Discrete(usize::try_from(i).map_err(|_| msg(format!("action {i} is negative")))?));
+                    out.push(Action::Discrete(
+                        usize::try_from(i).map_err(|_| msg(format!("action {i} is negative")))?,
+                    ));
                 }
             } else {
                 let v: Vec<i64> = actions
                     .extract()
-                    .or_else(|_| actions.call_method1("astype", ("int64",))?.call_method0("tolist")?.extract())
+                    .or_else(|_| {
+                        actions.call_method1("astype", ("int64",))?.call_method0("tolist")?.extract()
+                    })
                     .map_err(|_| msg("Discrete actions must be a sequence of integers".to_string()))?;
                 if v.len() != n {
                     return Err(msg(format!("got {} actions for {n} copies", v.len())));
                 }
                 for i in v {
-                    out.push(Action::Discrete(usize::try_from(i).map_err(|_| msg(format!("action {i} is negative")))?));
+                    out.push(Action::Discrete(
+                        usize::try_from(i).map_err(|_| msg(format!("action {i} is negative")))?,
+                    ));
                 }
             }
         }
@@ -217,7 +233,8 @@ fn fill_actions(space: &Space, n: usize, actions: &Bound<'_, PyAny>, out: &mut V
                 Ok(a) => a,
                 Err(_) => {
                     let np = actions.py().import("numpy")?;
-                    let conv = np.call_method1("asarray", (actions, "float32"))?.call_method1("reshape", (n, k))?;
+                    let conv =
+                        np.call_method1("asarray", (actions, "float32"))?.call_method1("reshape", (n, k))?;
                     conv.extract::<PyReadonlyArray2<f32>>()?
                 }
             };
@@ -244,6 +261,10 @@ pub struct PyVecEnv {
     terminated: Py<PyArray1<bool>>,
     truncated: Py<PyArray1<bool>>,
     autoreset: Py<PyArray1<bool>>,
+    /// `SAME_STEP` autoreset: ended copies are reset within the step that ends them.
+    same_step: bool,
+    final_obs_host: Vec<f32>,
+    final_obs: Py<PyArray2<f32>>,
 }
 
 impl PyVecEnv {
@@ -253,25 +274,46 @@ impl PyVecEnv {
             dst.readwrite().as_slice_mut().map_err(|e| msg(e.to_string()))?.copy_from_slice(src);
             Ok(())
         };
-        self.obs.bind(py).readwrite().as_slice_mut().map_err(|e| msg(e.to_string()))?.copy_from_slice(v.observations());
-        self.rewards.bind(py).readwrite().as_slice_mut().map_err(|e| msg(e.to_string()))?.copy_from_slice(v.rewards());
+        self.obs
+            .bind(py)
+            .readwrite()
+            .as_slice_mut()
+            .map_err(|e| msg(e.to_string()))?
+            .copy_from_slice(v.observations());
+        self.rewards
+            .bind(py)
+            .readwrite()
+            .as_slice_mut()
+            .map_err(|e| msg(e.to_string()))?
+            .copy_from_slice(v.rewards());
         copy(self.terminated.bind(py), v.terminated())?;
         copy(self.truncated.bind(py), v.truncated())?;
         copy(self.autoreset.bind(py), v.autoreset_mask())?;
+        if self.same_step {
+            self.final_obs
+                .bind(py)
+                .readwrite()
+                .as_slice_mut()
+                .map_err(|e| msg(e.to_string()))?
+                .copy_from_slice(&self.final_obs_host);
+        }
         Ok(())
     }
 }
 
 #[pymethods]
 impl PyVecEnv {
-    /// `num_envs` copies of env `id`; `parallel` steps them on rayon's threads.
+    /// `num_envs` copies of env `id`; `parallel` steps them on rayon's threads; `same_step`
+    /// resets an ended copy within the step that ends it (its final observation goes to
+    /// `final_obs()`), as Gymnasium's `AutoresetMode.SAME_STEP` and Stable-Baselines3 do.
     #[new]
-    #[pyo3(signature = (id, num_envs, parallel=false))]
-    fn new(py: Python<'_>, id: &str, num_envs: usize, parallel: bool) -> PyResult<Self> {
+    #[pyo3(signature = (id, num_envs, parallel=false, same_step=false))]
+    fn new(py: Python<'_>, id: &str, num_envs: usize, parallel: bool, same_step: bool) -> PyResult<Self> {
         if num_envs == 0 {
             return Err(msg("num_envs must be at least 1"));
         }
-        let envs = (0..num_envs).map(|_| mimic::envs::make(id)).collect::<Result<Vec<_>, _>>().map_err(err)?;
+        let envs =
+            (0..num_envs).map(|_| mimic::envs::make(id)).collect::<Result<Vec<_>, _>>().map_err(err)?;
         let mut venv = VecEnv::new(envs).map_err(err)?;
         venv.set_parallel(parallel);
         let spec = venv.spec().clone();
@@ -285,6 +327,9 @@ impl PyVecEnv {
             terminated: PyArray1::zeros(py, num_envs, false).unbind(),
             truncated: PyArray1::zeros(py, num_envs, false).unbind(),
             autoreset: PyArray1::zeros(py, num_envs, false).unbind(),
+            same_step,
+            final_obs_host: vec![0.0; num_envs * d],
+            final_obs: PyArray2::zeros(py, [num_envs, d], false).unbind(),
         })
     }
 
@@ -327,16 +372,37 @@ impl PyVecEnv {
         let n = self.venv.lock().unwrap().num_envs();
         let mut acts = std::mem::take(&mut self.actions);
         let filled = fill_actions(&self.spec.action_space, n, actions, &mut acts);
-        let res = filled.and_then(|_| py.detach(|| self.venv.lock().unwrap().step(&acts)).map_err(err));
+        let (same_step, fin) = (self.same_step, &mut self.final_obs_host);
+        let res = filled.and_then(|_| {
+            py.detach(|| {
+                let mut v = self.venv.lock().unwrap();
+                v.step(&acts)?;
+                if same_step {
+                    v.reset_ended(fin)?;
+                }
+                Ok::<(), mimic::env::EnvError>(())
+            })
+            .map_err(err)
+        });
         self.actions = acts;
         res?;
         self.publish(py)
     }
 
+    /// With `same_step`: row `i` is the final observation of copy `i` if its episode ended at the
+    /// last step (the observation buffer already holds its reset observation); other rows are
+    /// stale. Overwritten in place by `step`.
+    fn final_obs<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
+        self.final_obs.bind(py).clone()
+    }
+
     /// The text frame of copy `i`.
     fn render(&self, i: usize) -> PyResult<String> {
         let v = self.venv.lock().unwrap();
-        v.envs().get(i).map(|e| e.render_text()).ok_or_else(|| msg(format!("no copy {i}: there are {}", v.num_envs())))
+        v.envs()
+            .get(i)
+            .map(|e| e.render_text())
+            .ok_or_else(|| msg(format!("no copy {i}: there are {}", v.num_envs())))
     }
 }
 
@@ -390,7 +456,10 @@ impl Expert for CallableExpert {
             let r = self.f.call1(py, (o, s)).map_err(|e| act_err(e.to_string()))?;
             let a = to_action(&self.action_space, r.bind(py)).map_err(|e| act_err(e.to_string()))?;
             if !self.action_space.contains(&a) {
-                return Err(act_err(format!("returned {a:?}, outside the action space {}", self.action_space)));
+                return Err(act_err(format!(
+                    "returned {a:?}, outside the action space {}",
+                    self.action_space
+                )));
             }
             Ok(a)
         })
@@ -466,18 +535,34 @@ fn read_dataset<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDi
     Ok(out)
 }
 
-fn trajectory_from(py: Python<'_>, meta: &DatasetMeta, ep: &Bound<'_, PyAny>, k: usize) -> PyResult<Trajectory> {
+fn trajectory_from(
+    py: Python<'_>,
+    meta: &DatasetMeta,
+    ep: &Bound<'_, PyAny>,
+    k: usize,
+) -> PyResult<Trajectory> {
     let np = py.import("numpy")?;
     let get = |key: &str| ep.get_item(key).map_err(|_| msg(format!("episode {k}: missing '{key}'")));
     let od = meta.observation_space.flat_dim();
-    let obs: Vec<f32> =
-        np.call_method1("asarray", (get("observations")?, "float32"))?.call_method0("ravel")?.call_method0("tolist")?.extract()?;
-    let rewards: Vec<f64> =
-        np.call_method1("asarray", (get("rewards")?, "float64"))?.call_method0("ravel")?.call_method0("tolist")?.extract()?;
-    let term: Vec<bool> = np.call_method1("asarray", (get("terminations")?, "bool"))?.call_method0("tolist")?.extract()?;
-    let trunc: Vec<bool> = np.call_method1("asarray", (get("truncations")?, "bool"))?.call_method0("tolist")?.extract()?;
+    let obs: Vec<f32> = np
+        .call_method1("asarray", (get("observations")?, "float32"))?
+        .call_method0("ravel")?
+        .call_method0("tolist")?
+        .extract()?;
+    let rewards: Vec<f64> = np
+        .call_method1("asarray", (get("rewards")?, "float64"))?
+        .call_method0("ravel")?
+        .call_method0("tolist")?
+        .extract()?;
+    let term: Vec<bool> =
+        np.call_method1("asarray", (get("terminations")?, "bool"))?.call_method0("tolist")?.extract()?;
+    let trunc: Vec<bool> =
+        np.call_method1("asarray", (get("truncations")?, "bool"))?.call_method0("tolist")?.extract()?;
     if term.len() != rewards.len() || trunc.len() != rewards.len() {
-        return Err(msg(format!("episode {k}: terminations/truncations must have one entry per reward ({})", rewards.len())));
+        return Err(msg(format!(
+            "episode {k}: terminations/truncations must have one entry per reward ({})",
+            rewards.len()
+        )));
     }
     if term.iter().rev().skip(1).any(|&x| x) || trunc.iter().rev().skip(1).any(|&x| x) {
         return Err(msg(format!("episode {k}: only the last step may be terminated or truncated")));
@@ -556,7 +641,8 @@ fn collect<'py>(
     let mut ex = build_expert(py, expert, &*env)?;
     let mut rng = mimic::rng::split(seed, "collect/expert");
     let id = format!("{}/expert-v0", env_id.to_lowercase().split('-').next().unwrap_or("env"));
-    let ds = mimic::algos::dagger::collect_dataset(&mut *env, &mut ex, &id, episodes, seed, &mut rng).map_err(err)?;
+    let ds = mimic::algos::dagger::collect_dataset(&mut *env, &mut ex, &id, episodes, seed, &mut rng)
+        .map_err(err)?;
     if let Some(p) = &out {
         mimic::data::write_dataset(p, &ds, overwrite).map_err(err)?;
     }

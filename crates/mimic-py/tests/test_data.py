@@ -123,3 +123,30 @@ def test_dagger_from_python_with_a_callable_expert(tmp_path):
     a, _ = r["policy"].predict(obs)
     assert a in (0, 1)
     assert (tmp_path / "run" / "state.json").exists()
+
+
+@pytest.mark.skipif(not _mimic_bin(), reason="set MIMIC_BIN to the mimic binary to run BC/DQN from Python")
+def test_bc_and_dqn_runs_from_python(tmp_path):
+    # mimic.bc and mimic.train run the CLI's own trainers (same presets, --set overrides, run
+    # folders) and load the run back. BC on 5 heuristic episodes balances CartPole (random ≈ 22);
+    # DQN is checked for what a short run can show: it honours --set and the folder reloads.
+    demos = tmp_path / "demos.parquet"
+    mimic.collect("CartPole-v1", "heuristic", episodes=5, seed=0, out=str(demos))
+    result, policy = mimic.bc("CartPole-v1", str(demos), str(tmp_path / "bc"), set={"epochs": 20})
+    assert result["labels"] == 2500 and result["epochs"] <= 20 and result["mean_return"] >= 475
+    assert "epochs = 20" in (tmp_path / "bc" / "config.toml").read_text()
+    env = mimic.make("CartPole-v1")
+    obs, _ = env.reset(seed=2_000_000_000_000_000_001)
+    total, done = 0.0, False
+    while not done:
+        obs, r, term, trunc, _ = env.step(policy.predict(obs)[0])
+        total, done = total + r, term or trunc
+    assert total >= 475
+    result, q = mimic.train("dqn", "CartPole-v1", str(tmp_path / "dqn"), preset="zoo", steps=2000,
+                            set={"learning_starts": 500, "eval_freq": 0})
+    assert result["algo"] == "DQN" and result["requested_timesteps"] == 2000 and result["timesteps"] >= 2000
+    assert "learning_starts = 500" in (tmp_path / "dqn" / "config.toml").read_text()
+    a, _ = q.predict(obs)
+    assert a in (0, 1)
+    with pytest.raises(mimic.MimicError, match="nonsense"):
+        mimic.train("dqn", "CartPole-v1", str(tmp_path / "dqn2"), set={"nonsense": 1})

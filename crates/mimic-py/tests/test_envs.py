@@ -116,3 +116,37 @@ def test_vector_env_continuous_and_shapes():
     assert rew.shape == (3,) and rew.dtype == np.float64
     with pytest.raises(mimic.MimicError, match="shape"):
         venv.step(np.zeros((2, 1), dtype=np.float32))
+
+
+@pytest.mark.parametrize("env_id", ["CartPole-v1", "FrozenLake-v1"])
+def test_same_step_autoreset_matches_gymnasium_sync_vector_env(env_id):
+    # AutoresetMode.SAME_STEP (what SB3's VecEnv expects): the step that ends an episode returns
+    # the reset observation, the final one in info["final_obs"], exactly as Gymnasium's
+    # SyncVectorEnv in that mode, copy by copy, through many episode ends.
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    n = 4
+    ours = mimic.make_vec(env_id, n, autoreset_mode="same_step")
+    theirs = SyncVectorEnv([lambda: gymnasium.make(env_id) for _ in range(n)], autoreset_mode=AutoresetMode.SAME_STEP)
+    assert ours.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    o1, _ = ours.reset(seed=3)
+    o2, _ = theirs.reset(seed=3)
+    np.testing.assert_array_equal(o1, o2)
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(700):
+        a = rng.integers(0, theirs.single_action_space.n, size=n)
+        r1, r2 = ours.step(a), theirs.step(a)
+        for k in range(4):
+            np.testing.assert_array_equal(r1[k], r2[k])
+        done = r2[2] | r2[3]
+        if done.any():
+            ended += int(done.sum())
+            np.testing.assert_array_equal(r1[4]["_final_obs"], r2[4]["_final_obs"])
+            for i in np.flatnonzero(done):
+                np.testing.assert_array_equal(r1[4]["final_obs"][i], r2[4]["final_obs"][i])
+        else:
+            assert "final_obs" not in r1[4]
+    assert ended > 20
+    with pytest.raises(mimic.MimicError, match="autoreset_mode"):
+        mimic.make_vec(env_id, 2, autoreset_mode=AutoresetMode.DISABLED)

@@ -32,6 +32,8 @@ __all__ = [
     "MimicEnv",
     "MimicVectorEnv",
     "Policy",
+    "bc",
+    "cli",
     "collect",
     "dagger",
     "env_ids",
@@ -39,6 +41,7 @@ __all__ = [
     "make",
     "make_vec",
     "read_dataset",
+    "train",
     "write_dataset",
 ]
 __version__ = _core.__version__
@@ -119,18 +122,33 @@ class MimicEnv(gymnasium.Env):
 class MimicVectorEnv(VectorEnv):
     """``num_envs`` copies of a mimic env stepped together in Rust (made by :func:`make_vec`).
 
-    Gymnasium's next-step autoreset (``AutoresetMode.NEXT_STEP``, its default): the step after an
-    episode ends resets that copy, ignores its action and returns reward 0. ``reset(seed=s)`` seeds
-    copy i with ``s + i``. Returned arrays are copies unless ``copy=False``, in which case they are
-    the env's buffers, overwritten by the next step.
+    Autoreset is Gymnasium's default ``AutoresetMode.NEXT_STEP``: the step after an episode ends
+    resets that copy, ignores its action and returns reward 0. With
+    ``autoreset_mode=AutoresetMode.SAME_STEP`` (or ``"same_step"``) the step that ends an episode
+    resets the copy at once and returns the reset observation, the final one in
+    ``info["final_obs"]`` (an object array, ``None`` for copies that did not end; mask
+    ``info["_final_obs"]``), as Gymnasium's ``SyncVectorEnv`` does in that mode; this is the
+    convention of Stable-Baselines3's ``VecEnv`` (:mod:`mimic.sb3`). ``reset(seed=s)`` seeds copy
+    i with ``s + i``. Returned arrays are copies unless ``copy=False``, in which case they are the
+    env's buffers, overwritten by the next step.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["ansi"]}
 
-    def __init__(self, id: str, num_envs: int, copy: bool = True, parallel: bool = False, render_mode=None, **kwargs):
+    def __init__(self, id: str, num_envs: int, copy: bool = True, parallel: bool = False, render_mode=None,
+                 autoreset_mode=AutoresetMode.NEXT_STEP, **kwargs):
         kwargs = dict(kwargs, render_mode=render_mode)
         self.render_mode = _check_kwargs(id, kwargs)
-        self._venv = _core.VecEnv(id, int(num_envs), parallel)
+        mode = autoreset_mode
+        if isinstance(mode, str):  # "same_step" / "next_step" (the enum's names) or its values
+            mode = AutoresetMode[mode.upper()] if mode.upper() in AutoresetMode.__members__ else AutoresetMode(mode)
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise MimicError(f"{id}: autoreset_mode {autoreset_mode!r} is not supported: mimic vector envs "
+                             "autoreset NEXT_STEP (Gymnasium's default) or SAME_STEP")
+        self.autoreset_mode = mode
+        self.metadata = dict(self.metadata, autoreset_mode=mode)
+        self._same_step = mode == AutoresetMode.SAME_STEP
+        self._venv = _core.VecEnv(id, int(num_envs), parallel, self._same_step)
         spec = self._venv.spec()
         self.num_envs = int(num_envs)
         self.single_observation_space = _space(spec["observation_space"])
@@ -139,6 +157,7 @@ class MimicVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._copy = copy
         self._obs, self._rew, self._term, self._trunc, self._autoreset = self._venv.buffers()
+        self._final = self._venv.final_obs()
         self._discrete_obs = isinstance(self.single_observation_space, spaces.Discrete)
         self.mimic_id = id
         self._seeded = False
@@ -159,9 +178,20 @@ class MimicVectorEnv(VectorEnv):
 
     def step(self, actions):
         self._venv.step(np.asarray(actions))
+        info = self._final_info() if self._same_step else {}
         if self._copy:
-            return self._out_obs(), self._rew.copy(), self._term.copy(), self._trunc.copy(), {}
-        return self._out_obs(), self._rew, self._term, self._trunc, {}
+            return self._out_obs(), self._rew.copy(), self._term.copy(), self._trunc.copy(), info
+        return self._out_obs(), self._rew, self._term, self._trunc, info
+
+    def _final_info(self) -> dict:
+        ended = self._term | self._trunc
+        if not ended.any():
+            return {}
+        fin = self._final
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for i in np.flatnonzero(ended):
+            final_obs[i] = int(fin[i, 0]) if self._discrete_obs else fin[i].copy()
+        return {"final_obs": final_obs, "_final_obs": ended.copy(), "final_info": {}, "_final_info": ended.copy()}
 
     def render(self):
         if self.render_mode == "ansi":
@@ -302,3 +332,87 @@ def _run_env(run: str) -> str:
     if not isinstance(env, str):
         raise MimicError(f"{path}: has no 'env' entry; pass env_id")
     return env
+
+
+# Runs through the CLI: the same configs, presets, `--set` overrides and run folders as the
+# `mimic` binary, because it is the binary that runs them.
+
+
+def _binary(binary: Optional[str]) -> str:
+    import os
+    import shutil
+
+    exe = binary or os.environ.get("MIMIC_BIN") or shutil.which("mimic")
+    if not exe:
+        raise MimicError("the mimic binary was not found: set MIMIC_BIN, put `mimic` on PATH "
+                         "(cargo install --path crates/mimic-cli) or pass binary=")
+    return exe
+
+
+def cli(*args: str, binary: Optional[str] = None) -> dict:
+    """Run ``mimic ARGS... --json`` and return its JSON result.
+
+    The binary is ``binary``, else ``$MIMIC_BIN``, else ``mimic`` on ``PATH``. A failing command
+    raises :class:`MimicError` with the binary's message.
+    """
+    import json
+    import subprocess
+
+    cmd = [_binary(binary), *[str(a) for a in args]]
+    if "--json" not in cmd:
+        cmd.append("--json")
+    p = subprocess.run(cmd, capture_output=True, text=True, env=_quiet_env())
+    if p.returncode != 0:
+        raise MimicError(f"`{' '.join(cmd)}` failed: {p.stderr.strip() or p.stdout.strip()}")
+    lines = [line for line in p.stdout.splitlines() if line.strip().startswith("{")]
+    if not lines:
+        raise MimicError(f"`{' '.join(cmd)}` printed no JSON result: {p.stdout.strip()[-500:]}")
+    return json.loads(lines[-1])
+
+
+def _quiet_env() -> dict:
+    import os
+
+    return dict(os.environ, MIMIC_NO_PROGRESS="1")
+
+
+def _options(config: Optional[str], preset: Optional[str], set: Optional[dict], force: bool) -> list:
+    args = []
+    if config is not None:
+        args += ["--config", str(config)]
+    if preset is not None:
+        args += ["--preset", preset]
+    for k, v in (set or {}).items():
+        args += ["--set", f"{k}={v}"]
+    if force:
+        args.append("--force")
+    return args
+
+
+def bc(env_id: str, demos: str, out: str, seed: int = 0, config: Optional[str] = None, preset: Optional[str] = None,
+       set: Optional[dict] = None, force: bool = False, binary: Optional[str] = None) -> tuple:
+    """Behavioural cloning as ``mimic bc`` runs it: ``(result, policy)``.
+
+    ``demos`` is a Minari-layout Parquet dataset (:func:`collect`, :func:`write_dataset`);
+    ``config`` a TOML file, ``preset`` a named preset, ``set`` ``{key: value}`` overrides (the
+    CLI's ``--set``); the run folder ``out`` is loaded back as a :class:`Policy`.
+    """
+    r = cli("bc", "--env", env_id, "--demos", str(demos), "--out", str(out), "--seed", str(seed),
+            *_options(config, preset, set, force), binary=binary)
+    return r, load_policy(str(out), env_id)
+
+
+def train(algo: str, env_id: str, out: str, seed: int = 0, steps: Optional[int] = None, config: Optional[str] = None,
+          preset: Optional[str] = None, set: Optional[dict] = None, force: bool = False,
+          binary: Optional[str] = None) -> tuple:
+    """``mimic train ALGO`` (``dqn``, ``sarsa``, ``q-learning``, ``fqi``, ...): ``(result, policy)``.
+
+    ``steps`` is the CLI's ``--steps`` where the algorithm takes it; the other options as in
+    :func:`bc`. The run folder ``out`` is loaded back as a :class:`Policy` (the final network for
+    DQN; ``mimic.load_policy`` loads it again later).
+    """
+    args = ["train", algo, "--env", env_id, "--out", str(out), "--seed", str(seed)]
+    if steps is not None:
+        args += ["--steps", str(steps)]
+    r = cli(*args, *_options(config, preset, set, force), binary=binary)
+    return r, load_policy(str(out), env_id)
