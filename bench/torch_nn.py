@@ -25,6 +25,7 @@ Run:
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
@@ -54,14 +55,18 @@ def cnn():
 
 
 def time_calls(fn, warmup, repeats):
+    """(median wall seconds, median CPU seconds of this thread) per call. With one torch thread
+    the work runs on the calling thread, so its CPU time is what other processes' load on a
+    shared machine does not stretch."""
     for _ in range(warmup):
         fn()
-    samples = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         fn()
-        samples.append(time.perf_counter() - t0)
-    return statistics.median(samples)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def train_step_fn(net, x, y):
@@ -115,12 +120,13 @@ def main():
     info = dict(torch=torch.__version__, threads=torch.get_num_threads(), python=platform.python_version(),
                 machine=platform.processor() or platform.machine())
     if a.json:
-        print(json.dumps(dict(info, rows={k: s for k, _, s in rows})))
+        print(json.dumps(dict(info, rows={k: dict(wall_s=w, cpu_s=c) for k, _, (w, c) in rows})))
         return
-    print(f"PyTorch {info['torch']}, {info['threads']} thread, Python {info['python']}; median per call")
-    for key, what, s in rows:
-        unit = f"{s * 1e3:8.3f} ms" if s >= 1e-3 else f"{s * 1e6:8.1f} µs"
-        print(f"{key:<7} {what:<66} {unit}")
+    print(f"PyTorch {info['torch']}, {info['threads']} thread, Python {info['python']}; median per call, "
+          f"wall and thread CPU time; load average {os.getloadavg()[0]:.1f}")
+    fmt = lambda s: f"{s * 1e3:8.3f} ms" if s >= 1e-3 else f"{s * 1e6:8.1f} µs"
+    for key, what, (w, c) in rows:
+        print(f"{key:<7} {what:<66} {fmt(w)} wall {fmt(c)} CPU")
 
 
 if __name__ == "__main__":

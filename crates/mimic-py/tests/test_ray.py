@@ -14,21 +14,23 @@ ray = pytest.importorskip("ray", reason="ray is not installed (pip install ray; 
 @pytest.fixture(scope="module")
 def cluster():
     # Two worker CPUs on this machine, no dashboard; bounded: the test's own work is a few seconds.
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    # Loopback only: the cluster's processes talk over 127.0.0.1.
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False,
+             _node_ip_address="127.0.0.1")
     try:
         yield
     finally:
         ray.shutdown()
 
 
-def _lean(obs, state):
-    return int(obs[2] + 0.5 * obs[3] > 0)
-
-
 def test_ray_collect_equals_one_process_and_reads_back(cluster, tmp_path):
     import mimic.distributed as md
 
     out = tmp_path / "ray-demos"
+
+    def _lean(obs, state):  # local, so cloudpickle ships it by value to the workers
+        return int(obs[2] + 0.5 * obs[3] > 0)
+
     # 6 episodes in chunks of 2: three tasks over the two workers; a callable expert and the
     # heuristic spec, the callable pickled to the workers.
     data = md.collect("CartPole-v1", _lean, episodes=6, seed=100, chunk=2, out=str(out))
