@@ -2,6 +2,7 @@
 
 mod cmd;
 mod config;
+mod human;
 mod output;
 mod plot;
 mod progress;

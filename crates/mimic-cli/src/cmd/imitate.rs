@@ -21,6 +21,7 @@ use mimic::experts::{build_expert, Expert, ExpertSpec};
 use mimic::seeds::{EpisodeSeeds, Purpose};
 use serde::Serialize;
 
+use crate::human::{HumanArgs, HumanExpert, Mode, Ui};
 use crate::output::{mean_std, Csv, RunDir, RunInfo};
 use crate::plot::{write_plot, Chart, Scale, Series};
 
@@ -30,7 +31,8 @@ pub struct CollectArgs {
     /// Environment id.
     #[arg(long)]
     env: String,
-    /// `heuristic`, `optimal`, `search[:DEPTH]`, `mpc[:cem|mppi]` or `policy:RUN`.
+    /// `heuristic`, `optimal`, `search[:DEPTH]`, `mpc[:cem|mppi]`, `policy:RUN`, `cmd:PROGRAM ARGS`
+    /// (docs/experts.md) or `human` (a person at the terminal, docs/experts.md).
     #[arg(long)]
     expert: String,
     /// Episodes of the expert acting alone.
@@ -50,6 +52,8 @@ pub struct CollectArgs {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    human: HumanArgs,
 }
 
 fn expert_for(spec: &str, env: &dyn Simulator) -> Result<Box<dyn Expert>> {
@@ -60,9 +64,18 @@ fn expert_for(spec: &str, env: &dyn Simulator) -> Result<Box<dyn Expert>> {
 pub fn collect(args: CollectArgs) -> Result<()> {
     crate::output::check_fresh(&args.out, args.force)?;
     let mut env = super::make_env(&args.env)?;
-    let mut expert = expert_for(&args.expert, &*env)?;
-    let name = expert.name();
-    let id = format!("mimic/{}/{}-v0", args.env, name.split(':').next().unwrap_or("expert"));
+    let spec: ExpertSpec = args.expert.parse()?;
+    let is_human = spec == ExpertSpec::Human;
+    let mut boxed = if is_human {
+        args.human.mode(Mode::Drive, &[Mode::Drive], "mimic collect")?;
+        crate::human::check(env.spec())?;
+        None
+    } else {
+        Some(build_expert(&spec, &*env)?)
+    };
+    let name = boxed.as_ref().map_or_else(|| "human".to_string(), |e| e.name());
+    // The dataset id takes the expert's kind (`cmd[timeout=5]:…` → `cmd`): ids are letters, digits, _ and -.
+    let id = format!("mimic/{}/{}-v0", args.env, name.split([':', '[']).next().unwrap_or("expert"));
     let last = args.seed.checked_add(args.episodes.saturating_sub(1) as u64);
     if last.and_then(EpisodeSeeds::purpose_of) != Some(Purpose::Train)
         || EpisodeSeeds::purpose_of(args.seed) != Some(Purpose::Train)
@@ -74,35 +87,80 @@ pub fn collect(args: CollectArgs) -> Result<()> {
             args.episodes
         );
     }
+    let mut human = if is_human {
+        let title = format!("mimic collect · {} · episodes {}", args.env, args.episodes);
+        Some(HumanExpert::new(Ui::open(title, env.spec(), Mode::Drive, &args.human)?))
+    } else {
+        None
+    };
     let mut rng = mimic::rng::split(args.seed, "expert");
     // Episodes are kept one by one: if one fails (a refused step, a bad label, a number outside the
-    // space), the episodes before it are still written, and the error names the episode and step.
-    let meta = mimic::data::DatasetMeta::new(id, env.spec()).with_algorithm(expert.name());
+    // space, a person who quits), the episodes before it are still written, and the error names
+    // the episode and step.
+    let meta = mimic::data::DatasetMeta::new(id, env.spec()).with_algorithm(name.clone());
     let cap = mimic::eval::episode_step_cap(env.spec(), env.tabular());
-    let collected =
+    let collected = {
+        let expert: &mut dyn Expert = match (&mut human, &mut boxed) {
+            (Some(h), _) => h,
+            (None, Some(b)) => &mut **b,
+            (None, None) => unreachable!("an expert is built"),
+        };
         mimic::data::collect_episodes(&mut *env, meta, args.episodes, args.seed, cap, |env, obs, t| {
             if t == 0 {
                 expert.reset();
             }
             expert.label(env, obs, &mut rng)
-        })?;
+        })?
+    };
     let ds = collected.dataset;
-    if let Some(e) = collected.error {
-        if ds.total_episodes() == 0 {
-            bail!("collection failed at {e}; no episode was finished, nothing was written");
-        }
-        mimic::data::write_dataset(&args.out, &ds, args.force)?;
-        bail!(
-            "collection stopped at {e}; the {} episodes finished before it ({} steps) were written to {}",
-            ds.total_episodes(),
-            ds.total_steps(),
-            args.out.display()
-        );
+    let mut quit = false;
+    let mut session = None;
+    if let Some(h) = human.as_mut() {
+        h.close();
+        let s = h.session();
+        quit = s.quit;
+        let side = PathBuf::from(format!("{}.human.json", args.out.display()));
+        let _ = std::fs::remove_file(&side);
+        crate::human::record(&side, &s)?;
+        session = Some(s);
     }
-    mimic::data::write_dataset(&args.out, &ds, args.force)?;
+    if let Some(e) = collected.error {
+        if quit {
+            if ds.total_episodes() == 0 {
+                println!("quit before the first episode ended: nothing was written");
+                return Ok(());
+            }
+            mimic::data::write_dataset(&args.out, &ds, args.force)?;
+            if !args.json {
+                println!(
+                    "quit: the {} episodes finished ({} steps) were written to {}; the episode in progress was dropped",
+                    ds.total_episodes(),
+                    ds.total_steps(),
+                    args.out.display()
+                );
+            }
+        } else {
+            if ds.total_episodes() == 0 {
+                bail!("collection failed at {e}; no episode was finished, nothing was written");
+            }
+            mimic::data::write_dataset(&args.out, &ds, args.force)?;
+            bail!(
+                "collection stopped at {e}; the {} episodes finished before it ({} steps) were written to {}",
+                ds.total_episodes(),
+                ds.total_steps(),
+                args.out.display()
+            );
+        }
+    } else {
+        mimic::data::write_dataset(&args.out, &ds, args.force)?;
+    }
     let returns: Vec<f64> = ds.trajectories().iter().map(|t| t.total_reward()).collect();
     let (m, s) = mean_std(&returns);
-    let secs = expert.stats().map(|st| st.mean_secs());
+    let secs = match (&boxed, &session) {
+        (Some(b), _) => b.stats().map(|st| st.mean_secs()),
+        (None, Some(s)) if s.labels > 0 => Some(s.seconds / s.labels as f64),
+        _ => None,
+    };
     #[derive(Serialize)]
     struct Out {
         env: String,
@@ -112,6 +170,10 @@ pub fn collect(args: CollectArgs) -> Result<()> {
         mean_return: f64,
         std_return: f64,
         secs_per_label: Option<f64>,
+        /// `--expert human`: labels per minute of the session
+        labels_per_minute: Option<f64>,
+        /// `--expert human`: the person quit with q
+        quit: bool,
         out: String,
     }
     let o = Out {
@@ -122,6 +184,8 @@ pub fn collect(args: CollectArgs) -> Result<()> {
         mean_return: m,
         std_return: s,
         secs_per_label: secs,
+        labels_per_minute: session.as_ref().map(|s| s.labels_per_minute),
+        quit,
         out: args.out.display().to_string(),
     };
     if args.json {
@@ -342,8 +406,8 @@ pub struct DaggerArgs {
     /// Environment id.
     #[arg(long)]
     env: String,
-    /// `heuristic`, `optimal`, `search[:DEPTH]`, `mpc[:cem|mppi]` or `policy:RUN` (default
-    /// `heuristic`; with --resume, the run's).
+    /// `heuristic`, `optimal`, `search[:DEPTH]`, `mpc[:cem|mppi]`, `policy:RUN`, `cmd:PROGRAM ARGS`
+    /// or `human` (docs/experts.md) (default `heuristic`; with --resume, the run's).
     #[arg(long)]
     expert: Option<String>,
     /// Rounds N (overrides the config's `rounds`; with --resume, more rounds than the run was
@@ -385,6 +449,58 @@ pub struct DaggerArgs {
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    human: HumanArgs,
+}
+
+/// Who labels a DAgger run: a built expert, or a person (label mode: an [`Expert`]; takeover:
+/// the HG-DAgger loop of [`crate::human::takeover_round`]).
+enum Driver {
+    Expert(Box<dyn Expert>),
+    Label(HumanExpert),
+    Takeover(Ui),
+}
+
+impl Driver {
+    /// Close a person's UI and append the session to the run's `human.json`.
+    fn close(&mut self, run: &Path) -> Result<()> {
+        let session = match self {
+            Driver::Expert(_) => return Ok(()),
+            Driver::Label(h) => {
+                h.close();
+                h.session()
+            }
+            Driver::Takeover(ui) => {
+                ui.close();
+                ui.session()
+            }
+        };
+        crate::human::record(&run.join("human.json"), &session)
+    }
+    fn secs_per_label(&self) -> Option<f64> {
+        let s = match self {
+            Driver::Expert(e) => return e.stats().map(|s| s.mean_secs()),
+            Driver::Label(h) => h.session(),
+            Driver::Takeover(ui) => ui.session(),
+        };
+        (s.labels > 0).then(|| s.seconds / s.labels as f64)
+    }
+}
+
+/// A DAgger run stopped by an error mid-round: save the trainer (with the round in progress) and
+/// say so in the error.
+fn interrupted(run: &RunDir, trainer: &DaggerTrainer, e: anyhow::Error) -> anyhow::Error {
+    let kept = trainer.round_in_progress().map_or(0, |p| p.labels());
+    let round = trainer.rounds_done() + 1;
+    match trainer.save(run.root()) {
+        Ok(()) => e.context(format!(
+            "DAgger stopped in round {round}; the state was saved with the {kept} labels of that round gathered so far \
+             ({} labels in all): `mimic dagger --out {} --resume` continues it",
+            trainer.labels_used(),
+            run.root().display()
+        )),
+        Err(se) => e.context(format!("DAgger stopped in round {round}, and saving its state failed too: {se}")),
+    }
 }
 
 fn default_preset(env: &dyn Simulator) -> &'static str {
@@ -538,7 +654,12 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
         };
         let seed = args.seed.unwrap_or(0);
         let expert = args.expert.clone().unwrap_or_else(|| "heuristic".into());
-        expert_for(&expert, &*env)?;
+        if expert.parse::<ExpertSpec>()? == ExpertSpec::Human {
+            args.human.mode(Mode::Label, &[Mode::Label, Mode::Takeover], "mimic dagger")?;
+            crate::human::check(env.spec())?;
+        } else {
+            expert_for(&expert, &*env)?;
+        }
         let mut rng = mimic::rng::split(seed, "dagger");
         let t = DaggerTrainer::new(cfg, env.spec(), demos.as_ref(), EpisodeSeeds::new(seed)?, &mut rng)?;
         let run = RunDir::create(&args.out, args.force)?;
@@ -548,11 +669,25 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
         run.write_toml("config.toml", t.config())?;
         (run, info, t)
     };
-    let mut expert = expert_for(info.expert.as_deref().unwrap_or("heuristic"), &*env)?;
+    let spec: ExpertSpec = info.expert.as_deref().unwrap_or("heuristic").parse()?;
+    let mut driver = if spec == ExpertSpec::Human {
+        let mode = args.human.mode(Mode::Label, &[Mode::Label, Mode::Takeover], "mimic dagger")?;
+        let title = format!("mimic dagger · {} · {}", args.env, run.root().display());
+        let ui = Ui::open(title, env.spec(), mode, &args.human)?;
+        ui.shared.lock().unwrap_or_else(|p| p.into_inner()).labels_before = trainer.labels_used();
+        match mode {
+            Mode::Takeover => Driver::Takeover(ui),
+            _ => Driver::Label(HumanExpert::new(ui)),
+        }
+    } else {
+        Driver::Expert(build_expert(&spec, &*env)?)
+    };
+    let human = !matches!(driver, Driver::Expert(_));
     let rounds = trainer.config().rounds as u64;
-    let pb = crate::progress::bar(rounds, "rounds");
+    // The terminal UI owns the screen: no bar and no rows (metrics.csv has them).
+    let pb = if human { indicatif::ProgressBar::hidden() } else { crate::progress::bar(rounds, "rounds") };
     pb.set_position(trainer.rounds_done() as u64);
-    if !args.json {
+    if !args.json && !human {
         println!(
             "{:>5} {:>6} {:>8} {:>8} {:>12} {:>12} {:>10}",
             "round", "β", "labels", "|D|", "online loss", "disagree", "return"
@@ -562,7 +697,7 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
     // Rows go to stdout whether or not it is a terminal (`| cat`, a log file); the bar, on
     // stderr, is suspended while a row prints.
     for r in trainer.reports() {
-        if !args.json {
+        if !args.json && !human {
             crate::progress::println(
                 &pb,
                 &format!(
@@ -578,14 +713,62 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
             );
         }
     }
-    while let Some(r) = trainer.run_round(&mut *env, &mut *expert)? {
+    loop {
+        let i = trainer.rounds_done() + 1;
+        let beta = trainer.config().beta.beta(i);
+        let result: Result<Option<RoundReport>> = match &mut driver {
+            Driver::Expert(e) => trainer.run_round(&mut *env, &mut **e).map_err(Into::into),
+            Driver::Label(h) => {
+                {
+                    let shared = h.shared();
+                    let mut s = shared.lock().unwrap_or_else(|p| p.into_inner());
+                    s.round = Some((i, beta));
+                    s.learner = Some(trainer.policy().clone());
+                }
+                trainer.run_round(&mut *env, h).map_err(Into::into)
+            }
+            Driver::Takeover(ui) => {
+                ui.shared.lock().unwrap_or_else(|p| p.into_inner()).round = Some((i, beta));
+                crate::human::takeover_round(ui, &mut trainer, &mut *env)
+            }
+        };
+        let r = match result {
+            Ok(Some(r)) => r,
+            Ok(None) => break,
+            Err(e) => {
+                // The round in progress keeps its labels in the trainer: save them, so that
+                // `--resume` continues the round instead of losing what the expert gave.
+                pb.finish_and_clear();
+                let quit = crate::human::is_quit(&e);
+                driver.close(run.root())?;
+                if quit {
+                    trainer.save(run.root())?;
+                    let kept = trainer.round_in_progress().map_or(0, |p| p.labels());
+                    let msg = format!(
+                        "quit in round {i}: saved the run with the {kept} labels of that round so far ({} labels in all); \
+                         `mimic dagger --out {} --resume` continues",
+                        trainer.labels_used(),
+                        run.root().display()
+                    );
+                    if args.json {
+                        return super::print_json(&serde_json::json!({
+                            "quit": true, "round": i, "round_labels": kept,
+                            "labels_used": trainer.labels_used(), "run": run.root().display().to_string(),
+                        }));
+                    }
+                    println!("{msg}");
+                    return Ok(());
+                }
+                return Err(interrupted(&run, &trainer, e));
+            }
+        };
         // Save after every round: a kill loses at most the round in progress.
         trainer.save(run.root())?;
         save_policy(&run, "policy", trainer.policy())?;
         write_dagger_outputs(&run, &args.env, trainer.reports())?;
         pb.set_position(r.round as u64);
         crate::output::test_exit_point(r.round as u64);
-        if !args.json {
+        if !args.json && !human {
             crate::progress::println(
                 &pb,
                 &format!(
@@ -602,6 +785,7 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
         }
     }
     pb.finish_and_clear();
+    driver.close(run.root())?;
     let outcome = trainer.outcome();
     save_policy(&run, "policy", &outcome.last)?;
     save_policy(&run, "best_policy", &outcome.best)?;
@@ -632,7 +816,7 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
     }
     let o = Out {
         env: args.env.clone(),
-        expert: info.expert.clone().unwrap_or_else(|| expert.name()),
+        expert: info.expert.clone().unwrap_or_else(|| spec.to_string()),
         rounds: outcome.reports.len(),
         labels_used: trainer.labels_used(),
         best_round: outcome.best_round,
@@ -641,7 +825,7 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
         report_return_best: report.as_ref().and_then(|r| r.best.mean_return()),
         report_episodes: report.as_ref().map_or(0, |r| r.episodes.episodes),
         report_first_seed: report.as_ref().map(|r| r.episodes.first_seed),
-        expert_secs_per_label: expert.stats().map(|s| s.mean_secs()),
+        expert_secs_per_label: driver.secs_per_label(),
         run: run.root().display().to_string(),
     };
     if args.json {

@@ -41,6 +41,15 @@
 //! from a saved state gives the same result as an uninterrupted run. A label budget
 //! ([`DaggerConfig::max_labels`]) ends the run cleanly: the round in progress stops collecting,
 //! trains on what it has, and is the last.
+//!
+//! A round interrupted by an error (an expert program that dies, a person who quits) keeps what it
+//! gathered: the labels, episodes and steps of the round in progress stay in the trainer
+//! ([`DaggerTrainer::round_in_progress`]) and are saved with it, and the next
+//! [`run_round`](DaggerTrainer::run_round) (after a resume) continues that round with the next
+//! training episode. Callers that roll out themselves (a person taking over control, HG-DAgger,
+//! where only the states under the person's control are labelled) use the same pieces:
+//! [`begin_episode`](DaggerTrainer::begin_episode), [`learner_action`](DaggerTrainer::learner_action),
+//! [`record_step`](DaggerTrainer::record_step), then [`finish_round`](DaggerTrainer::finish_round).
 
 use std::path::Path;
 
@@ -49,7 +58,7 @@ use serde::{Deserialize, Serialize};
 
 use super::bc::{self, BcConfig, BcError, BcReport, Demos};
 use crate::approx::policy::{LearnedPolicy, PolicyClass};
-use crate::env::{EnvError, EnvSpec, Simulator};
+use crate::env::{Action, EnvError, EnvSpec, Simulator};
 use crate::eval::{EvalEpisodes, Evaluation};
 use crate::experts::{Expert, ExpertError};
 use crate::policy::Policy;
@@ -346,6 +355,59 @@ impl From<ExpertError> for DaggerError {
     }
 }
 
+/// The round in progress: what it gathered so far (see [`DaggerTrainer::round_in_progress`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RoundProgress {
+    /// The labelled pairs `(s, π*(s))` of the round so far: `D_i` so far.
+    data: Demos,
+    /// Episodes begun (an interrupted one counts).
+    episodes: usize,
+    /// Steps taken, labelled or not.
+    steps: usize,
+    /// Steps on which the expert's action was executed.
+    expert_steps: usize,
+    /// The return of each episode begun (the last may be partial).
+    returns: Vec<f64>,
+    /// Steps of the last episode begun.
+    episode_steps: usize,
+}
+
+impl RoundProgress {
+    fn new(spec: &EnvSpec) -> Self {
+        Self {
+            data: Demos::for_spec(spec),
+            episodes: 0,
+            steps: 0,
+            expert_steps: 0,
+            returns: Vec::new(),
+            episode_steps: 0,
+        }
+    }
+    /// Labels gathered this round.
+    pub fn labels(&self) -> usize {
+        self.data.len()
+    }
+    /// Episodes begun this round.
+    pub fn episodes(&self) -> usize {
+        self.episodes
+    }
+    /// Steps taken this round.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+    /// Steps of the episode in progress (the last begun).
+    pub fn episode_steps(&self) -> usize {
+        self.episode_steps
+    }
+    /// An episode begun and interrupted before its first step is not one.
+    fn drop_empty_episode(&mut self) {
+        if self.episodes > 0 && self.episode_steps == 0 {
+            self.episodes -= 1;
+            self.returns.pop();
+        }
+    }
+}
+
 /// Generators of one DAgger run, one per purpose.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 struct Streams {
@@ -382,6 +444,9 @@ pub struct DaggerTrainer {
     /// Training episodes rolled out so far (all rounds): the next rollout is training episode
     /// `train_episodes` of [`seeds`](Self::seeds).
     train_episodes: u64,
+    /// The round in progress, if one was interrupted or is being rolled out by the caller.
+    #[serde(default)]
+    progress: Option<RoundProgress>,
 }
 
 /// The numbers to report of a finished run: the last and the best policy, both evaluated on the
@@ -473,6 +538,7 @@ impl DaggerTrainer {
             finished: false,
             seeds,
             train_episodes: 0,
+            progress: None,
         })
     }
 
@@ -582,57 +648,165 @@ impl DaggerTrainer {
         }
         let i = self.rounds_done + 1;
         let beta = self.cfg.beta.beta(i);
-        self.policy.set_stochastic(self.cfg.stochastic_learner);
         let stats_before = expert.stats();
+        // Continue an interrupted round, or begin one.
+        self.progress.get_or_insert_with(|| RoundProgress::new(&self.spec));
+        let r = self.roll_out(env, expert, beta);
+        if r.is_err() {
+            // Keep what the round gathered (saved with the trainer; the next call continues it).
+            if let Some(p) = self.progress.as_mut() {
+                p.drop_empty_episode();
+            }
+        }
+        let budget_hit = r?;
+        let expert_secs_per_label = match (stats_before, expert.stats()) {
+            (Some(a), Some(b)) if b.labels > a.labels => {
+                Some((b.total_secs - a.total_secs) / (b.labels - a.labels) as f64)
+            }
+            _ => None,
+        };
+        self.finish(env, expert_secs_per_label, budget_hit).map(Some)
+    }
 
-        // π_i = β_i π* + (1 − β_i) π̂_i; D_i = {(s, π*(s))} over the visited states.
-        let mut new = Demos::for_spec(&self.spec);
+    /// π_i = β_i π* + (1 − β_i) π̂_i until the round has its episodes and steps, labelling every
+    /// visited state with the expert; true when the label budget stopped it.
+    fn roll_out(
+        &mut self,
+        env: &mut dyn Simulator,
+        expert: &mut dyn Expert,
+        beta: f64,
+    ) -> Result<bool, DaggerError> {
         let mut obs = vec![0.0f32; self.spec.observation_space.flat_dim()];
-        let (mut episodes, mut steps, mut expert_acts, mut budget_hit) = (0usize, 0usize, 0usize, false);
-        let mut returns = Vec::new();
         // Episodes end at the env's time limit; on an env without one, at a step cap (a learner
         // that loops must not stall the round).
         let cap = crate::eval::episode_step_cap(&self.spec, env.tabular());
-        'rollouts: while episodes < self.cfg.min_episodes || steps < self.cfg.min_steps {
+        while !self.round_target_met() {
             // Training episode k of the run (k counts across rounds).
-            let seed = self.seeds.seed(Purpose::Train, self.train_episodes)?;
-            self.train_episodes += 1;
+            let seed = self.begin_episode()?;
             env.reset(Some(seed), &mut obs)?;
             expert.reset();
-            self.policy.reset();
-            let mut ret = 0.0;
             let mut ep_steps = 0usize;
             loop {
                 if self.cfg.max_labels.is_some_and(|m| self.labels_used >= m) {
-                    budget_hit = true;
-                    if ep_steps > 0 {
-                        returns.push(ret);
-                        episodes += 1;
+                    if let Some(p) = self.progress.as_mut() {
+                        p.drop_empty_episode();
                     }
-                    break 'rollouts;
+                    return Ok(true);
                 }
                 // The label is always the expert's action, whoever acts.
                 let a_star = expert.label(&*env, &obs, &mut self.streams.expert)?;
-                new.push(&obs, &a_star)?;
-                self.labels_used += 1;
                 let u: f64 = self.streams.mix.random();
-                let a = if u < beta {
-                    expert_acts += 1;
-                    a_star
-                } else {
-                    self.policy.act(&obs, &mut self.streams.learner)
-                };
+                let expert_acts = u < beta;
+                let a = if expert_acts { a_star.clone() } else { self.learner_action(&obs) };
+                self.progress_mut().data.push(&obs, &a_star)?;
+                self.labels_used += 1;
                 let step = env.step(&a, &mut obs)?;
-                steps += 1;
+                self.record_step(None, step.reward, expert_acts)?;
                 ep_steps += 1;
-                ret += step.reward;
                 if step.done() || ep_steps >= cap {
                     break;
                 }
             }
-            returns.push(ret);
-            episodes += 1;
         }
+        Ok(false)
+    }
+
+    fn progress_mut(&mut self) -> &mut RoundProgress {
+        self.progress.get_or_insert_with(|| RoundProgress::new(&self.spec))
+    }
+
+    /// The round in progress: labels, episodes and steps gathered since the last finished round
+    /// (`None` between rounds). An interrupted round is kept here and saved with the trainer.
+    pub fn round_in_progress(&self) -> Option<&RoundProgress> {
+        self.progress.as_ref()
+    }
+
+    /// Whether the round in progress has its episodes and steps ([`DaggerConfig::min_episodes`],
+    /// [`DaggerConfig::min_steps`]).
+    pub fn round_target_met(&self) -> bool {
+        self.progress
+            .as_ref()
+            .is_some_and(|p| p.episodes >= self.cfg.min_episodes && p.steps >= self.cfg.min_steps)
+    }
+
+    /// Whether the label budget ([`DaggerConfig::max_labels`]) is spent.
+    pub fn budget_spent(&self) -> bool {
+        self.cfg.max_labels.is_some_and(|m| self.labels_used >= m)
+    }
+
+    /// For callers that roll out themselves: begin the next episode of the round in progress
+    /// (beginning the round if none is) and return the training seed to reset the env with.
+    pub fn begin_episode(&mut self) -> Result<u64, DaggerError> {
+        let seed = self.seeds.seed(Purpose::Train, self.train_episodes)?;
+        self.train_episodes += 1;
+        self.policy.reset();
+        let p = self.progress_mut();
+        p.episodes += 1;
+        p.returns.push(0.0);
+        p.episode_steps = 0;
+        Ok(seed)
+    }
+
+    /// For callers that roll out themselves: the current learner π̂_i's action on `obs` (sampled
+    /// when [`DaggerConfig::stochastic_learner`], else its mode), from the run's learner stream.
+    pub fn learner_action(&mut self, obs: &[f32]) -> Action {
+        self.policy.set_stochastic(self.cfg.stochastic_learner);
+        let a = self.policy.act(obs, &mut self.streams.learner);
+        self.policy.set_stochastic(false);
+        a
+    }
+
+    /// For callers that roll out themselves: record one step of the episode in progress,
+    /// `label` = `Some((s, a*))` when the expert labelled the state the step was taken from (in
+    /// HG-DAgger, only the states under the expert's control), the step's reward, and whether
+    /// the expert's action was executed.
+    pub fn record_step(
+        &mut self,
+        label: Option<(&[f32], &Action)>,
+        reward: f64,
+        expert_acted: bool,
+    ) -> Result<(), DaggerError> {
+        if let Some((obs, a)) = label {
+            self.progress_mut().data.push(obs, a)?;
+            self.labels_used += 1;
+        }
+        let p = self.progress_mut();
+        if p.returns.is_empty() {
+            return Err(DaggerError::Config("record_step before begin_episode".into()));
+        }
+        p.steps += 1;
+        p.episode_steps += 1;
+        p.expert_steps += expert_acted as usize;
+        *p.returns.last_mut().expect("an episode was begun") += reward;
+        Ok(())
+    }
+
+    /// For callers that roll out themselves: end the round in progress: aggregate its labels,
+    /// retrain, evaluate on the selection episodes, and report (as [`run_round`](Self::run_round)
+    /// does after its rollouts). `expert_secs_per_label` goes into the report. The round is the
+    /// last if the label budget is spent.
+    pub fn finish_round(
+        &mut self,
+        env: &mut dyn Simulator,
+        expert_secs_per_label: Option<f64>,
+    ) -> Result<RoundReport, DaggerError> {
+        if let Some(p) = self.progress.as_mut() {
+            p.drop_empty_episode();
+        }
+        let budget_hit = self.budget_spent();
+        self.finish(env, expert_secs_per_label, budget_hit)
+    }
+
+    fn finish(
+        &mut self,
+        env: &mut dyn Simulator,
+        expert_secs_per_label: Option<f64>,
+        budget_hit: bool,
+    ) -> Result<RoundReport, DaggerError> {
+        let i = self.rounds_done + 1;
+        let beta = self.cfg.beta.beta(i);
+        let p = self.progress.take().unwrap_or_else(|| RoundProgress::new(&self.spec));
+        let RoundProgress { data: new, episodes, steps, expert_steps: expert_acts, returns, .. } = p;
 
         // The online loss ℓ_i(π̂_i) on the new data, before learning from it.
         let (online_loss, online_disagreement) = if new.is_empty() {
@@ -681,12 +855,6 @@ impl DaggerTrainer {
         }
         self.round_policies.push(self.policy.clone());
 
-        let expert_secs_per_label = match (stats_before, expert.stats()) {
-            (Some(a), Some(b)) if b.labels > a.labels => {
-                Some((b.total_secs - a.total_secs) / (b.labels - a.labels) as f64)
-            }
-            _ => None,
-        };
         let report = RoundReport {
             round: i,
             beta,
@@ -708,7 +876,7 @@ impl DaggerTrainer {
         self.rounds_done = i;
         self.finished = budget_hit;
         self.reports.push(report.clone());
-        Ok(Some(report))
+        Ok(report)
     }
 
     /// DAgger as online learning: for every prefix of the rounds done so far, the best policy in

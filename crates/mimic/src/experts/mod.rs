@@ -16,12 +16,17 @@
 //!   ([`mpc`]);
 //! - `policy:RUN`: a trained mimic policy saved in a run folder ([`saved`]): the policy of a BC or
 //!   DAgger run, or greedy `argmax_a Q(s, a)` in the Q-network of a DQN, FQI or online-Q run or in
-//!   the tabular/linear Q function of a sarsa, q-learning or expected-sarsa run.
+//!   the tabular/linear Q function of a sarsa, q-learning or expected-sarsa run;
+//! - `cmd:PROGRAM ARGS` (options as `cmd[timeout=SECS,handshake]:…`): any program, spoken to in JSON lines on its stdin and stdout
+//!   ([`command`]);
+//! - `human`: a person at a terminal. The library prints nothing, so it only parses this spec;
+//!   the `mimic` binary builds the terminal UI ([`build_expert`] refuses it with a message).
 //!
 //! Every expert built by [`build_expert`] is wrapped in [`Timed`], which measures the wall-clock
 //! time of each label ([`LabelStats`]): the point of learning from a slow expert is a policy that
 //! acts orders of magnitude faster.
 
+pub mod command;
 pub mod heuristic;
 pub mod mpc;
 pub mod optimal;
@@ -37,6 +42,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{Action, EnvError, Simulator};
 use crate::rng::Rng;
 
+pub use command::{CommandConfig, CommandExpert};
 pub use heuristic::HeuristicExpert;
 pub use mpc::{MpcConfig, MpcExpert, MpcMethod};
 pub use optimal::OptimalExpert;
@@ -141,7 +147,7 @@ pub enum ExpertError {
     },
     /// An expert string that does not parse.
     #[error(
-        "unknown expert '{0}': expected heuristic, optimal, search[:DEPTH], mpc[:cem|mppi] or policy:RUN"
+        "unknown expert '{0}': expected heuristic, optimal, search[:DEPTH], mpc[:cem|mppi], policy:RUN, cmd:PROGRAM or human"
     )]
     Parse(String),
     /// An expert of a known kind with an argument it does not take (e.g. `search:0`).
@@ -168,6 +174,24 @@ pub enum ExpertError {
         /// why
         why: String,
     },
+    /// A `cmd:` expert's program failed: it could not start, died, hung past its timeout, or gave
+    /// an answer that is not an action of the space (the message quotes it).
+    #[error("expert '{command}': {why}")]
+    Command {
+        /// the expert spec, `cmd:…`
+        command: String,
+        /// what went wrong, with the program's exit status and stderr tail where it died
+        why: String,
+    },
+    /// The expert ended the run on purpose (a person pressed `q`): not a failure; callers keep
+    /// what was gathered and stop.
+    #[error("expert '{expert}' stopped: {why}")]
+    Stopped {
+        /// the expert's name
+        expert: String,
+        /// why, e.g. "the person quit"
+        why: String,
+    },
     /// The simulator failed while the expert planned on it.
     #[error("simulator error while labelling: {0}")]
     Env(Box<EnvError>),
@@ -180,7 +204,7 @@ impl From<EnvError> for ExpertError {
 }
 
 /// Which expert to build: the parsed form of `heuristic`, `optimal`, `search[:DEPTH]`,
-/// `mpc[:cem|mppi]`, `policy:RUN`.
+/// `mpc[:cem|mppi]`, `policy:RUN`, `cmd:PROGRAM ARGS` (or `cmd[OPTIONS]:…`), `human`.
 ///
 /// ```
 /// use mimic::experts::{ExpertSpec, MpcMethod};
@@ -192,6 +216,10 @@ impl From<EnvError> for ExpertError {
 /// let e = "search:0".parse::<ExpertSpec>().unwrap_err().to_string();
 /// assert!(e.contains("at least 1") && !e.contains("unknown expert"), "{e}");
 /// assert_eq!("search:8".parse::<ExpertSpec>().unwrap().to_string(), "search:8");
+/// let cmd = "cmd:python3 expert.py".parse::<ExpertSpec>().unwrap();
+/// assert!(matches!(&cmd, ExpertSpec::Command(c) if c.argv == ["python3", "expert.py"]));
+/// assert_eq!(cmd.to_string(), "cmd:python3 expert.py");
+/// assert_eq!("human".parse::<ExpertSpec>().unwrap(), ExpertSpec::Human);
 /// ```
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]
@@ -216,12 +244,22 @@ pub enum ExpertSpec {
         /// The run folder.
         run: PathBuf,
     },
+    /// Another program, spoken to in JSON lines ([`command`]).
+    Command(CommandConfig),
+    /// A person at a terminal: built by the `mimic` binary, not by [`build_expert`].
+    Human,
 }
 
 impl FromStr for ExpertSpec {
     type Err = ExpertError;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         let err = || ExpertError::Parse(s.to_string());
+        // A command holds colons and brackets of its own: it is everything after `cmd:`.
+        if let Some(rest) = s.strip_prefix("cmd") {
+            if rest.starts_with(':') || rest.starts_with('[') {
+                return Ok(ExpertSpec::Command(CommandConfig::parse(s, rest)?));
+            }
+        }
         let (head, arg) = match s.split_once(':') {
             Some((h, a)) => (h, Some(a)),
             None => (s, None),
@@ -247,7 +285,8 @@ impl FromStr for ExpertSpec {
                     why: format!("the MPC method is cem or mppi, not '{m}'"),
                 })
             }
-            ("heuristic" | "optimal", Some(a)) => {
+            ("human", None) => ExpertSpec::Human,
+            ("heuristic" | "optimal" | "human", Some(a)) => {
                 return Err(ExpertError::BadArg { spec: s.to_string(), why: format!("{head} takes no argument (':{a}')") })
             }
             ("mpc", None) | ("mpc", Some("cem")) => ExpertSpec::Mpc { method: MpcMethod::Cem },
@@ -268,6 +307,8 @@ impl std::fmt::Display for ExpertSpec {
             ExpertSpec::Mpc { method: MpcMethod::Cem } => write!(f, "mpc:cem"),
             ExpertSpec::Mpc { method: MpcMethod::Mppi } => write!(f, "mpc:mppi"),
             ExpertSpec::Policy { run } => write!(f, "policy:{}", run.display()),
+            ExpertSpec::Command(c) => write!(f, "{c}"),
+            ExpertSpec::Human => write!(f, "human"),
         }
     }
 }
@@ -290,7 +331,8 @@ impl From<ExpertSpec> for String {
 ///
 /// Errors clearly when the expert does not fit: `heuristic` on an env without a scripted
 /// controller, `optimal` on an env without a tabular model, `search` on continuous actions,
-/// `mpc` on discrete actions, `policy:RUN` trained for another env.
+/// `mpc` on discrete actions, `policy:RUN` trained for another env, a `cmd:` program that cannot
+/// be started; `human` needs the terminal UI of the `mimic` binary and is refused here.
 pub fn build_expert(spec: &ExpertSpec, env: &dyn Simulator) -> Result<Box<dyn Expert>, ExpertError> {
     Ok(match spec {
         ExpertSpec::Heuristic => Box::new(Timed::new(HeuristicExpert::new(env.spec())?)),
@@ -307,6 +349,15 @@ pub fn build_expert(spec: &ExpertSpec, env: &dyn Simulator) -> Result<Box<dyn Ex
             Box::new(Timed::new(MpcExpert::new(cfg, env)?))
         }
         ExpertSpec::Policy { run } => Box::new(Timed::new(PolicyExpert::load(run, env.spec())?)),
+        ExpertSpec::Command(c) => Box::new(Timed::new(CommandExpert::start(c.clone(), env.spec())?)),
+        ExpertSpec::Human => {
+            return Err(unfit(
+                "human",
+                &env.spec().id,
+                "a person labels through the terminal UI of the mimic binary (mimic collect / mimic dagger \
+                 --expert human); the library cannot build it",
+            ))
+        }
     })
 }
 
