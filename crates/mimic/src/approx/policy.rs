@@ -618,31 +618,6 @@ impl LearnedPolicy {
         }
     }
 
-    /// Refit the standardisation of `Box` observations to `obs` (as [`fit_features`](Self::fit_features))
-    /// **without changing the function**: the first layer is re-expressed in the new coordinates,
-    /// `W' = W · diag(inv_std / inv_std')`, `b' = b + W · diag(inv_std) · (mean' − mean)`, so that
-    /// `W'·(s − mean')·inv_std' + b' = W·(s − mean)·inv_std + b` for every `s` (up to rounding).
-    ///
-    /// This is what a warm start under a changed normaliser means: DAgger's `π̂_{i+1}` starts
-    /// from `π̂_i`'s function (not from its raw weights read in shifted coordinates) while its
-    /// inputs are standardised with the statistics of the aggregate D. No effect for one-hot
-    /// features or empty `obs`.
-    ///
-    /// ```
-    /// use mimic::approx::policy::{LearnedPolicy, Loss, PolicyClass};
-    /// use mimic::env::Space;
-    /// let obs_space = Space::flat_box(vec![-10.0; 2], vec![10.0; 2]);
-    /// let rng = &mut mimic::rng::split(0, "doc");
-    /// let mut pi = LearnedPolicy::new(PolicyClass::Mlp { hidden: vec![8] }, Loss::Mse, &obs_space,
-    ///     &Space::flat_box(vec![-1.0], vec![1.0]), rng).unwrap();
-    /// pi.fit_features(&[0.0, 1.0, 2.0, 5.0]);
-    /// let (mut before, mut after) = ([0.0f32], [0.0f32]);
-    /// pi.output(&[3.0, -4.0], &mut before);
-    /// pi.refit_features(&[7.0, 0.0, 9.0, 0.5, 8.0, 1.0]);
-    /// assert_eq!(pi.standardization().unwrap().0, &[8.0, 0.5]);
-    /// pi.output(&[3.0, -4.0], &mut after);
-    /// assert!((before[0] - after[0]).abs() < 1e-5);
-
     /// The standardisation of `Box` observations, `(mean, inv_std)` per coordinate; `None` for
     /// one-hot (`Discrete`) features.
     pub fn standardization(&self) -> Option<(&[f32], &[f32])> {
