@@ -216,6 +216,10 @@ pub struct RunInfo {
     pub algo: String,
     /// Environment id.
     pub env: String,
+    /// The env's kwargs (`--env-kwargs`, e.g. `track=circuit,speed=6`), so that `mimic eval RUN`
+    /// rebuilds the same env; absent for none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env_kwargs: Option<String>,
     /// The run's seed.
     pub seed: u64,
     /// mimic version that wrote it.
@@ -244,6 +248,7 @@ impl RunInfo {
         Self {
             algo: algo.to_string(),
             env: env.to_string(),
+            env_kwargs: None,
             seed,
             mimic_version: env!("CARGO_PKG_VERSION").to_string(),
             command: command_line(),
@@ -252,6 +257,11 @@ impl RunInfo {
             checkpoint_every: None,
             resumed: Vec::new(),
         }
+    }
+    /// The same header recording `--env-kwargs` (empty: none).
+    pub fn with_env_kwargs(mut self, kwargs: &str) -> Self {
+        self.env_kwargs = crate::cmd::recorded_kwargs(kwargs);
+        self
     }
     /// Record that this process's command line resumed the run.
     pub fn push_resume(&mut self) {

@@ -333,7 +333,7 @@ fn a_rejected_config_creates_nothing() {
         &["dagger", "--env", "CartPole-v1", "--rounds", "0", "--out", o],
         &["train", "fqi", "--env", "CartPole-v1", "--set", "net_arch=[0]", "--out", o],
         &["train", "online-q", "--env", "CartPole-v1", "--set", "net_arch=[0]", "--out", o],
-        &["demo", "--rounds", "0", "--out", o],
+        &["demo", "--env", "CartPole-v1", "--rounds", "0", "--out", o],
     ];
     for args in rejected {
         err_text(args);
@@ -586,6 +586,8 @@ fn demo_runs_every_round_asked_for() {
     let dir = tempfile::tempdir().unwrap();
     let v = ok_json(&[
         "demo",
+        "--env",
+        "CartPole-v1",
         "--rounds",
         "2",
         "--labels-per-round",

@@ -1,4 +1,8 @@
-//! `mimic demo`: the main job on built-in defaults. Behavior Cloning against DAgger on
+//! `mimic demo`: the main job on built-in defaults. By default (issue 12) Behavior Cloning
+//! against DAgger on `Racing-v0`: the `mppi-race` expert plans on the privileged state, a lidar
+//! MLP learns from it ([`mimic::experiments::racing`], its demo preset), per round crashes per
+//! lap and completion are printed, and the pictures (track with paths and crashes, crashes per
+//! lap) are written into the run folder. `--env CartPole-v1` runs the CartPole demo below:
 //! CartPole-v1 with the scripted (heuristic) expert, at the same expert-label budget.
 //!
 //! DAgger runs `rounds` rounds of `labels_per_round` labels (β linear over 2 rounds: the expert
@@ -28,24 +32,29 @@ use crate::plot::{write_plot, Chart, Scale, Series};
 /// Arguments of `mimic demo`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Environment (must have a heuristic expert).
-    #[arg(long, default_value = "CartPole-v1")]
+    /// Environment: `Racing-v0` (the racing comparison, expert mppi-race) or an env with a
+    /// heuristic expert, e.g. `CartPole-v1`.
+    #[arg(long, default_value = "Racing-v0")]
     env: String,
+    /// Env kwargs `key=value,...` (Racing-v0: see `docs/racing.md`); recorded in `run.toml`.
+    #[arg(long = "env-kwargs", default_value = "")]
+    env_kwargs: String,
     /// Expert spec (see `mimic dagger --help`).
     #[arg(long, default_value = "heuristic")]
     expert: String,
-    /// DAgger rounds; BC gets the same label budget after each.
-    #[arg(long, default_value_t = 5)]
-    rounds: usize,
-    /// Expert labels collected per round, exactly (a round's last episode is cut at its budget).
-    #[arg(long, default_value_t = 500)]
-    labels_per_round: usize,
+    /// DAgger rounds; BC gets the same label budget after each (default 5; Racing-v0: 4).
+    #[arg(long)]
+    rounds: Option<usize>,
+    /// Expert labels collected per round, exactly (a round's last episode is cut at its budget;
+    /// default 500; Racing-v0: 200).
+    #[arg(long)]
+    labels_per_round: Option<usize>,
     /// Learner class: `mlp` (32×32, imitation's default) or `linear`.
     #[arg(long, default_value = "mlp")]
     policy: String,
-    /// Evaluation episodes per learner and round.
-    #[arg(long, default_value_t = 10)]
-    episodes: usize,
+    /// Evaluation episodes per learner and round (default 10; Racing-v0: 2).
+    #[arg(long)]
+    episodes: Option<usize>,
     /// Seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -97,9 +106,8 @@ struct Row {
     dagger_disagreement: f64,
 }
 
-pub fn run(args: Args) -> Result<()> {
-    let started = std::time::Instant::now();
-    let out = match &args.out {
+fn default_out(args: &Args) -> PathBuf {
+    match &args.out {
         Some(p) => p.clone(),
         None => (1..)
             .map(
@@ -107,16 +115,23 @@ pub fn run(args: Args) -> Result<()> {
             )
             .find(|p| !p.exists())
             .expect("a free name"),
-    };
-    // Everything is checked (env, expert, learner, config) before the run folder is touched.
-    if args.rounds == 0 || args.labels_per_round == 0 {
-        bail!(
-            "--rounds and --labels-per-round must be at least 1 (got {} and {})",
-            args.rounds,
-            args.labels_per_round
-        );
     }
-    let mut env = super::make_env(&args.env)?;
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if args.env == mimic::envs::racing::ID {
+        return racing_demo(args);
+    }
+    let started = std::time::Instant::now();
+    let out = default_out(&args);
+    let rounds = args.rounds.unwrap_or(5);
+    let labels_per_round = args.labels_per_round.unwrap_or(500);
+    let episodes = args.episodes.unwrap_or(10);
+    // Everything is checked (env, expert, learner, config) before the run folder is touched.
+    if rounds == 0 || labels_per_round == 0 {
+        bail!("--rounds and --labels-per-round must be at least 1 (got {} and {})", rounds, labels_per_round);
+    }
+    let mut env = super::make_env_with(&args.env, &args.env_kwargs)?;
     let spec = env.spec().clone();
     let expert_spec: ExpertSpec = args.expert.parse()?;
     let mut expert = build_expert(&expert_spec, &*env)?;
@@ -126,18 +141,18 @@ pub fn run(args: Args) -> Result<()> {
         other => bail!("unknown --policy '{other}': expected mlp or linear"),
     };
     let bc_cfg = BcConfig { policy, ..BcConfig::cartpole() };
-    let budget = args.rounds * args.labels_per_round;
+    let budget = rounds * labels_per_round;
     // Each round spends exactly `labels_per_round` labels: the budget is raised by that much
     // before each round (the round's last episode is cut at it), so `--rounds 2
     // --labels-per-round 200` runs two rounds of 200 even when one episode is longer.
     let cfg = DaggerConfig {
-        rounds: args.rounds,
+        rounds: rounds,
         beta: BetaSchedule::Linear { rounds: 2 },
         min_episodes: 1,
-        min_steps: args.labels_per_round,
+        min_steps: labels_per_round,
         bc: bc_cfg.clone(),
-        eval_episodes: args.episodes,
-        max_labels: Some(args.labels_per_round),
+        eval_episodes: episodes,
+        max_labels: Some(labels_per_round),
         ..DaggerConfig::default()
     };
     let seeds = EpisodeSeeds::new(args.seed)?;
@@ -149,7 +164,7 @@ pub fn run(args: Args) -> Result<()> {
         &mut mimic::rng::split(args.seed, "demo/dagger"),
     )?;
     let run = RunDir::create(&out, args.force)?;
-    let mut info = RunInfo::new("demo", &args.env, args.seed);
+    let mut info = RunInfo::new("demo", &args.env, args.seed).with_env_kwargs(&args.env_kwargs);
     info.expert = Some(args.expert.clone());
     run.write_info(&info)?;
     run.write_toml("config.toml", &DaggerConfig { max_labels: Some(budget), ..cfg.clone() })?;
@@ -165,13 +180,13 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     // DAgger's rollouts continue after BC's demonstration episodes.
     trainer.skip_train_episodes(demo_returns.len() as u64)?;
-    let report = EvalEpisodes::of(&seeds, Purpose::Report, args.episodes)?;
+    let report = EvalEpisodes::of(&seeds, Purpose::Report, episodes)?;
     let eval_seed = report.first_seed;
     let mut eval_rng = mimic::rng::split(args.seed, "demo/evaluate");
-    let pb = crate::progress::bar(args.rounds as u64, "rounds");
+    let pb = crate::progress::bar(rounds as u64, "rounds");
     let mut rows = Vec::new();
     loop {
-        trainer.set_max_labels(Some((trainer.rounds_done() + 1) * args.labels_per_round));
+        trainer.set_max_labels(Some((trainer.rounds_done() + 1) * labels_per_round));
         let Some(r) = trainer.run_round(&mut *env, &mut *expert)? else { break };
         if r.new_labels == 0 {
             break; // the label budget is spent
@@ -223,7 +238,7 @@ pub fn run(args: Args) -> Result<()> {
     let chart = Chart {
         title: &title,
         x_label: "expert labels",
-        y_label: &format!("mean return over {} episodes", args.episodes),
+        y_label: &format!("mean return over {} episodes", episodes),
         x_scale: Scale::Linear,
         y_scale: Scale::Linear,
     };
@@ -268,5 +283,72 @@ pub fn run(args: Args) -> Result<()> {
         );
     }
     println!("wrote {}/metrics.csv and curve.png/.svg in {secs:.1} s", run.root().display());
+    Ok(())
+}
+
+/// The racing demo: [`mimic::experiments::racing`] on its demo preset (one seed), per round
+/// crashes per lap and completion printed, results and pictures in the run folder.
+fn racing_demo(args: Args) -> Result<()> {
+    use mimic::experiments::racing::{self, RacingConfig};
+    let started = std::time::Instant::now();
+    let out = default_out(&args);
+    if args.expert != "heuristic" && args.expert != "mppi-race" {
+        bail!("--expert {}: the racing demo's expert is mppi-race", args.expert);
+    }
+    if args.policy != "mlp" {
+        bail!("--policy {}: the racing demo's learner is the lidar MLP (mlp)", args.policy);
+    }
+    let mut cfg = RacingConfig { seed: args.seed, ..RacingConfig::demo() };
+    if !args.env_kwargs.is_empty() {
+        cfg.env_kwargs = args.env_kwargs.clone();
+    }
+    cfg.rounds = args.rounds.unwrap_or(cfg.rounds);
+    cfg.labels_per_round = args.labels_per_round.unwrap_or(cfg.labels_per_round);
+    cfg.eval_episodes = args.episodes.unwrap_or(cfg.eval_episodes);
+    cfg.validate()?;
+    // The env and kwargs are checked before the run folder is touched.
+    super::make_env_with(&args.env, &cfg.env_kwargs)?;
+    let run = RunDir::create(&out, args.force)?;
+    let mut info = RunInfo::new("demo", &args.env, args.seed).with_env_kwargs(&cfg.env_kwargs);
+    info.expert = Some("mppi-race".into());
+    run.write_info(&info)?;
+    run.write_toml("config.toml", &cfg)?;
+    if !args.json {
+        println!(
+            "BC vs DAgger on Racing-v0 ({}), expert mppi-race, learner: lidar MLP; {} rounds of {} labels, β_i = {}^i",
+            cfg.env_kwargs, cfg.rounds, cfg.labels_per_round, cfg.beta0
+        );
+        println!(
+            "{:>5} {:>7} | {:>14} {:>13} | {:>14} {:>13}",
+            "round", "labels", "BC crashes/lap", "BC completion", "DAgger crash/l", "DAgger compl."
+        );
+    }
+    let json = args.json;
+    let res = racing::run(&cfg, |_, b, d| {
+        if !json {
+            println!(
+                "{:>5} {:>7} | {:>14.2} {:>13.2} | {:>14.2} {:>13.2}",
+                b.round,
+                b.labels,
+                b.drive.crashes_per_lap,
+                b.drive.completion,
+                d.drive.crashes_per_lap,
+                d.drive.completion
+            );
+        }
+    })?;
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    let (_, summary) = super::racing::write_results(&run, &res, &command)?;
+    if json {
+        return super::print_json(&summary);
+    }
+    if let Some(e) = res.row("expert", cfg.rounds - 1) {
+        println!("expert: crashes/lap {:.2}, completion {:.2}", e.crashes_per_lap.0, e.completion.0);
+    }
+    println!(
+        "wrote {}/{{results.md, results.csv, paths.png, paths.svg, crashes_per_lap.png, crashes_per_lap.svg}} in {:.0} s",
+        run.root().display(),
+        started.elapsed().as_secs_f64()
+    );
     Ok(())
 }

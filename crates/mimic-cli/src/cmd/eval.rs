@@ -55,6 +55,10 @@ pub struct Args {
     /// periodic evaluation, best.safetensors).
     #[arg(long, default_value = "final", value_parser = ["final", "best"])]
     model: String,
+    /// Env kwargs `key=value,...` to evaluate under instead of the ones `run.toml` records
+    /// (default: the recorded ones, so the run's own env is rebuilt).
+    #[arg(long = "env-kwargs")]
+    env_kwargs: Option<String>,
     /// Print one JSON object instead of text (frames of --render then go to stderr).
     #[arg(long)]
     json: bool,
@@ -172,7 +176,8 @@ pub fn run(args: Args) -> Result<()> {
             args.run.display()
         );
     }
-    let mut env = super::make_env(&info.env)
+    let kwargs = args.env_kwargs.clone().or_else(|| info.env_kwargs.clone()).unwrap_or_default();
+    let mut env = super::make_env_with(&info.env, &kwargs)
         .with_context(|| format!("{}: its env", args.run.join("run.toml").display()))?;
     let spec: EnvSpec = env.spec().clone();
     let mut policy = PolicyExpert::load(&file, &spec)?;

@@ -30,6 +30,8 @@ pub enum Name {
     DaggerRegret,
     /// Ernst et al. (2005)'s car on the hill: FQI with extra-trees, k-NN, kernel averager, MLP.
     CarOnHill,
+    /// Issue 12: BC vs DAgger on Racing-v0 (lidar MLP, mppi-race expert), crashes per lap per round.
+    Racing,
 }
 
 impl Name {
@@ -40,6 +42,7 @@ impl Name {
             Name::FtrlRegret => "ftrl-regret",
             Name::DaggerRegret => "dagger-regret",
             Name::CarOnHill => "car-on-hill",
+            Name::Racing => "racing",
         }
     }
 }
@@ -73,6 +76,9 @@ pub struct Args {
     /// DAgger rounds N for dagger-regret (default: 20 tabular, 10 through the main trainer).
     #[arg(long)]
     rounds: Option<usize>,
+    /// Racing-v0 kwargs for `racing` (default: the experiment's, `track=oval,obs=lidar,speed=5`).
+    #[arg(long = "env-kwargs")]
+    env_kwargs: Option<String>,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -97,9 +103,13 @@ fn command_line() -> String {
 pub fn run(args: Args) -> Result<()> {
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("results").join(args.name.slug()));
     if (args.env.is_some() || args.expert.is_some() || args.rounds.is_some())
-        && args.name != Name::DaggerRegret
+        && !matches!(args.name, Name::DaggerRegret | Name::Racing)
+        || (args.env.is_some() || args.expert.is_some()) && args.name == Name::Racing
     {
-        bail!("--env, --expert and --rounds are only for dagger-regret");
+        bail!("--env, --expert and --rounds are only for dagger-regret (--rounds also for racing)");
+    }
+    if args.env_kwargs.is_some() && args.name != Name::Racing {
+        bail!("--env-kwargs is only for racing");
     }
     if args.rounds == Some(0) {
         bail!("--rounds must be at least 1");
@@ -114,7 +124,37 @@ pub fn run(args: Args) -> Result<()> {
         Name::FtrlRegret => ftrl_regret_cmd(&args, &dir),
         Name::DaggerRegret => dagger_regret_cmd(&args, &dir),
         Name::CarOnHill => car_on_hill_cmd(&args, &dir),
+        Name::Racing => racing_cmd(&args, &dir),
     }
+}
+
+/// `mimic experiment racing`: [`mimic::experiments::racing`] over `--seeds` (default 5).
+fn racing_cmd(args: &Args, dir: &RunDir) -> Result<()> {
+    use mimic::experiments::racing::{self, RacingConfig};
+    let mut cfg = RacingConfig { seeds: args.seeds.unwrap_or(5), seed: args.seed, ..RacingConfig::default() };
+    if let Some(r) = args.rounds {
+        cfg.rounds = r;
+    }
+    if let Some(k) = &args.env_kwargs {
+        cfg.env_kwargs = k.clone();
+    }
+    let pb = progress_bar(cfg.seeds * cfg.rounds, "racing");
+    let res = racing::run(&cfg, |seed, b, d| {
+        pb.inc(1);
+        pb.println(super::racing::round_line(seed, b, d));
+    })?;
+    pb.finish_and_clear();
+    let (md, summary) = super::racing::write_results(dir, &res, &command_line())?;
+    if args.json {
+        super::print_json(&summary)?;
+    } else {
+        println!("{md}");
+        eprintln!(
+            "wrote {}/results.md, results.csv, paths.png/svg and crashes_per_lap.png/svg",
+            dir.root().display()
+        );
+    }
+    Ok(())
 }
 
 /// Ernst et al. (2005)'s extra-trees score on the car on the hill (FQI, one-step transitions
@@ -1024,7 +1064,11 @@ fn ftrl_regret_cmd(args: &Args, dir: &RunDir) -> Result<()> {
             cfg.n_seeds.to_string(),
         ]);
     }
-    writeln!(md, "\nEvery game's regret is {} its bound.\n", if below { "below" } else { "NOT always below" })?;
+    writeln!(
+        md,
+        "\nEvery game's regret is {} its bound.\n",
+        if below { "below" } else { "NOT always below" }
+    )?;
     writeln!(
         md,
         "Fitted exponents p of R_T ∝ T^p (least squares of ln mean R_T on ln T, T ≥ 100; ½ is √T, \

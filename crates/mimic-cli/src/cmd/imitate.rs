@@ -30,6 +30,10 @@ pub struct CollectArgs {
     /// Environment id.
     #[arg(long)]
     env: String,
+    /// Env kwargs `key=value,...` (e.g. `track=circuit,obs=lidar,speed=6` for Racing-v0; see
+    /// `docs/racing.md`); recorded in `run.toml`.
+    #[arg(long = "env-kwargs", default_value = "")]
+    env_kwargs: String,
     /// `heuristic`, `optimal`, `search[:DEPTH]`, `mpc[:cem|mppi]` or `policy:RUN`.
     #[arg(long)]
     expert: String,
@@ -59,7 +63,7 @@ fn expert_for(spec: &str, env: &dyn Simulator) -> Result<Box<dyn Expert>> {
 
 pub fn collect(args: CollectArgs) -> Result<()> {
     crate::output::check_fresh(&args.out, args.force)?;
-    let mut env = super::make_env(&args.env)?;
+    let mut env = super::make_env_with(&args.env, &args.env_kwargs)?;
     let mut expert = expert_for(&args.expert, &*env)?;
     let name = expert.name();
     let id = format!("mimic/{}/{}-v0", args.env, name.split(':').next().unwrap_or("expert"));
@@ -144,6 +148,10 @@ pub struct BcArgs {
     /// Environment id (the demonstrations must match its spaces).
     #[arg(long)]
     env: String,
+    /// Env kwargs `key=value,...` (e.g. `track=circuit,obs=lidar,speed=6` for Racing-v0; see
+    /// `docs/racing.md`); recorded in `run.toml`.
+    #[arg(long = "env-kwargs", default_value = "")]
+    env_kwargs: String,
     /// Demonstrations (`mimic collect`, or any Minari-layout Parquet).
     #[arg(long)]
     demos: PathBuf,
@@ -230,7 +238,7 @@ pub fn load_policy(run: &Path, env: &str) -> Result<LearnedPolicy> {
 pub fn bc(args: BcArgs) -> Result<()> {
     let base = bc_preset(args.preset.as_deref().unwrap_or("default"))?;
     let cfg: BcConfig = resolve(base, &args.config, &args.sets)?;
-    let mut env = super::make_env(&args.env)?;
+    let mut env = super::make_env_with(&args.env, &args.env_kwargs)?;
     let spec = env.spec().clone();
     let ds = mimic::data::read_dataset(&args.demos)?;
     let demos = Demos::from_dataset_for(&ds, &spec)
@@ -245,7 +253,7 @@ pub fn bc(args: BcArgs) -> Result<()> {
         &mut mimic::rng::split(0, "check"),
     )?;
     let run = RunDir::create(&args.out, args.force)?;
-    run.write_info(&RunInfo::new("bc", &args.env, args.seed))?;
+    run.write_info(&RunInfo::new("bc", &args.env, args.seed).with_env_kwargs(&args.env_kwargs))?;
     run.write_toml("config.toml", &cfg)?;
     let pb = crate::progress::bar(cfg.epochs as u64, "epochs");
     let mut rng = mimic::rng::split(args.seed, "bc");
@@ -342,6 +350,10 @@ pub struct DaggerArgs {
     /// Environment id.
     #[arg(long)]
     env: String,
+    /// Env kwargs `key=value,...` (e.g. `track=circuit,obs=lidar,speed=6` for Racing-v0; see
+    /// `docs/racing.md`); recorded in `run.toml`.
+    #[arg(long = "env-kwargs", default_value = "")]
+    env_kwargs: String,
     /// `heuristic`, `optimal`, `search[:DEPTH]`, `mpc[:cem|mppi]` or `policy:RUN` (default
     /// `heuristic`; with --resume, the run's).
     #[arg(long)]
@@ -472,6 +484,13 @@ fn resume_dagger(args: &DaggerArgs, env: &dyn Simulator) -> Result<(RunDir, RunI
             info.env
         );
     }
+    if info.env_kwargs != super::recorded_kwargs(&args.env_kwargs) {
+        bail!(
+            "--env-kwargs '{}': the run in {dir} was trained with '{}'; a resumed run keeps its env",
+            args.env_kwargs,
+            info.env_kwargs.as_deref().unwrap_or("")
+        );
+    }
     if let Some(s) = args.seed {
         if s != info.seed {
             bail!("--seed {s}: the run in {dir} has seed {}; a resumed run keeps its seed (start a new run for another)", info.seed);
@@ -519,7 +538,7 @@ fn resume_dagger(args: &DaggerArgs, env: &dyn Simulator) -> Result<(RunDir, RunI
 }
 
 pub fn dagger(args: DaggerArgs) -> Result<()> {
-    let mut env = super::make_env(&args.env)?;
+    let mut env = super::make_env_with(&args.env, &args.env_kwargs)?;
     let (run, info, mut trainer) = if args.resume {
         resume_dagger(&args, &*env)?
     } else {
@@ -542,7 +561,7 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
         let mut rng = mimic::rng::split(seed, "dagger");
         let t = DaggerTrainer::new(cfg, env.spec(), demos.as_ref(), EpisodeSeeds::new(seed)?, &mut rng)?;
         let run = RunDir::create(&args.out, args.force)?;
-        let mut info = RunInfo::new("dagger", &args.env, seed);
+        let mut info = RunInfo::new("dagger", &args.env, seed).with_env_kwargs(&args.env_kwargs);
         info.expert = Some(expert);
         run.write_info(&info)?;
         run.write_toml("config.toml", t.config())?;

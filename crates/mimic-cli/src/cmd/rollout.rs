@@ -21,6 +21,10 @@ pub struct Args {
     /// Environment id (see `mimic envs`).
     #[arg(long)]
     env: String,
+    /// Env kwargs `key=value,...` (e.g. `track=circuit,obs=lidar,speed=6` for Racing-v0; see
+    /// `docs/racing.md`).
+    #[arg(long = "env-kwargs", default_value = "")]
+    env_kwargs: String,
     /// `random`, `heuristic`, `policy:RUN` (a trained run folder, acting greedily/with its mode) or
     /// `actions:FILE` (a JSON array of actions replayed from reset(seed)).
     #[arg(long, default_value = "random")]
@@ -143,7 +147,7 @@ pub fn build_policy(name: &str, env: &EnvSpec) -> Result<Box<dyn Policy>> {
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let mut env = super::make_env(&args.env)?;
+    let mut env = super::make_env_with(&args.env, &args.env_kwargs)?;
     if let Some(out) = &args.out {
         crate::output::check_fresh(out, args.force)?;
     }

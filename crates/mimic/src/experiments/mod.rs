@@ -23,6 +23,7 @@ pub mod car_on_hill;
 pub mod compounding_error;
 pub mod dagger_regret;
 pub mod distribution_shift;
+pub mod racing;
 
 use crate::numeric::argmax;
 

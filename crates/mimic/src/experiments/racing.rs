@@ -1,0 +1,588 @@
+//! BC vs DAgger on `Racing-v0` at the same label budget (issue 12 §5): the lecture's AutoRally
+//! example (Pan et al., RSS 2018). The `mppi-race` expert plans on the privileged state; the
+//! learner maps lidar (plus speeds) to [steer, throttle] with an MLP.
+//!
+//! Pan et al.'s protocol is the preset: round `i` rolls out the mixture that executes the
+//! expert's action with probability `β_i = β_0^i` (β_0 = 0.6, so round 0 is the expert alone),
+//! one rollout per round of `labels_per_round` steps, every visited state labelled by the expert;
+//! a rollout about to crash (normalised offset past `safety_offset`) is stopped by the safety
+//! check, the crash counted, and the rollout restarts from a fresh reset. BC gets the expert's own
+//! laps, the same number of labels as DAgger has used after each round (the first `n` pairs of
+//! one long expert collection, so BC's round 0 is DAgger's round 0 data). Training episodes use
+//! [`Purpose::Train`] seeds; the reported numbers come from [`Purpose::Report`] episodes.
+//!
+//! Report metrics per learner and round, over report episodes of up to `eval_laps` laps (an
+//! episode ends at a crash: the centre leaves the track): completion (fraction of the first lap
+//! driven before a crash, capped at 1), crashes per lap and per km (crashes over the distance
+//! driven), lap time (mean over the episodes that finished a lap), mean speed, and disagreement
+//! with the expert on the learner's own states (fraction of states, every
+//! `disagreement_every`-th of the first report episode, where a control differs by more than
+//! the BC config's `disagreement_tol`).
+
+use serde::{Deserialize, Serialize};
+
+use crate::algos::bc::{self, BcConfig, Demos};
+use crate::approx::policy::LearnedPolicy;
+use crate::env::{Action, Simulator};
+use crate::envs::racing::{racing_env, RaceInfo};
+use crate::envs::EnvKwargs;
+use crate::experiments::{mean_std, ExperimentError};
+use crate::experts::{Expert, RacingMppiConfig, RacingMppiExpert};
+use crate::rng::{split, Rng};
+use crate::seeds::{EpisodeSeeds, Purpose};
+use rand::Rng as _;
+
+/// Settings of the racing comparison.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RacingConfig {
+    /// `Racing-v0` kwargs (`docs/racing.md`). Default: see [`RacingConfig::default`].
+    pub env_kwargs: String,
+    /// Independent seeds (run seeds `seed, seed + 1, ...`). Default 5 (the issue's ≥ 5).
+    pub seeds: usize,
+    /// First run seed. Default 0.
+    pub seed: u64,
+    /// DAgger rounds (round 0 is the expert alone). Default 4.
+    pub rounds: usize,
+    /// Expert labels per round (control steps at 20 Hz). Default 200 (10 s of driving).
+    pub labels_per_round: usize,
+    /// β_0 of Pan et al.'s schedule `β_i = β_0^i`. Default 0.6 (Pan et al.).
+    pub beta0: f64,
+    /// Normalised offset (fraction of the half-width) at which the safety check stops a training
+    /// rollout and counts a crash. Default 0.9.
+    pub safety_offset: f64,
+    /// Report episodes per learner and round. Default 2.
+    pub eval_episodes: usize,
+    /// Laps a report episode drives at most. Default 2.
+    pub eval_laps: u32,
+    /// Label every this many states of the first report episode to measure disagreement.
+    /// Default 4.
+    pub disagreement_every: usize,
+    /// Sampled control sequences of the MPPI expert. Default 1,000 (AutoRally's scale).
+    pub expert_samples: usize,
+    /// Evaluate the expert itself (the expert row) in the last round. Default true.
+    pub expert_row: bool,
+    /// The learner and its training (MSE on continuous controls). Default: MLP 32×32,
+    /// 100 epochs, lr 3e-3, batch 64, no early stopping.
+    pub bc: BcConfig,
+}
+
+impl Default for RacingConfig {
+    fn default() -> Self {
+        Self {
+            env_kwargs: "track=oval,obs=lidar,speed=5".into(),
+            seeds: 5,
+            seed: 0,
+            rounds: 4,
+            labels_per_round: 200,
+            beta0: 0.6,
+            safety_offset: 0.9,
+            eval_episodes: 2,
+            eval_laps: 2,
+            disagreement_every: 4,
+            expert_samples: 1000,
+            expert_row: true,
+            bc: BcConfig {
+                epochs: 100,
+                lr: 3e-3,
+                batch_size: 64,
+                patience: None,
+                validation_fraction: 0.0,
+                ..BcConfig::default()
+            },
+        }
+    }
+}
+
+impl RacingConfig {
+    /// The demo's setting: one seed, the defaults otherwise.
+    pub fn demo() -> Self {
+        Self { seeds: 1, ..Self::default() }
+    }
+
+    /// Reject settings out of range.
+    pub fn validate(&self) -> Result<(), ExperimentError> {
+        let bad = |m: String| Err(ExperimentError::Config(m));
+        if self.seeds == 0 || self.rounds == 0 || self.labels_per_round == 0 || self.eval_episodes == 0 {
+            return bad("seeds, rounds, labels_per_round and eval_episodes must be at least 1".into());
+        }
+        if !(0.0..=1.0).contains(&self.beta0) {
+            return bad(format!("beta0 must be in [0, 1], got {}", self.beta0));
+        }
+        if !(self.safety_offset > 0.0 && self.safety_offset <= 1.0) {
+            return bad(format!("safety_offset must be in (0, 1], got {}", self.safety_offset));
+        }
+        if self.eval_laps == 0 || self.disagreement_every == 0 || self.expert_samples == 0 {
+            return bad("eval_laps, disagreement_every and expert_samples must be at least 1".into());
+        }
+        self.bc.validate().map_err(|e| ExperimentError::Config(format!("bc: {e}")))
+    }
+}
+
+/// What the report episodes of one policy measured.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct DriveStats {
+    /// Mean over episodes of the fraction of the first lap driven before a crash (≤ 1).
+    pub completion: f64,
+    /// Crashes over laps driven (distance / track length).
+    pub crashes_per_lap: f64,
+    /// Crashes per km driven.
+    pub crashes_per_km: f64,
+    /// Mean time of the first lap over the episodes that finished one (s; NaN: none did).
+    pub lap_time: f64,
+    /// Distance over time (m/s).
+    pub mean_speed: f64,
+    /// Crashes over the episodes.
+    pub crashes: usize,
+    /// Distance driven (m).
+    pub distance: f64,
+    /// Fraction of the learner's states where it disagrees with the expert (NaN: not measured).
+    pub disagreement: f64,
+}
+
+/// One learner in one round of one seed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RoundStats {
+    /// Round (0-based).
+    pub round: usize,
+    /// β of the round (DAgger; 1 for BC).
+    pub beta: f64,
+    /// Labels the learner was trained on.
+    pub labels: usize,
+    /// Crashes the safety check counted in the round's training rollout (DAgger; 0 for BC).
+    pub training_crashes: usize,
+    /// The report episodes.
+    pub drive: DriveStats,
+}
+
+/// A path of a report episode, for the pictures.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Path {
+    /// Positions (m), one per control step.
+    pub xy: Vec<[f64; 2]>,
+    /// Where it crashed, if it did.
+    pub crash: Option<[f64; 2]>,
+}
+
+/// One seed's results.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SeedResult {
+    /// The run seed.
+    pub seed: u64,
+    /// BC per round.
+    pub bc: Vec<RoundStats>,
+    /// DAgger per round.
+    pub dagger: Vec<RoundStats>,
+    /// The expert's own report episodes (if `expert_row`).
+    pub expert: Option<DriveStats>,
+    /// First report episode of BC, DAgger (last round) and the expert.
+    pub paths: [Path; 3],
+    /// Mean seconds per expert label.
+    pub expert_secs_per_label: f64,
+}
+
+/// Mean ± std over seeds of one metric of one learner per round.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// `bc`, `dagger` or `expert`.
+    pub learner: String,
+    /// Round.
+    pub round: usize,
+    /// Labels.
+    pub labels: usize,
+    /// (mean, std) of completion.
+    pub completion: (f64, f64),
+    /// (mean, std) of crashes per lap.
+    pub crashes_per_lap: (f64, f64),
+    /// (mean, std) of crashes per km.
+    pub crashes_per_km: (f64, f64),
+    /// (mean, std) of lap time over the seeds with one (NaN: none).
+    pub lap_time: (f64, f64),
+    /// (mean, std) of mean speed.
+    pub mean_speed: (f64, f64),
+    /// (mean, std) of disagreement.
+    pub disagreement: (f64, f64),
+}
+
+/// The whole experiment.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RacingResult {
+    /// The config that ran.
+    pub config: RacingConfig,
+    /// Per seed.
+    pub seeds: Vec<SeedResult>,
+    /// Per learner and round over seeds (BC rounds, DAgger rounds, then the expert).
+    pub summary: Vec<Summary>,
+    /// Track centreline and its left and right edges (m), for the pictures.
+    pub track: [Vec<[f64; 2]>; 3],
+    /// Track length (m).
+    pub track_length: f64,
+}
+
+impl RacingResult {
+    /// The summary row of `learner` in `round` (the expert has one row, round = last).
+    pub fn row(&self, learner: &str, round: usize) -> Option<&Summary> {
+        self.summary.iter().find(|s| s.learner == learner && s.round == round)
+    }
+    /// Mean crashes per lap of `learner` in the last round.
+    pub fn last_crashes_per_lap(&self, learner: &str) -> f64 {
+        self.row(learner, self.config.rounds - 1).map_or(f64::NAN, |s| s.crashes_per_lap.0)
+    }
+}
+
+fn env_for(kw: &EnvKwargs) -> Result<Box<dyn Simulator>, ExperimentError> {
+    Ok(crate::envs::make_with(crate::envs::racing::ID, kw)?)
+}
+
+fn info(env: &dyn Simulator) -> RaceInfo {
+    racing_env(env).expect("Racing-v0").info()
+}
+
+/// Normalised offset |offset| / half-width on the side the car is.
+fn norm_offset(env: &dyn Simulator) -> f64 {
+    let r = racing_env(env).expect("Racing-v0");
+    let i = r.info();
+    let p = r.track().project_global(i.x, i.y);
+    p.normalised_offset().abs()
+}
+
+fn label(
+    expert: &mut dyn Expert,
+    env: &dyn Simulator,
+    obs: &[f32],
+    rng: &mut Rng,
+) -> Result<Action, ExperimentError> {
+    expert.label(env, obs, rng).map_err(|e| ExperimentError::Dagger(e.to_string()))
+}
+
+fn differs(a: &Action, b: &Action, tol: f32) -> bool {
+    match (a, b) {
+        (Action::Continuous(x), Action::Continuous(y)) => x.iter().zip(y).any(|(p, q)| (p - q).abs() > tol),
+        _ => a != b,
+    }
+}
+
+/// A policy the report loop drives: the learner (mode) or the expert.
+enum Driver<'a> {
+    Learner(&'a mut LearnedPolicy),
+    Expert,
+}
+
+/// Report episodes of one driver: the stats, and the first episode's path.
+#[allow(clippy::too_many_arguments)]
+fn drive(
+    cfg: &RacingConfig,
+    env: &mut dyn Simulator,
+    expert: &mut dyn Expert,
+    mut driver: Driver<'_>,
+    seeds: &EpisodeSeeds,
+    rng: &mut Rng,
+    measure_disagreement: bool,
+    secs: &mut (f64, usize),
+) -> Result<(DriveStats, Path), ExperimentError> {
+    let length = racing_env(env).expect("Racing-v0").track().length();
+    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+    let (mut completion, mut crashes, mut distance, mut time) = (0.0, 0usize, 0.0, 0.0);
+    let (mut lap_times, mut n_lab, mut n_diff) = (Vec::new(), 0usize, 0usize);
+    let mut path = Path::default();
+    let tol = cfg.bc.disagreement_tol;
+    for k in 0..cfg.eval_episodes {
+        let seed =
+            seeds.seed(Purpose::Report, k as u64).map_err(|e| ExperimentError::Config(e.to_string()))?;
+        env.reset(Some(seed), &mut obs)?;
+        expert.reset();
+        let mut first_lap: Option<f64> = None;
+        let mut t = 0usize;
+        loop {
+            let a = match &mut driver {
+                Driver::Learner(p) => {
+                    let a = p.act_mode(&obs);
+                    if measure_disagreement && k == 0 && t % cfg.disagreement_every == 0 {
+                        let t0 = std::time::Instant::now();
+                        let star = label(expert, &*env, &obs, rng)?;
+                        secs.0 += t0.elapsed().as_secs_f64();
+                        secs.1 += 1;
+                        n_lab += 1;
+                        n_diff += differs(&a, &star, tol) as usize;
+                    }
+                    a
+                }
+                Driver::Expert => {
+                    let t0 = std::time::Instant::now();
+                    let a = label(expert, &*env, &obs, rng)?;
+                    secs.0 += t0.elapsed().as_secs_f64();
+                    secs.1 += 1;
+                    a
+                }
+            };
+            let step = env.step(&a, &mut obs)?;
+            t += 1;
+            let i = info(&*env);
+            if k == 0 {
+                path.xy.push([i.x, i.y]);
+            }
+            if i.lap >= 1 && first_lap.is_none() {
+                first_lap = Some(i.last_lap_time.unwrap_or(i.time));
+            }
+            let finished = i.lap >= cfg.eval_laps;
+            if step.done() || finished {
+                if i.crashed {
+                    crashes += 1;
+                    if k == 0 {
+                        path.crash = Some([i.x, i.y]);
+                    }
+                }
+                completion += (i.progress.max(0.0) / length).min(1.0);
+                distance += i.progress.max(0.0);
+                time += i.time;
+                lap_times.extend(first_lap);
+                break;
+            }
+        }
+    }
+    let n = cfg.eval_episodes as f64;
+    let laps = distance / length;
+    let stats = DriveStats {
+        completion: completion / n,
+        crashes_per_lap: crashes as f64 / laps.max(1e-9),
+        crashes_per_km: crashes as f64 / (distance / 1000.0).max(1e-9),
+        lap_time: if lap_times.is_empty() {
+            f64::NAN
+        } else {
+            lap_times.iter().sum::<f64>() / lap_times.len() as f64
+        },
+        mean_speed: distance / time.max(1e-9),
+        crashes,
+        distance,
+        disagreement: if n_lab == 0 { f64::NAN } else { n_diff as f64 / n_lab as f64 },
+    };
+    Ok((stats, path))
+}
+
+fn fit(
+    cfg: &RacingConfig,
+    demos: &Demos,
+    seed: u64,
+    round: usize,
+    who: &str,
+) -> Result<LearnedPolicy, ExperimentError> {
+    let mut rng = split(seed, &format!("racing/{who}/fit/{round}"));
+    let (p, _) = bc::train(&cfg.bc, demos, None, &mut rng, |_| {})
+        .map_err(|e| ExperimentError::Dagger(format!("{who} round {round}: {e}")))?;
+    Ok(p)
+}
+
+fn prefix(demos: &Demos, n: usize) -> Result<Demos, ExperimentError> {
+    let n = n.min(demos.len());
+    let d = demos.obs().len() / demos.len().max(1);
+    let idx: Vec<usize> = (0..n).collect();
+    Demos::from_arrays(
+        demos.observation_space(),
+        demos.action_space(),
+        demos.obs()[..n * d].to_vec(),
+        demos.labels().select(&idx),
+    )
+    .map_err(|e| ExperimentError::Dagger(e.to_string()))
+}
+
+/// One seed of the comparison. `progress(done, total)` counts rounds.
+pub fn run_seed(
+    cfg: &RacingConfig,
+    seed: u64,
+    mut progress: impl FnMut(&str, &RoundStats, &RoundStats),
+) -> Result<SeedResult, ExperimentError> {
+    cfg.validate()?;
+    let kw: EnvKwargs = cfg.env_kwargs.parse()?;
+    let mut env = env_for(&kw)?;
+    let expert_cfg = RacingMppiConfig { samples: cfg.expert_samples, ..RacingMppiConfig::default() };
+    let mut expert =
+        RacingMppiExpert::new(expert_cfg, &*env).map_err(|e| ExperimentError::Dagger(e.to_string()))?;
+    let seeds = EpisodeSeeds::new(seed).map_err(|e| ExperimentError::Config(e.to_string()))?;
+    let budget = cfg.rounds * cfg.labels_per_round;
+    let mut secs = (0.0f64, 0usize);
+    let mut label_rng = split(seed, "racing/expert");
+    let mut train_k = 0u64;
+    let next_train_seed = |k: &mut u64| {
+        let s = seeds.seed(Purpose::Train, *k);
+        *k += 1;
+        s.map_err(|e| ExperimentError::Config(e.to_string()))
+    };
+
+    // BC's data: the expert driving alone, `budget` labels (episodes restart at a crash or limit).
+    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+    let mut expert_demos = Demos::for_spec(env.spec());
+    while expert_demos.len() < budget {
+        env.reset(Some(next_train_seed(&mut train_k)?), &mut obs)?;
+        expert.reset();
+        while expert_demos.len() < budget {
+            let t0 = std::time::Instant::now();
+            let a = label(&mut expert, &*env, &obs, &mut label_rng)?;
+            secs.0 += t0.elapsed().as_secs_f64();
+            secs.1 += 1;
+            expert_demos.push(&obs, &a).map_err(|e| ExperimentError::Dagger(e.to_string()))?;
+            if env.step(&a, &mut obs)?.done() {
+                break;
+            }
+        }
+    }
+
+    let mut bc_rows = Vec::new();
+    let mut dagger_rows = Vec::new();
+    let mut data = prefix(&expert_demos, cfg.labels_per_round)?;
+    let mut mix_rng = split(seed, "racing/dagger/mixture");
+    let mut eval_rng = split(seed, "racing/report");
+    let mut paths = [Path::default(), Path::default(), Path::default()];
+    let mut dagger_pi = fit(cfg, &data, seed, 0, "dagger")?;
+    let mut expert_stats = None;
+    for round in 0..cfg.rounds {
+        let beta = cfg.beta0.powi(round as i32);
+        let mut training_crashes = 0;
+        if round > 0 {
+            // One rollout of the mixture, every state labelled; the safety check stops it.
+            let target = data.len() + cfg.labels_per_round;
+            let mut started = false;
+            while data.len() < target {
+                if !started {
+                    env.reset(Some(next_train_seed(&mut train_k)?), &mut obs)?;
+                    expert.reset();
+                    started = true;
+                }
+                let t0 = std::time::Instant::now();
+                let star = label(&mut expert, &*env, &obs, &mut label_rng)?;
+                secs.0 += t0.elapsed().as_secs_f64();
+                secs.1 += 1;
+                data.push(&obs, &star).map_err(|e| ExperimentError::Dagger(e.to_string()))?;
+                let a = if mix_rng.random::<f64>() < beta { star } else { dagger_pi.act_mode(&obs) };
+                let step = env.step(&a, &mut obs)?;
+                let unsafe_now = norm_offset(&*env) >= cfg.safety_offset;
+                if unsafe_now || info(&*env).crashed {
+                    training_crashes += 1;
+                    started = false;
+                } else if step.done() {
+                    started = false;
+                }
+            }
+            dagger_pi = fit(cfg, &data, seed, round, "dagger")?;
+        }
+        let labels = data.len();
+        let mut bc_pi = if round == 0 {
+            dagger_pi.clone()
+        } else {
+            fit(cfg, &prefix(&expert_demos, labels)?, seed, round, "bc")?
+        };
+        let (bc_drive, bc_path) = drive(
+            cfg,
+            &mut *env,
+            &mut expert,
+            Driver::Learner(&mut bc_pi),
+            &seeds,
+            &mut eval_rng,
+            true,
+            &mut secs,
+        )?;
+        let (dg_drive, dg_path) = if round == 0 {
+            (bc_drive.clone(), bc_path.clone())
+        } else {
+            drive(
+                cfg,
+                &mut *env,
+                &mut expert,
+                Driver::Learner(&mut dagger_pi),
+                &seeds,
+                &mut eval_rng,
+                true,
+                &mut secs,
+            )?
+        };
+        let bc_row = RoundStats { round, beta: 1.0, labels, training_crashes: 0, drive: bc_drive };
+        let dg_row = RoundStats { round, beta, labels, training_crashes, drive: dg_drive };
+        progress("round", &bc_row, &dg_row);
+        bc_rows.push(bc_row);
+        dagger_rows.push(dg_row);
+        if round + 1 == cfg.rounds {
+            paths[0] = bc_path;
+            paths[1] = dg_path;
+            if cfg.expert_row {
+                let (e, p) = drive(
+                    cfg,
+                    &mut *env,
+                    &mut expert,
+                    Driver::Expert,
+                    &seeds,
+                    &mut eval_rng,
+                    false,
+                    &mut secs,
+                )?;
+                expert_stats = Some(e);
+                paths[2] = p;
+            }
+        }
+    }
+    Ok(SeedResult {
+        seed,
+        bc: bc_rows,
+        dagger: dagger_rows,
+        expert: expert_stats,
+        paths,
+        expert_secs_per_label: secs.0 / secs.1.max(1) as f64,
+    })
+}
+
+fn summarise(learner: &str, round: usize, labels: usize, rows: &[&DriveStats]) -> Summary {
+    let ms = |f: &dyn Fn(&DriveStats) -> f64| {
+        let xs: Vec<f64> = rows.iter().map(|r| f(r)).filter(|x| !x.is_nan()).collect();
+        mean_std(&xs)
+    };
+    Summary {
+        learner: learner.into(),
+        round,
+        labels,
+        completion: ms(&|d: &DriveStats| d.completion),
+        crashes_per_lap: ms(&|d: &DriveStats| d.crashes_per_lap),
+        crashes_per_km: ms(&|d: &DriveStats| d.crashes_per_km),
+        lap_time: ms(&|d: &DriveStats| d.lap_time),
+        mean_speed: ms(&|d: &DriveStats| d.mean_speed),
+        disagreement: ms(&|d: &DriveStats| d.disagreement),
+    }
+}
+
+/// The comparison over `cfg.seeds` seeds. `on_round(seed, bc, dagger)` after each round.
+pub fn run(
+    cfg: &RacingConfig,
+    mut on_round: impl FnMut(u64, &RoundStats, &RoundStats),
+) -> Result<RacingResult, ExperimentError> {
+    cfg.validate()?;
+    let mut seeds = Vec::new();
+    for k in 0..cfg.seeds {
+        let seed = cfg.seed + k as u64;
+        seeds.push(run_seed(cfg, seed, |_, b, d| on_round(seed, b, d))?);
+    }
+    let mut summary = Vec::new();
+    for (name, pick) in [("bc", 0), ("dagger", 1)] {
+        for round in 0..cfg.rounds {
+            let rows: Vec<&DriveStats> = seeds
+                .iter()
+                .map(|s| if pick == 0 { &s.bc[round].drive } else { &s.dagger[round].drive })
+                .collect();
+            summary.push(summarise(name, round, seeds[0].bc[round].labels, &rows));
+        }
+    }
+    let ex: Vec<&DriveStats> = seeds.iter().filter_map(|s| s.expert.as_ref()).collect();
+    if !ex.is_empty() {
+        summary.push(summarise("expert", cfg.rounds - 1, 0, &ex));
+    }
+    let env = env_for(&cfg.env_kwargs.parse()?)?;
+    let track = racing_env(&*env).expect("Racing-v0").track().clone();
+    let (mut c, mut l, mut r) = (Vec::new(), Vec::new(), Vec::new());
+    let n = (track.length() / 0.2).ceil() as usize;
+    for k in 0..=n {
+        let s = track.length() * k as f64 / n as f64;
+        let ([x, y], h) = track.at(s);
+        let p = track.project_global(x, y);
+        let (nx, ny) = (-h.sin(), h.cos());
+        c.push([x, y]);
+        l.push([x + nx * p.w_left, y + ny * p.w_left]);
+        r.push([x - nx * p.w_right, y - ny * p.w_right]);
+    }
+    Ok(RacingResult { config: cfg.clone(), seeds, summary, track: [c, l, r], track_length: track.length() })
+}
