@@ -76,7 +76,7 @@ pub struct Args {
     /// DAgger rounds N for dagger-regret (default: 20 tabular, 10 through the main trainer).
     #[arg(long)]
     rounds: Option<usize>,
-    /// Racing-v0 kwargs for `racing` (default: the experiment's, `track=oval,obs=lidar,speed=5`).
+    /// Racing-v0 kwargs for `racing` (default: the experiment's, `track=circuit,obs=lidar,speed=6`).
     #[arg(long = "env-kwargs")]
     env_kwargs: Option<String>,
     /// Print one JSON object on stdout.
