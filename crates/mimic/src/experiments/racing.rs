@@ -15,9 +15,9 @@
 //! episode ends at a crash: the centre leaves the track): completion (fraction of the first lap
 //! driven before a crash, capped at 1), crashes per lap and per km (crashes over the distance
 //! driven), lap time (mean over the episodes that finished a lap), mean speed, and disagreement
-//! with the expert on the learner's own states (fraction of states, every
-//! `disagreement_every`-th of the first report episode, where a control differs by more than
-//! the BC config's `disagreement_tol`).
+//! with the expert on the learner's own states (mean |a − a*| over both normalised controls, on
+//! every `disagreement_every`-th state of the first report episode). An episode counts at least
+//! one metre driven, so a learner that crashes at once has crashes per lap = length / 1 m, not ∞.
 
 use serde::{Deserialize, Serialize};
 
@@ -139,7 +139,7 @@ pub struct DriveStats {
     pub crashes: usize,
     /// Distance driven (m).
     pub distance: f64,
-    /// Fraction of the learner's states where it disagrees with the expert (NaN: not measured).
+    /// Mean |a − a*| over the controls on the learner's states (NaN: not measured).
     pub disagreement: f64,
 }
 
@@ -258,10 +258,17 @@ fn label(
     expert.label(env, obs, rng).map_err(|e| ExperimentError::Dagger(e.to_string()))
 }
 
-fn differs(a: &Action, b: &Action, tol: f32) -> bool {
+/// Distance (m) an episode counts at least (see `drive`).
+const MIN_DISTANCE: f64 = 1.0;
+
+/// Disagreement of one state: mean |a − a*| over the controls (normalised units, 0..2) for
+/// continuous actions, 0/1 for discrete ones.
+fn differs(a: &Action, b: &Action) -> f64 {
     match (a, b) {
-        (Action::Continuous(x), Action::Continuous(y)) => x.iter().zip(y).any(|(p, q)| (p - q).abs() > tol),
-        _ => a != b,
+        (Action::Continuous(x), Action::Continuous(y)) => {
+            x.iter().zip(y).map(|(p, q)| (p - q).abs() as f64).sum::<f64>() / x.len().max(1) as f64
+        }
+        _ => (a != b) as u8 as f64,
     }
 }
 
@@ -286,9 +293,8 @@ fn drive(
     let length = racing_env(env).expect("Racing-v0").track().length();
     let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
     let (mut completion, mut crashes, mut distance, mut time) = (0.0, 0usize, 0.0, 0.0);
-    let (mut lap_times, mut n_lab, mut n_diff) = (Vec::new(), 0usize, 0usize);
+    let (mut lap_times, mut n_lab, mut n_diff) = (Vec::new(), 0usize, 0.0f64);
     let mut path = Path::default();
-    let tol = cfg.bc.disagreement_tol;
     for k in 0..cfg.eval_episodes {
         let seed =
             seeds.seed(Purpose::Report, k as u64).map_err(|e| ExperimentError::Config(e.to_string()))?;
@@ -306,7 +312,7 @@ fn drive(
                         secs.0 += t0.elapsed().as_secs_f64();
                         secs.1 += 1;
                         n_lab += 1;
-                        n_diff += differs(&a, &star, tol) as usize;
+                        n_diff += differs(&a, &star);
                     }
                     a
                 }
@@ -336,7 +342,9 @@ fn drive(
                     }
                 }
                 completion += (i.progress.max(0.0) / length).min(1.0);
-                distance += i.progress.max(0.0);
+                // A crash within the first metre counts as one metre driven, so that crashes
+                // per lap stay finite (at most one per metre) for a learner that crashes at once.
+                distance += i.progress.max(MIN_DISTANCE);
                 time += i.time;
                 lap_times.extend(first_lap);
                 break;
@@ -357,7 +365,7 @@ fn drive(
         mean_speed: distance / time.max(1e-9),
         crashes,
         distance,
-        disagreement: if n_lab == 0 { f64::NAN } else { n_diff as f64 / n_lab as f64 },
+        disagreement: if n_lab == 0 { f64::NAN } else { n_diff / n_lab as f64 },
     };
     Ok((stats, path))
 }
