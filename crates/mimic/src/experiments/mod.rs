@@ -24,6 +24,7 @@ pub mod compounding_error;
 pub mod dagger_regret;
 pub mod distribution_shift;
 pub mod failure_modes;
+pub mod racing;
 
 use crate::numeric::argmax;
 
