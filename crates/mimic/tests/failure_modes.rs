@@ -11,7 +11,7 @@ fn mean(xs: impl Iterator<Item = f64>) -> f64 {
 }
 
 #[test]
-fn mse_head_collides_where_the_categorical_head_passes() {
+fn mse_head_collides_where_the_mixture_and_categorical_heads_pass() {
     // Seeds 0 and 1, 20 demonstration episodes, 40 report episodes per head.
     let cfg = FailureModesConfig::quick();
     let (heads, routes, _) = failure_modes::run_heads(&cfg, &mut |_, _| {}).unwrap();
@@ -25,10 +25,17 @@ fn mse_head_collides_where_the_categorical_head_passes() {
     assert!(rate("mse") > 0.25, "MSE collision rate {}", rate("mse"));
     // The categorical head commits to one side: a few collisions at most (measured 0.0).
     assert!(rate("categorical") < 0.1 && goal("categorical") > 0.9, "categorical: {}", rate("categorical"));
-    // Not asserted (open, see docs/failure-modes.md): the mixture head acting by its most likely
-    // component's mean collided on both seeds with K = 2 (the component fitting the straight
-    // approach stays the most likely at the swerve); with K = 3 it passed on seed 1 only.
-    eprintln!("mixture collision rate {}", rate("mixture"));
+    // The mixture head (K = 2, acting by the component mean of highest density) commits to a side
+    // as well. Before the bounded σ of `approx::mixture` (log σ clamped to [−7, 3]) it collided in
+    // every episode on both seeds (a spike at steering 0 plus a wide component over both
+    // swerves); with σ in [e^{−3}, e^{−1}] it collided in 0 of 40 episodes per seed. 0.1 allows
+    // a few; the MSE head's 0.25 floor above is what a head that averages shows.
+    assert!(
+        rate("mixture") < 0.1 && goal("mixture") > 0.9,
+        "mixture: collisions {} goals {}",
+        rate("mixture"),
+        goal("mixture")
+    );
     // On MultiRoute the MSE head's mean takes the diagonal (route 1) nearly always; the sampled
     // mixture keeps the side routes (expert 0.6 together; measured 0.25 and 0.625).
     let share = |h: &str, k: usize| mean(routes.iter().filter(|x| x.head == h).map(|x| x.shares[k]));
