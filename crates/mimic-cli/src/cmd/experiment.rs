@@ -1175,8 +1175,8 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         writeln!(
             md,
             "## 1. Policy heads on a multimodal expert (`Obstacle2D-v0`)\n\nThe expert passes the obstacle on the \
-             left or the right, 50/50. Heads: Gaussian/MSE, a mixture of {} Gaussians (NLL; acts by the most \
-             likely component's mean), categorical over {} steering values.\n",
+             left or the right, 50/50. Heads: Gaussian/MSE, a mixture of {} Gaussians (NLL, σ in [e^-3, e^-1]; acts \
+             by the component mean of highest mixture density), categorical over {} steering values.\n",
             cfg.obstacle_mixture_k, cfg.grid
         )?;
         writeln!(md, "| head | collision rate | goal rate | return | left share of passes (expert 0.5) |")?;
@@ -1267,8 +1267,12 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
              collision or off the road.\n",
             g.demo_episodes, g.rounds, g.episodes_per_round, g.ensemble, 1.0 - g.alpha, g.unsafe_fraction
         )?;
-        writeln!(md, "| method | expert labels | control switches | crashes in training | final return | final collision rate |")?;
-        writeln!(md, "|---|---|---|---|---|---|")?;
+        writeln!(
+            md,
+            "| method | expert labels | control switches | crashes in training | final return | final collision rate \
+             | best round | labels to the best round | best-round return |"
+        )?;
+        writeln!(md, "|---|---|---|---|---|---|---|---|---|")?;
         let mut series = Vec::new();
         for m in ["plain", "gated"] {
             let rows: Vec<_> = r.gates.iter().filter(|x| x.method == m).collect();
@@ -1278,7 +1282,21 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
             let c = put(&mut csv, &mut summary, "gates", m, "crashes", &f(&|x| x.crashes as f64));
             let ret = put(&mut csv, &mut summary, "gates", m, "final_return", &f(&|x| x.final_return));
             let col = put(&mut csv, &mut summary, "gates", m, "final_collision_rate", &f(&|x| x.final_collision_rate));
-            writeln!(md, "| {m} | {} | {} | {} | {} | {} |", pm(l, 0), pm(s, 1), pm(c, 1), pm(ret, 2), pm(col, 2))?;
+            let br = put(&mut csv, &mut summary, "gates", m, "best_round", &f(&|x| x.best_round as f64));
+            let bl = put(&mut csv, &mut summary, "gates", m, "best_labels", &f(&|x| x.best_labels as f64));
+            let bret = put(&mut csv, &mut summary, "gates", m, "best_return", &f(&|x| x.best_return));
+            writeln!(
+                md,
+                "| {m} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                pm(l, 0),
+                pm(s, 1),
+                pm(c, 1),
+                pm(ret, 2),
+                pm(col, 2),
+                pm(br, 1),
+                pm(bl, 0),
+                pm(bret, 2)
+            )?;
             let rounds = rows[0].curve.len();
             let pts: Vec<(f64, f64)> = (0..rounds)
                 .map(|i| {

@@ -258,6 +258,9 @@ pub struct GatedDagger {
     crashes: usize,
     rounds_done: usize,
     reports: Vec<GatedRound>,
+    /// The round ensemble with the best selection return: (return, round, labels so far, policy);
+    /// ties to the later round, as [`super::dagger::DaggerOutcome::best`].
+    best: Option<(f64, usize, usize, EnsemblePolicy)>,
 }
 
 impl GatedDagger {
@@ -298,6 +301,7 @@ impl GatedDagger {
             crashes: 0,
             rounds_done: 0,
             reports: Vec::new(),
+            best: None,
         };
         let eval_return = me.evaluate_select(env)?;
         me.reports.push(GatedRound {
@@ -410,7 +414,38 @@ impl GatedDagger {
             eval_return,
         };
         self.reports.push(r.clone());
+        self.keep_best(eval_return);
         Ok(Some(r))
+    }
+
+    fn keep_best(&mut self, eval_return: Option<f64>) {
+        let ret = eval_return.unwrap_or(f64::NEG_INFINITY);
+        if self.best.as_ref().is_none_or(|b| ret >= b.0) {
+            self.best = Some((ret, self.rounds_done, self.labels, self.ensemble.clone()));
+        }
+    }
+
+    /// The round (from 1, as plain DAgger's best round, which has no round 0) whose ensemble had
+    /// the best selection return (ties to the later round), and the expert labels used up to it:
+    /// the labels that return needed. Before round 1, round 0.
+    pub fn best_round(&self) -> (usize, usize) {
+        self.best.as_ref().map(|b| (b.1, b.2)).unwrap_or((self.rounds_done, self.labels))
+    }
+    /// The ensemble of [`best_round`](Self::best_round).
+    pub fn best_policy(&self) -> &EnsemblePolicy {
+        self.best.as_ref().map(|b| &b.3).unwrap_or(&self.ensemble)
+    }
+
+    /// The best round's ensemble evaluated on report episodes `0..episodes`.
+    pub fn final_report_best(
+        &self,
+        env: &mut dyn Simulator,
+        episodes: usize,
+    ) -> Result<Evaluation, DaggerError> {
+        let ep = EvalEpisodes::of(&self.seeds, Purpose::Report, episodes)?;
+        let mut rng = split(self.seeds.run_seed(), "gated/report");
+        let mut pi = self.best_policy().clone();
+        crate::eval::evaluate(env, &mut pi, ep, &mut rng).map_err(|e| DaggerError::Eval(Box::new(e)))
     }
 
     /// The reports so far (round 0 first).

@@ -5,7 +5,7 @@
 //! 1. **Heads on a multimodal expert** ([`run_heads`]). On `Obstacle2D-v0` (the expert passes the
 //!    obstacle left or right, 50/50) BC with three heads on the same demonstrations: Gaussian/MSE
 //!    (today's continuous BC: the mean of the two sides, i.e. straight into the obstacle), a
-//!    Gaussian mixture of `obstacle_mixture_k` components (NLL; acting by the most likely component's mean) and a
+//!    Gaussian mixture of `obstacle_mixture_k` components (NLL; acting by the component mean of highest mixture density, [`crate::approx::mixture::mode`]) and a
 //!    categorical head over a grid of `grid` steering values ([`Discretized`]; labels snapped to
 //!    the nearest grid point). Measured on report episodes: collision rate, goal rate, return and
 //!    the share of passes on the left (the expert's is 0.5). On `MultiRoute-v0` the same heads,
@@ -97,9 +97,8 @@ pub struct FailureModesConfig {
     pub bc: BcConfig,
     /// Components of the mixture head on `MultiRoute-v0` (three routes). Default 3.
     pub mixture_k: usize,
-    /// Components of the mixture head on `Obstacle2D-v0` (two sides). Default 2: with a third
-    /// component the one that fits the straight approach (steering ≈ 0) can stay the most
-    /// likely at the swerve, and its mean is the average that collides.
+    /// Components of the mixture head on `Obstacle2D-v0` (two sides). Default 2 (one per side;
+    /// with the bounded σ of [`crate::approx::mixture`] K = 3 passes as well).
     pub obstacle_mixture_k: usize,
     /// Grid values per action coordinate of the categorical head. Default 5 ({−1, −½, 0, ½, 1}).
     pub grid: usize,
@@ -248,6 +247,13 @@ pub struct GateRun {
     pub final_collision_rate: f64,
     /// `(labels so far, selection-episode return)` after each round.
     pub curve: Vec<(usize, f64)>,
+    /// The round (from 1) whose policy had the best selection return (ties to the later round),
+    /// chosen on [`Purpose::Select`] episodes, the same rule for both methods.
+    pub best_round: usize,
+    /// Expert labels used up to `best_round`: what that return needed.
+    pub best_labels: usize,
+    /// Mean return of the `best_round` policy on report episodes.
+    pub best_return: f64,
 }
 
 /// Everything the experiment measured.
@@ -563,6 +569,13 @@ pub fn run_gated(
         }
         let crashes = env.crashes;
         let fr = t.final_report(&mut env, cfg.report_episodes).map_err(err)?;
+        let best_labels = t
+            .outcome()
+            .reports
+            .iter()
+            .find(|r| r.round == fr.best_round)
+            .map(|r| r.labels_used)
+            .unwrap_or(t.labels_used());
         let mut last = t.outcome().last;
         let coll = collision_rate(&mut env, &mut last, &seeds, cfg.report_episodes)?;
         out.push(GateRun {
@@ -574,6 +587,9 @@ pub fn run_gated(
             final_return: fr.last.mean_return().unwrap_or(f64::NAN),
             final_collision_rate: coll,
             curve,
+            best_round: fr.best_round,
+            best_labels,
+            best_return: fr.best.mean_return().unwrap_or(f64::NAN),
         });
         progress(si * 2 + 1, total);
 
@@ -582,6 +598,8 @@ pub fn run_gated(
         let mut gd = GatedDagger::new(g.clone(), &mut *env, &mut expert, seeds, &mut rng).map_err(err)?;
         while gd.run_round(&mut *env, &mut expert).map_err(err)?.is_some() {}
         let ev = gd.final_report(&mut *env, cfg.report_episodes).map_err(err)?;
+        let (best_round, best_labels) = gd.best_round();
+        let best = gd.final_report_best(&mut *env, cfg.report_episodes).map_err(err)?;
         let last = gd.reports().last().expect("round 0").clone();
         let mut pi = gd.policy().clone();
         let coll = collision_rate(&mut *env, &mut pi, &seeds, cfg.report_episodes)?;
@@ -597,6 +615,9 @@ pub fn run_gated(
                 .iter()
                 .map(|r| (r.labels_used, r.eval_return.unwrap_or(f64::NAN)))
                 .collect(),
+            best_round,
+            best_labels,
+            best_return: best.mean_return().unwrap_or(f64::NAN),
         });
         progress(si * 2 + 2, total);
     }
