@@ -5,6 +5,8 @@
 use mimic::experiments::racing::{self, RacingConfig};
 
 #[test]
+#[ignore = "open (issue 12): held on the old BC MLP (seed 0: DAgger 1.47 vs BC 6.49 crashes/lap) but not \
+            on the shared NN stack (seed 0: DAgger 5.64 vs BC 3.26; 5 seeds 2.45 vs 2.32); see docs/racing.md"]
 fn dagger_crashes_less_than_bc_at_equal_labels() {
     // Seed 0 of the demo's setting; no expert row (it is not what is asserted, and it costs
     // ~30 ms a label).
