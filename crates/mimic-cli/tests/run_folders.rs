@@ -635,3 +635,22 @@ fn an_action_outside_f32_is_refused() {
     let e = err_text(&["rollout", "--env", "Pendulum-v1", "--policy", &format!("actions:{}", f.display())]);
     assert!(e.contains("action 1") && e.contains("outside the range of f32"), "{e}");
 }
+
+/// Issue 10 §2.7: a value run with more episodes than the seed scheme allows (10⁶ training
+/// episodes a run) is refused before its run folder exists. Before the fix the folder and
+/// `config.toml` were written first and the error came from the first training step.
+#[test]
+fn too_many_episodes_are_refused_before_the_run_folder_exists() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("T");
+    let out = Command::new(env!("CARGO_BIN_EXE_mimic"))
+        .args(["train", "sarsa", "--env", "CliffWalking-v0", "--episodes", "100000000", "--out"])
+        .arg(&t)
+        .env("MIMIC_NO_PROGRESS", "1")
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "10⁸ episodes were accepted");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("episodes = 100000000"), "{err}");
+    assert!(!t.exists(), "the run folder was created before the check");
+}

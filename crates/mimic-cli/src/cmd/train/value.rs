@@ -205,6 +205,11 @@ pub fn run(method: Method, args: Args) -> Result<()> {
     let cfg: ControlConfig =
         super::resolve_config(&preset(&preset_name)?, args.config.as_deref(), &flags, &args.set)?;
 
+    // The episode count against the seed scheme (at most 10⁶ training episodes a run), before
+    // anything is created: the zero-episode check below cannot see it.
+    mimic::seeds::EpisodeSeeds::new(cfg.seed)
+        .and_then(|s| s.check_count(mimic::seeds::Purpose::Train, cfg.episodes as u64))
+        .with_context(|| format!("episodes = {}, seed = {}", cfg.episodes, cfg.seed))?;
     // A run of zero episodes checks the config (γ, schedules) and the env's actions against q.
     let check = ControlConfig { episodes: 0, ..cfg.clone() };
     method.train(&check, &mut *env, &mut *q, &mut mimic::rng::split(0, "check"), |_| {})?;
