@@ -16,8 +16,8 @@ const WAIT: Duration = Duration::from_secs(90);
 fn tmux_available() -> bool {
     if !cfg!(feature = "tui") {
         eprintln!(
-            "SKIPPED: mimic-cli was built without its terminal UI; run with \
-             `cargo test --release --workspace --features mimic-cli/tui --test human_tui`"
+            "SKIPPED: mimic-cli was built without its terminal UI (the default feature `tui`, \
+             off in a --no-default-features build)"
         );
         return false;
     }

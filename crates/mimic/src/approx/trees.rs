@@ -20,9 +20,16 @@
 //! is about 150 lines here, so mimic grows its own; the scikit-learn comparison is
 //! `bench/sklearn_trees.py`.
 //!
-//! **Layout.** All nodes of all trees live in four flat arrays (`feature`, `threshold`, `left`,
-//! `value`); a leaf has `feature == LEAF`, an inner node's children sit at `left` and `left + 1`,
-//! and `roots[t]` is tree `t`'s root. This is also the saved format.
+//! **Layout.** In memory all nodes of all trees are one array of packed 16-byte nodes (split
+//! attribute, threshold, left child, value); an inner node's children sit at `left` and
+//! `left + 1`, a leaf points at itself, and `roots[t]` is tree `t`'s root. The saved form,
+//! [`ForestArrays`], is the same nodes as four flat arrays with leaves marked [`LEAF`].
+//!
+//! **Speed.** A tree grows on its own column-major copy of the sample that is partitioned in
+//! place as nodes split, so every pass over a node's rows is a contiguous scan. Batched
+//! prediction walks one tree over a block of rows before the next tree (the tree stays in cache),
+//! eight rows in lockstep so their dependent loads overlap. `bench/sklearn_trees.py` compares
+//! both with scikit-learn.
 //!
 //! **Determinism.** Tree `t` grows from its own generator, seeded by the `t`-th draw from the
 //! caller's `&mut Rng`, so a fit is a function of the data and that generator whatever the number
@@ -123,11 +130,28 @@ impl ForestConfig {
 pub struct Forest {
     cfg: ForestConfig,
     input_dim: usize,
-    feature: Vec<u32>,
-    threshold: Vec<f32>,
-    left: Vec<u32>,
-    value: Vec<f32>,
+    nodes: Vec<Node>,
     roots: Vec<u32>,
+}
+
+/// One node of the packed in-memory layout (16 bytes, four to a cache line). A leaf points at
+/// itself with an infinite threshold, so a walk step `i ← left + [x_f ≥ t]` needs no branch and
+/// stays put once it reaches a leaf (inputs are finite; a NaN input compares false and goes
+/// left, as it does in [`ForestArrays`]' reading).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
+struct Node {
+    feature: u32,
+    threshold: f32,
+    left: u32,
+    value: f32,
+}
+
+impl Node {
+    #[inline(always)]
+    fn is_leaf(&self, i: u32) -> bool {
+        self.left == i
+    }
 }
 
 /// The flat arrays of a forest (its saved form).
@@ -147,6 +171,7 @@ pub struct ForestArrays {
     pub roots: Vec<u32>,
 }
 
+/// A tree as it grows: node indices are local (root 0); a leaf has `feature == LEAF`.
 struct Tree {
     feature: Vec<u32>,
     threshold: Vec<f32>,
@@ -154,18 +179,27 @@ struct Tree {
     value: Vec<f32>,
 }
 
+impl Tree {
+    fn push_leaf(&mut self) {
+        self.feature.push(LEAF);
+        self.threshold.push(0.0);
+        self.left.push(0);
+        self.value.push(0.0);
+    }
+}
+
+/// Walks in flight at once in [`Forest::predict_rows`]: independent chains of loads that the
+/// core overlaps (16 measured fastest of 4, 8, 16, 32 on the car-on-the-hill bench).
+const LANES: usize = 16;
+/// Rows per block in [`Forest::predict_rows`]: each tree is walked for the whole block before the
+/// next, so one tree's nodes (≈ 1 MB for a fully grown tree on 50,000 rows) stay in cache
+/// (8,192 measured faster than 2,048).
+const BLOCK: usize = 8192;
+
 impl Forest {
     /// An empty ensemble that [`BatchRegressor::fit_rows`] grows.
     pub fn new(cfg: ForestConfig) -> Self {
-        Self {
-            cfg,
-            input_dim: 0,
-            feature: vec![],
-            threshold: vec![],
-            left: vec![],
-            value: vec![],
-            roots: vec![],
-        }
+        Self { cfg, input_dim: 0, nodes: vec![], roots: vec![] }
     }
     /// The settings.
     pub fn config(&self) -> &ForestConfig {
@@ -177,18 +211,26 @@ impl Forest {
     }
     /// Nodes over all trees.
     pub fn n_nodes(&self) -> usize {
-        self.feature.len()
+        self.nodes.len()
     }
     /// The flat arrays (see [`ForestArrays`]).
     pub fn to_arrays(&self) -> ForestArrays {
-        ForestArrays {
+        let mut a = ForestArrays {
             input_dim: self.input_dim,
-            feature: self.feature.clone(),
-            threshold: self.threshold.clone(),
-            left: self.left.clone(),
-            value: self.value.clone(),
+            feature: Vec::with_capacity(self.nodes.len()),
+            threshold: Vec::with_capacity(self.nodes.len()),
+            left: Vec::with_capacity(self.nodes.len()),
+            value: Vec::with_capacity(self.nodes.len()),
             roots: self.roots.clone(),
+        };
+        for (i, nd) in self.nodes.iter().enumerate() {
+            let leaf = nd.is_leaf(i as u32);
+            a.feature.push(if leaf { LEAF } else { nd.feature });
+            a.threshold.push(if leaf { 0.0 } else { nd.threshold });
+            a.left.push(if leaf { 0 } else { nd.left });
+            a.value.push(nd.value);
         }
+        a
     }
     /// A forest from saved arrays, checked: equal lengths, children and roots in range, split
     /// attributes below `input_dim`, every value finite, and every walk ends in a leaf (children
@@ -207,16 +249,21 @@ impl Forest {
         if a.roots.is_empty() {
             return Err("no trees".into());
         }
+        if n > u32::MAX as usize - 1 {
+            return Err(format!("{n} nodes: at most 2^32 − 1"));
+        }
         for (t, &r) in a.roots.iter().enumerate() {
             if r as usize >= n {
                 return Err(format!("root of tree {t} is node {r}, but there are {n} nodes"));
             }
         }
+        let mut nodes = Vec::with_capacity(n);
         for i in 0..n {
             if !a.value[i].is_finite() {
                 return Err(format!("node {i} has a non-finite value {}", a.value[i]));
             }
             if a.feature[i] == LEAF {
+                nodes.push(leaf_node(i as u32, a.value[i]));
                 continue;
             }
             if a.feature[i] as usize >= a.input_dim {
@@ -232,29 +279,67 @@ impl Forest {
                     l + 1
                 ));
             }
+            nodes.push(Node { feature: a.feature[i], threshold: a.threshold[i], left: a.left[i], value: a.value[i] });
         }
-        Ok(Self {
-            cfg,
-            input_dim: a.input_dim,
-            feature: a.feature,
-            threshold: a.threshold,
-            left: a.left,
-            value: a.value,
-            roots: a.roots,
-        })
+        Ok(Self { cfg, input_dim: a.input_dim, nodes, roots: a.roots })
     }
 
     #[inline]
     fn walk(&self, root: u32, x: &[f32]) -> f32 {
-        let mut i = root as usize;
+        let mut i = root;
         loop {
-            let f = self.feature[i];
-            if f == LEAF {
-                return self.value[i];
+            let nd = &self.nodes[i as usize];
+            if nd.is_leaf(i) {
+                return nd.value;
             }
-            i = self.left[i] as usize + usize::from(x[f as usize] >= self.threshold[i]);
+            i = nd.left + u32::from(x[nd.feature as usize] >= nd.threshold);
         }
     }
+
+    /// Adds tree `root`'s prediction for each row of `xs` (`d` wide) to `acc`. [`LANES`] walks
+    /// are in flight at once; a lane that reaches its leaf adds its value and starts the next
+    /// row at once, so no lane waits for a deeper one.
+    fn add_tree(&self, root: u32, xs: &[f32], d: usize, acc: &mut [f32]) {
+        let nodes = &self.nodes[..];
+        let n = acc.len();
+        if n < LANES {
+            for (a, x) in acc.iter_mut().zip(xs.chunks_exact(d)) {
+                *a += self.walk(root, x);
+            }
+            return;
+        }
+        let mut row: [usize; LANES] = std::array::from_fn(|l| l);
+        let mut cur = [root; LANES];
+        let mut next_row = LANES;
+        let mut live = LANES;
+        while live > 0 {
+            for l in 0..LANES {
+                let r = row[l];
+                if r == usize::MAX {
+                    continue;
+                }
+                let nd = nodes[cur[l] as usize];
+                let nx = nd.left + u32::from(xs[r * d + nd.feature as usize] >= nd.threshold);
+                if nx == cur[l] {
+                    acc[r] += nd.value;
+                    if next_row < n {
+                        row[l] = next_row;
+                        next_row += 1;
+                        cur[l] = root;
+                    } else {
+                        row[l] = usize::MAX;
+                        live -= 1;
+                    }
+                } else {
+                    cur[l] = nx;
+                }
+            }
+        }
+    }
+}
+
+fn leaf_node(i: u32, value: f32) -> Node {
+    Node { feature: 0, threshold: f32::INFINITY, left: i, value }
 }
 
 impl BatchRegressor for Forest {
@@ -266,37 +351,29 @@ impl BatchRegressor for Forest {
         self.cfg.validate()?;
         let d = if n == 0 { 0 } else { x.len() / n };
         check_fit_rows(x, n, d.max(1), y)?;
-        if n > u32::MAX as usize / 2 {
-            return Err(NnError::Config { name: "rows", value: n.to_string(), why: "at most 2^31 rows" });
-        }
-        // Column-major copy: a node's pass over one attribute reads one contiguous column.
-        let mut cols = vec![0.0f32; n * d];
-        for (i, row) in x.chunks_exact(d).enumerate() {
-            for (f, &v) in row.iter().enumerate() {
-                cols[f * n + i] = v;
-            }
+        if n > u32::MAX as usize / 4 {
+            return Err(NnError::Config { name: "rows", value: n.to_string(), why: "at most 2^30 rows" });
         }
         let seeds: Vec<u64> = (0..self.cfg.n_trees).map(|_| rng.random()).collect();
         let cfg = &self.cfg;
         let trees: Vec<Tree> =
-            seeds.par_iter().map(|&s| grow(&cols, y, n, d, cfg, &mut Rng::seed_from_u64(s))).collect();
+            seeds.par_iter().map(|&s| grow(x, y, n, d, cfg, &mut Rng::seed_from_u64(s))).collect();
         let total: usize = trees.iter().map(|t| t.feature.len()).sum();
         self.input_dim = d;
-        for v in [&mut self.feature, &mut self.left] {
-            v.clear();
-            v.reserve(total);
-        }
-        self.threshold.clear();
-        self.value.clear();
+        self.nodes.clear();
+        self.nodes.reserve(total);
         self.roots.clear();
         for t in trees {
-            let off = self.feature.len() as u32;
+            let off = self.nodes.len() as u32;
             self.roots.push(off);
-            self.left
-                .extend(t.left.iter().zip(&t.feature).map(|(&l, &f)| if f == LEAF { 0 } else { l + off }));
-            self.feature.extend_from_slice(&t.feature);
-            self.threshold.extend_from_slice(&t.threshold);
-            self.value.extend_from_slice(&t.value);
+            for i in 0..t.feature.len() {
+                let g = off + i as u32;
+                self.nodes.push(if t.feature[i] == LEAF {
+                    leaf_node(g, t.value[i])
+                } else {
+                    Node { feature: t.feature[i], threshold: t.threshold[i], left: t.left[i] + off, value: t.value[i] }
+                });
+            }
         }
         Ok(())
     }
@@ -312,14 +389,24 @@ impl BatchRegressor for Forest {
         s / self.roots.len() as f32
     }
 
+    /// Tree by tree over blocks of [`BLOCK`] rows (blocks in parallel): the same sums in the same
+    /// (tree) order as [`BatchRegressor::predict_one`], so both give the same bits.
     fn predict_rows(&self, x: &[f32], n: usize, out: &mut [f32]) -> Result<(), NnError> {
         let d = self.input_dim.max(1);
         crate::approx::nn::check_len("input rows", x.len(), n * self.input_dim)?;
         crate::approx::nn::check_len("predictions", out.len(), n)?;
-        const CHUNK: usize = 512;
-        out.par_chunks_mut(CHUNK).zip(x.par_chunks(CHUNK * d)).for_each(|(o, xs)| {
-            for (oi, row) in o.iter_mut().zip(xs.chunks_exact(d)) {
-                *oi = self.predict_one(row);
+        if self.roots.is_empty() {
+            out.fill(0.0);
+            return Ok(());
+        }
+        let m = self.roots.len() as f32;
+        out.par_chunks_mut(BLOCK).zip(x.par_chunks(BLOCK * d)).for_each(|(o, xs)| {
+            o.fill(0.0);
+            for &r in &self.roots {
+                self.add_tree(r, xs, d, o);
+            }
+            for v in o.iter_mut() {
+                *v /= m;
             }
         });
         Ok(())
@@ -342,12 +429,105 @@ fn cut(lo: f32, hi: f32, t: f32) -> f32 {
     }
 }
 
-fn grow(cols: &[f32], y: &[f32], n: usize, d: usize, cfg: &ForestConfig, rng: &mut Rng) -> Tree {
-    let mut idx: Vec<u32> = if cfg.bootstrap {
+/// `(min, max)` of a contiguous slice (eight accumulators, so the loop vectorises).
+#[inline]
+fn min_max(v: &[f32]) -> (f32, f32) {
+    let mut lo = [f32::INFINITY; 8];
+    let mut hi = [f32::NEG_INFINITY; 8];
+    let mut it = v.chunks_exact(8);
+    for c in &mut it {
+        for j in 0..8 {
+            lo[j] = lo[j].min(c[j]);
+            hi[j] = hi[j].max(c[j]);
+        }
+    }
+    let (mut a, mut b) = (f32::INFINITY, f32::NEG_INFINITY);
+    for j in 0..8 {
+        a = a.min(lo[j]);
+        b = b.max(hi[j]);
+    }
+    for &x in it.remainder() {
+        a = a.min(x);
+        b = b.max(x);
+    }
+    (a, b)
+}
+
+/// Nodes of at most this many rows take the plain loops ([`min_max_small`], [`left_sum_small`]):
+/// most nodes of a fully grown tree are this small, and the blocked loops' set-up costs more
+/// than their rows.
+const SMALL: usize = 16;
+
+#[inline]
+fn min_max_small(v: &[f32]) -> (f32, f32) {
+    let (mut a, mut b) = (v[0], v[0]);
+    for &x in &v[1..] {
+        a = a.min(x);
+        b = b.max(x);
+    }
+    (a, b)
+}
+
+#[inline]
+fn left_sum_small(x: &[f32], y: &[f32], t: f32) -> (f64, usize) {
+    let (mut s, mut c) = (0.0f32, 0usize);
+    for (&xv, &yv) in x.iter().zip(y) {
+        let l = xv < t;
+        s += if l { yv } else { 0.0 };
+        c += usize::from(l);
+    }
+    (s as f64, c)
+}
+
+/// The sum of `y` and the count of rows where `x < t`, over contiguous slices. Blocks of 256
+/// rows are summed in eight `f32` lanes (so the loop vectorises) and each block's sum is added
+/// in `f64`: the relative error stays at `f32`'s over 256 terms, not over the whole node.
+#[inline]
+fn left_sum(x: &[f32], y: &[f32], t: f32) -> (f64, usize) {
+    let (mut total, mut count) = (0.0f64, 0usize);
+    for (xb, yb) in x.chunks(256).zip(y.chunks(256)) {
+        let (mut s, mut c) = ([0.0f32; 8], [0u32; 8]);
+        let mut xi = xb.chunks_exact(8);
+        let mut yi = yb.chunks_exact(8);
+        for (xc, yc) in (&mut xi).zip(&mut yi) {
+            for j in 0..8 {
+                let l = xc[j] < t;
+                s[j] += if l { yc[j] } else { 0.0 };
+                c[j] += u32::from(l);
+            }
+        }
+        for (&xv, &yv) in xi.remainder().iter().zip(yi.remainder()) {
+            if xv < t {
+                s[0] += yv;
+                c[0] += 1;
+            }
+        }
+        total += s.iter().map(|&v| v as f64).sum::<f64>();
+        count += c.iter().sum::<u32>() as usize;
+    }
+    (total, count)
+}
+
+/// Grows one tree. The tree's own copy of the data (column-major, `d` columns and `y`) is
+/// partitioned in place as nodes split, so every node's rows are one contiguous range of each
+/// column and every pass over them is a sequential scan.
+fn grow(x: &[f32], y: &[f32], n: usize, d: usize, cfg: &ForestConfig, rng: &mut Rng) -> Tree {
+    // The sample: every row (extra-trees) or a bootstrap draw (forests).
+    let rows: Vec<u32> = if cfg.bootstrap {
         (0..n).map(|_| rng.random_range(0..n as u32)).collect()
     } else {
         (0..n as u32).collect()
     };
+    let mut cols = vec![0.0f32; n * d];
+    let mut ys = vec![0.0f32; n];
+    for (i, &r) in rows.iter().enumerate() {
+        let row = &x[r as usize * d..(r as usize + 1) * d];
+        for (f, &v) in row.iter().enumerate() {
+            cols[f * n + i] = v;
+        }
+        ys[i] = y[r as usize];
+    }
+    drop(rows);
     let cap = 2 * n / cfg.min_samples_split.max(1) + 1;
     let mut t = Tree {
         feature: Vec::with_capacity(cap),
@@ -355,42 +535,33 @@ fn grow(cols: &[f32], y: &[f32], n: usize, d: usize, cfg: &ForestConfig, rng: &m
         left: Vec::with_capacity(cap),
         value: Vec::with_capacity(cap),
     };
-    t.feature.push(LEAF);
-    t.threshold.push(0.0);
-    t.left.push(0);
-    t.value.push(0.0);
-    let mut stack: Vec<(usize, usize, usize)> = vec![(0, 0, idx.len())];
+    t.push_leaf();
+    let mut stack: Vec<(usize, usize, usize)> = vec![(0, 0, n)];
     let mut lo = vec![0.0f32; d];
     let mut hi = vec![0.0f32; d];
     let mut cands: Vec<usize> = Vec::with_capacity(d);
     let mut pairs: Vec<(f32, f32)> = Vec::new();
     let k_max = cfg.max_features.unwrap_or(d).min(d);
     while let Some((node, s, e)) = stack.pop() {
-        let rows = &idx[s..e];
-        let m = rows.len();
-        let (mut sum, mut ylo, mut yhi) = (0.0f64, f32::INFINITY, f32::NEG_INFINITY);
-        for &r in rows {
-            let v = y[r as usize];
+        let m = e - s;
+        let yn = &ys[s..e];
+        let mut sum = 0.0f64;
+        for &v in yn {
             sum += v as f64;
-            ylo = ylo.min(v);
-            yhi = yhi.max(v);
         }
         t.value[node] = (sum / m as f64) as f32;
-        if m < cfg.min_samples_split || ylo == yhi {
+        if m < cfg.min_samples_split {
+            continue;
+        }
+        let (ylo, yhi) = if m <= SMALL { min_max_small(yn) } else { min_max(yn) };
+        if ylo == yhi {
             continue;
         }
         cands.clear();
         for f in 0..d {
-            let c = &cols[f * n..(f + 1) * n];
-            let (mut a, mut b) = (f32::INFINITY, f32::NEG_INFINITY);
-            for &r in rows {
-                let v = c[r as usize];
-                a = a.min(v);
-                b = b.max(v);
-            }
-            lo[f] = a;
-            hi[f] = b;
-            if a < b {
+            let c = &cols[f * n + s..f * n + e];
+            (lo[f], hi[f]) = if m <= SMALL { min_max_small(c) } else { min_max(c) };
+            if lo[f] < hi[f] {
                 cands.push(f);
             }
         }
@@ -405,18 +576,13 @@ fn grow(cols: &[f32], y: &[f32], n: usize, d: usize, cfg: &ForestConfig, rng: &m
         }
         let (mut best_score, mut best_f, mut best_t) = (f64::NEG_INFINITY, usize::MAX, 0.0f32);
         for &f in &cands[..k] {
-            let c = &cols[f * n..(f + 1) * n];
+            let c = &cols[f * n + s..f * n + e];
             match cfg.splitter {
                 Splitter::Random => {
+                    // Geurts et al. 2006, Alg. "Pick a random split": t uniform in ]min, max[.
                     let u: f32 = rng.random();
                     let th = cut(lo[f], hi[f], lo[f] + u * (hi[f] - lo[f]));
-                    let (mut sl, mut nl) = (0.0f64, 0usize);
-                    for &r in rows {
-                        if c[r as usize] < th {
-                            sl += y[r as usize] as f64;
-                            nl += 1;
-                        }
-                    }
+                    let (sl, nl) = if m <= SMALL { left_sum_small(c, yn, th) } else { left_sum(c, yn, th) };
                     let (sr, nr) = (sum - sl, m - nl);
                     let score = sl * sl / nl as f64 + sr * sr / nr as f64;
                     if score > best_score {
@@ -425,7 +591,7 @@ fn grow(cols: &[f32], y: &[f32], n: usize, d: usize, cfg: &ForestConfig, rng: &m
                 }
                 Splitter::Best => {
                     pairs.clear();
-                    pairs.extend(rows.iter().map(|&r| (c[r as usize], y[r as usize])));
+                    pairs.extend(c.iter().copied().zip(yn.iter().copied()));
                     pairs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
                     let mut sl = 0.0f64;
                     for i in 0..m - 1 {
@@ -443,28 +609,27 @@ fn grow(cols: &[f32], y: &[f32], n: usize, d: usize, cfg: &ForestConfig, rng: &m
                 }
             }
         }
-        // Partition rows: x_f < t to the front.
-        let c = &cols[best_f * n..(best_f + 1) * n];
-        let rows = &mut idx[s..e];
-        let mut mid = 0;
-        for i in 0..m {
-            if c[rows[i] as usize] < best_t {
-                rows.swap(i, mid);
-                mid += 1;
+        // Partition the node's rows, x_f < t to the front, moving every column and y together.
+        // Lomuto's scheme without a branch: rows in [mid, i) all go right, so swapping row i
+        // with row mid is harmless when row i goes right too, and the swap is unconditional
+        // (the 50/50 branch it replaces mispredicted on every other row).
+        let mut mid = s;
+        for i in s..e {
+            let go_left = cols[best_f * n + i] < best_t;
+            for f in 0..d {
+                cols.swap(f * n + i, f * n + mid);
             }
+            ys.swap(i, mid);
+            mid += usize::from(go_left);
         }
         let child = t.feature.len();
         t.feature[node] = best_f as u32;
         t.threshold[node] = best_t;
         t.left[node] = child as u32;
-        for _ in 0..2 {
-            t.feature.push(LEAF);
-            t.threshold.push(0.0);
-            t.left.push(0);
-            t.value.push(0.0);
-        }
-        stack.push((child + 1, s + mid, e));
-        stack.push((child, s, s + mid));
+        t.push_leaf();
+        t.push_leaf();
+        stack.push((child + 1, mid, e));
+        stack.push((child, s, mid));
     }
     t
 }
@@ -520,6 +685,27 @@ mod tests {
             assert_eq!(f.predict_one(&[0.5, 0.5]), 5.0, "{cfg:?}");
             assert_eq!(f.predict_one(&[0.85, 0.5]), -2.0, "{cfg:?}");
         }
+    }
+
+    #[test]
+    fn batched_prediction_is_bit_identical_to_one_row_at_a_time() {
+        // predict_rows walks trees over blocks of rows, eight rows in lockstep; the sums must be
+        // the same floats in the same order as predict_one's. 2,000 + 13 rows: full blocks, lane
+        // groups and a remainder that is not a multiple of the lanes.
+        let (x, y) = grid(3000);
+        let mut f = Forest::new(ForestConfig { n_trees: 9, ..ForestConfig::extra_trees() });
+        f.fit_rows(&x, 3000, &y, &mut crate::rng::split(5, "t")).unwrap();
+        let n = BLOCK + 13;
+        let q: Vec<f32> = (0..2 * n).map(|i| ((i * 7717) % 1009) as f32 / 1009.0 - 0.1).collect();
+        let mut out = vec![0.0; n];
+        f.predict_rows(&q, n, &mut out).unwrap();
+        for (i, o) in out.iter().enumerate() {
+            assert_eq!(o.to_bits(), f.predict_one(&q[2 * i..2 * i + 2]).to_bits(), "row {i}");
+        }
+        // The saved form marks leaves LEAF and reads back to the same packed nodes.
+        let a = f.to_arrays();
+        assert!(a.feature.iter().any(|&v| v == LEAF));
+        assert_eq!(Forest::from_arrays(f.config().clone(), a).unwrap(), f);
     }
 
     #[test]
