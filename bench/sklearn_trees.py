@@ -23,9 +23,15 @@ Settings, matched to mimic's ``ForestConfig::extra_trees`` (Ernst et al. 2005's 
 Prediction is one FQI iteration's ``max_a Q(s', a)`` over the whole batch: ``predict`` on the
 2 x rows stacked rows, then the max over the action axis.
 
+Where ``bench/rust-peers`` is built, it also times the Rust crates issue 15 names on the same files
+(one thread): smartcore 0.7's ``ExtraTreesRegressor`` and kiddo 5's k-d tree (5 nearest
+neighbours of every next state, one tree per action), beside mimic's own k-d tree.
+
 Run (the mimic example must be built first):
     cargo build --release --workspace --examples
-    ~/.cache/sb3venv/bin/python bench/sklearn_trees.py [--rows 50000] [--repeats 3] [--threads 1,2]
+    cargo build --release --manifest-path bench/rust-peers/Cargo.toml      # optional: smartcore, kiddo
+    python3 -m venv ~/.cache/skvenv && ~/.cache/skvenv/bin/pip install scikit-learn numpy
+    ~/.cache/skvenv/bin/python bench/sklearn_trees.py [--rows 50000] [--repeats 3] [--threads 1,2]
 """
 
 import argparse
@@ -53,6 +59,20 @@ def run_mimic(exe, data, threads, repeats, trees):
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
     out = subprocess.run([exe, "--time", data, "--repeats", str(repeats), "--trees", str(trees)],
                          check=True, capture_output=True, text=True, env=env).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def peers_path():
+    """bench/rust-peers (smartcore + kiddo), built with its own manifest; None if not built."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    target = os.environ.get("MIMIC_PEERS_TARGET", os.path.join(root, "bench", "rust-peers", "target"))
+    exe = os.path.join(target, "release", "rust-peers")
+    return exe if os.path.exists(exe) else None
+
+
+def run_peers(exe, data, repeats, trees):
+    out = subprocess.run([exe, data, "--repeats", str(repeats), "--trees", str(trees)],
+                         check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
 
@@ -124,6 +144,25 @@ def main():
               f"max_a Q {pr:.2f}x wall, {pc:.2f}x CPU (goal >= 10x)  [load {os.getloadavg()[0]:.1f}]", flush=True)
         results.append(dict(threads=threads, mimic=m, sklearn=s, fit_ratio=fr, predict_ratio=pr,
                             fit_cpu_ratio=fc, predict_cpu_ratio=pc))
+    # The Rust crates issue 15 names, one thread, against mimic's one-thread numbers above.
+    peers = peers_path()
+    if peers is None:
+        print("bench/rust-peers not built (cargo build --release --manifest-path bench/rust-peers/Cargo.toml): "
+              "smartcore and kiddo skipped")
+    else:
+        r = run_peers(peers, data, a.repeats, a.trees)
+        m1 = next((x["mimic"] for x in results if x["threads"] == 1), None) or run_mimic(exe, data, 1, a.repeats, a.trees)
+        print(f"{'smartcore':<8} {1:>7} {r['smartcore_fit_s']:>8.3f} {r['smartcore_fit_cpu_s']:>10.3f} "
+              f"{r['smartcore_predict_s']:>10.4f} {r['smartcore_predict_cpu_s']:>14.4f} {'':>10} "
+              f"{r['smartcore_mean_max_q']:>13.4f}")
+        ratio = lambda a_, b_: a_ / b_ if b_ > 0 else float("nan")
+        print(f"         ratio smartcore / mimic (1 thread, CPU): fit {ratio(r['smartcore_fit_cpu_s'], m1['fit_cpu_s']):.2f}x, "
+              f"max_a Q {ratio(r['smartcore_predict_cpu_s'], m1['predict_cpu_s']):.2f}x")
+        print(f"k-d tree, per action over (p, s), 5 nearest of each next state (1 thread, CPU s): "
+              f"kiddo build {r['kiddo_build_cpu_s']:.3f} query {r['kiddo_query_cpu_s']:.3f}; "
+              f"mimic build {m1['kd_build_cpu_s']:.3f} query {m1['kd_query_cpu_s']:.3f} "
+              f"(wall: kiddo {r['kiddo_build_s']:.3f} + {r['kiddo_query_s']:.3f}, mimic {m1['kd_build_s']:.3f} + {m1['kd_query_s']:.3f})")
+        results.append(dict(peers=r))
     print(f"load {os.getloadavg()[0]:.1f} at end")
     print(json.dumps(results))
 

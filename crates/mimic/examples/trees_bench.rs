@@ -24,6 +24,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use mimic::approx::regressor::BatchRegressor;
+use mimic::approx::knn::KdTree;
 use mimic::approx::trees::{Forest, ForestConfig};
 use mimic::envs::car_on_hill::GAMMA;
 use mimic::experiments::car_on_hill::random_batch;
@@ -174,13 +175,46 @@ fn time(dir: &Path, repeats: usize, trees: usize, seed: u64) -> Result<(), Strin
     }
     let predict_cpu = (cpu_seconds() - c1) / (5 * repeats.max(1)) as f64;
     let mean_max_q = m.iter().map(|&v| v as f64).sum::<f64>() / m.len() as f64;
+
+    // The k-d tree of k-NN FQI, as bench/rust-peers times kiddo's: one tree per action over the
+    // batch's states (p, s), then the 5 nearest of every next state in each action's tree.
+    let mut pts = [Vec::new(), Vec::new()];
+    for r in x.chunks_exact(3) {
+        pts[r[2] as usize].extend([r[0], r[1]]);
+    }
+    let (mut builds, mut queries) = (Vec::new(), Vec::new());
+    let c2 = cpu_seconds();
+    let mut kd = Vec::new();
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        kd = pts.iter().map(|p| KdTree::build(p, p.len() / 2, 2)).collect();
+        builds.push(t.elapsed().as_secs_f64());
+    }
+    let build_cpu = (cpu_seconds() - c2) / repeats.max(1) as f64;
+    let c3 = cpu_seconds();
+    let mut best = [(0.0f32, 0u32); 5];
+    let mut found = 0usize;
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        found = 0;
+        for tree in &kd {
+            for s in next.chunks_exact(6) {
+                tree.nearest(&s[..2], &mut best);
+                found += best.iter().filter(|b| b.1 != u32::MAX).count();
+            }
+        }
+        queries.push(t.elapsed().as_secs_f64());
+    }
+    let query_cpu = (cpu_seconds() - c3) / repeats.max(1) as f64;
     println!(
-        "{{\"fit_s\": {}, \"predict_s\": {}, \"fit_cpu_s\": {fit_cpu}, \"predict_cpu_s\": {predict_cpu}, \"nodes\": {}, \"mean_max_q\": {}, \"threads\": {}, \"rows\": {rows}, \"trees\": {trees}}}",
+        "{{\"fit_s\": {}, \"predict_s\": {}, \"fit_cpu_s\": {fit_cpu}, \"predict_cpu_s\": {predict_cpu}, \"nodes\": {}, \"mean_max_q\": {}, \"threads\": {}, \"rows\": {rows}, \"trees\": {trees}, \"kd_build_s\": {}, \"kd_build_cpu_s\": {build_cpu}, \"kd_query_s\": {}, \"kd_query_cpu_s\": {query_cpu}, \"kd_neighbours\": {found}}}",
         median(fits),
         median(preds),
         forest.n_nodes(),
         mean_max_q,
-        rayon::current_num_threads()
+        rayon::current_num_threads(),
+        median(builds),
+        median(queries)
     );
     Ok(())
 }

@@ -472,9 +472,9 @@ fn min_max_small(v: &[f32]) -> (f32, f32) {
 fn left_sum_small(x: &[f32], y: &[f32], t: f32) -> (f64, usize) {
     let (mut s, mut c) = (0.0f32, 0usize);
     for (&xv, &yv) in x.iter().zip(y) {
-        let l = xv < t;
-        s += if l { yv } else { 0.0 };
-        c += usize::from(l);
+        let mask = u32::from(xv < t).wrapping_neg();
+        s += f32::from_bits(yv.to_bits() & mask);
+        c += (mask & 1) as usize;
     }
     (s as f64, c)
 }
@@ -491,9 +491,11 @@ fn left_sum(x: &[f32], y: &[f32], t: f32) -> (f64, usize) {
         let mut yi = yb.chunks_exact(8);
         for (xc, yc) in (&mut xi).zip(&mut yi) {
             for j in 0..8 {
-                let l = xc[j] < t;
-                s[j] += if l { yc[j] } else { 0.0 };
-                c[j] += u32::from(l);
+                // A mask, not a branch: all ones where x < t (the compiler keeps `if` a branch,
+                // which mispredicts on half the rows, and does not vectorise it).
+                let mask = u32::from(xc[j] < t).wrapping_neg();
+                s[j] += f32::from_bits(yc[j].to_bits() & mask);
+                c[j] += mask & 1;
             }
         }
         for (&xv, &yv) in xi.remainder().iter().zip(yi.remainder()) {
