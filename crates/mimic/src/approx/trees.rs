@@ -298,7 +298,8 @@ impl Forest {
 
     /// Adds tree `root`'s prediction for each row of `xs` (`d` wide) to `acc`. [`LANES`] walks
     /// are in flight at once; a lane that reaches its leaf adds its value and starts the next
-    /// row at once, so no lane waits for a deeper one.
+    /// row at once, so no lane waits for a deeper one. (`walk` from an inner node finishes a
+    /// walk begun here: a walk's result does not depend on where it is resumed.)
     fn add_tree(&self, root: u32, xs: &[f32], d: usize, acc: &mut [f32]) {
         let nodes = &self.nodes[..];
         let n = acc.len();
@@ -311,29 +312,28 @@ impl Forest {
         let mut row: [usize; LANES] = std::array::from_fn(|l| l);
         let mut cur = [root; LANES];
         let mut next_row = LANES;
-        let mut live = LANES;
-        while live > 0 {
+        // Every lane is live until the rows run out, so the hot loop checks no lane state.
+        let done = 'walk: loop {
             for l in 0..LANES {
-                let r = row[l];
-                if r == usize::MAX {
-                    continue;
-                }
                 let nd = nodes[cur[l] as usize];
-                let nx = nd.left + u32::from(xs[r * d + nd.feature as usize] >= nd.threshold);
+                let nx = nd.left + u32::from(xs[row[l] * d + nd.feature as usize] >= nd.threshold);
                 if nx == cur[l] {
-                    acc[r] += nd.value;
-                    if next_row < n {
-                        row[l] = next_row;
-                        next_row += 1;
-                        cur[l] = root;
-                    } else {
-                        row[l] = usize::MAX;
-                        live -= 1;
+                    acc[row[l]] += nd.value;
+                    if next_row == n {
+                        break 'walk l;
                     }
+                    row[l] = next_row;
+                    next_row += 1;
+                    cur[l] = root;
                 } else {
                     cur[l] = nx;
                 }
             }
+        };
+        // The other lanes finish their rows from where they stand.
+        for l in (0..LANES).filter(|&l| l != done) {
+            let r = row[l];
+            acc[r] += self.walk(cur[l], &xs[r * d..(r + 1) * d]);
         }
     }
 }
