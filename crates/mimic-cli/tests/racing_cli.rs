@@ -65,6 +65,9 @@ fn env_kwargs_are_recorded_and_rebuilt_by_eval() {
         d,
         "--json",
     ]);
+    // The dataset records them too (its env spec's kwargs, Minari's layout).
+    let v = ok_json(&["inspect", d, "--json"]);
+    assert_eq!(v["env_kwargs"].as_str(), Some("beams=8,max_steps=20"), "{v}");
     let run = dir.path().join("bc");
     let r = run.to_str().unwrap();
     ok_json(&[

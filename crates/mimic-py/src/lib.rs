@@ -138,6 +138,12 @@ fn action_to_py(py: Python<'_>, a: &Action) -> PyResult<Py<PyAny>> {
     })
 }
 
+/// `mimic::envs::make_with(id, kwargs)` with `kwargs` parsed as `--env-kwargs` parses them.
+fn make_with_kwargs(id: &str, kwargs: &str) -> PyResult<Box<dyn Simulator>> {
+    let kw: mimic::envs::EnvKwargs = kwargs.parse().map_err(err)?;
+    mimic::envs::make_with(id, &kw).map_err(err)
+}
+
 /// One mimic environment (`mimic.envs.make(id)`, with its time limit), as `_core.Env`.
 #[pyclass(name = "Env", module = "mimic._core")]
 pub struct PyEnv {
@@ -148,10 +154,13 @@ pub struct PyEnv {
 
 #[pymethods]
 impl PyEnv {
-    /// Make a registered environment by id (`mimic.env_ids()` lists them).
+    /// Make a registered environment by id (`mimic.env_ids()` lists them), with `kwargs` as
+    /// `--env-kwargs` takes them (`key=value,...`, e.g. `track=circuit,obs=camera` for
+    /// Racing-v0; an env that takes none refuses any).
     #[new]
-    fn new(id: &str) -> PyResult<Self> {
-        let env = mimic::envs::make(id).map_err(err)?;
+    #[pyo3(signature = (id, kwargs=""))]
+    fn new(id: &str, kwargs: &str) -> PyResult<Self> {
+        let env = make_with_kwargs(id, kwargs)?;
         let spec = env.spec().clone();
         let dim = spec.observation_space.flat_dim();
         Ok(Self { env: Mutex::new(env), spec, obs: Mutex::new(vec![0.0; dim]) })
@@ -307,13 +316,19 @@ impl PyVecEnv {
     /// resets an ended copy within the step that ends it (its final observation goes to
     /// `final_obs()`), as Gymnasium's `AutoresetMode.SAME_STEP` and Stable-Baselines3 do.
     #[new]
-    #[pyo3(signature = (id, num_envs, parallel=false, same_step=false))]
-    fn new(py: Python<'_>, id: &str, num_envs: usize, parallel: bool, same_step: bool) -> PyResult<Self> {
+    #[pyo3(signature = (id, num_envs, parallel=false, same_step=false, kwargs=""))]
+    fn new(
+        py: Python<'_>,
+        id: &str,
+        num_envs: usize,
+        parallel: bool,
+        same_step: bool,
+        kwargs: &str,
+    ) -> PyResult<Self> {
         if num_envs == 0 {
             return Err(msg("num_envs must be at least 1"));
         }
-        let envs =
-            (0..num_envs).map(|_| mimic::envs::make(id)).collect::<Result<Vec<_>, _>>().map_err(err)?;
+        let envs = (0..num_envs).map(|_| make_with_kwargs(id, kwargs)).collect::<PyResult<Vec<_>>>()?;
         let mut venv = VecEnv::new(envs).map_err(err)?;
         venv.set_parallel(parallel);
         let spec = venv.spec().clone();
@@ -599,7 +614,8 @@ fn trajectory_from(
 /// Write episodes (dicts as `read_dataset` returns them) as a Minari-layout dataset for env
 /// `env_id`; `path` ending in `.parquet` is one file, else a dataset folder.
 #[pyfunction]
-#[pyo3(signature = (path, env_id, episodes, dataset_id="mimic/python-v0", algorithm_name=None, overwrite=false))]
+#[pyo3(signature = (path, env_id, episodes, dataset_id="mimic/python-v0", algorithm_name=None, overwrite=false, kwargs=""))]
+#[allow(clippy::too_many_arguments)]
 fn write_dataset(
     py: Python<'_>,
     path: PathBuf,
@@ -608,9 +624,10 @@ fn write_dataset(
     dataset_id: &str,
     algorithm_name: Option<String>,
     overwrite: bool,
+    kwargs: &str,
 ) -> PyResult<usize> {
-    let env = mimic::envs::make(env_id).map_err(err)?;
-    let mut meta = DatasetMeta::new(dataset_id, env.spec());
+    let env = make_with_kwargs(env_id, kwargs)?;
+    let mut meta = DatasetMeta::new(dataset_id, env.spec()).with_env_kwargs(kwargs).map_err(err)?;
     if let Some(a) = algorithm_name {
         meta = meta.with_algorithm(a);
     }
@@ -627,7 +644,8 @@ fn write_dataset(
 /// Expert demonstrations: `episodes` episodes of `expert` acting alone on `env_id`, episode k
 /// reset with seed `seed + k`; written to `out` if given; returned as `read_dataset` returns them.
 #[pyfunction]
-#[pyo3(signature = (env_id, expert, episodes, seed=0, out=None, overwrite=false))]
+#[pyo3(signature = (env_id, expert, episodes, seed=0, out=None, overwrite=false, kwargs=""))]
+#[allow(clippy::too_many_arguments)]
 fn collect<'py>(
     py: Python<'py>,
     env_id: &str,
@@ -636,13 +654,22 @@ fn collect<'py>(
     seed: u64,
     out: Option<PathBuf>,
     overwrite: bool,
+    kwargs: &str,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mut env = mimic::envs::make(env_id).map_err(err)?;
+    let mut env = make_with_kwargs(env_id, kwargs)?;
     let mut ex = build_expert(py, expert, &*env)?;
     let mut rng = mimic::rng::split(seed, "collect/expert");
     let id = format!("{}/expert-v0", env_id.to_lowercase().split('-').next().unwrap_or("env"));
     let ds = mimic::algos::dagger::collect_dataset(&mut *env, &mut ex, &id, episodes, seed, &mut rng)
         .map_err(err)?;
+    // The env's kwargs go into the dataset's env spec (Minari's recover_environment makes the
+    // same env).
+    let ds = if kwargs.is_empty() {
+        ds
+    } else {
+        let meta = ds.meta().clone().with_env_kwargs(kwargs).map_err(err)?;
+        Dataset::new(meta, ds.trajectories().to_vec()).map_err(err)?
+    };
     if let Some(p) = &out {
         mimic::data::write_dataset(p, &ds, overwrite).map_err(err)?;
     }

@@ -72,8 +72,10 @@ def test_render_ansi_and_state():
 def test_errors_are_mimic_errors_with_the_librarys_message():
     with pytest.raises(mimic.MimicError, match="unknown environment id 'Nope-v0'.*CartPole-v1"):
         mimic.make("Nope-v0")
-    with pytest.raises(mimic.MimicError, match="unknown keyword arguments"):
+    with pytest.raises(mimic.MimicError, match="CartPole-v1 takes no kwargs.*Racing-v0"):
         mimic.make("CartPole-v1", gravity=3.0)
+    with pytest.raises(mimic.MimicError, match="unknown kwarg 'wheels'.*beams"):
+        mimic.make("Racing-v0", wheels=3)
     env = mimic.make("CartPole-v1")
     with pytest.raises(mimic.MimicError, match="reset"):
         env.step(0)
@@ -150,3 +152,17 @@ def test_same_step_autoreset_matches_gymnasium_sync_vector_env(env_id):
     assert ended > 20
     with pytest.raises(mimic.MimicError, match="autoreset_mode"):
         mimic.make_vec(env_id, 2, autoreset_mode=AutoresetMode.DISABLED)
+
+
+def test_kwargs_reach_the_rust_env_as_env_kwargs_does():
+    # Racing-v0 takes kwargs (`--env-kwargs beams=8,max_steps=20` on the command line): 8 lidar
+    # beams instead of 32 shrink the observation by 24, and the time limit follows max_steps.
+    default = mimic.make("Racing-v0")
+    small = mimic.make("Racing-v0", beams=8, max_steps=20)
+    assert small.env_kwargs == "beams=8,max_steps=20"
+    assert default.observation_space.shape[0] - small.observation_space.shape[0] == 24
+    assert small.max_episode_steps == 20
+    venv = mimic.make_vec("Racing-v0", 2, beams=8)
+    assert venv.single_observation_space.shape == (small.observation_space.shape[0],)
+    with pytest.raises(mimic.MimicError, match="may not contain"):
+        mimic.make("Racing-v0", track="a,b")

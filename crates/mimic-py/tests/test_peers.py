@@ -184,3 +184,18 @@ def test_minari_recovers_a_mimic_only_env_through_the_package(tmp_path):
     assert isinstance(env.unwrapped, mimic.MimicEnv) and env.unwrapped.mimic_id == "GridWorld-v0"
     for ep in mimic.read_dataset(str(out))["episodes"]:
         _replays_in(env, ep)
+
+
+def test_minari_recovers_a_mimic_env_with_its_kwargs(tmp_path):
+    # A dataset of an env made with kwargs records them in its env spec; recover_environment()
+    # makes the same env (8 lidar beams, a 20-step limit), not the default one.
+    minari = _need("minari")
+    out = tmp_path / "racing-demo"
+    steer_ahead = lambda obs, state=None: [0.0, 0.3]
+    mimic.collect("Racing-v0", steer_ahead, episodes=1, seed=0, out=str(out),
+                  env_kwargs={"beams": 8, "max_steps": 20})
+    assert mimic.read_dataset(str(out))["metadata"]["env_kwargs"] == "beams=8,max_steps=20"
+    env = minari.MinariDataset(str(out / "data")).recover_environment()
+    assert isinstance(env.unwrapped, mimic.MimicEnv) and env.unwrapped.env_kwargs == "beams=8,max_steps=20"
+    assert env.observation_space.shape == mimic.make("Racing-v0", beams=8).observation_space.shape
+    assert env.spec.max_episode_steps == 20

@@ -713,6 +713,22 @@ fn env_spec_carries_the_entry_point_that_minari_makes() {
     // And mimic still reads its own files back.
     let d = tmp.path().join("cartpole");
     assert_eq!(read_dataset(&d).unwrap().meta().env_id, "CartPole-v1");
+    // An env made with kwargs (`--env-kwargs`) records them in the spec's kwargs, as strings
+    // beside `id`, and reads them back sorted by key, in a folder and in a single file alike.
+    let racing = mimic::envs::make_with("Racing-v0", &"track=circuit,beams=8".parse().unwrap()).unwrap();
+    let meta = DatasetMeta::new("test/racing-v0", racing.spec()).with_env_kwargs("track=circuit,beams=8").unwrap();
+    let ds = Dataset::new(meta, vec![]).unwrap();
+    let s = spec_of(&ds, "racing");
+    assert_eq!(
+        (s["entry_point"].as_str(), s["kwargs"].clone()),
+        (Some("mimic:MimicEnv"), serde_json::json!({"id": "Racing-v0", "beams": "8", "track": "circuit"}))
+    );
+    assert_eq!(read_dataset(&tmp.path().join("racing")).unwrap().meta().env_kwargs, "beams=8,track=circuit");
+    let file = tmp.path().join("racing.parquet");
+    write_dataset(&file, &ds, false).unwrap();
+    assert_eq!(read_dataset(&file).unwrap().meta(), ds.meta());
+    // Datasets without kwargs keep the metadata they had.
+    assert_eq!(read_dataset(&d).unwrap().meta().env_kwargs, "");
 }
 
 /// The Minari layout, checked from Rust: file names, metadata keys, padding rows.

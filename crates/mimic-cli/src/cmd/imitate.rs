@@ -101,7 +101,9 @@ pub fn collect(args: CollectArgs) -> Result<()> {
     // Episodes are kept one by one: if one fails (a refused step, a bad label, a number outside the
     // space, a person who quits), the episodes before it are still written, and the error names
     // the episode and step.
-    let meta = mimic::data::DatasetMeta::new(id, env.spec()).with_algorithm(name.clone());
+    let meta = mimic::data::DatasetMeta::new(id, env.spec())
+        .with_algorithm(name.clone())
+        .with_env_kwargs(&args.env_kwargs)?;
     let cap = mimic::eval::episode_step_cap(env.spec(), env.tabular());
     let collected = {
         let expert: &mut dyn Expert = match (&mut human, &mut boxed) {

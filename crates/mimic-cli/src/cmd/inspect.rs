@@ -20,6 +20,8 @@ struct Report {
     file: String,
     dataset_id: String,
     env_id: String,
+    /// The kwargs the env was made with (`key=value,...`; empty for none).
+    env_kwargs: String,
     algorithm: Option<String>,
     observation_space: String,
     action_space: String,
@@ -56,6 +58,7 @@ pub fn run(args: Args) -> Result<()> {
         file: args.file.display().to_string(),
         dataset_id: meta.dataset_id.clone(),
         env_id: meta.env_id.clone(),
+        env_kwargs: meta.env_kwargs.clone(),
         algorithm: meta.algorithm_name.clone(),
         observation_space: meta.observation_space.to_string(),
         action_space: meta.action_space.to_string(),
@@ -76,7 +79,11 @@ pub fn run(args: Args) -> Result<()> {
     }
     println!("{}", r.file);
     println!("  dataset      {}", r.dataset_id);
-    println!("  env          {}", r.env_id);
+    if r.env_kwargs.is_empty() {
+        println!("  env          {}", r.env_id);
+    } else {
+        println!("  env          {} ({})", r.env_id, r.env_kwargs);
+    }
     if let Some(a) = &r.algorithm {
         println!("  collected by {a}");
     }

@@ -208,7 +208,8 @@ pub fn run(args: Args) -> Result<()> {
     if let Some(out) = &args.out {
         let kind = policy_name.split(':').next().unwrap_or("policy");
         let meta = mimic::data::DatasetMeta::new(format!("mimic/{}/{kind}-v0", spec.id), &spec)
-            .with_algorithm(&policy_name);
+            .with_algorithm(&policy_name)
+            .with_env_kwargs(&args.env_kwargs)?;
         let dataset = mimic::data::Dataset::new(meta, trajectories)?;
         mimic::data::write_dataset(out, &dataset, args.force)?;
         written = Some(out.display().to_string());

@@ -16,7 +16,7 @@ Errors from the Rust library are raised as :class:`MimicError` with the library'
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Any, Optional, Tuple
 
 import gymnasium
 import numpy as np
@@ -55,13 +55,19 @@ def _space(d: dict) -> spaces.Space:
     return spaces.Box(low=d["low"].reshape(d["shape"]), high=d["high"].reshape(d["shape"]), dtype=np.float32)
 
 
-def _check_kwargs(id: str, kwargs: dict) -> Optional[str]:
+def _check_kwargs(id: str, kwargs: dict) -> Tuple[Optional[str], str]:
+    """``render_mode`` and the env's own kwargs as the ``key=value,...`` string that mimic's
+    ``--env-kwargs`` takes (the Rust env checks the keys and values and names the valid ones)."""
     render_mode = kwargs.pop("render_mode", None)
     if render_mode not in (None, "ansi"):
         raise MimicError(f"{id}: render_mode {render_mode!r} is not supported: mimic renders text frames (render_mode='ansi')")
-    if kwargs:
-        raise MimicError(f"{id}: unknown keyword arguments {sorted(kwargs)}; mimic's built-in envs take only render_mode='ansi'")
-    return render_mode
+    pairs = []
+    for k, v in sorted(kwargs.items()):
+        v = str(v).lower() if isinstance(v, bool) else str(v)
+        if any(c in str(k) + v for c in ",="):
+            raise MimicError(f"{id}: keyword argument {k}={v!r}: names and values may not contain ',' or '='")
+        pairs.append(f"{k}={v}")
+    return render_mode, ",".join(pairs)
 
 
 class MimicEnv(gymnasium.Env):
@@ -75,8 +81,8 @@ class MimicEnv(gymnasium.Env):
 
     def __init__(self, id: str, render_mode: Optional[str] = None, **kwargs: Any):
         kwargs = dict(kwargs, render_mode=render_mode)
-        self.render_mode = _check_kwargs(id, kwargs)
-        self._env = _core.Env(id)
+        self.render_mode, self.env_kwargs = _check_kwargs(id, kwargs)
+        self._env = _core.Env(id, self.env_kwargs)
         spec = self._env.spec()
         self.mimic_id = id
         self.observation_space = _space(spec["observation_space"])
@@ -138,7 +144,7 @@ class MimicVectorEnv(VectorEnv):
     def __init__(self, id: str, num_envs: int, copy: bool = True, parallel: bool = False, render_mode=None,
                  autoreset_mode=AutoresetMode.NEXT_STEP, **kwargs):
         kwargs = dict(kwargs, render_mode=render_mode)
-        self.render_mode = _check_kwargs(id, kwargs)
+        self.render_mode, self.env_kwargs = _check_kwargs(id, kwargs)
         mode = autoreset_mode
         if isinstance(mode, str):  # "same_step" / "next_step" (the enum's names) or its values
             mode = AutoresetMode[mode.upper()] if mode.upper() in AutoresetMode.__members__ else AutoresetMode(mode)
@@ -148,7 +154,7 @@ class MimicVectorEnv(VectorEnv):
         self.autoreset_mode = mode
         self.metadata = dict(self.metadata, autoreset_mode=mode)
         self._same_step = mode == AutoresetMode.SAME_STEP
-        self._venv = _core.VecEnv(id, int(num_envs), parallel, self._same_step)
+        self._venv = _core.VecEnv(id, int(num_envs), parallel, self._same_step, self.env_kwargs)
         spec = self._venv.spec()
         self.num_envs = int(num_envs)
         self.single_observation_space = _space(spec["observation_space"])
@@ -245,24 +251,30 @@ def read_dataset(path: str) -> dict:
     return _core.read_dataset(str(path))
 
 
-def write_dataset(path: str, env_id: str, episodes, dataset_id: str = "mimic/python-v0", algorithm_name: Optional[str] = None, overwrite: bool = False) -> int:
+def write_dataset(path: str, env_id: str, episodes, dataset_id: str = "mimic/python-v0", algorithm_name: Optional[str] = None, overwrite: bool = False, env_kwargs: Optional[dict] = None) -> int:
     """Write episodes (dicts as :func:`read_dataset` returns them) for env ``env_id``.
 
     ``path`` ending in ``.parquet`` is one file, else a Minari dataset folder. An existing output
-    is an error unless ``overwrite``. Returns the number of episodes written.
+    is an error unless ``overwrite``. ``env_kwargs`` (as :func:`make` takes them) are recorded in
+    the dataset's env spec. Returns the number of episodes written.
     """
-    return _core.write_dataset(str(path), env_id, episodes, dataset_id, algorithm_name, overwrite)
+    _, kw = _check_kwargs(env_id, dict(env_kwargs or {}))
+    return _core.write_dataset(str(path), env_id, episodes, dataset_id, algorithm_name, overwrite, kw)
 
 
-def collect(env_id: str, expert, episodes: int, seed: int = 0, out: Optional[str] = None, overwrite: bool = False) -> dict:
+def collect(env_id: str, expert, episodes: int, seed: int = 0, out: Optional[str] = None, overwrite: bool = False,
+            env_kwargs: Optional[dict] = None) -> dict:
     """Record ``episodes`` episodes of ``expert`` acting alone on ``env_id``.
 
     ``expert`` is a mimic expert spec (``"heuristic"``, ``"optimal"``, ``"search:8"``,
     ``"mpc:cem"``, ``"policy:RUN"``) or a callable ``f(observation, state) -> action`` that sees
     the learner's observation and the simulator's full state. Episode k is reset with seed
-    ``seed + k``. Written to ``out`` if given; returned as :func:`read_dataset` returns it.
+    ``seed + k``. The env is made with ``env_kwargs`` (as :func:`make` takes them; recorded in
+    the dataset's env spec). Written to ``out`` if given; returned as :func:`read_dataset`
+    returns it.
     """
-    return _core.collect(env_id, expert, int(episodes), int(seed), None if out is None else str(out), overwrite)
+    _, kw = _check_kwargs(env_id, dict(env_kwargs or {}))
+    return _core.collect(env_id, expert, int(episodes), int(seed), None if out is None else str(out), overwrite, kw)
 
 
 def dagger(env_id: str, expert, rounds: Optional[int] = None, seed: int = 0, report_episodes: int = 20, out: Optional[str] = None) -> dict:

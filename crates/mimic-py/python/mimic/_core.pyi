@@ -16,7 +16,7 @@ def env_ids() -> list[str]:
 
 class Env:
     """One mimic environment with its time limit."""
-    def __init__(self, id: str) -> None: ...
+    def __init__(self, id: str, kwargs: str = "") -> None: ...
     def spec(self) -> dict[str, Any]:
         """id, max_episode_steps, reward_threshold, observation_space, action_space (dicts)."""
     def reset(self, seed: Optional[int] = None) -> npt.NDArray[np.float32]: ...
@@ -26,7 +26,7 @@ class Env:
 
 class VecEnv:
     """N copies stepped in Rust with the GIL released; next-step autoreset, or same-step."""
-    def __init__(self, id: str, num_envs: int, parallel: bool = False, same_step: bool = False) -> None: ...
+    def __init__(self, id: str, num_envs: int, parallel: bool = False, same_step: bool = False, kwargs: str = "") -> None: ...
     def spec(self) -> dict[str, Any]: ...
     def buffers(self) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
         """(obs, rewards, terminated, truncated, autoreset): overwritten in place by reset and step."""
@@ -49,6 +49,7 @@ def write_dataset(
     dataset_id: str = "mimic/python-v0",
     algorithm_name: Optional[str] = None,
     overwrite: bool = False,
+    kwargs: str = "",
 ) -> int: ...
 def collect(
     env_id: str,
@@ -57,6 +58,7 @@ def collect(
     seed: int = 0,
     out: Optional[Union[str, PathLike[str]]] = None,
     overwrite: bool = False,
+    kwargs: str = "",
 ) -> dict[str, Any]: ...
 def dagger(
     env_id: str,

@@ -39,6 +39,12 @@ pub struct DatasetMeta {
     pub algorithm_name: Option<String>,
     /// Who made the dataset (Minari's `author`), if given.
     pub author: Option<String>,
+    /// The kwargs the env was made with (`gym.make(id, **kwargs)`; mimic's `--env-kwargs`), as
+    /// `key=value` pairs sorted by key and joined by commas; empty when there were none. Stored
+    /// in the env spec's `kwargs` (Minari's layout), so `recover_environment()` makes the same
+    /// env.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub env_kwargs: String,
 }
 
 impl DatasetMeta {
@@ -52,7 +58,38 @@ impl DatasetMeta {
             action_space: spec.action_space.clone(),
             algorithm_name: None,
             author: None,
+            env_kwargs: String::new(),
         }
+    }
+
+    /// The same metadata recording the env's kwargs (`key=value,...`, as `--env-kwargs` takes
+    /// them): stored sorted by key, so equal kwargs give equal metadata whatever their order.
+    /// An error if `kwargs` is not `key=value` pairs.
+    ///
+    /// ```
+    /// use mimic::data::DatasetMeta;
+    /// let env = mimic::envs::make("CartPole-v1").unwrap();
+    /// let m = DatasetMeta::new("cartpole/x-v0", env.spec()).with_env_kwargs("track=oval, obs=lidar").unwrap();
+    /// assert_eq!(m.env_kwargs, "obs=lidar,track=oval");
+    /// assert!(DatasetMeta::new("cartpole/x-v0", env.spec()).with_env_kwargs("track").is_err());
+    /// ```
+    pub fn with_env_kwargs(mut self, kwargs: &str) -> Result<Self, DataError> {
+        let mut pairs = Vec::new();
+        for item in kwargs.split(',').map(str::trim).filter(|i| !i.is_empty()) {
+            let (k, v) = item
+                .split_once('=')
+                .filter(|(k, _)| !k.trim().is_empty())
+                .ok_or_else(|| DataError::Invalid(format!("env kwargs {kwargs:?}: {item:?} is not key=value")))?;
+            pairs.push(format!("{}={}", k.trim(), v.trim()));
+        }
+        pairs.sort();
+        self.env_kwargs = pairs.join(",");
+        Ok(self)
+    }
+
+    /// The env kwargs as `(key, value)` pairs.
+    pub fn env_kwarg_pairs(&self) -> impl Iterator<Item = (&str, &str)> {
+        self.env_kwargs.split(',').filter(|i| !i.is_empty()).filter_map(|i| i.split_once('='))
     }
 
     /// The same metadata naming the algorithm or expert.

@@ -395,10 +395,17 @@ fn gymnasium_registration(id: &str) -> Option<(&'static str, Option<&'static str
 /// point (`mimic:MimicEnv` with `kwargs = {"id": ...}`), which `pip install ./crates/mimic-py`
 /// provides. Either way Minari's `recover_environment()` can make the env.
 fn env_spec_json(meta: &DatasetMeta) -> String {
-    let (entry, vector_entry, threshold, kwargs) =
+    let (entry, vector_entry, threshold, mut kwargs) =
         gymnasium_registration(&meta.env_id).unwrap_or_else(|| {
             ("mimic:MimicEnv", Some("mimic:MimicVectorEnv"), None, json!({ "id": meta.env_id }))
         });
+    // The env's own kwargs (`--env-kwargs`) beside the registration's, as strings: mimic's envs
+    // parse them as `--env-kwargs` does, and `mimic.MimicEnv` passes them on.
+    if let Some(map) = kwargs.as_object_mut() {
+        for (k, v) in meta.env_kwarg_pairs() {
+            map.insert(k.to_string(), Value::String(v.to_string()));
+        }
+    }
     json!({
         "id": meta.env_id,
         "entry_point": entry,
@@ -501,6 +508,21 @@ fn parse_minari_metadata(path: &Path, text: &str) -> Result<ParsedMeta, DataErro
         .ok_or_else(|| meta_err(path, "`env_spec` has no \"id\""))?
         .to_string();
     let max_episode_steps = env_spec.get("max_episode_steps").and_then(Value::as_u64).map(|n| n as usize);
+    // A mimic env's kwargs are those of its spec but `id` (which names the env for
+    // `mimic:MimicEnv`); Gymnasium's registrations carry only their own defaults.
+    let mut env_kwargs = Vec::new();
+    if env_spec.get("entry_point").and_then(Value::as_str) == Some("mimic:MimicEnv") {
+        if let Some(map) = env_spec.get("kwargs").and_then(Value::as_object) {
+            for (k, v) in map.iter().filter(|(k, _)| k.as_str() != "id") {
+                let v = match v {
+                    Value::String(s) => s.clone(),
+                    other => other.to_string(),
+                };
+                env_kwargs.push(format!("{k}={v}"));
+            }
+        }
+    }
+    env_kwargs.sort();
     let algorithm_name = obj.get("algorithm_name").and_then(Value::as_str).map(str::to_string);
     let author = match obj.get("author") {
         Some(Value::String(s)) => Some(s.clone()),
@@ -518,6 +540,7 @@ fn parse_minari_metadata(path: &Path, text: &str) -> Result<ParsedMeta, DataErro
             action_space,
             algorithm_name,
             author,
+            env_kwargs: env_kwargs.join(","),
         },
         total_episodes: count("total_episodes")?,
         total_steps: count("total_steps")?,
