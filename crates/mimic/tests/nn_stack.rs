@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use mimic::approx::nn::{
     one_hot, Activation, ComputeDevice, LinearModel, Loss, Mlp, MlpSpec, Model, NnError, ObsEncoder, Targets,
 };
-use mimic::approx::policy::{Labels, LearnedPolicy, PolicyClass};
+use mimic::approx::policy::{Labels, LearnedPolicy, PolicyClass, PolicyInit};
 use mimic::env::{Action, Env, Space};
 use mimic::experts::PolicyExpert;
 
@@ -44,16 +44,17 @@ fn one_hot_out_of_range_is_an_error_everywhere() {
 }
 
 /// PyTorch's `nn.Linear.reset_parameters`: weight and bias ~ U(−1/√fan_in, 1/√fan_in), for DQN's
-/// networks and BC's policies alike (one initialisation).
+/// networks and for a policy asked for `PolicyInit::Torch` (one implementation, `MlpLayout::init`).
 #[test]
-fn initialisation_is_pytorchs_for_every_learner() {
+fn initialisation_is_pytorchs_for_q_networks_and_torch_policies() {
     let spec = MlpSpec { input: 16, hidden: vec![64], output: 4, activation: Activation::Relu };
     let m = Mlp::new(spec, &mut mimic::rng::split(0, "init")).unwrap();
-    let p = LearnedPolicy::new(
+    let p = LearnedPolicy::new_with_init(
         PolicyClass::Mlp { hidden: vec![64] },
         Loss::CrossEntropy,
         &Space::flat_box(vec![-1.0; 16], vec![1.0; 16]),
         &Space::discrete(4),
+        PolicyInit::Torch,
         &mut mimic::rng::split(0, "init"),
     )
     .unwrap();
@@ -68,6 +69,51 @@ fn initialisation_is_pytorchs_for_every_learner() {
             assert!((var / want - 1.0).abs() < 0.25, "variance {var} vs {want}");
         }
     }
+}
+
+/// A policy's default initialisation is SB3's actor (`ortho_init=True`): every weight, as
+/// PyTorch's `[d_out, d_in]`, is gain × a matrix with orthonormal rows (d_out ≤ d_in) or columns
+/// (d_out > d_in), gain √2 on the hidden layers and 0.01 on the output layer; biases 0.
+#[test]
+fn a_policys_default_initialisation_is_sb3s_orthogonal_actor_init() {
+    let p = LearnedPolicy::new(
+        PolicyClass::Mlp { hidden: vec![64, 32] },
+        Loss::Mse,
+        &Space::flat_box(vec![-1.0; 16], vec![1.0; 16]),
+        &Space::flat_box(vec![-1.0; 2], vec![1.0; 2]),
+        &mut mimic::rng::split(0, "init"),
+    )
+    .unwrap();
+    let layout = p.layout();
+    let sizes = [16usize, 64, 32, 2];
+    for l in 0..3 {
+        let (w, b) = layout.layer_offsets(l).unwrap();
+        let (ni, no) = (sizes[l], sizes[l + 1]);
+        let gain = if l == 2 { 0.01f64 } else { std::f64::consts::SQRT_2 };
+        let at = |i: usize, o: usize| p.params()[w + i * no + o] as f64; // stored [d_in, d_out]
+        // The Gram matrix of the shorter side's vectors is gain² I.
+        let (count, len) = (ni.min(no), ni.max(no));
+        for a in 0..count {
+            for c in 0..count {
+                let dot: f64 = (0..len)
+                    .map(|k| if no > ni { at(a, k) * at(c, k) } else { at(k, a) * at(k, c) })
+                    .sum();
+                let want = if a == c { gain * gain } else { 0.0 };
+                assert!((dot - want).abs() < 1e-5 * (1.0 + gain * gain), "layer {l} ({a},{c}): {dot}");
+            }
+        }
+        assert!(p.params()[b..b + no].iter().all(|&x| x == 0.0), "layer {l} biases");
+    }
+    // The Gaussian-free MSE head has no own parameters; the same seed gives the same policy.
+    let q = LearnedPolicy::new(
+        PolicyClass::Mlp { hidden: vec![64, 32] },
+        Loss::Mse,
+        &Space::flat_box(vec![-1.0; 16], vec![1.0; 16]),
+        &Space::flat_box(vec![-1.0; 2], vec![1.0; 2]),
+        &mut mimic::rng::split(0, "init"),
+    )
+    .unwrap();
+    assert_eq!(p.params(), q.params());
 }
 
 /// BC's policy network *is* the MLP of the Q-networks: with the same parameters a policy's raw

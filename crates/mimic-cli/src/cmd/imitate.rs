@@ -309,11 +309,12 @@ pub fn bc(args: BcArgs) -> Result<()> {
         .with_context(|| format!("demonstrations {}", args.demos.display()))?;
     // Check the config and the policy class (sizes included) before the run folder is touched.
     cfg.validate()?;
-    LearnedPolicy::new(
+    LearnedPolicy::new_with_init(
         cfg.policy.clone(),
         cfg.loss_for(&spec.action_space),
         &spec.observation_space,
         &spec.action_space,
+        cfg.init,
         &mut mimic::rng::split(0, "check"),
     )?;
     let run = RunDir::create(&args.out, args.force)?;

@@ -26,7 +26,7 @@ use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 use crate::approx::nn::{Optimizer, OptimizerConfig};
-use crate::approx::policy::{Labels, LearnedPolicy, Loss, PolicyClass, PolicyError};
+use crate::approx::policy::{Labels, LearnedPolicy, Loss, PolicyClass, PolicyError, PolicyInit};
 use crate::env::{Action, EnvSpec, Space};
 use crate::rng::Rng;
 
@@ -205,6 +205,13 @@ pub struct BcConfig {
     /// Continuous actions disagree when a coordinate differs by more than this (action units).
     /// Default 0.1.
     pub disagreement_tol: f32,
+    /// Initialisation of a fresh policy (a warm start keeps its parameters). Default
+    /// [`PolicyInit::default`]: orthogonal, gain √2 on the hidden layers and 0.01 on the output
+    /// layer, zero biases, as Stable-Baselines3's `ActorCriticPolicy` (`ortho_init=True`), the
+    /// policy `imitation`'s BC trains. `{type = "torch"}` is PyTorch's `nn.Linear` default, whose
+    /// larger, state-dependent initial outputs BC on a few hundred labels does not wash out
+    /// (docs/failure-modes.md, docs/racing.md).
+    pub init: PolicyInit,
 }
 
 impl Default for BcConfig {
@@ -219,6 +226,7 @@ impl Default for BcConfig {
             validation_fraction: 0.1,
             patience: Some(10),
             disagreement_tol: 0.1,
+            init: PolicyInit::default(),
         }
     }
 }
@@ -263,6 +271,7 @@ impl BcConfig {
         if self.disagreement_tol.is_nan() || self.disagreement_tol < 0.0 {
             return bad(format!("disagreement_tol must be non-negative, got {}", self.disagreement_tol));
         }
+        self.init.validate().map_err(BcError::Config)?;
         Ok(())
     }
 }
@@ -420,11 +429,12 @@ pub fn train_weighted(
             }
             p
         }
-        None => LearnedPolicy::new(
+        None => LearnedPolicy::new_with_init(
             cfg.policy.clone(),
             loss,
             demos.observation_space(),
             demos.action_space(),
+            cfg.init,
             rng,
         )?,
     };

@@ -501,11 +501,12 @@ impl DaggerTrainer {
         };
         let mut data = Demos::for_spec(spec);
         let loss = cfg.bc.loss_for(&spec.action_space);
-        let mut policy = LearnedPolicy::new(
+        let mut policy = LearnedPolicy::new_with_init(
             cfg.bc.policy.clone(),
             loss,
             &spec.observation_space,
             &spec.action_space,
+            cfg.bc.init,
             &mut streams.train,
         )
         .map_err(BcError::from)?;

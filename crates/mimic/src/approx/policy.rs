@@ -7,7 +7,9 @@
 //!    from the training data);
 //! 2. a network `f_θ(φ)` on the crate's one MLP ([`MlpLayout`]): [`PolicyClass::Linear`]
 //!    (`f = φW + b`, no hidden layer) or [`PolicyClass::Mlp`] (tanh hidden layers of configurable
-//!    sizes, then a linear output layer), initialised as PyTorch's `nn.Linear`;
+//!    sizes, then a linear output layer), initialised by a [`PolicyInit`] (default: orthogonal
+//!    with gain √2 on the hidden layers and 0.01 on the output layer, zero biases: SB3's actor,
+//!    what `imitation`'s BC trains);
 //! 3. a [`PolicyHead`] on the raw outputs: for `Discrete(n)` actions the logits of a categorical
 //!    distribution `π(a|s) = softmax(f(φ(s)))_a`; for `Box` actions the mean `μ(s) = f(φ(s))` of a
 //!    diagonal Gaussian, with a state-independent `log σ` (as in Stable-Baselines3, initialised to
@@ -73,6 +75,59 @@ impl PolicyClass {
     /// An MLP with two hidden layers of 32 units (imitation's `FeedForward32Policy`).
     pub fn mlp32() -> Self {
         PolicyClass::Mlp { hidden: vec![32, 32] }
+    }
+}
+
+/// How a fresh policy's network is initialised ([`LearnedPolicy::new_with_init`]; BC's and
+/// DAgger's `BcConfig::init`).
+///
+/// Why it matters: the policy's output at initialisation is the prior a finite-data fit is pulled
+/// from. PyTorch's `nn.Linear` default gives the output layer weights and biases
+/// `U(±1/√fan_in)` (±0.18 behind 32 units), so a fresh policy already outputs actions of order
+/// 0.1–0.5 that differ from state to state; training on a few hundred labels keeps part of that
+/// arbitrary function where the labels say little (between the two swerves of a multimodal
+/// expert, off the expert's states). SB3 and `imitation` start the action net near zero instead
+/// (orthogonal, gain 0.01, bias 0), as mimic's own BC MLP did before the shared stack (Glorot,
+/// output ×0.1, bias 0). docs/failure-modes.md and docs/racing.md have the measurements.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum PolicyInit {
+    /// PyTorch's `nn.Linear` default for every layer ([`MlpLayout::init`], the Q-networks' init).
+    Torch,
+    /// Orthogonal weights, zero biases ([`MlpLayout::init_orthogonal`]): `hidden_gain` on the
+    /// hidden layers, `output_gain` on the output layer.
+    Orthogonal {
+        /// Gain of the hidden layers (SB3: √2).
+        hidden_gain: f32,
+        /// Gain of the output layer (SB3's `action_net`: 0.01).
+        output_gain: f32,
+    },
+}
+
+impl Default for PolicyInit {
+    /// Stable-Baselines3's `ActorCriticPolicy` with `ortho_init=True` (the default, and the policy
+    /// `imitation`'s BC trains): orthogonal, gain √2 on the hidden layers (`mlp_extractor`), 0.01
+    /// on the action net, biases 0.
+    fn default() -> Self {
+        PolicyInit::Orthogonal { hidden_gain: std::f32::consts::SQRT_2, output_gain: 0.01 }
+    }
+}
+
+impl PolicyInit {
+    /// Reject non-finite or negative gains.
+    pub fn validate(&self) -> Result<(), String> {
+        match *self {
+            PolicyInit::Torch => Ok(()),
+            PolicyInit::Orthogonal { hidden_gain, output_gain } => {
+                if [hidden_gain, output_gain].iter().all(|g| g.is_finite() && *g >= 0.0) {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "orthogonal init gains must be finite and non-negative, got {hidden_gain} and {output_gain}"
+                    ))
+                }
+            }
+        }
     }
 }
 
@@ -517,9 +572,8 @@ impl TryFrom<PolicyRepr> for LearnedPolicy {
 }
 
 impl LearnedPolicy {
-    /// A freshly initialised policy: PyTorch's `nn.Linear` initialisation for every layer
-    /// ([`MlpLayout::init`]), `log σ = 0`; features standardise with mean 0 and std 1 until
-    /// [`fit_features`](Self::fit_features) is called.
+    /// A freshly initialised policy with the default [`PolicyInit`] (SB3's actor init); see
+    /// [`new_with_init`](Self::new_with_init).
     pub fn new(
         class: PolicyClass,
         loss: Loss,
@@ -527,6 +581,21 @@ impl LearnedPolicy {
         action_space: &Space,
         rng: &mut Rng,
     ) -> Result<Self, PolicyError> {
+        Self::new_with_init(class, loss, observation_space, action_space, PolicyInit::default(), rng)
+    }
+
+    /// A freshly initialised policy: the network by `init`, `log σ = 0` (SB3's `log_std_init`);
+    /// a mixture head's component means then start spread over the action range. Features
+    /// standardise with mean 0 and std 1 until [`fit_features`](Self::fit_features) is called.
+    pub fn new_with_init(
+        class: PolicyClass,
+        loss: Loss,
+        observation_space: &Space,
+        action_space: &Space,
+        init: PolicyInit,
+        rng: &mut Rng,
+    ) -> Result<Self, PolicyError> {
+        init.validate().map_err(PolicyError::Shape)?;
         let head = PolicyHead::for_loss(loss, action_space)
             .ok_or_else(|| PolicyError::LossSpace { loss, space: action_space.clone() })?;
         let features = match observation_space {
@@ -550,7 +619,12 @@ impl LearnedPolicy {
         };
         let net = MlpLayout::new(spec).map_err(|e| PolicyError::Shape(e.to_string()))?;
         let mut params = vec![0.0; net.n_params() + head.n_params(n_out)];
-        net.init(&mut params[..net.n_params()], rng);
+        match init {
+            PolicyInit::Torch => net.init(&mut params[..net.n_params()], rng),
+            PolicyInit::Orthogonal { hidden_gain, output_gain } => {
+                net.init_orthogonal(&mut params[..net.n_params()], hidden_gain, output_gain, rng)
+            }
+        }
         if let (PolicyHead::Mixture { k }, Space::Box(b)) = (head, action_space) {
             // Spread the components' mean biases over the action range so that they start apart
             // (outputs: k logits, then k·dim means, then k·dim log-stds).

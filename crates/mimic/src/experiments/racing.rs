@@ -54,7 +54,11 @@ pub struct RacingConfig {
     /// Normalised offset (fraction of the half-width) at which the safety check stops a training
     /// rollout and counts a crash. Default 0.9.
     pub safety_offset: f64,
-    /// Report episodes per learner and round. Default 2.
+    /// Report episodes per learner and round. Default 50: a learner's completion varies from 0 to
+    /// 1 between episodes (per-episode std about 0.3), so 2 episodes (the old default) left a
+    /// standard error near 0.2, as large as the BC–DAgger gap; 50 bring it to about 0.04. Only the
+    /// first episode is labelled for the disagreement, so the others cost the learner's steps
+    /// alone (about 10 ms an episode).
     pub eval_episodes: usize,
     /// Laps a report episode drives at most. Default 2.
     pub eval_laps: u32,
@@ -66,7 +70,8 @@ pub struct RacingConfig {
     /// Evaluate the expert itself (the expert row) in the last round. Default true.
     pub expert_row: bool,
     /// The learner and its training (MSE on continuous controls). Default: MLP 32×32,
-    /// 100 epochs, lr 3e-3, batch 64, no early stopping.
+    /// 100 epochs, lr 3e-3, batch 64, no early stopping, [`BcConfig`]'s default init (SB3's
+    /// orthogonal actor init: with PyTorch's `nn.Linear` init BC and DAgger tied, docs/racing.md).
     pub bc: BcConfig,
 }
 
@@ -80,7 +85,7 @@ impl Default for RacingConfig {
             labels_per_round: 200,
             beta0: 0.6,
             safety_offset: 0.9,
-            eval_episodes: 2,
+            eval_episodes: 50,
             eval_laps: 2,
             disagreement_every: 4,
             expert_samples: 1000,

@@ -9,7 +9,12 @@
 //!
 //! Initialisation is PyTorch's default for `torch.nn.Linear` (`reset_parameters`:
 //! `kaiming_uniform_(weight, a=√5)`, i.e. `U(−1/√fan_in, 1/√fan_in)`, and the bias
-//! `U(−1/√fan_in, 1/√fan_in)`), drawn layer by layer, weight then bias, from an explicit [`Rng`].
+//! `U(−1/√fan_in, 1/√fan_in)`), drawn layer by layer, weight then bias, from an explicit [`Rng`]
+//! ([`MlpLayout::init`]; DQN, FQI, online Q). [`MlpLayout::init_orthogonal`] is the other scheme
+//! of the stack: orthogonal weights with a gain per layer and zero biases (Saxe et al. 2014,
+//! `torch.nn.init.orthogonal_`), what Stable-Baselines3's `ActorCriticPolicy` applies
+//! (`ortho_init=True`) and so what `imitation`'s BC trains; BC and DAgger policies use it by
+//! default ([`crate::approx::policy::PolicyInit`]).
 //!
 //! Where the passes run:
 //! - On the CPU (`ComputeDevice::Flex`, the default) small batched passes (up to
@@ -301,6 +306,45 @@ impl MlpLayout {
             for p in &mut params[l.w..l.b + l.d_out] {
                 *p = rng.random_range(-bound..bound);
             }
+        }
+    }
+    /// Orthogonal initialisation (`torch.nn.init.orthogonal_`, Saxe et al. 2014) into `params`:
+    /// each weight, seen as PyTorch's `[d_out, d_in]`, is `gain ·` a matrix with orthonormal rows
+    /// (`d_out ≤ d_in`) or columns (`d_out > d_in`), drawn uniformly (Haar) as the Q factor of a
+    /// standard normal matrix (Gram–Schmidt in f64, which gives R a positive diagonal: the sign
+    /// correction of `orthogonal_`); every bias 0. Hidden layers get `hidden_gain`, the output
+    /// layer `output_gain`. Stable-Baselines3's actor: `hidden_gain = √2`, `output_gain = 0.01`.
+    pub fn init_orthogonal(&self, params: &mut [f32], hidden_gain: f32, output_gain: f32, rng: &mut Rng) {
+        use rand_distr::{Distribution, StandardNormal};
+        let n_layers = self.layers.len();
+        for (k, l) in self.layers.iter().enumerate() {
+            let gain = if k + 1 == n_layers { output_gain } else { hidden_gain } as f64;
+            // `count` orthonormal vectors of length `len`: the columns (one per input) when
+            // d_out > d_in, else the rows (one per output).
+            let (count, len) = (l.d_in.min(l.d_out), l.d_in.max(l.d_out));
+            let mut basis: Vec<Vec<f64>> = Vec::with_capacity(count);
+            while basis.len() < count {
+                let mut v: Vec<f64> = (0..len).map(|_| StandardNormal.sample(&mut *rng)).collect();
+                for _ in 0..2 {
+                    // Modified Gram–Schmidt, twice for orthogonality to rounding.
+                    for u in &basis {
+                        let d: f64 = v.iter().zip(u).map(|(a, b)| a * b).sum();
+                        v.iter_mut().zip(u).for_each(|(a, b)| *a -= d * b);
+                    }
+                }
+                let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+                if norm > 1e-8 {
+                    v.iter_mut().for_each(|a| *a /= norm);
+                    basis.push(v);
+                }
+            }
+            for i in 0..l.d_in {
+                for o in 0..l.d_out {
+                    let q = if l.d_out > l.d_in { basis[i][o] } else { basis[o][i] };
+                    params[l.w + i * l.d_out + o] = (gain * q) as f32;
+                }
+            }
+            params[l.b..l.b + l.d_out].iter_mut().for_each(|b| *b = 0.0);
         }
     }
     /// The named tensors `(name, shape, offset)`: `layers.{i}.weight` `[d_in, d_out]`,
