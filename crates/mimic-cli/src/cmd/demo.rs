@@ -52,7 +52,7 @@ pub struct Args {
     /// Learner class: `mlp` (32×32, imitation's default) or `linear`.
     #[arg(long, default_value = "mlp")]
     policy: String,
-    /// Evaluation episodes per learner and round (default 10; Racing-v0: 2).
+    /// Evaluation episodes per learner and round (default 10; Racing-v0: 50, the expert row 2).
     #[arg(long)]
     episodes: Option<usize>,
     /// Seed.

@@ -69,6 +69,9 @@ pub struct RacingConfig {
     pub expert_samples: usize,
     /// Evaluate the expert itself (the expert row) in the last round. Default true.
     pub expert_row: bool,
+    /// Report episodes of the expert row. Default 2: the expert costs a label every step (up to
+    /// 800 a 2-lap episode) and never crashed in them, so it needs fewer than the learners.
+    pub expert_episodes: usize,
     /// The learner and its training (MSE on continuous controls). Default: MLP 32×32,
     /// 100 epochs, lr 3e-3, batch 64, no early stopping, [`BcConfig`]'s default init (SB3's
     /// orthogonal actor init: with PyTorch's `nn.Linear` init BC and DAgger tied, docs/racing.md).
@@ -90,6 +93,7 @@ impl Default for RacingConfig {
             disagreement_every: 4,
             expert_samples: 1000,
             expert_row: true,
+            expert_episodes: 2,
             bc: BcConfig {
                 epochs: 100,
                 lr: 3e-3,
@@ -111,8 +115,15 @@ impl RacingConfig {
     /// Reject settings out of range.
     pub fn validate(&self) -> Result<(), ExperimentError> {
         let bad = |m: String| Err(ExperimentError::Config(m));
-        if self.seeds == 0 || self.rounds == 0 || self.labels_per_round == 0 || self.eval_episodes == 0 {
-            return bad("seeds, rounds, labels_per_round and eval_episodes must be at least 1".into());
+        if self.seeds == 0
+            || self.rounds == 0
+            || self.labels_per_round == 0
+            || self.eval_episodes == 0
+            || self.expert_episodes == 0
+        {
+            return bad(
+                "seeds, rounds, labels_per_round, eval_episodes and expert_episodes must be at least 1".into(),
+            );
         }
         if !(0.0..=1.0).contains(&self.beta0) {
             return bad(format!("beta0 must be in [0, 1], got {}", self.beta0));
@@ -290,6 +301,7 @@ fn drive(
     env: &mut dyn Simulator,
     expert: &mut dyn Expert,
     mut driver: Driver<'_>,
+    episodes: usize,
     seeds: &EpisodeSeeds,
     rng: &mut Rng,
     measure_disagreement: bool,
@@ -300,7 +312,7 @@ fn drive(
     let (mut completion, mut crashes, mut distance, mut time) = (0.0, 0usize, 0.0, 0.0);
     let (mut lap_times, mut n_lab, mut n_diff) = (Vec::new(), 0usize, 0.0f64);
     let mut path = Path::default();
-    for k in 0..cfg.eval_episodes {
+    for k in 0..episodes {
         let seed =
             seeds.seed(Purpose::Report, k as u64).map_err(|e| ExperimentError::Config(e.to_string()))?;
         env.reset(Some(seed), &mut obs)?;
@@ -356,7 +368,7 @@ fn drive(
             }
         }
     }
-    let n = cfg.eval_episodes as f64;
+    let n = episodes as f64;
     let laps = distance / length;
     let stats = DriveStats {
         completion: completion / n,
@@ -491,6 +503,7 @@ pub fn run_seed(
             &mut *env,
             &mut expert,
             Driver::Learner(&mut bc_pi),
+            cfg.eval_episodes,
             &seeds,
             &mut eval_rng,
             true,
@@ -504,6 +517,7 @@ pub fn run_seed(
                 &mut *env,
                 &mut expert,
                 Driver::Learner(&mut dagger_pi),
+                cfg.eval_episodes,
                 &seeds,
                 &mut eval_rng,
                 true,
@@ -524,6 +538,7 @@ pub fn run_seed(
                     &mut *env,
                     &mut expert,
                     Driver::Expert,
+                    cfg.expert_episodes,
                     &seeds,
                     &mut eval_rng,
                     false,
