@@ -54,7 +54,11 @@ pub struct RacingConfig {
     /// Normalised offset (fraction of the half-width) at which the safety check stops a training
     /// rollout and counts a crash. Default 0.9.
     pub safety_offset: f64,
-    /// Report episodes per learner and round. Default 2.
+    /// Report episodes per learner and round. Default 50: a learner's completion varies from 0 to
+    /// 1 between episodes (per-episode std about 0.3), so 2 episodes (the old default) left a
+    /// standard error near 0.2, as large as the BC–DAgger gap; 50 bring it to about 0.04. Only the
+    /// first episode is labelled for the disagreement, so the others cost the learner's steps
+    /// alone (about 10 ms an episode).
     pub eval_episodes: usize,
     /// Laps a report episode drives at most. Default 2.
     pub eval_laps: u32,
@@ -65,8 +69,12 @@ pub struct RacingConfig {
     pub expert_samples: usize,
     /// Evaluate the expert itself (the expert row) in the last round. Default true.
     pub expert_row: bool,
+    /// Report episodes of the expert row. Default 2: the expert costs a label every step (up to
+    /// 800 a 2-lap episode) and never crashed in them, so it needs fewer than the learners.
+    pub expert_episodes: usize,
     /// The learner and its training (MSE on continuous controls). Default: MLP 32×32,
-    /// 100 epochs, lr 3e-3, batch 64, no early stopping.
+    /// 100 epochs, lr 3e-3, batch 64, no early stopping, [`BcConfig`]'s default init (SB3's
+    /// orthogonal actor init: with PyTorch's `nn.Linear` init BC and DAgger tied, docs/racing.md).
     pub bc: BcConfig,
 }
 
@@ -80,11 +88,12 @@ impl Default for RacingConfig {
             labels_per_round: 200,
             beta0: 0.6,
             safety_offset: 0.9,
-            eval_episodes: 2,
+            eval_episodes: 50,
             eval_laps: 2,
             disagreement_every: 4,
             expert_samples: 1000,
             expert_row: true,
+            expert_episodes: 2,
             bc: BcConfig {
                 epochs: 100,
                 lr: 3e-3,
@@ -106,8 +115,15 @@ impl RacingConfig {
     /// Reject settings out of range.
     pub fn validate(&self) -> Result<(), ExperimentError> {
         let bad = |m: String| Err(ExperimentError::Config(m));
-        if self.seeds == 0 || self.rounds == 0 || self.labels_per_round == 0 || self.eval_episodes == 0 {
-            return bad("seeds, rounds, labels_per_round and eval_episodes must be at least 1".into());
+        if self.seeds == 0
+            || self.rounds == 0
+            || self.labels_per_round == 0
+            || self.eval_episodes == 0
+            || self.expert_episodes == 0
+        {
+            return bad(
+                "seeds, rounds, labels_per_round, eval_episodes and expert_episodes must be at least 1".into(),
+            );
         }
         if !(0.0..=1.0).contains(&self.beta0) {
             return bad(format!("beta0 must be in [0, 1], got {}", self.beta0));
@@ -285,6 +301,7 @@ fn drive(
     env: &mut dyn Simulator,
     expert: &mut dyn Expert,
     mut driver: Driver<'_>,
+    episodes: usize,
     seeds: &EpisodeSeeds,
     rng: &mut Rng,
     measure_disagreement: bool,
@@ -295,7 +312,7 @@ fn drive(
     let (mut completion, mut crashes, mut distance, mut time) = (0.0, 0usize, 0.0, 0.0);
     let (mut lap_times, mut n_lab, mut n_diff) = (Vec::new(), 0usize, 0.0f64);
     let mut path = Path::default();
-    for k in 0..cfg.eval_episodes {
+    for k in 0..episodes {
         let seed =
             seeds.seed(Purpose::Report, k as u64).map_err(|e| ExperimentError::Config(e.to_string()))?;
         env.reset(Some(seed), &mut obs)?;
@@ -351,7 +368,7 @@ fn drive(
             }
         }
     }
-    let n = cfg.eval_episodes as f64;
+    let n = episodes as f64;
     let laps = distance / length;
     let stats = DriveStats {
         completion: completion / n,
@@ -486,6 +503,7 @@ pub fn run_seed(
             &mut *env,
             &mut expert,
             Driver::Learner(&mut bc_pi),
+            cfg.eval_episodes,
             &seeds,
             &mut eval_rng,
             true,
@@ -499,6 +517,7 @@ pub fn run_seed(
                 &mut *env,
                 &mut expert,
                 Driver::Learner(&mut dagger_pi),
+                cfg.eval_episodes,
                 &seeds,
                 &mut eval_rng,
                 true,
@@ -519,6 +538,7 @@ pub fn run_seed(
                     &mut *env,
                     &mut expert,
                     Driver::Expert,
+                    cfg.expert_episodes,
                     &seeds,
                     &mut eval_rng,
                     false,
