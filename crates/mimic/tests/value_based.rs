@@ -615,10 +615,10 @@ impl<E: Env> Env for SeedRecorder<E> {
     }
 }
 
-/// Every training episode of Sarsa, Q-learning, Expected Sarsa, TD(0) and Monte-Carlo is reset
+/// Every training episode of Sarsa, Q-learning, Expected Sarsa, TD(0), Monte-Carlo and LSTD(0) is reset
 /// with the run's Train seed `k` (`seed · 10⁶ + k`), never with `None` or a Select/Report seed.
 /// Before, episode 0 was reset with `cfg.seed` itself and the rest with `None`: the first
-/// assertion failed on that code.
+/// assertion failed on that code (for LSTD(0) until issue 10's last seed change).
 #[test]
 fn training_episodes_take_train_seeds() {
     use mimic::seeds::{EpisodeSeeds, Purpose};
@@ -660,6 +660,11 @@ fn training_episodes_take_train_seeds() {
     mc::predict(&mc_cfg, &mut env, &mut always(1), &mut TabularV::new(3, 0.0).unwrap(), &mut rng(0), ignore)
         .unwrap();
     check("mc", &env.seeds);
+    let mut env = SeedRecorder { inner: Chain::new(3, 1), seeds: Vec::new() };
+    let lstd_cfg = LstdConfig { episodes: 4, seed: run, ..LstdConfig::default() };
+    lstd::predict(&lstd_cfg, &mut env, &mut always(1), &OneHot::new(3).unwrap(), &mut rng(0), ignore)
+        .unwrap();
+    check("lstd", &env.seeds);
     // A run seed outside the scheme is a config error naming the field, not a wrapped seed.
     let bad = ControlConfig { seed: 1_000_000_000_000, ..control(1, 0.1, 0.1, 1.0) };
     let mut env = Chain::new(3, 1);

@@ -1172,7 +1172,14 @@ fn put(
     xs: &[f64],
 ) -> (f64, f64) {
     let m = ms(xs);
-    csv.row(&[part.into(), learner.into(), metric.into(), m.0.to_string(), m.1.to_string(), xs.len().to_string()]);
+    csv.row(&[
+        part.into(),
+        learner.into(),
+        metric.into(),
+        m.0.to_string(),
+        m.1.to_string(),
+        xs.len().to_string(),
+    ]);
     summary.insert(format!("{part}/{learner}/{metric}"), json!({"mean": m.0, "std": m.1, "values": xs}));
     m
 }
@@ -1228,9 +1235,30 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         writeln!(md, "|---|---|---|---|---|")?;
         for h in HEADS {
             let rows: Vec<_> = r.heads.iter().filter(|x| x.head == h).collect();
-            let c = put(&mut csv, &mut summary, "obstacle", h, "collision_rate", &rows.iter().map(|x| x.collision_rate).collect::<Vec<_>>());
-            let g = put(&mut csv, &mut summary, "obstacle", h, "goal_rate", &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>());
-            let ret = put(&mut csv, &mut summary, "obstacle", h, "return", &rows.iter().map(|x| x.mean_return).collect::<Vec<_>>());
+            let c = put(
+                &mut csv,
+                &mut summary,
+                "obstacle",
+                h,
+                "collision_rate",
+                &rows.iter().map(|x| x.collision_rate).collect::<Vec<_>>(),
+            );
+            let g = put(
+                &mut csv,
+                &mut summary,
+                "obstacle",
+                h,
+                "goal_rate",
+                &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>(),
+            );
+            let ret = put(
+                &mut csv,
+                &mut summary,
+                "obstacle",
+                h,
+                "return",
+                &rows.iter().map(|x| x.mean_return).collect::<Vec<_>>(),
+            );
             let left: Vec<f64> = rows.iter().filter_map(|x| x.left_share).collect();
             let l = if left.is_empty() {
                 "– (never passed)".to_string()
@@ -1244,15 +1272,35 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
             "\n## 1b. Route shares on `MultiRoute-v0` (BeT's toy; expert 0.30 / 0.40 / 0.30)\n\nThe mixture and \
              categorical heads sample; the MSE head acts by its mean.\n"
         )?;
-        writeln!(md, "| head | route 0 (right, up) | route 1 (diagonal) | route 2 (up, right) | goal rate |")?;
+        writeln!(
+            md,
+            "| head | route 0 (right, up) | route 1 (diagonal) | route 2 (up, right) | goal rate |"
+        )?;
         writeln!(md, "|---|---|---|---|---|")?;
         for h in HEADS {
             let rows: Vec<_> = r.routes.iter().filter(|x| x.head == h).collect();
             let mut cells = Vec::new();
             for k in 0..3 {
-                cells.push(pm(put(&mut csv, &mut summary, "routes", h, &format!("route{k}_share"), &rows.iter().map(|x| x.shares[k]).collect::<Vec<_>>()), 2));
+                cells.push(pm(
+                    put(
+                        &mut csv,
+                        &mut summary,
+                        "routes",
+                        h,
+                        &format!("route{k}_share"),
+                        &rows.iter().map(|x| x.shares[k]).collect::<Vec<_>>(),
+                    ),
+                    2,
+                ));
             }
-            let g = put(&mut csv, &mut summary, "routes", h, "goal_rate", &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>());
+            let g = put(
+                &mut csv,
+                &mut summary,
+                "routes",
+                h,
+                "goal_rate",
+                &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>(),
+            );
             writeln!(md, "| {h} | {} | {} | {} | {} |", cells[0], cells[1], cells[2], pm(g, 2))?;
         }
         for h in ["expert", "mse", "mixture", "categorical"] {
@@ -1260,8 +1308,11 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
             if paths.is_empty() {
                 continue;
             }
-            let mut series: Vec<Series> =
-                paths.iter().enumerate().map(|(i, p)| Series::line(format!("episode {i}"), p.points.clone())).collect();
+            let mut series: Vec<Series> = paths
+                .iter()
+                .enumerate()
+                .map(|(i, p)| Series::line(format!("episode {i}"), p.points.clone()))
+                .collect();
             let oy = paths[0].obstacle_y;
             let circle: Vec<(f64, f64)> = (0..=48)
                 .map(|i| {
@@ -1288,8 +1339,22 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         let (mut pts, mut band) = (Vec::new(), Vec::new());
         for &k in &cfg.history {
             let rows: Vec<_> = r.history.iter().filter(|x| x.k == k).collect();
-            let ret = put(&mut csv, &mut summary, "history", &format!("k{k}"), "return", &rows.iter().map(|x| x.mean_return).collect::<Vec<_>>());
-            let g = put(&mut csv, &mut summary, "history", &format!("k{k}"), "goal_rate", &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>());
+            let ret = put(
+                &mut csv,
+                &mut summary,
+                "history",
+                &format!("k{k}"),
+                "return",
+                &rows.iter().map(|x| x.mean_return).collect::<Vec<_>>(),
+            );
+            let g = put(
+                &mut csv,
+                &mut summary,
+                "history",
+                &format!("k{k}"),
+                "goal_rate",
+                &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>(),
+            );
             writeln!(md, "| {k} | {} | {} |", pm(ret, 2), pm(g, 2))?;
             pts.push((k as f64, ret.0));
             band.push(ret.1);
@@ -1326,7 +1391,14 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
             let s = put(&mut csv, &mut summary, "gates", m, "switches", &f(&|x| x.switches as f64));
             let c = put(&mut csv, &mut summary, "gates", m, "crashes", &f(&|x| x.crashes as f64));
             let ret = put(&mut csv, &mut summary, "gates", m, "final_return", &f(&|x| x.final_return));
-            let col = put(&mut csv, &mut summary, "gates", m, "final_collision_rate", &f(&|x| x.final_collision_rate));
+            let col = put(
+                &mut csv,
+                &mut summary,
+                "gates",
+                m,
+                "final_collision_rate",
+                &f(&|x| x.final_collision_rate),
+            );
             let br = put(&mut csv, &mut summary, "gates", m, "best_round", &f(&|x| x.best_round as f64));
             let bl = put(&mut csv, &mut summary, "gates", m, "best_labels", &f(&|x| x.best_labels as f64));
             let bret = put(&mut csv, &mut summary, "gates", m, "best_return", &f(&|x| x.best_return));
@@ -1355,7 +1427,11 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         }
         write_plot(
             &dir.path("labels_vs_return"),
-            &Chart::linear("Obstacle2DGap-v0: expert labels against return", "expert labels", "selection return"),
+            &Chart::linear(
+                "Obstacle2DGap-v0: expert labels against return",
+                "expert labels",
+                "selection return",
+            ),
             &series,
         )?;
         writeln!(md, "\n![labels against return](labels_vs_return.png)\n")?;

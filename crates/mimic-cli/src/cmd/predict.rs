@@ -50,8 +50,8 @@ pub struct Args {
     /// Episodes (the config's `episodes`).
     #[arg(long)]
     episodes: Option<usize>,
-    /// Seed: the run seed (TD and MC reset episode k with training seed seed·10⁶ + k,
-    /// `mimic::seeds`; LSTD resets its first episode with it) and the policy's generator.
+    /// Seed: the run seed (TD, MC and LSTD reset episode k with training seed seed·10⁶ + k,
+    /// `mimic::seeds`) and the policy's generator.
     #[arg(long)]
     seed: Option<u64>,
     /// A TOML file of the method's config keys (McConfig, TdConfig or LstdConfig).
@@ -218,9 +218,10 @@ pub fn run(args: Args) -> Result<()> {
     };
     pb.finish_and_clear();
 
-    // v̂ at the first reset observation.
+    // v̂ at the first reset observation: that of training episode 0.
     let mut obs = vec![0.0f32; spec.observation_space.flat_dim()];
-    env.reset(Some(seed), &mut obs)?;
+    let first = mimic::seeds::EpisodeSeeds::new(seed)?.seed(mimic::seeds::Purpose::Train, 0)?;
+    env.reset(Some(first), &mut obs)?;
     let v_start = v.value(&obs)?;
     let episodes = log.returns.len();
     let mean_return =

@@ -20,7 +20,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::algos::common::{check_gamma, TrainLog, ValueEpisode};
+use crate::algos::common::{check_gamma, train_seed, train_seeds, TrainLog, ValueEpisode};
 use crate::algos::AlgoError;
 use crate::approx::{FeatureBuf, FeatureVec, Features};
 use crate::env::Env;
@@ -154,7 +154,8 @@ pub struct LstdConfig {
     /// terminal or unvisited states (FrozenLake, CliffWalking, GridWorld) solve with the
     /// defaults; `0` is exact LSTD and reports a singular A as an error (see the module docs).
     pub ridge: f64,
-    /// Seed of the environment's first reset. Default 0.
+    /// Run seed (below 10¹²): episode `k` is reset with the run's training episode seed `k`
+    /// (`seed · 10⁶ + k`, [`crate::seeds`]). Default 0.
     pub seed: u64,
 }
 
@@ -174,13 +175,14 @@ pub fn predict(
     rng: &mut Rng,
     mut on_episode: impl FnMut(&ValueEpisode),
 ) -> Result<(Vec<f64>, TrainLog), AlgoError> {
+    let seeds = train_seeds(cfg.seed, cfg.episodes)?;
     let mut acc = LstdAccumulator::new(features.dim(), cfg.gamma)?;
     let dim = env.spec().observation_space.flat_dim();
     let (mut obs, mut next_obs) = (vec![0.0f32; dim], vec![0.0f32; dim]);
     let (mut buf, mut buf_next) = (FeatureBuf::new(), FeatureBuf::new());
     let mut log = TrainLog::default();
     for episode in 0..cfg.episodes {
-        env.reset(if episode == 0 { Some(cfg.seed) } else { None }, &mut obs)?;
+        env.reset(Some(train_seed(&seeds, episode)?), &mut obs)?;
         policy.reset();
         let (mut ret, mut length) = (0.0, 0);
         loop {

@@ -50,9 +50,9 @@
 pub mod features;
 pub mod fitted_q;
 pub mod kernel;
-pub mod mixture;
 pub mod knn;
 mod linear;
+pub mod mixture;
 pub mod nn;
 pub mod policy;
 pub mod regressor;

@@ -302,7 +302,12 @@ impl PolicyHead {
             Space::Box(b) if matches!(self, PolicyHead::Mixture { .. }) => {
                 let mut v = ActionVec::from_elem(0.0, b.dim());
                 crate::approx::mixture::mode(out, &mut v);
-                Action::Continuous(v.iter().zip(b.low().iter().zip(b.high())).map(|(x, (lo, hi))| x.clamp(*lo, *hi)).collect())
+                Action::Continuous(
+                    v.iter()
+                        .zip(b.low().iter().zip(b.high()))
+                        .map(|(x, (lo, hi))| x.clamp(*lo, *hi))
+                        .collect(),
+                )
             }
             Space::Box(b) => Action::Continuous(
                 out.iter().zip(b.low().iter().zip(b.high())).map(|(x, (lo, hi))| x.clamp(*lo, *hi)).collect(),
@@ -327,7 +332,12 @@ impl PolicyHead {
             Space::Box(b) if matches!(self, PolicyHead::Mixture { .. }) => {
                 let mut v = ActionVec::from_elem(0.0, b.dim());
                 crate::approx::mixture::sample(out, rng, &mut v);
-                Action::Continuous(v.iter().zip(b.low().iter().zip(b.high())).map(|(x, (lo, hi))| x.clamp(*lo, *hi)).collect())
+                Action::Continuous(
+                    v.iter()
+                        .zip(b.low().iter().zip(b.high()))
+                        .map(|(x, (lo, hi))| x.clamp(*lo, *hi))
+                        .collect(),
+                )
             }
             Space::Box(b) => {
                 let v: ActionVec = (0..out.len())
@@ -347,7 +357,9 @@ impl PolicyHead {
         let n = out.len();
         match (self, a) {
             (PolicyHead::Categorical, Action::Discrete(i)) if *i < n => log_softmax_at(out, *i),
-            (PolicyHead::Mixture { k }, Action::Continuous(x)) if crate::approx::mixture::width(k, x.len()) == n => {
+            (PolicyHead::Mixture { k }, Action::Continuous(x))
+                if crate::approx::mixture::width(k, x.len()) == n =>
+            {
                 -crate::approx::mixture::nll(out, x)
             }
             (PolicyHead::UnitGaussian | PolicyHead::Gaussian, Action::Continuous(x)) if x.len() == n => (0

@@ -111,8 +111,7 @@ pub fn weights_bytes(
     .map(|(k, v)| (k.to_string(), v))
     .collect();
     // Sorted header keys: the same run gives the same bytes.
-    crate::tensor_io::safetensors_bytes(vec![("q".to_string(), view)], &meta)
-        .map_err(WeightsError::Write)
+    crate::tensor_io::safetensors_bytes(vec![("q".to_string(), view)], &meta).map_err(WeightsError::Write)
 }
 
 /// Whether `bytes` is a safetensors file whose metadata says it is a weights file

@@ -12,8 +12,8 @@
 use rand::Rng as _;
 
 use crate::approx::nn::NnError;
-use crate::tensor_io::{TensorReader, TensorWriter};
 use crate::rng::Rng;
+use crate::tensor_io::{TensorReader, TensorWriter};
 
 /// A ring buffer of discrete-action transitions (see the module docs).
 #[derive(Clone, Debug, PartialEq)]
@@ -281,7 +281,9 @@ mod tests {
                 m.truncate(rng.random_range(0..m.len()));
             }
             let r = std::panic::catch_unwind(|| {
-                TensorReader::parse(&m).map_err(NnError::from).and_then(|r| ReplayBuffer::read(&r, "replay.", 3))
+                TensorReader::parse(&m)
+                    .map_err(NnError::from)
+                    .and_then(|r| ReplayBuffer::read(&r, "replay.", 3))
             });
             match r {
                 Ok(Ok(_)) => {}

@@ -15,13 +15,21 @@
 //! scale, `ln gap = c + k ln T`, over all seeds and horizons: `k ≈ 2` for BC, `k ≈ 1` for DAgger.
 //! The learner's supervised error under the expert's distribution is `ε` at every horizon (the
 //! gusts cannot be seen), so the exponent is the horizon's alone.
+//!
+//! Episode seeds ([`crate::seeds`]): seed `k` of the experiment is run seed `seed + k`, and every
+//! episode is one of its training episodes ([`Purpose::Train`]), each with its own seed. The
+//! horizons take consecutive blocks in grid order; in each, DAgger's run comes first (its
+//! [`RegretDaggerConfig::train_episodes`]: its `R + 1` rounds, and the BC rollouts
+//! [`run_dagger`] records beside them), then BC's `(R+1)·m` expert episodes. Nothing is
+//! evaluated on episodes: the costs are exact.
 
 use serde::{Deserialize, Serialize};
 
-use super::dagger_regret::{collect, run_dagger, RegretDaggerConfig, RegretExpert};
-use super::{fit_line, mean_std, ExperimentError, LineFit};
-use crate::env::TimeLimit;
+use super::dagger_regret::{collect, run_dagger_from, RegretDaggerConfig, RegretExpert};
+use super::{fit_line, mean_std, ExperimentError, LineFit, SeedCursor};
+use crate::env::{Simulator, TimeLimit};
 use crate::envs::toytext::Tightrope;
+use crate::seeds::{EpisodeSeeds, Purpose};
 
 /// Settings of the compounding-error experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -41,7 +49,7 @@ pub struct CompoundingErrorConfig {
     pub gust_prob: f64,
     /// Half-width `K` of the rope. Default 5 (`Tightrope-v0`).
     pub half_width: usize,
-    /// First seed. Default 0.
+    /// First run seed; seed `k` runs with `seed + k` (module docs). Default 0.
     pub seed: u64,
 }
 
@@ -170,6 +178,15 @@ pub fn run(
     cfg: &CompoundingErrorConfig,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<CompoundingErrorResult, ExperimentError> {
+    run_in(cfg, progress, &mut |env| env)
+}
+
+/// [`run`] with every horizon's environment passed through `wrap` (tests record the resets).
+pub(crate) fn run_in(
+    cfg: &CompoundingErrorConfig,
+    progress: &mut dyn FnMut(usize, usize),
+    wrap: &mut dyn FnMut(Box<dyn Simulator>) -> Box<dyn Simulator>,
+) -> Result<CompoundingErrorResult, ExperimentError> {
     cfg.check()?;
     let rope = Tightrope::new(cfg.half_width, cfg.gust_prob)?;
     let expert = RegretExpert::Tightrope { half_width: cfg.half_width };
@@ -178,25 +195,32 @@ pub fn run(
     let mut rows = Vec::with_capacity(cfg.horizons.len());
     let (mut bc_points, mut dagger_points) = (Vec::new(), Vec::new());
     let mut identical = true;
+    let run_seeds: Vec<EpisodeSeeds> = (0..cfg.seeds)
+        .map(|k| EpisodeSeeds::new(cfg.seed.wrapping_add(k as u64)))
+        .collect::<Result<_, _>>()?;
+    // First training episode of the current horizon's block (the same for every run seed).
+    let mut first = 0u64;
     for &t in &cfg.horizons {
         let m = cfg.labels / ((cfg.dagger_rounds + 1) * t);
         let expert_cost = rope.optimal_cost(t);
-        let mut env = TimeLimit::new(rope.clone(), t);
+        let mut env = wrap(Box::new(TimeLimit::new(rope.clone(), t)));
         let (mut bc_gaps, mut dagger_gaps, mut bc_err) = (Vec::new(), Vec::new(), Vec::new());
         let mut labels = 0;
-        for k in 0..cfg.seeds {
-            let seed = cfg.seed.wrapping_add(k as u64).wrapping_mul(7919).wrapping_add(t as u64);
+        let bc_episodes = (cfg.dagger_rounds + 1) * m;
+        for seeds in &run_seeds {
             // DAgger: round 0 (m expert episodes) + R rounds of m episodes.
             let dc = RegretDaggerConfig {
                 rounds: cfg.dagger_rounds,
                 episodes_per_round: m,
                 expert_gamma: 0.99,
-                seed,
+                seed: seeds.run_seed(),
             };
-            let run = run_dagger(&mut env, &expert, &dc)?;
-            // BC: the same number of labels, all from the expert: (R+1)·m expert episodes.
-            let mut seeds = crate::rng::split(seed, "compounding-error/bc");
-            let (bc_data, _) = collect(&mut env, &expert, None, (cfg.dagger_rounds + 1) * m, &mut seeds)?;
+            seeds.check_count(Purpose::Train, first + dc.train_episodes() + bc_episodes as u64)?;
+            let run = run_dagger_from(&mut *env, &expert, &dc, first)?;
+            // BC: the same number of labels, all from the expert: (R+1)·m expert episodes, on the
+            // training episodes after DAgger's.
+            let mut bc_seeds = SeedCursor::new(*seeds, Purpose::Train, first + dc.train_episodes());
+            let (bc_data, _) = collect(&mut *env, &expert, None, bc_episodes, &mut bc_seeds)?;
             let bc_policy = bc_data.fit();
             labels = run.labels;
             debug_assert_eq!(bc_data.total() as usize, run.labels);
@@ -208,6 +232,8 @@ pub fn run(
             done += 1;
             progress(done, total);
         }
+        // The next horizon's block: after this one's DAgger (2R + 1 rounds of m) and BC episodes.
+        first += ((2 * cfg.dagger_rounds + 1) * m + bc_episodes) as u64;
         let eps = cfg.gust_prob;
         identical &= bc_gaps.iter().chain(&dagger_gaps).all(|g| g.is_finite())
             && bc_gaps.iter().all(|g| *g == bc_gaps[0])
@@ -237,4 +263,26 @@ pub fn run(
         dagger_fit,
         identical_across_seeds: identical,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiments::{assert_distinct_in, SeedLog};
+    use std::sync::{Arc, Mutex};
+
+    #[test]
+    fn every_episode_is_its_own_training_episode() {
+        let cfg = CompoundingErrorConfig { seeds: 2, ..CompoundingErrorConfig::quick() };
+        let log = Arc::new(Mutex::new(Vec::new()));
+        let a = run_in(&cfg, &mut |_, _| {}, &mut |env| SeedLog::wrap(env, &log)).unwrap();
+        let seeds = log.lock().unwrap().clone();
+        // Both horizons, both run seeds, DAgger's and BC's episodes: training episodes, none twice.
+        assert_distinct_in(&seeds, Purpose::Train, "compounding-error");
+        // Per horizon and run seed: DAgger's 2R + 1 rounds of m episodes, BC's (R+1)·m.
+        let r = cfg.dagger_rounds;
+        let per_seed: usize = cfg.horizons.iter().map(|t| (3 * r + 2) * (cfg.labels / ((r + 1) * t))).sum();
+        assert_eq!(seeds.len(), cfg.seeds * per_seed);
+        assert_eq!(run(&cfg, &mut |_, _| {}).unwrap(), a, "the same config gives the same numbers");
+    }
 }

@@ -27,6 +27,17 @@
 //! with its heuristic controller by default). The losses are then BC's surrogate (cross-entropy for
 //! discrete actions) and the 0-1 disagreement, and the best policy in hindsight is approximated by
 //! weighted BC ([`crate::algos::dagger::hindsight_regret`]).
+//!
+//! Episode seeds ([`crate::seeds`]): every episode either experiment rolls out is a training
+//! episode ([`Purpose::Train`]) of the run seed, each with its own seed. [`run_dagger`] with
+//! `E` episodes per round and `N` rounds resets round `i`'s episodes (round 0: the expert's
+//! `D_0`) with training episodes `i·E, …, (i+1)·E − 1`, and BC's round `i ≥ 1` with
+//! `(N+i)·E, …, (N+i+1)·E − 1` ([`RegretDaggerConfig::train_episodes`] in all). [`run_trainer`]
+//! resets `D_0` with training episodes `0..demo_episodes`, DAgger's rollouts continue after them
+//! ([`DaggerTrainer::skip_train_episodes`](crate::algos::dagger::DaggerTrainer::skip_train_episodes)),
+//! and BC's rollouts after DAgger's last. Nothing is selected or evaluated apart from these
+//! rollouts (the trainer's `eval_episodes` is 0 by default; if set, its selection episodes are
+//! [`Purpose::Select`]'s).
 
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +46,9 @@ use crate::env::dp::{value_iteration, DpConfig};
 use crate::env::{Action, Env, Simulator};
 use crate::envs::toytext::Tightrope;
 use crate::rng::split;
+use crate::seeds::{EpisodeSeeds, Purpose};
+
+use super::SeedCursor;
 
 /// An expert that labels the state a simulator is in.
 pub enum RegretExpert {
@@ -82,13 +96,21 @@ pub struct RegretDaggerConfig {
     pub episodes_per_round: usize,
     /// Discount factor for the value-iteration expert of tabular envs. Default 0.99.
     pub expert_gamma: f64,
-    /// Seed of the episodes' resets. Default 0.
+    /// Run seed (below 10¹²): the episodes are its training episodes (see the module docs).
+    /// Default 0.
     pub seed: u64,
 }
 
 impl Default for RegretDaggerConfig {
     fn default() -> Self {
         Self { rounds: 20, episodes_per_round: 10, expert_gamma: 0.99, seed: 0 }
+    }
+}
+
+impl RegretDaggerConfig {
+    /// Training episodes a run resets: DAgger's `N + 1` rounds and BC's `N`, `E` each.
+    pub fn train_episodes(&self) -> u64 {
+        ((2 * self.rounds + 1) * self.episodes_per_round) as u64
     }
 }
 
@@ -124,22 +146,22 @@ pub struct DaggerRun {
 }
 
 /// Roll out `episodes` episodes, acting with `policy` (by observation index) or, when `None`,
-/// with the expert; the expert labels every visited state. Returns the labels and the mean return.
+/// with the expert; the expert labels every visited state. Episode seeds come from `seeds`.
+/// Returns the labels and the mean return.
 pub(crate) fn collect(
     env: &mut dyn Simulator,
     expert: &RegretExpert,
     policy: Option<&[usize]>,
     episodes: usize,
-    seeds: &mut crate::rng::Rng,
+    seeds: &mut SeedCursor,
 ) -> Result<(TabularErm, f64), ExperimentError> {
-    use rand::Rng as _;
     let spec = env.spec().clone();
     let (n_obs, n_act) = (spec.observation_space.n().unwrap_or(0), spec.action_space.n().unwrap_or(0));
     let mut data = TabularErm::new(n_obs, n_act);
     let mut obs = [0.0f32];
     let mut total = 0.0;
     for _ in 0..episodes {
-        env.reset(Some(seeds.random::<u32>() as u64), &mut obs)?;
+        env.reset(Some(seeds.next_seed()?), &mut obs)?;
         loop {
             let o = obs[0] as usize;
             let label = expert.act(&*env);
@@ -176,11 +198,23 @@ fn average_regrets(rounds: &[TabularErm], played: &[Vec<usize>]) -> (Vec<f64>, V
 
 /// DAgger (Ross, Gordon & Bagnell 2011, Algorithm 3.1 with β_1 = 1, β_i = 0 after), recording the
 /// online-learning quantities of the module docs; BC is run alongside on the same number of
-/// rollouts per round.
+/// rollouts per round. Episodes: the run seed's training episodes `0..cfg.train_episodes()`
+/// (module docs).
 pub fn run_dagger(
     env: &mut dyn Simulator,
     expert: &RegretExpert,
     cfg: &RegretDaggerConfig,
+) -> Result<DaggerRun, ExperimentError> {
+    run_dagger_from(env, expert, cfg, 0)
+}
+
+/// [`run_dagger`] on training episodes `first..first + cfg.train_episodes()` of run seed
+/// `cfg.seed` (for experiments that run several DAgger runs on one run seed).
+pub(crate) fn run_dagger_from(
+    env: &mut dyn Simulator,
+    expert: &RegretExpert,
+    cfg: &RegretDaggerConfig,
+    first: u64,
 ) -> Result<DaggerRun, ExperimentError> {
     let spec = env.spec().clone();
     if spec.observation_space.n().is_none() || spec.action_space.n().is_none() {
@@ -195,7 +229,15 @@ pub fn run_dagger(
             cfg.rounds, cfg.episodes_per_round
         )));
     }
-    let mut seeds = split(cfg.seed, "dagger/episodes");
+    let run_seeds = EpisodeSeeds::new(cfg.seed)?;
+    run_seeds.check_count(Purpose::Train, first + cfg.train_episodes())?;
+    // DAgger's rounds 0..=N on training episodes first + [0, (N+1)E), BC's rounds 1..=N after them.
+    let mut seeds = SeedCursor::new(run_seeds, Purpose::Train, first);
+    let mut bc_seeds = SeedCursor::new(
+        run_seeds,
+        Purpose::Train,
+        first + ((cfg.rounds + 1) * cfg.episodes_per_round) as u64,
+    );
     // Round 0: D_0 from the expert's own rollouts; BC is ERM on D_0.
     let (d0, expert_return) = collect(env, expert, None, cfg.episodes_per_round, &mut seeds)?;
     let bc_policy = d0.fit();
@@ -204,7 +246,6 @@ pub fn run_dagger(
     let mut labels = d0.total() as usize;
     let (mut rounds, mut played, mut round_return) = (Vec::new(), Vec::new(), Vec::new());
     let (mut bc_rounds, mut bc_return) = (Vec::new(), Vec::new());
-    let mut bc_seeds = split(cfg.seed, "dagger/bc-episodes");
     for _ in 0..cfg.rounds {
         // π̂_i = argmin_π Σ_{j<i} ℓ_j(π): ERM on D_0 ∪ … ∪ D_{i−1} (Follow-the-Leader).
         let pi_i = aggregate.fit();
@@ -430,15 +471,14 @@ fn rollout_labelled(
     policy: &mut crate::approx::policy::LearnedPolicy,
     min_episodes: usize,
     min_steps: usize,
-    seeds: &mut crate::rng::Rng,
+    seeds: &mut SeedCursor,
     expert_rng: &mut crate::rng::Rng,
 ) -> Result<(crate::algos::bc::Demos, f64), crate::algos::dagger::DaggerError> {
-    use rand::Rng as _;
     let mut data = crate::algos::bc::Demos::for_spec(env.spec());
     let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
     let (mut episodes, mut steps, mut total) = (0usize, 0usize, 0.0);
     while episodes < min_episodes || steps < min_steps {
-        env.reset(Some(seeds.random()), &mut obs)?;
+        env.reset(Some(seeds.next_seed()?), &mut obs)?;
         expert.reset();
         loop {
             data.push(&obs, &expert.label(&*env, &obs, expert_rng)?)?;
@@ -465,10 +505,20 @@ fn rollout_labelled(
 /// gives the best policy in hindsight and the average regret of every prefix. BC plays `π_BC`
 /// in every round: it rolls out the same number of episodes and steps, the expert labels its
 /// states, and [`hindsight_regret`](crate::algos::dagger::hindsight_regret) scores it the same
-/// way. Every generator is split from `s` by purpose, so the same config gives the same numbers.
+/// way. Every generator is split from `s` by purpose, so the same config gives the same numbers;
+/// the episodes are `s`'s training episodes (module docs).
 pub fn run_trainer(
     cfg: &TrainerRegretConfig,
     progress: &mut dyn FnMut(usize, usize),
+) -> Result<TrainerRegretResult, ExperimentError> {
+    run_trainer_in(cfg, progress, &mut |env| env)
+}
+
+/// [`run_trainer`] with every seed's environment passed through `wrap` (tests record the resets).
+pub(crate) fn run_trainer_in(
+    cfg: &TrainerRegretConfig,
+    progress: &mut dyn FnMut(usize, usize),
+    wrap: &mut dyn FnMut(Box<dyn Simulator>) -> Box<dyn Simulator>,
 ) -> Result<TrainerRegretResult, ExperimentError> {
     use crate::algos::dagger::{collect_demos, hindsight_regret, DaggerTrainer};
     if cfg.seeds == 0 || cfg.demo_episodes == 0 {
@@ -486,14 +536,16 @@ pub fn run_trainer(
         if env.spec().max_episode_steps.is_none() {
             env = Box::new(crate::env::TimeLimit::new(env, UNLIMITED_ENV_STEPS));
         }
+        let mut env = wrap(env);
         let spec = env.spec().clone();
         let dagger_err = |e: crate::experts::ExpertError| ExperimentError::Dagger(e.to_string());
         let mut expert = crate::experts::build_expert(&cfg.expert, &*env).map_err(dagger_err)?;
         let mut expert_rng = split(s, "dagger-regret/expert");
         // D_0: the expert's demonstrations (behavior cloning's data), on the run's first training
         // episodes (mimic::seeds); DAgger's rollouts continue after them.
-        let seeds = crate::seeds::EpisodeSeeds::new(s).map_err(|e| ExperimentError::Config(e.to_string()))?;
-        let demo_seed = seeds.first(crate::seeds::Purpose::Train);
+        let seeds = EpisodeSeeds::new(s)?;
+        seeds.check_count(Purpose::Train, cfg.demo_episodes as u64)?;
+        let demo_seed = seeds.first(Purpose::Train);
         let (d0, expert_returns) =
             collect_demos(&mut *env, &mut *expert, cfg.demo_episodes, demo_seed, None, &mut expert_rng)?;
         // π̂_1 = π_BC = BC(D_0).
@@ -514,8 +566,9 @@ pub fn run_trainer(
             progress(k * (cfg.dagger.rounds + 1) + r.round, total);
         }
         let dagger = trainer.regret(&cfg.hindsight, &mut split(s, "dagger-regret/hindsight"))?.rounds;
-        // BC, the player that never updates: π_BC on its own states in every round.
-        let mut bc_seeds = split(s, "dagger-regret/bc-episodes");
+        // BC, the player that never updates: π_BC on its own states in every round, on the
+        // training episodes after DAgger's last.
+        let mut bc_seeds = SeedCursor::new(seeds, Purpose::Train, trainer.train_episodes());
         let (mut bc_rounds, mut bc_online, mut bc_return) = (Vec::new(), Vec::new(), Vec::new());
         let tol = cfg.dagger.bc.disagreement_tol;
         for _ in 0..dagger.len() {
@@ -557,4 +610,65 @@ pub fn run_trainer(
         progress((k + 1) * (cfg.dagger.rounds + 1), total);
     }
     Ok(TrainerRegretResult { config: cfg.clone(), loss, runs })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::experiments::{assert_distinct_in, SeedLog};
+    use std::sync::{Arc, Mutex};
+
+    #[test]
+    fn tabular_runs_reset_distinct_training_episodes_of_their_run_seed() {
+        let cfg = RegretDaggerConfig { rounds: 4, episodes_per_round: 3, ..RegretDaggerConfig::default() };
+        let mut all = Vec::new();
+        let mut results = Vec::new();
+        for seed in [0u64, 1] {
+            let log = Arc::new(Mutex::new(Vec::new()));
+            let mut env = SeedLog::wrap(crate::envs::make("Tightrope-v0").unwrap(), &log);
+            let expert = RegretExpert::for_env(&*env, 0.99).unwrap().unwrap();
+            let c = RegretDaggerConfig { seed, ..cfg.clone() };
+            results.push(run_dagger(&mut *env, &expert, &c).unwrap());
+            let seeds = log.lock().unwrap().clone();
+            assert_distinct_in(&seeds, Purpose::Train, "run_dagger");
+            // Exactly training episodes 0..train_episodes() of the run seed, nothing else.
+            let s = EpisodeSeeds::new(seed).unwrap();
+            let mut sorted = seeds.clone();
+            sorted.sort_unstable();
+            let want: Vec<u64> =
+                (0..c.train_episodes()).map(|k| s.seed(Purpose::Train, k).unwrap()).collect();
+            assert_eq!(sorted, want);
+            // Deterministic for a seed.
+            let mut env = crate::envs::make("Tightrope-v0").unwrap();
+            assert_eq!(run_dagger(&mut *env, &expert, &c).unwrap(), results[results.len() - 1]);
+            all.extend(seeds);
+        }
+        // Two run seeds never share an episode.
+        assert_distinct_in(&all, Purpose::Train, "two run seeds");
+        // The scheme's bound is an error, not a wrap.
+        let mut env = crate::envs::make("Tightrope-v0").unwrap();
+        let expert = RegretExpert::for_env(&*env, 0.99).unwrap().unwrap();
+        let big = RegretDaggerConfig { seed: crate::seeds::MAX_RUN_SEED, ..cfg.clone() };
+        assert!(matches!(run_dagger(&mut *env, &expert, &big), Err(ExperimentError::Config(_))));
+        let many = RegretDaggerConfig { episodes_per_round: 200_000, ..cfg };
+        assert!(matches!(run_dagger(&mut *env, &expert, &many), Err(ExperimentError::Config(_))));
+    }
+
+    #[test]
+    fn trainer_runs_reset_distinct_training_episodes() {
+        let mut cfg = TrainerRegretConfig::quick();
+        cfg.dagger.rounds = 2;
+        cfg.dagger.min_steps = 50;
+        cfg.dagger.bc.epochs = 2;
+        let log = Arc::new(Mutex::new(Vec::new()));
+        let a = run_trainer_in(&cfg, &mut |_, _| {}, &mut |env| SeedLog::wrap(env, &log)).unwrap();
+        let seeds = log.lock().unwrap().clone();
+        // D_0, DAgger's rollouts and BC's rollouts: all training episodes, none twice, over both
+        // run seeds; the first of each run seed is its training episode 0 (D_0).
+        assert_distinct_in(&seeds, Purpose::Train, "dagger-regret through the trainer");
+        for s in [cfg.seed, cfg.seed + 1] {
+            assert!(seeds.contains(&EpisodeSeeds::new(s).unwrap().seed(Purpose::Train, 0).unwrap()));
+        }
+        assert_eq!(run_trainer(&cfg, &mut |_, _| {}).unwrap(), a, "the same config gives the same numbers");
+    }
 }

@@ -20,6 +20,14 @@
 //!
 //! and fits real behavior cloning ([`TabularErm`]) on expert demonstrations, to show that its
 //! data never contain s2: whatever a learner does there is never corrected by the data.
+//!
+//! Episode seeds ([`crate::seeds`], run seed = the config's `seed`): the Monte-Carlo estimates
+//! are reported numbers, so cell `i` (in [`DistributionShiftConfig::cells`] order) resets its
+//! error samples with report episodes `2i·n, …, (2i+1)·n − 1` and its value rollouts with
+//! `(2i+1)·n, …, (2i+2)·n − 1` (`n` = `episodes`, [`Purpose::Report`]); BC's expert episodes
+//! are training episodes `0..bc_episodes` ([`Purpose::Train`]). The environment's start is
+//! deterministic, so the seeds fix the episodes for replay; the draws come from generators
+//! split from the seed per cell and estimate.
 
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
@@ -29,6 +37,7 @@ use crate::env::dp::{evaluate_deterministic, policy_evaluation, value_iteration,
 use crate::env::{Action, Env};
 use crate::envs::toytext::DistributionShift;
 use crate::rng::split;
+use crate::seeds::{EpisodeSeeds, Purpose};
 
 /// Settings of the distribution-shift experiment.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -50,7 +59,8 @@ pub struct DistributionShiftConfig {
     pub bc_episodes: usize,
     /// Steps per expert episode for BC. Default 100 (`DistributionShift-v0`'s time limit).
     pub bc_horizon: usize,
-    /// Seed of all generators (split per purpose and cell). Default 0.
+    /// Run seed (below 10¹²) of all generators (split per purpose and cell) and episodes (module
+    /// docs). Default 0.
     pub seed: u64,
 }
 
@@ -221,12 +231,15 @@ fn sample_action(row: &[f64], rng: &mut crate::rng::Rng) -> usize {
     row.len() - 1
 }
 
-/// One cell: exact numbers and Monte-Carlo estimates.
+/// One cell (the `index`-th): exact numbers and Monte-Carlo estimates on `env` (a
+/// `DistributionShift-v0`).
 fn run_cell(
     cfg: &DistributionShiftConfig,
+    seeds: &EpisodeSeeds,
     index: usize,
     epsilon: f64,
     gamma: f64,
+    env: &mut dyn Env,
 ) -> Result<Cell, ExperimentError> {
     let env0 = DistributionShift::new();
     let mdp = env0.mdp().clone();
@@ -248,13 +261,13 @@ fn run_cell(
 
     let n = cfg.episodes;
     let mut obs = [0.0f32];
-    let seed = cfg.seed.wrapping_mul(1_000_003).wrapping_add(index as u64);
+    // Report episodes 2·index·n.. for the error, (2·index + 1)·n.. for the value.
+    let first = (2 * index * n) as u64;
     // Monte-Carlo error: s ∼ d^{π*}_{s0} by geometric stopping under the expert, then a ∼ π̂(·|s).
-    let mut rng = split(seed, "distribution-shift/error");
-    let mut env = DistributionShift::new();
+    let mut rng = split(cfg.seed, &format!("distribution-shift/error/cell-{index}"));
     let mut mistakes = 0usize;
-    for k in 0..n {
-        env.reset(Some(seed.wrapping_add(k as u64)), &mut obs)?;
+    for k in 0..n as u64 {
+        env.reset(Some(seeds.seed(Purpose::Report, first + k)?), &mut obs)?;
         let mut s = obs[0] as usize;
         // P(stop before step t) = 1 − γ at every t: the stopping time is Geometric, P(t) = (1−γ)γ^t.
         while rng.random::<f64>() >= 1.0 - gamma {
@@ -269,10 +282,10 @@ fn run_cell(
 
     // Monte-Carlo value: discounted returns of π̂, truncated after H steps.
     let horizon = ((cfg.truncation_tol * (1.0 - gamma)).ln() / gamma.ln()).ceil().max(1.0) as usize;
-    let mut rng = split(seed, "distribution-shift/value");
+    let mut rng = split(cfg.seed, &format!("distribution-shift/value/cell-{index}"));
     let mut returns = Vec::with_capacity(n);
-    for k in 0..n {
-        env.reset(Some(seed.wrapping_add(k as u64)), &mut obs)?;
+    for k in 0..n as u64 {
+        env.reset(Some(seeds.seed(Purpose::Report, first + n as u64 + k)?), &mut obs)?;
         let (mut g, mut discount) = (0.0, 1.0);
         for _ in 0..horizon {
             let s = obs[0] as usize;
@@ -307,14 +320,19 @@ fn run_cell(
     })
 }
 
-/// Behavior cloning from expert episodes of `DistributionShift-v0` (with its time limit).
-fn fit_bc(cfg: &DistributionShiftConfig) -> Result<BcFit, ExperimentError> {
-    let mut env = crate::env::TimeLimit::new(DistributionShift::new(), cfg.bc_horizon);
+/// Behavior cloning from expert episodes of `env` (a `DistributionShift-v0`, given a time limit
+/// of `bc_horizon`), on the run's training episodes `0..bc_episodes`.
+fn fit_bc(
+    cfg: &DistributionShiftConfig,
+    seeds: &EpisodeSeeds,
+    env: Box<dyn crate::env::Simulator>,
+) -> Result<BcFit, ExperimentError> {
+    let mut env = crate::env::TimeLimit::new(env, cfg.bc_horizon);
     let mut data = TabularErm::new(3, 2);
     let mut counts = vec![0usize; 3];
     let mut obs = [0.0f32];
-    for k in 0..cfg.bc_episodes {
-        env.reset(Some(cfg.seed.wrapping_add(k as u64)), &mut obs)?;
+    for k in 0..cfg.bc_episodes as u64 {
+        env.reset(Some(seeds.seed(Purpose::Train, k)?), &mut obs)?;
         loop {
             let s = obs[0] as usize;
             // The expert labels the state it is in and acts.
@@ -334,7 +352,17 @@ pub fn run(
     cfg: &DistributionShiftConfig,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<DistributionShiftResult, ExperimentError> {
+    run_in(cfg, progress, &mut |env| env)
+}
+
+/// [`run`] with every environment passed through `wrap` (tests record the resets).
+pub(crate) fn run_in(
+    cfg: &DistributionShiftConfig,
+    progress: &mut dyn FnMut(usize, usize),
+    wrap: &mut dyn FnMut(Box<dyn crate::env::Simulator>) -> Box<dyn crate::env::Simulator>,
+) -> Result<DistributionShiftResult, ExperimentError> {
     cfg.check()?;
+    let seeds = EpisodeSeeds::new(cfg.seed)?;
     // The expert is optimal: V^{π*} = V* at every γ (value iteration), so the gaps below are regrets.
     let mdp = DistributionShift::new().mdp().clone();
     for &g in &cfg.gammas {
@@ -350,13 +378,16 @@ pub fn run(
     if cells_todo.is_empty() {
         return Err(ExperimentError::Config("no cell of the grid has ε ≤ 1 − γ".into()));
     }
+    seeds.check_count(Purpose::Report, (2 * cells_todo.len() * cfg.episodes) as u64)?;
+    seeds.check_count(Purpose::Train, cfg.bc_episodes as u64)?;
     let total = cells_todo.len() + 1;
     let mut cells = Vec::with_capacity(cells_todo.len());
+    let mut env = wrap(Box::new(DistributionShift::new()));
     for (i, &(e, g)) in cells_todo.iter().enumerate() {
-        cells.push(run_cell(cfg, i, e, g)?);
+        cells.push(run_cell(cfg, &seeds, i, e, g, &mut *env)?);
         progress(i + 1, total);
     }
-    let bc = fit_bc(cfg)?;
+    let bc = fit_bc(cfg, &seeds, wrap(Box::new(DistributionShift::new())))?;
     progress(total, total);
     Ok(DistributionShiftResult { config: cfg.clone(), cells, bc })
 }
@@ -364,6 +395,7 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::{Arc, Mutex};
 
     #[test]
     fn expert_distribution_is_the_lecture_s() {
@@ -371,6 +403,28 @@ mod tests {
         let mdp = DistributionShift::new().mdp().clone();
         let d = discounted_state_distribution(&mdp, &EXPERT, 0.9).unwrap();
         assert!((d[0] - 0.1).abs() < 1e-12 && (d[1] - 0.9).abs() < 1e-12 && d[2].abs() < 1e-12, "{d:?}");
+    }
+
+    #[test]
+    fn estimates_use_distinct_report_episodes_and_bc_training_ones() {
+        let cfg =
+            DistributionShiftConfig { episodes: 50, bc_episodes: 4, ..DistributionShiftConfig::quick() };
+        let log = Arc::new(Mutex::new(Vec::new()));
+        let a =
+            run_in(&cfg, &mut |_, _| {}, &mut |env| crate::experiments::SeedLog::wrap(env, &log)).unwrap();
+        let seeds = log.lock().unwrap().clone();
+        let (mc, bc) = seeds.split_at(2 * cfg.cells().len() * cfg.episodes);
+        // Every Monte-Carlo sample of every cell and estimate its own report episode; BC's
+        // demonstrations training episodes: the two never meet.
+        crate::experiments::assert_distinct_in(mc, Purpose::Report, "Monte-Carlo estimates");
+        crate::experiments::assert_distinct_in(bc, Purpose::Train, "BC's demonstrations");
+        assert_eq!(bc.len(), cfg.bc_episodes);
+        assert_eq!(run(&cfg, &mut |_, _| {}).unwrap(), a, "the same config gives the same numbers");
+        // Another run seed: other episodes.
+        let log2 = Arc::new(Mutex::new(Vec::new()));
+        let c2 = DistributionShiftConfig { seed: 1, ..cfg.clone() };
+        run_in(&c2, &mut |_, _| {}, &mut |env| crate::experiments::SeedLog::wrap(env, &log2)).unwrap();
+        assert!(log2.lock().unwrap().iter().all(|s| !seeds.contains(s)));
     }
 
     #[test]

@@ -18,6 +18,13 @@
 //! Each experiment takes a serde config (`deny_unknown_fields`, a `default` preset and a `quick`
 //! one for tests) and a progress callback `FnMut(done, total)`; randomness comes from
 //! [`crate::rng::split`] of the config's seed, so the same config gives the same numbers.
+//!
+//! Episode seeds follow the library's scheme ([`crate::seeds`]): seed `k` of an experiment runs
+//! with run seed `seed + k`; the episodes a learner trains on (expert demonstrations, DAgger's and
+//! BC's rollouts) are consecutive [`Purpose::Train`](crate::seeds::Purpose::Train) episodes of
+//! that run seed, and Monte-Carlo estimates that are reported are
+//! [`Purpose::Report`](crate::seeds::Purpose::Report) episodes, each episode its own seed. Each
+//! experiment's docs say which episode indices hold what.
 
 pub mod car_on_hill;
 pub mod compounding_error;
@@ -48,6 +55,34 @@ pub enum ExperimentError {
 impl From<crate::algos::dagger::DaggerError> for ExperimentError {
     fn from(e: crate::algos::dagger::DaggerError) -> Self {
         ExperimentError::Dagger(e.to_string())
+    }
+}
+
+impl From<crate::seeds::SeedError> for ExperimentError {
+    fn from(e: crate::seeds::SeedError) -> Self {
+        ExperimentError::Config(e.to_string())
+    }
+}
+
+/// Consecutive episodes of one purpose of a run's seed scheme, from a first index on: each
+/// [`next`](Self::next) is the reset seed of the next episode.
+#[derive(Clone, Debug)]
+pub(crate) struct SeedCursor {
+    seeds: crate::seeds::EpisodeSeeds,
+    purpose: crate::seeds::Purpose,
+    next: u64,
+}
+
+impl SeedCursor {
+    /// Episodes `first, first + 1, …` of `purpose`.
+    pub(crate) fn new(seeds: crate::seeds::EpisodeSeeds, purpose: crate::seeds::Purpose, first: u64) -> Self {
+        Self { seeds, purpose, next: first }
+    }
+    /// The seed of the next episode (an error past the scheme's 10⁶ episodes per purpose).
+    pub(crate) fn next_seed(&mut self) -> Result<u64, crate::seeds::SeedError> {
+        let s = self.seeds.seed(self.purpose, self.next)?;
+        self.next += 1;
+        Ok(s)
     }
 }
 
@@ -276,6 +311,77 @@ pub(crate) fn solve_dense(mut a: Vec<f64>, mut b: Vec<f64>, n: usize) -> Option<
         x[row] = (b[row] - s) / a[row * n + row];
     }
     Some(x)
+}
+
+/// A test wrapper that records every reset seed of the simulator it wraps (copies share the log).
+#[cfg(test)]
+pub(crate) struct SeedLog {
+    inner: Box<dyn crate::env::Simulator>,
+    log: std::sync::Arc<std::sync::Mutex<Vec<u64>>>,
+}
+
+#[cfg(test)]
+impl SeedLog {
+    /// Wrap `inner`; `log` receives the seed of every `reset(Some(seed))`.
+    pub(crate) fn wrap(
+        inner: Box<dyn crate::env::Simulator>,
+        log: &std::sync::Arc<std::sync::Mutex<Vec<u64>>>,
+    ) -> Box<dyn crate::env::Simulator> {
+        Box::new(Self { inner, log: log.clone() })
+    }
+}
+
+#[cfg(test)]
+impl crate::env::Env for SeedLog {
+    fn spec(&self) -> &crate::env::EnvSpec {
+        self.inner.spec()
+    }
+    fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), crate::env::EnvError> {
+        if let Some(s) = seed {
+            self.log.lock().unwrap().push(s);
+        }
+        self.inner.reset(seed, obs)
+    }
+    fn step(
+        &mut self,
+        action: &crate::env::Action,
+        obs: &mut [f32],
+    ) -> Result<crate::env::Step, crate::env::EnvError> {
+        self.inner.step(action, obs)
+    }
+    fn tabular(&self) -> Option<&crate::env::tabular::TabularMdp> {
+        self.inner.tabular()
+    }
+}
+
+#[cfg(test)]
+impl crate::env::Simulator for SeedLog {
+    fn state(&self) -> &[f64] {
+        self.inner.state()
+    }
+    fn snapshot(&self) -> crate::env::Snapshot {
+        self.inner.snapshot()
+    }
+    fn restore(&mut self, snapshot: &crate::env::Snapshot) -> Result<(), crate::env::EnvError> {
+        self.inner.restore(snapshot)
+    }
+    fn boxed_clone(&self) -> Box<dyn crate::env::Simulator> {
+        Box::new(Self { inner: self.inner.boxed_clone(), log: self.log.clone() })
+    }
+    fn as_any(&self) -> Option<&dyn std::any::Any> {
+        self.inner.as_any()
+    }
+}
+
+/// Test helper: every seed lies in `purpose`'s range and no seed repeats.
+#[cfg(test)]
+pub(crate) fn assert_distinct_in(seeds: &[u64], purpose: crate::seeds::Purpose, what: &str) {
+    assert!(!seeds.is_empty(), "{what}: no seeded reset");
+    for &s in seeds {
+        assert_eq!(crate::seeds::EpisodeSeeds::purpose_of(s), Some(purpose), "{what}: seed {s}");
+    }
+    let set: std::collections::HashSet<u64> = seeds.iter().copied().collect();
+    assert_eq!(set.len(), seeds.len(), "{what}: an episode seed was used twice");
 }
 
 #[cfg(test)]

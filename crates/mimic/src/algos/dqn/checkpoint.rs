@@ -9,10 +9,10 @@ use serde::{Deserialize, Serialize};
 use super::{Dqn, DqnConfig, DqnState};
 use crate::algos::q_family::DqnError;
 use crate::approx::nn::io::{get_model, put_model};
-use crate::tensor_io::{write_atomic, TensorReader, TensorWriter};
 use crate::approx::nn::{Model, NetHeader, NetKind, NnError, OptimizerState};
 use crate::data::replay::ReplayBuffer;
 use crate::env::{Action, Env, EnvError, EnvSpec, Simulator, Snapshot, Step};
+use crate::tensor_io::{write_atomic, TensorReader, TensorWriter};
 
 /// An env wrapper that lets a resumed run continue from snapshots inside a [`VecEnv`]: its first
 /// `reset` restores the snapshot (and observation) instead of resetting, and if the copy had just
