@@ -326,8 +326,9 @@ fn predict_matches_policy_evaluation_on_tabular_envs() {
     assert_eq!(v["states_compared"], 13);
     assert_eq!((v["v_start"].as_f64(), v["v_pi_start"].as_f64()), (Some(-13.0), Some(-13.0)));
     // Learning test, seed 0: the uniform random policy on slippery FrozenLake at γ = 0.9, 20000
-    // episodes. Measured max errors 0.010-0.013 (TD with α decaying, LSTD, MC sample averages);
-    // the bound leaves a factor of about three. V^π is at most about 0.39.
+    // episodes. Measured max errors 0.0064 (TD with α decaying), 0.0310 (LSTD), 0.0357 (MC sample
+    // averages), docs/value-based.md; V^π is at most about 0.39, and an untrained v̂ = 0 is off by
+    // about that much.
     for (method, sets) in [
         ("td", vec!["alpha=linear:0.05:0.0005:16000", "clock=episodes"]),
         ("lstd", vec!["ridge=1e-3"]),

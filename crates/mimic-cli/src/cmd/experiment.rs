@@ -283,6 +283,15 @@ fn car_on_hill_cmd(args: &Args, dir: &RunDir) -> Result<()> {
     )
 }
 
+/// `run seeds 0–4` (or `run seed 3`) for `n` seeds from `first`.
+fn run_seeds(first: u64, n: usize) -> String {
+    if n <= 1 {
+        format!("run seed {first}")
+    } else {
+        format!("run seeds {first}–{}", first + n as u64 - 1)
+    }
+}
+
 fn ms(xs: &[f64]) -> (f64, f64) {
     mean_std(xs)
 }
@@ -344,8 +353,14 @@ fn distribution_shift_cmd(args: &Args, dir: &RunDir) -> Result<()> {
          *MC*: {} samples per cell and seed — the error from states drawn from d^π*_s0 by geometric \
          stopping, the value from discounted returns of rollouts truncated at γ^H/(1−γ) ≤ 1e-9; \
          mean ± std over {seeds} seeds, and in how many seeds the 99% interval (Wilson for the \
-         error, normal for the value) contains the exact number.\n",
-        first.config.episodes
+         error, normal for the value) contains the exact number. Episodes (`mimic::seeds`, {}): \
+         cell i's error samples are report episodes 2i·n … (2i+1)·n − 1 of the run seed and its \
+         value rollouts the next n (n = {}, each sample its own episode); BC's demonstrations are \
+         training episodes 0 … {}.\n",
+        first.config.episodes,
+        run_seeds(args.seed, seeds),
+        first.config.episodes,
+        first.config.bc_episodes - 1
     )?;
     writeln!(
         md,
@@ -507,8 +522,16 @@ fn compounding_error_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         "`Tightrope-v0` (half-width {}, gust probability ε = {}); learner: tabular ERM over the \
          position; {} expert labels per learner and horizon (DAgger: round 0 from the expert + {} \
          rounds); cost J = expected steps off the centre in T steps, computed exactly; \
-         gap = J(π̂) − J(π*), mean ± std over {} seeds.\n",
-        cfg.half_width, cfg.gust_prob, cfg.labels, cfg.dagger_rounds, cfg.seeds
+         gap = J(π̂) − J(π*), mean ± std over {} seeds. Episodes (`mimic::seeds`, {}): \
+         training episodes of the run seed only, each used once: every horizon takes its own \
+         block, DAgger's rollouts (and the BC rollouts its run records) first, then BC's expert \
+         episodes; no episode is evaluated (the costs are exact).\n",
+        cfg.half_width,
+        cfg.gust_prob,
+        cfg.labels,
+        cfg.dagger_rounds,
+        cfg.seeds,
+        run_seeds(cfg.seed, cfg.seeds)
     )?;
     writeln!(md, "| T | labels | BC train error | BC gap | DAgger gap | εT²/2 | εT |")?;
     writeln!(md, "|---|---|---|---|---|---|---|")?;
@@ -640,8 +663,13 @@ fn dagger_regret_cmd(args: &Args, dir: &RunDir) -> Result<()> {
          π̂_i (ERM on all earlier rounds), labelled by the expert. Online loss ℓ_i(π̂_i) = 0-1 loss \
          of π̂_i on round i's new data; average regret after n rounds = (1/n)Σ ℓ_i(π̂_i) − \
          min_π (1/n)Σ ℓ_i(π) (the best tabular policy in hindsight). BC plays its policy (ERM on \
-         round 0) in every round. Mean ± std over {} seeds.\n",
+         round 0) in every round. Mean ± std over {} seeds. Episodes (`mimic::seeds`, {}): \
+         training episodes of the run seed only, each used once: DAgger's rounds 0–{n} on episodes \
+         0 … {}, BC's rounds 1–{n} on the next {}.\n",
         cfg.seeds,
+        run_seeds(cfg.dagger.seed, cfg.seeds),
+        (n + 1) * cfg.dagger.episodes_per_round - 1,
+        n * cfg.dagger.episodes_per_round,
         e = cfg.dagger.episodes_per_round
     )?;
     writeln!(md, "| round | DAgger ℓ_i(π̂_i) | DAgger avg regret | DAgger return | BC ℓ_i(π_BC) | BC avg regret | BC return |")?;
@@ -805,7 +833,10 @@ fn dagger_regret_trainer_cmd(args: &Args, dir: &RunDir, env: String) -> Result<(
          the same class and BC config trained on D_1 ∪ … ∪ D_n with round i's pairs weighted 1/|D_i| \
          (approximate: a non-convex or finitely trained fit, so the regret can be slightly off, \
          even negative). Average regret R_n/n = (1/n)Σ ℓ_i(π̂_i) − (1/n)Σ ℓ_i(π^hind_n). BC plays \
-         π_BC in every round on its own rollouts (same sizes). Mean ± std over {} seeds.\n",
+         π_BC in every round on its own rollouts (same sizes). Mean ± std over {} seeds. Episodes \
+         (`mimic::seeds`, {}): training episodes of the run seed only, each used once: D_0 on \
+         episodes 0 … {}, DAgger's rollouts after them, BC's after DAgger's last (the returns \
+         are those rollouts').\n",
         cfg.expert,
         dc.bc.epochs,
         dc.bc.batch_size,
@@ -814,7 +845,9 @@ fn dagger_regret_trainer_cmd(args: &Args, dir: &RunDir, env: String) -> Result<(
         dc.rounds,
         dc.min_episodes,
         dc.min_steps,
-        cfg.seeds
+        cfg.seeds,
+        run_seeds(cfg.seed, cfg.seeds),
+        cfg.demo_episodes - 1
     )?;
     writeln!(
         md,
