@@ -28,6 +28,8 @@ struct Chain {
     nan_after: Option<usize>,
     total: usize,
     state: [f64; 1],
+    /// The seed argument of every reset.
+    resets: Vec<Option<u64>>,
 }
 
 impl Chain {
@@ -39,7 +41,7 @@ impl Chain {
             max_episode_steps: Some(limit),
             reward_threshold: None,
         };
-        Self { spec, pos: 0, t: 0, limit, nan_after: None, total: 0, state: [0.0] }
+        Self { spec, pos: 0, t: 0, limit, nan_after: None, total: 0, state: [0.0], resets: Vec::new() }
     }
 }
 
@@ -47,7 +49,8 @@ impl Env for Chain {
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }
-    fn reset(&mut self, _seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError> {
+    fn reset(&mut self, seed: Option<u64>, obs: &mut [f32]) -> Result<(), EnvError> {
+        self.resets.push(seed);
         self.pos = 0;
         self.t = 0;
         obs[0] = 0.0;
@@ -244,6 +247,22 @@ fn online_q_iteration_learns_q_star_on_the_chain() {
     let q = online_q_iteration(&mut Chain::new(6), &cfg, |_| {}).unwrap();
     // Tolerance: single-sample SGD with a constant step jitters around Q* by about α·|TD error|.
     assert_q_star(&q, 0.05, "online Q-iteration");
+}
+
+/// Online Q-iteration's first reset is the run's training episode 0 (`mimic::seeds`), later ones
+/// continue the env's generator; before, it was reset with the run seed itself (seed 7 → 7, which
+/// is run seed 0's training episode 7).
+#[test]
+fn online_q_iteration_resets_with_the_run_s_first_training_seed() {
+    use mimic::seeds::{EpisodeSeeds, Purpose};
+    let cfg = OnlineQConfig { total_timesteps: 40, seed: 7, net_arch: None, ..OnlineQConfig::default() };
+    let mut env = Chain::new(6);
+    online_q_iteration(&mut env, &cfg, |_| {}).unwrap();
+    assert_eq!(env.resets[0], Some(EpisodeSeeds::new(7).unwrap().seed(Purpose::Train, 0).unwrap()));
+    assert!(env.resets.len() > 1 && env.resets[1..].iter().all(|s| s.is_none()), "{:?}", env.resets);
+    let bad = OnlineQConfig { seed: mimic::seeds::MAX_RUN_SEED, ..cfg };
+    let e = online_q_iteration(&mut Chain::new(6), &bad, |_| {}).err().unwrap().to_string();
+    assert!(e.contains("seed"), "{e}");
 }
 
 fn run_mlp(seed: u64, steps: u64) -> (Vec<f32>, Vec<f32>, Vec<(u64, f64)>) {

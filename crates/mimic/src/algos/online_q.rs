@@ -43,7 +43,9 @@ pub struct OnlineQConfig {
     pub loss: Loss,
     /// Optimizer (default plain SGD, the lecture's gradient step).
     pub optimizer: OptimizerConfig,
-    /// Seed: env reset, network init and ε-greedy draws.
+    /// Run seed (below 10¹²): network init and ε-greedy draws, and the first reset, with the
+    /// run's training episode seed 0 (`seed · 10⁶`, [`crate::seeds`]; later episodes continue the
+    /// env's generator, as DQN's do).
     pub seed: u64,
 }
 
@@ -78,6 +80,9 @@ pub fn online_q_iteration<E: Env + ?Sized>(
     cfg: &OnlineQConfig,
     mut on_episode: impl FnMut(&DqnEpisode),
 ) -> Result<QNet<AnyModel>, DqnError> {
+    let first = crate::seeds::EpisodeSeeds::new(cfg.seed)
+        .map_err(|e| crate::algos::q_family::bad("seed", e.to_string()))?
+        .first(crate::seeds::Purpose::Train);
     let spec = env.spec().clone();
     let mut q = q_network_for(
         "online Q-iteration",
@@ -94,7 +99,7 @@ pub fn online_q_iteration<E: Env + ?Sized>(
     let d = spec.observation_space.flat_dim();
     let (mut obs, mut next) = (vec![0.0; d], vec![0.0; d]);
     let mut qn = vec![0.0; na];
-    env.reset(Some(cfg.seed), &mut obs)?;
+    env.reset(Some(first), &mut obs)?;
     let (mut ret, mut len, mut episodes) = (0.0, 0u64, 0u64);
     for t in 0..cfg.total_timesteps {
         let eps = linear_epsilon(
