@@ -283,6 +283,15 @@ fn car_on_hill_cmd(args: &Args, dir: &RunDir) -> Result<()> {
     )
 }
 
+/// `run seeds 0–4` (or `run seed 3`) for `n` seeds from `first`.
+fn run_seeds(first: u64, n: usize) -> String {
+    if n <= 1 {
+        format!("run seed {first}")
+    } else {
+        format!("run seeds {first}–{}", first + n as u64 - 1)
+    }
+}
+
 fn ms(xs: &[f64]) -> (f64, f64) {
     mean_std(xs)
 }
@@ -344,8 +353,14 @@ fn distribution_shift_cmd(args: &Args, dir: &RunDir) -> Result<()> {
          *MC*: {} samples per cell and seed — the error from states drawn from d^π*_s0 by geometric \
          stopping, the value from discounted returns of rollouts truncated at γ^H/(1−γ) ≤ 1e-9; \
          mean ± std over {seeds} seeds, and in how many seeds the 99% interval (Wilson for the \
-         error, normal for the value) contains the exact number.\n",
-        first.config.episodes
+         error, normal for the value) contains the exact number. Episodes (`mimic::seeds`, {}): \
+         cell i's error samples are report episodes 2i·n … (2i+1)·n − 1 of the run seed and its \
+         value rollouts the next n (n = {}, each sample its own episode); BC's demonstrations are \
+         training episodes 0 … {}.\n",
+        first.config.episodes,
+        run_seeds(args.seed, seeds),
+        first.config.episodes,
+        first.config.bc_episodes - 1
     )?;
     writeln!(
         md,
@@ -507,8 +522,16 @@ fn compounding_error_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         "`Tightrope-v0` (half-width {}, gust probability ε = {}); learner: tabular ERM over the \
          position; {} expert labels per learner and horizon (DAgger: round 0 from the expert + {} \
          rounds); cost J = expected steps off the centre in T steps, computed exactly; \
-         gap = J(π̂) − J(π*), mean ± std over {} seeds.\n",
-        cfg.half_width, cfg.gust_prob, cfg.labels, cfg.dagger_rounds, cfg.seeds
+         gap = J(π̂) − J(π*), mean ± std over {} seeds. Episodes (`mimic::seeds`, {}): \
+         training episodes of the run seed only, each used once: every horizon takes its own \
+         block, DAgger's rollouts (and the BC rollouts its run records) first, then BC's expert \
+         episodes; no episode is evaluated (the costs are exact).\n",
+        cfg.half_width,
+        cfg.gust_prob,
+        cfg.labels,
+        cfg.dagger_rounds,
+        cfg.seeds,
+        run_seeds(cfg.seed, cfg.seeds)
     )?;
     writeln!(md, "| T | labels | BC train error | BC gap | DAgger gap | εT²/2 | εT |")?;
     writeln!(md, "|---|---|---|---|---|---|---|")?;
@@ -640,8 +663,13 @@ fn dagger_regret_cmd(args: &Args, dir: &RunDir) -> Result<()> {
          π̂_i (ERM on all earlier rounds), labelled by the expert. Online loss ℓ_i(π̂_i) = 0-1 loss \
          of π̂_i on round i's new data; average regret after n rounds = (1/n)Σ ℓ_i(π̂_i) − \
          min_π (1/n)Σ ℓ_i(π) (the best tabular policy in hindsight). BC plays its policy (ERM on \
-         round 0) in every round. Mean ± std over {} seeds.\n",
+         round 0) in every round. Mean ± std over {} seeds. Episodes (`mimic::seeds`, {}): \
+         training episodes of the run seed only, each used once: DAgger's rounds 0–{n} on episodes \
+         0 … {}, BC's rounds 1–{n} on the next {}.\n",
         cfg.seeds,
+        run_seeds(cfg.dagger.seed, cfg.seeds),
+        (n + 1) * cfg.dagger.episodes_per_round - 1,
+        n * cfg.dagger.episodes_per_round,
         e = cfg.dagger.episodes_per_round
     )?;
     writeln!(md, "| round | DAgger ℓ_i(π̂_i) | DAgger avg regret | DAgger return | BC ℓ_i(π_BC) | BC avg regret | BC return |")?;
@@ -805,7 +833,10 @@ fn dagger_regret_trainer_cmd(args: &Args, dir: &RunDir, env: String) -> Result<(
          the same class and BC config trained on D_1 ∪ … ∪ D_n with round i's pairs weighted 1/|D_i| \
          (approximate: a non-convex or finitely trained fit, so the regret can be slightly off, \
          even negative). Average regret R_n/n = (1/n)Σ ℓ_i(π̂_i) − (1/n)Σ ℓ_i(π^hind_n). BC plays \
-         π_BC in every round on its own rollouts (same sizes). Mean ± std over {} seeds.\n",
+         π_BC in every round on its own rollouts (same sizes). Mean ± std over {} seeds. Episodes \
+         (`mimic::seeds`, {}): training episodes of the run seed only, each used once: D_0 on \
+         episodes 0 … {}, DAgger's rollouts after them, BC's after DAgger's last (the returns \
+         are those rollouts').\n",
         cfg.expert,
         dc.bc.epochs,
         dc.bc.batch_size,
@@ -814,7 +845,9 @@ fn dagger_regret_trainer_cmd(args: &Args, dir: &RunDir, env: String) -> Result<(
         dc.rounds,
         dc.min_episodes,
         dc.min_steps,
-        cfg.seeds
+        cfg.seeds,
+        run_seeds(cfg.seed, cfg.seeds),
+        cfg.demo_episodes - 1
     )?;
     writeln!(
         md,
@@ -1172,7 +1205,14 @@ fn put(
     xs: &[f64],
 ) -> (f64, f64) {
     let m = ms(xs);
-    csv.row(&[part.into(), learner.into(), metric.into(), m.0.to_string(), m.1.to_string(), xs.len().to_string()]);
+    csv.row(&[
+        part.into(),
+        learner.into(),
+        metric.into(),
+        m.0.to_string(),
+        m.1.to_string(),
+        xs.len().to_string(),
+    ]);
     summary.insert(format!("{part}/{learner}/{metric}"), json!({"mean": m.0, "std": m.1, "values": xs}));
     m
 }
@@ -1228,9 +1268,30 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         writeln!(md, "|---|---|---|---|---|")?;
         for h in HEADS {
             let rows: Vec<_> = r.heads.iter().filter(|x| x.head == h).collect();
-            let c = put(&mut csv, &mut summary, "obstacle", h, "collision_rate", &rows.iter().map(|x| x.collision_rate).collect::<Vec<_>>());
-            let g = put(&mut csv, &mut summary, "obstacle", h, "goal_rate", &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>());
-            let ret = put(&mut csv, &mut summary, "obstacle", h, "return", &rows.iter().map(|x| x.mean_return).collect::<Vec<_>>());
+            let c = put(
+                &mut csv,
+                &mut summary,
+                "obstacle",
+                h,
+                "collision_rate",
+                &rows.iter().map(|x| x.collision_rate).collect::<Vec<_>>(),
+            );
+            let g = put(
+                &mut csv,
+                &mut summary,
+                "obstacle",
+                h,
+                "goal_rate",
+                &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>(),
+            );
+            let ret = put(
+                &mut csv,
+                &mut summary,
+                "obstacle",
+                h,
+                "return",
+                &rows.iter().map(|x| x.mean_return).collect::<Vec<_>>(),
+            );
             let left: Vec<f64> = rows.iter().filter_map(|x| x.left_share).collect();
             let l = if left.is_empty() {
                 "– (never passed)".to_string()
@@ -1244,15 +1305,35 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
             "\n## 1b. Route shares on `MultiRoute-v0` (BeT's toy; expert 0.30 / 0.40 / 0.30)\n\nThe mixture and \
              categorical heads sample; the MSE head acts by its mean.\n"
         )?;
-        writeln!(md, "| head | route 0 (right, up) | route 1 (diagonal) | route 2 (up, right) | goal rate |")?;
+        writeln!(
+            md,
+            "| head | route 0 (right, up) | route 1 (diagonal) | route 2 (up, right) | goal rate |"
+        )?;
         writeln!(md, "|---|---|---|---|---|")?;
         for h in HEADS {
             let rows: Vec<_> = r.routes.iter().filter(|x| x.head == h).collect();
             let mut cells = Vec::new();
             for k in 0..3 {
-                cells.push(pm(put(&mut csv, &mut summary, "routes", h, &format!("route{k}_share"), &rows.iter().map(|x| x.shares[k]).collect::<Vec<_>>()), 2));
+                cells.push(pm(
+                    put(
+                        &mut csv,
+                        &mut summary,
+                        "routes",
+                        h,
+                        &format!("route{k}_share"),
+                        &rows.iter().map(|x| x.shares[k]).collect::<Vec<_>>(),
+                    ),
+                    2,
+                ));
             }
-            let g = put(&mut csv, &mut summary, "routes", h, "goal_rate", &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>());
+            let g = put(
+                &mut csv,
+                &mut summary,
+                "routes",
+                h,
+                "goal_rate",
+                &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>(),
+            );
             writeln!(md, "| {h} | {} | {} | {} | {} |", cells[0], cells[1], cells[2], pm(g, 2))?;
         }
         for h in ["expert", "mse", "mixture", "categorical"] {
@@ -1260,8 +1341,11 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
             if paths.is_empty() {
                 continue;
             }
-            let mut series: Vec<Series> =
-                paths.iter().enumerate().map(|(i, p)| Series::line(format!("episode {i}"), p.points.clone())).collect();
+            let mut series: Vec<Series> = paths
+                .iter()
+                .enumerate()
+                .map(|(i, p)| Series::line(format!("episode {i}"), p.points.clone()))
+                .collect();
             let oy = paths[0].obstacle_y;
             let circle: Vec<(f64, f64)> = (0..=48)
                 .map(|i| {
@@ -1288,8 +1372,22 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         let (mut pts, mut band) = (Vec::new(), Vec::new());
         for &k in &cfg.history {
             let rows: Vec<_> = r.history.iter().filter(|x| x.k == k).collect();
-            let ret = put(&mut csv, &mut summary, "history", &format!("k{k}"), "return", &rows.iter().map(|x| x.mean_return).collect::<Vec<_>>());
-            let g = put(&mut csv, &mut summary, "history", &format!("k{k}"), "goal_rate", &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>());
+            let ret = put(
+                &mut csv,
+                &mut summary,
+                "history",
+                &format!("k{k}"),
+                "return",
+                &rows.iter().map(|x| x.mean_return).collect::<Vec<_>>(),
+            );
+            let g = put(
+                &mut csv,
+                &mut summary,
+                "history",
+                &format!("k{k}"),
+                "goal_rate",
+                &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>(),
+            );
             writeln!(md, "| {k} | {} | {} |", pm(ret, 2), pm(g, 2))?;
             pts.push((k as f64, ret.0));
             band.push(ret.1);
@@ -1326,7 +1424,14 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
             let s = put(&mut csv, &mut summary, "gates", m, "switches", &f(&|x| x.switches as f64));
             let c = put(&mut csv, &mut summary, "gates", m, "crashes", &f(&|x| x.crashes as f64));
             let ret = put(&mut csv, &mut summary, "gates", m, "final_return", &f(&|x| x.final_return));
-            let col = put(&mut csv, &mut summary, "gates", m, "final_collision_rate", &f(&|x| x.final_collision_rate));
+            let col = put(
+                &mut csv,
+                &mut summary,
+                "gates",
+                m,
+                "final_collision_rate",
+                &f(&|x| x.final_collision_rate),
+            );
             let br = put(&mut csv, &mut summary, "gates", m, "best_round", &f(&|x| x.best_round as f64));
             let bl = put(&mut csv, &mut summary, "gates", m, "best_labels", &f(&|x| x.best_labels as f64));
             let bret = put(&mut csv, &mut summary, "gates", m, "best_return", &f(&|x| x.best_return));
@@ -1355,7 +1460,11 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         }
         write_plot(
             &dir.path("labels_vs_return"),
-            &Chart::linear("Obstacle2DGap-v0: expert labels against return", "expert labels", "selection return"),
+            &Chart::linear(
+                "Obstacle2DGap-v0: expert labels against return",
+                "expert labels",
+                "selection return",
+            ),
             &series,
         )?;
         writeln!(md, "\n![labels against return](labels_vs_return.png)\n")?;
