@@ -45,6 +45,20 @@ fn collect_writes_episodes_that_end_terminated_and_truncated() {
     assert!(text.contains("also truncated"), "{text}");
 }
 
+/// An expert whose name holds characters Minari's dataset ids do not take
+/// (`optimal(gamma=0.99)`) still collects: the dataset id keeps the expert's kind only. It used
+/// to fail with "dataset_id ... names must ... use letters, digits, '_' and '-'".
+#[test]
+fn collect_with_the_optimal_expert_names_a_valid_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fl.parquet");
+    let o = out.to_str().unwrap();
+    ok_json(&["collect", "--env", "FrozenLake-v1", "--expert", "optimal", "--episodes", "2", "--out", o, "--json"]);
+    let v = ok_json(&["inspect", o, "--json"]);
+    assert_eq!(v["dataset_id"].as_str(), Some("mimic/FrozenLake-v1/optimal-v0"), "{v}");
+    assert!(v["algorithm"].as_str().unwrap().starts_with("optimal"), "{v}");
+}
+
 /// An expert that cannot be loaded fails before anything is collected (nothing is spent), names
 /// its file, and writes nothing. (Failures part-way through a collection, which keep the episodes
 /// before them, are tested in the library: `tests/data.rs`.)

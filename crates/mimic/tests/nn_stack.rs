@@ -76,14 +76,17 @@ fn initialisation_is_pytorchs_for_q_networks_and_torch_policies() {
 /// (d_out > d_in), gain √2 on the hidden layers and 0.01 on the output layer; biases 0.
 #[test]
 fn a_policys_default_initialisation_is_sb3s_orthogonal_actor_init() {
-    let p = LearnedPolicy::new(
-        PolicyClass::Mlp { hidden: vec![64, 32] },
-        Loss::Mse,
-        &Space::flat_box(vec![-1.0; 16], vec![1.0; 16]),
-        &Space::flat_box(vec![-1.0; 2], vec![1.0; 2]),
-        &mut mimic::rng::split(0, "init"),
-    )
-    .unwrap();
+    let make = || {
+        LearnedPolicy::new(
+            PolicyClass::Mlp { hidden: vec![64, 32] },
+            Loss::Mse,
+            &Space::flat_box(vec![-1.0; 16], vec![1.0; 16]),
+            &Space::flat_box(vec![-1.0; 2], vec![1.0; 2]),
+            &mut mimic::rng::split(0, "init"),
+        )
+        .unwrap()
+    };
+    let p = make();
     let layout = p.layout();
     let sizes = [16usize, 64, 32, 2];
     for l in 0..3 {
@@ -105,15 +108,7 @@ fn a_policys_default_initialisation_is_sb3s_orthogonal_actor_init() {
         assert!(p.params()[b..b + no].iter().all(|&x| x == 0.0), "layer {l} biases");
     }
     // The Gaussian-free MSE head has no own parameters; the same seed gives the same policy.
-    let q = LearnedPolicy::new(
-        PolicyClass::Mlp { hidden: vec![64, 32] },
-        Loss::Mse,
-        &Space::flat_box(vec![-1.0; 16], vec![1.0; 16]),
-        &Space::flat_box(vec![-1.0; 2], vec![1.0; 2]),
-        &mut mimic::rng::split(0, "init"),
-    )
-    .unwrap();
-    assert_eq!(p.params(), q.params());
+    assert_eq!(p.params(), make().params());
 }
 
 /// BC's policy network *is* the MLP of the Q-networks: with the same parameters a policy's raw

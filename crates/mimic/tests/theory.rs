@@ -229,12 +229,15 @@ fn dagger_trainer_regret_on_cartpole_falls_below_bc_s() {
         // the peak. Thresholds restated after the seed scheme (training episodes from
         // mimic::seeds) changed the rollouts: seed 0 measured DAgger 0.108 peak → 0.067 at round
         // 10, BC 0.98 → 0.48; seed 1 DAgger 1.06 → 0.39, BC ≈ 1.0; the earlier "below half of round 1" and "BC stays at 1.0" held
-        // only for the old episodes.
+        // only for the old episodes. Restated again for SB3's orthogonal policy init (BcConfig::init,
+        // issue 12): seed 0 measured DAgger 0.277 → 0.099 and BC 0.012 → 0.290 (seed 1: DAgger
+        // 1.09 peak → 0.40, BC 0.97–1.06), so BC's
+        // floor is 0.2 (it was 0.3), still bounded away from DAgger's end.
         let peak = dg.iter().map(|x| x.avg_regret).fold(0.0, f64::max);
         let peak_dis = dg.iter().map(|x| x.avg_regret_disagreement).fold(0.0, f64::max);
         assert!(d_last.avg_regret < 0.75 * peak, "{dg:?}");
         assert!(d_last.avg_regret_disagreement < 0.5 * peak_dis, "{dg:?}");
-        assert!(b_last.avg_regret > 0.3, "{bc:?}");
+        assert!(b_last.avg_regret > 0.2, "{bc:?}");
         assert!(d_last.avg_regret < 0.5 * b_last.avg_regret, "DAgger {d_last:?} BC {b_last:?}");
         assert!(
             d_last.avg_regret_disagreement < b_last.avg_regret_disagreement,

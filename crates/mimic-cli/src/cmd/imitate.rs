@@ -79,7 +79,16 @@ pub fn collect(args: CollectArgs) -> Result<()> {
     };
     let name = boxed.as_ref().map_or_else(|| "human".to_string(), |e| e.name());
     // The dataset id takes the expert's kind (`cmd[timeout=5]:…` → `cmd`): ids are letters, digits, _ and -.
-    let id = format!("mimic/{}/{}-v0", args.env, name.split([':', '[']).next().unwrap_or("expert"));
+    // Minari's dataset-id grammar takes letters, digits, '_' and '-': the expert's kind only
+    // (`optimal(gamma=0.99)` → `optimal`, `search:8` → `search`), any other character as '_'.
+    let kind: String = name
+        .split([':', '[', '('])
+        .next()
+        .unwrap_or("expert")
+        .chars()
+        .map(|c| if c.is_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .collect();
+    let id = format!("mimic/{}/{}-v0", args.env, if kind.is_empty() { "expert" } else { &kind });
     let last = args.seed.checked_add(args.episodes.saturating_sub(1) as u64);
     if last.and_then(EpisodeSeeds::purpose_of) != Some(Purpose::Train)
         || EpisodeSeeds::purpose_of(args.seed) != Some(Purpose::Train)

@@ -134,16 +134,15 @@ fn finish(s: Summary, json: bool) -> Result<()> {
         return super::super::print_json(&s);
     }
     let score = |m: Option<f64>, sd: Option<f64>| match (m, sd) {
-        (Some(m), Some(sd)) => format!("greedy return {m:.2} ± {sd:.2} over {} episodes", s.eval_episodes),
+        (Some(m), Some(sd)) => format!("greedy return {m:.2} ± {sd:.2} over {} report episodes", s.eval_episodes),
         _ => "no evaluation (--eval-episodes 0)".to_string(),
     };
     println!(
-        "{} on {} (seed {}): {} over {} report episodes (seeds from {}{}) after {} steps; wall time {:.1} s; wrote {}",
+        "{} on {} (seed {}): {} (seeds from {}{}) after {} steps; wall time {:.1} s; wrote {}",
         s.algo,
         s.env,
         s.seed,
         score(s.mean_return, s.std_return),
-        s.eval_episodes,
         s.eval_first_seed,
         if s.capped > 0 { format!(", {} capped", s.capped) } else { String::new() },
         s.timesteps,
