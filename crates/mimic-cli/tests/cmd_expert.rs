@@ -55,6 +55,23 @@ fn faulty(dir: &Path) -> String {
     p.display().to_string()
 }
 
+/// `mimic collect --env CartPole-v1 --expert EXPERT --episodes N --out OUT --json`, which must
+/// succeed.
+fn collect_json(expert: &str, episodes: &str, out: &str) -> serde_json::Value {
+    ok_json(&[
+        "collect",
+        "--env",
+        "CartPole-v1",
+        "--expert",
+        expert,
+        "--episodes",
+        episodes,
+        "--out",
+        out,
+        "--json",
+    ])
+}
+
 fn stderr_of(args: &[&str]) -> String {
     let out = mimic(args);
     assert!(!out.status.success(), "mimic {args:?} should fail");
@@ -71,32 +88,10 @@ fn the_example_expert_collects_the_heuristics_demonstrations() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("cmd.parquet"), dir.path().join("heuristic.parquet"));
     let spec = format!("cmd:python3 '{}'", example().display());
-    let v = ok_json(&[
-        "collect",
-        "--env",
-        "CartPole-v1",
-        "--expert",
-        &spec,
-        "--episodes",
-        "3",
-        "--out",
-        a.to_str().unwrap(),
-        "--json",
-    ]);
+    let v = collect_json(&spec, "3", a.to_str().unwrap());
     assert_eq!(v["episodes"], 3, "{v}");
     assert_eq!(v["mean_return"], 500.0, "{v}");
-    ok_json(&[
-        "collect",
-        "--env",
-        "CartPole-v1",
-        "--expert",
-        "heuristic",
-        "--episodes",
-        "3",
-        "--out",
-        b.to_str().unwrap(),
-        "--json",
-    ]);
+    collect_json("heuristic", "3", b.to_str().unwrap());
     let (da, db) = (mimic::data::read_dataset(&a).unwrap(), mimic::data::read_dataset(&b).unwrap());
     for (ta, tb) in da.trajectories().iter().zip(db.trajectories()) {
         assert_eq!(ta.actions(), tb.actions());
@@ -104,18 +99,7 @@ fn the_example_expert_collects_the_heuristics_demonstrations() {
     // The handshake option: the example reads and skips the first line.
     let c = dir.path().join("hs.parquet");
     let spec = format!("cmd[handshake,timeout=30]:python3 '{}'", example().display());
-    let v = ok_json(&[
-        "collect",
-        "--env",
-        "CartPole-v1",
-        "--expert",
-        &spec,
-        "--episodes",
-        "1",
-        "--out",
-        c.to_str().unwrap(),
-        "--json",
-    ]);
+    let v = collect_json(&spec, "1", c.to_str().unwrap());
     assert_eq!(v["mean_return"], 500.0, "{v}");
 }
 

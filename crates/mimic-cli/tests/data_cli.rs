@@ -53,7 +53,18 @@ fn collect_with_the_optimal_expert_names_a_valid_dataset() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("fl.parquet");
     let o = out.to_str().unwrap();
-    ok_json(&["collect", "--env", "FrozenLake-v1", "--expert", "optimal", "--episodes", "2", "--out", o, "--json"]);
+    ok_json(&[
+        "collect",
+        "--env",
+        "FrozenLake-v1",
+        "--expert",
+        "optimal",
+        "--episodes",
+        "2",
+        "--out",
+        o,
+        "--json",
+    ]);
     let v = ok_json(&["inspect", o, "--json"]);
     assert_eq!(v["dataset_id"].as_str(), Some("mimic/FrozenLake-v1/optimal-v0"), "{v}");
     assert!(v["algorithm"].as_str().unwrap().starts_with("optimal"), "{v}");

@@ -716,7 +716,8 @@ fn env_spec_carries_the_entry_point_that_minari_makes() {
     // An env made with kwargs (`--env-kwargs`) records them in the spec's kwargs, as strings
     // beside `id`, and reads them back sorted by key, in a folder and in a single file alike.
     let racing = mimic::envs::make_with("Racing-v0", &"track=circuit,beams=8".parse().unwrap()).unwrap();
-    let meta = DatasetMeta::new("test/racing-v0", racing.spec()).with_env_kwargs("track=circuit,beams=8").unwrap();
+    let meta =
+        DatasetMeta::new("test/racing-v0", racing.spec()).with_env_kwargs("track=circuit,beams=8").unwrap();
     let ds = Dataset::new(meta, vec![]).unwrap();
     let s = spec_of(&ds, "racing");
     assert_eq!(

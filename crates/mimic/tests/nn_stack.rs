@@ -94,13 +94,12 @@ fn a_policys_default_initialisation_is_sb3s_orthogonal_actor_init() {
         let (ni, no) = (sizes[l], sizes[l + 1]);
         let gain = if l == 2 { 0.01f64 } else { std::f64::consts::SQRT_2 };
         let at = |i: usize, o: usize| p.params()[w + i * no + o] as f64; // stored [d_in, d_out]
-        // The Gram matrix of the shorter side's vectors is gain² I.
+                                                                         // The Gram matrix of the shorter side's vectors is gain² I.
         let (count, len) = (ni.min(no), ni.max(no));
         for a in 0..count {
             for c in 0..count {
-                let dot: f64 = (0..len)
-                    .map(|k| if no > ni { at(a, k) * at(c, k) } else { at(k, a) * at(k, c) })
-                    .sum();
+                let dot: f64 =
+                    (0..len).map(|k| if no > ni { at(a, k) * at(c, k) } else { at(k, a) * at(k, c) }).sum();
                 let want = if a == c { gain * gain } else { 0.0 };
                 assert!((dot - want).abs() < 1e-5 * (1.0 + gain * gain), "layer {l} ({a},{c}): {dot}");
             }

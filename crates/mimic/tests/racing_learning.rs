@@ -22,7 +22,11 @@ fn dagger_crashes_less_than_bc_at_equal_labels() {
     })
     .unwrap();
     let last = cfg.rounds - 1;
-    assert_eq!(res.row("bc", last).unwrap().labels, res.row("dagger", last).unwrap().labels, "equal label budgets");
+    assert_eq!(
+        res.row("bc", last).unwrap().labels,
+        res.row("dagger", last).unwrap().labels,
+        "equal label budgets"
+    );
     // Rounds 1..=3, where DAgger's data differ from BC's (round 0 is the same fit), each an
     // independent fit at equal labels with 50 report episodes per learner (`Purpose::Report`
     // seeds, disjoint from the training rollouts): 150 episodes a learner.

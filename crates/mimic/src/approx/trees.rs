@@ -279,7 +279,12 @@ impl Forest {
                     l + 1
                 ));
             }
-            nodes.push(Node { feature: a.feature[i], threshold: a.threshold[i], left: a.left[i], value: a.value[i] });
+            nodes.push(Node {
+                feature: a.feature[i],
+                threshold: a.threshold[i],
+                left: a.left[i],
+                value: a.value[i],
+            });
         }
         Ok(Self { cfg, input_dim: a.input_dim, nodes, roots: a.roots })
     }
@@ -371,7 +376,12 @@ impl BatchRegressor for Forest {
                 self.nodes.push(if t.feature[i] == LEAF {
                     leaf_node(g, t.value[i])
                 } else {
-                    Node { feature: t.feature[i], threshold: t.threshold[i], left: t.left[i] + off, value: t.value[i] }
+                    Node {
+                        feature: t.feature[i],
+                        threshold: t.threshold[i],
+                        left: t.left[i] + off,
+                        value: t.value[i],
+                    }
                 });
             }
         }

@@ -76,10 +76,9 @@ impl DatasetMeta {
     pub fn with_env_kwargs(mut self, kwargs: &str) -> Result<Self, DataError> {
         let mut pairs = Vec::new();
         for item in kwargs.split(',').map(str::trim).filter(|i| !i.is_empty()) {
-            let (k, v) = item
-                .split_once('=')
-                .filter(|(k, _)| !k.trim().is_empty())
-                .ok_or_else(|| DataError::Invalid(format!("env kwargs {kwargs:?}: {item:?} is not key=value")))?;
+            let (k, v) = item.split_once('=').filter(|(k, _)| !k.trim().is_empty()).ok_or_else(|| {
+                DataError::Invalid(format!("env kwargs {kwargs:?}: {item:?} is not key=value"))
+            })?;
             pairs.push(format!("{}={}", k.trim(), v.trim()));
         }
         pairs.sort();

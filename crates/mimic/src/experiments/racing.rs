@@ -122,7 +122,8 @@ impl RacingConfig {
             || self.expert_episodes == 0
         {
             return bad(
-                "seeds, rounds, labels_per_round, eval_episodes and expert_episodes must be at least 1".into(),
+                "seeds, rounds, labels_per_round, eval_episodes and expert_episodes must be at least 1"
+                    .into(),
             );
         }
         if !(0.0..=1.0).contains(&self.beta0) {

@@ -134,7 +134,9 @@ fn finish(s: Summary, json: bool) -> Result<()> {
         return super::super::print_json(&s);
     }
     let score = |m: Option<f64>, sd: Option<f64>| match (m, sd) {
-        (Some(m), Some(sd)) => format!("greedy return {m:.2} ± {sd:.2} over {} report episodes", s.eval_episodes),
+        (Some(m), Some(sd)) => {
+            format!("greedy return {m:.2} ± {sd:.2} over {} report episodes", s.eval_episodes)
+        }
         _ => "no evaluation (--eval-episodes 0)".to_string(),
     };
     println!(
