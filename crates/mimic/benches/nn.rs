@@ -14,8 +14,8 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use mimic::approx::nn::{
-    Activation, ComputeDevice, Loss, Mlp, MlpSpec, Model, ObsEncoder, OptimizerConfig, QNet, QNetwork,
-    Targets,
+    Activation, Cnn, CnnSpec, ComputeDevice, ConvLayerSpec, Loss, Mlp, MlpSpec, Model, ObsEncoder,
+    OptimizerConfig, QNet, QNetwork, Targets,
 };
 use mimic::approx::regressor::Regressor;
 
@@ -75,6 +75,34 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    g.finish();
+
+    // The CNN row of the table: 64×64×1, conv 16 3×3 stride 2, ReLU, conv 32 3×3 stride 2, ReLU,
+    // flatten, FC 128 (ReLU), FC 2; batch 64, MSE, Adam (bench/torch_nn.py's `cnn`).
+    let mut g = c.benchmark_group("cnn_64x64");
+    let conv = |channels| ConvLayerSpec { channels, kernel: 3, stride: 2, padding: 0, pool: 0 };
+    let spec = CnnSpec {
+        image: [1, 64, 64],
+        conv: vec![conv(16), conv(32)],
+        vector: 0,
+        hidden: vec![128],
+        output: 2,
+        activation: Activation::Relu,
+    };
+    let fwd = spec.forward_flops() as u64;
+    let m = Cnn::new(spec, &mut mimic::rng::split(0, "init")).unwrap();
+    let n = 64;
+    let x: Vec<f32> = (0..n * 64 * 64).map(|i| ((i * 7919) % 256) as f32 / 255.0).collect();
+    let y: Vec<f32> = (0..n * 2).map(|i| (i % 3) as f32).collect();
+    let mut reg = Regressor::new(m, Loss::Mse, OptimizerConfig::adam(), 1e-3).unwrap();
+    g.throughput(Throughput::Elements(fwd * n as u64 * 3));
+    g.sample_size(20);
+    g.bench_function("train_step_batch64", |bch| bch.iter(|| reg.train_step(&x, n, &Targets::Values(&y)).unwrap()));
+    let mut out = [0.0f32; 2];
+    g.throughput(Throughput::Elements(fwd));
+    g.bench_function("act_single_observation", |bch| {
+        bch.iter(|| reg.model().predict_one(std::hint::black_box(&x[..64 * 64]), &mut out))
+    });
     g.finish();
 
     let mut g = c.benchmark_group("act_single_observation");

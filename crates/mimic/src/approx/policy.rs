@@ -49,7 +49,7 @@ use smallvec::SmallVec;
 
 pub use crate::approx::nn::Loss;
 use crate::approx::nn::{cross_entropy_row, gaussian_log_density, gaussian_nll_row, log_softmax_at};
-use crate::approx::nn::{one_hot, Activation, MlpLayout, MlpSpec, MlpWork};
+use crate::approx::nn::{one_hot, Activation, CnnLayout, CnnSpec, ComputeDevice, ConvLayerSpec, MlpLayout, MlpSpec, MlpWork};
 use crate::env::{Action, ActionVec, Space};
 use crate::numeric::argmax;
 use crate::policy::Policy;
@@ -69,12 +69,45 @@ pub enum PolicyClass {
         /// Hidden layer widths, input side first (e.g. `[32, 32]`, imitation's FeedForward32).
         hidden: Vec<usize>,
     },
+    /// A CNN on an image at the start of the observation, joined with the rest of it (Pan et
+    /// al.'s camera plus wheel speeds): the first `c·h·w` numbers are the image (CHW order,
+    /// fed raw: pixels are not standardised), the remaining ones a vector (standardised as for
+    /// an MLP) appended to the flattened convolution features; then tanh hidden layers and a
+    /// linear output ([`crate::approx::nn::CnnLayout`]).
+    Cnn {
+        /// `[channels, height, width]` of the image.
+        image: [usize; 3],
+        /// Convolution layers (ReLU, optional max-pool), input side first.
+        conv: Vec<ConvLayerSpec>,
+        /// Hidden widths of the dense head on the joined features.
+        hidden: Vec<usize>,
+    },
 }
 
 impl PolicyClass {
     /// An MLP with two hidden layers of 32 units (imitation's `FeedForward32Policy`).
     pub fn mlp32() -> Self {
         PolicyClass::Mlp { hidden: vec![32, 32] }
+    }
+    /// The camera learner's CNN for a `side × side` single-channel image: conv 16 and 32 filters
+    /// 3×3 stride 2 (the convolution sizes of issue 11's benchmark, the first two layers of
+    /// SB3's `NatureCNN` shrunk for 32–64 px images), then one hidden layer of 64.
+    pub fn camera_cnn(side: usize) -> Self {
+        let conv = |channels| ConvLayerSpec { channels, kernel: 3, stride: 2, padding: 0, pool: 0 };
+        PolicyClass::Cnn { image: [1, side, side], conv: vec![conv(16), conv(32)], hidden: vec![64] }
+    }
+    fn hidden(&self) -> &[usize] {
+        match self {
+            PolicyClass::Linear => &[],
+            PolicyClass::Mlp { hidden } | PolicyClass::Cnn { hidden, .. } => hidden,
+        }
+    }
+    /// Length of the image part of an observation (0 unless a CNN).
+    fn image_len(&self) -> usize {
+        match self {
+            PolicyClass::Cnn { image, .. } => image.iter().product(),
+            _ => 0,
+        }
     }
 }
 
@@ -498,16 +531,101 @@ impl Default for PolicyHeadSlot {
     }
 }
 
-/// The network's layout, derived from `sizes` (rebuilt on load).
+/// The network's layout, derived from the class and `sizes` (rebuilt on load).
 #[derive(Clone, Debug)]
-struct NetSlot(MlpLayout);
+enum NetSlot {
+    Mlp(MlpLayout),
+    Cnn(CnnLayout),
+}
 
 impl Default for NetSlot {
     fn default() -> Self {
-        NetSlot(
+        NetSlot::Mlp(
             MlpLayout::new(MlpSpec { input: 1, hidden: Vec::new(), output: 1, activation: Activation::Tanh })
                 .expect("a 1-1 layout is valid"),
         )
+    }
+}
+
+impl NetSlot {
+    /// The layout for `class` on `n_in` encoded inputs and `n_out` outputs.
+    fn build(class: &PolicyClass, n_in: usize, n_out: usize) -> Result<Self, String> {
+        let hidden = class.hidden().to_vec();
+        Ok(match class {
+            PolicyClass::Cnn { image, conv, .. } => {
+                let n_img = class.image_len();
+                if n_img > n_in {
+                    return Err(format!(
+                        "the CNN's image {image:?} has {n_img} numbers but an observation has {n_in}"
+                    ));
+                }
+                let spec = CnnSpec {
+                    image: *image,
+                    conv: conv.clone(),
+                    vector: n_in - n_img,
+                    hidden,
+                    output: n_out,
+                    activation: Activation::Tanh,
+                };
+                NetSlot::Cnn(CnnLayout::new(spec).map_err(|e| e.to_string())?)
+            }
+            _ => NetSlot::Mlp(
+                MlpLayout::new(MlpSpec { input: n_in, hidden, output: n_out, activation: Activation::Tanh })
+                    .map_err(|e| e.to_string())?,
+            ),
+        })
+    }
+    fn n_params(&self) -> usize {
+        match self {
+            NetSlot::Mlp(m) => m.n_params(),
+            NetSlot::Cnn(c) => c.n_params(),
+        }
+    }
+    /// The dense layers (the whole MLP, or the CNN's head).
+    fn mlp(&self) -> &MlpLayout {
+        match self {
+            NetSlot::Mlp(m) => m,
+            NetSlot::Cnn(c) => c.mlp(),
+        }
+    }
+    /// Where the dense layers' parameters start.
+    fn mlp_offset(&self) -> usize {
+        match self {
+            NetSlot::Mlp(_) => 0,
+            NetSlot::Cnn(c) => c.n_conv_params(),
+        }
+    }
+    fn forward_one(&self, params: &[f32], x: &[f32], out: &mut [f32]) {
+        match self {
+            NetSlot::Mlp(m) => m.forward_one(params, x, out),
+            NetSlot::Cnn(c) => c.forward_one(params, x, out),
+        }
+    }
+    fn grad_with(
+        &self,
+        params: &[f32],
+        x: &[f32],
+        n: usize,
+        head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
+        grad: &mut [f32],
+        work: &mut MlpWork,
+    ) -> Result<f32, crate::approx::nn::NnError> {
+        match self {
+            NetSlot::Mlp(m) => m.grad_with(params, x, n, head, grad, work),
+            NetSlot::Cnn(c) => c.grad_with(ComputeDevice::Flex, params, x, n, head, grad),
+        }
+    }
+    fn init(&self, params: &mut [f32], init: PolicyInit, rng: &mut Rng) {
+        match (self, init) {
+            (NetSlot::Mlp(m), PolicyInit::Torch) => m.init(params, rng),
+            (NetSlot::Cnn(c), PolicyInit::Torch) => c.init(params, rng),
+            (NetSlot::Mlp(m), PolicyInit::Orthogonal { hidden_gain, output_gain }) => {
+                m.init_orthogonal(params, hidden_gain, output_gain, rng)
+            }
+            (NetSlot::Cnn(c), PolicyInit::Orthogonal { hidden_gain, output_gain }) => {
+                c.init_orthogonal(params, hidden_gain, output_gain, rng)
+            }
+        }
     }
 }
 
@@ -564,7 +682,7 @@ impl TryFrom<PolicyRepr> for LearnedPolicy {
             scratch: Scratch::default(),
         };
         p.check_invariants().map_err(inconsistent)?;
-        p.net = NetSlot(MlpLayout::new(p.mlp_spec()).map_err(|e| inconsistent(e.to_string()))?);
+        p.net = NetSlot::build(&p.class, p.features.width(), p.n_outputs()).map_err(inconsistent)?;
         if r.layout_version == 0 {
             // Written before the shared stack: each weight was stored [d_out, d_in]; transpose.
             let mut off = 0;
@@ -615,33 +733,22 @@ impl LearnedPolicy {
             Space::Box(b) => Features::Standardize { mean: vec![0.0; b.dim()], inv_std: vec![1.0; b.dim()] },
         };
         let n_out = head.width(action_space);
-        let mut sizes = vec![features.width()];
-        if let PolicyClass::Mlp { hidden } = &class {
-            if let Some(index) = hidden.iter().position(|&h| h == 0) {
-                return Err(PolicyError::EmptyLayer { index });
-            }
-            sizes.extend_from_slice(hidden);
+        if let Some(index) = class.hidden().iter().position(|&h| h == 0) {
+            return Err(PolicyError::EmptyLayer { index });
         }
-        sizes.push(n_out);
-        let spec = MlpSpec {
-            input: sizes[0],
-            hidden: sizes[1..sizes.len() - 1].to_vec(),
-            output: n_out,
-            activation: Activation::Tanh,
-        };
-        let net = MlpLayout::new(spec).map_err(|e| PolicyError::Shape(e.to_string()))?;
+        if matches!(class, PolicyClass::Cnn { .. }) && matches!(features, Features::OneHot(_)) {
+            return Err(PolicyError::Shape("a CNN policy needs a Box observation (an image)".into()));
+        }
+        let net = NetSlot::build(&class, features.width(), n_out).map_err(PolicyError::Shape)?;
+        let sizes = net.mlp().spec().sizes();
         let mut params = vec![0.0; net.n_params() + head.n_params(n_out)];
-        match init {
-            PolicyInit::Torch => net.init(&mut params[..net.n_params()], rng),
-            PolicyInit::Orthogonal { hidden_gain, output_gain } => {
-                net.init_orthogonal(&mut params[..net.n_params()], hidden_gain, output_gain, rng)
-            }
-        }
+        net.init(&mut params[..net.n_params()], init, rng);
         if let (PolicyHead::Mixture { k }, Space::Box(b)) = (head, action_space) {
             // Spread the components' mean biases over the action range so that they start apart
             // (outputs: k logits, then k·dim means, then k·dim log-stds).
             let last = sizes.len() - 2;
-            let (_, bias0) = net.layer_offsets(last).expect("the output layer exists");
+            let (_, bias0) = net.mlp().layer_offsets(last).expect("the output layer exists");
+            let bias0 = bias0 + net.mlp_offset();
             for c in 0..k {
                 for (j, (lo, hi)) in b.low().iter().zip(b.high()).enumerate() {
                     let t = (c as f32 + 0.5) / k as f32;
@@ -662,18 +769,9 @@ impl LearnedPolicy {
             stochastic: false,
             layout_version: POLICY_LAYOUT_VERSION,
             head: PolicyHeadSlot(head),
-            net: NetSlot(net),
+            net,
             scratch: Scratch::default(),
         })
-    }
-
-    fn mlp_spec(&self) -> MlpSpec {
-        MlpSpec {
-            input: self.sizes[0],
-            hidden: self.sizes[1..self.sizes.len() - 1].to_vec(),
-            output: self.sizes[self.sizes.len() - 1],
-            activation: Activation::Tanh,
-        }
     }
 
     /// The head on the network's outputs.
@@ -681,21 +779,32 @@ impl LearnedPolicy {
         self.head.0
     }
 
-    /// The network's layout (shared with every other learner: [`MlpLayout`]).
+    /// The network's dense layers (shared with every other learner: [`MlpLayout`]): the whole
+    /// network for a linear or MLP policy, the head on the joined features for a CNN.
     pub fn layout(&self) -> &MlpLayout {
-        &self.net.0
+        self.net.mlp()
+    }
+
+    /// The CNN's layout, for a [`PolicyClass::Cnn`] policy.
+    pub fn cnn_layout(&self) -> Option<&CnnLayout> {
+        match &self.net {
+            NetSlot::Cnn(c) => Some(c),
+            NetSlot::Mlp(_) => None,
+        }
     }
 
     /// Set the standardisation of `Box` observations from data (`obs` flat, row-major):
     /// per coordinate mean and `1 / max(std, 1e-6)`. No effect for one-hot features.
+    /// A CNN's image coordinates keep mean 0 and scale 1 (pixels are fed raw).
     pub fn fit_features(&mut self, obs: &[f32]) {
+        let n_img = self.class.image_len();
         if let Features::Standardize { mean, inv_std } = &mut self.features {
             let d = mean.len();
             let n = obs.len() / d.max(1);
             if n == 0 {
                 return;
             }
-            for j in 0..d {
+            for j in n_img..d {
                 let m = (0..n).map(|i| obs[i * d + j] as f64).sum::<f64>() / n as f64;
                 let v = (0..n).map(|i| (obs[i * d + j] as f64 - m).powi(2)).sum::<f64>() / n as f64;
                 mean[j] = m as f32;
@@ -793,33 +902,43 @@ impl LearnedPolicy {
             Features::Standardize { mean, inv_std } => (mean.clone(), inv_std.clone()),
             Features::OneHot(_) => return,
         };
+        // Observation coordinate j feeds dense input row j (an MLP), or row
+        // `conv_features + j − image_len` (a CNN's vector branch; image coordinates never change
+        // their scaling).
+        let n_img = self.class.image_len();
+        let row0 = self.sizes[0] - (old_mean.len() - n_img);
         let (ni, no) = (self.sizes[0], self.sizes[1]);
-        let (w, b) = self.params[..ni * no + no].split_at_mut(ni * no);
+        let off = self.net.mlp_offset();
+        let (w, b) = self.params[off..off + ni * no + no].split_at_mut(ni * no);
         for o in 0..no {
             // (μ' − μ)·diag(a)·W, accumulated with the old weights.
-            let shift: f64 = (0..ni)
-                .map(|j| w[j * no + o] as f64 * old_inv[j] as f64 * (new_mean[j] as f64 - old_mean[j] as f64))
+            let shift: f64 = (n_img..old_mean.len())
+                .map(|j| {
+                    let r = row0 + j - n_img;
+                    w[r * no + o] as f64 * old_inv[j] as f64 * (new_mean[j] as f64 - old_mean[j] as f64)
+                })
                 .sum();
             b[o] = (b[o] as f64 + shift) as f32;
         }
-        for j in 0..ni {
+        for j in n_img..old_mean.len() {
+            let r = row0 + j - n_img;
             let s = old_inv[j] as f64 / new_inv[j] as f64;
-            for v in &mut w[j * no..(j + 1) * no] {
+            for v in &mut w[r * no..(r + 1) * no] {
                 *v = (*v as f64 * s) as f32;
             }
         }
     }
 
     fn log_std(&self) -> &[f32] {
-        &self.params[self.net.0.n_params()..]
+        &self.params[self.net.n_params()..]
     }
 
     /// The raw outputs for one observation (features, then the network's host loop: no
     /// allocation for networks up to 512 wide).
     fn forward_into(&self, obs: &[f32], out: &mut [f32]) {
-        let mut x: SmallVec<[f32; 64]> = SmallVec::from_elem(0.0, self.sizes[0]);
+        let mut x: SmallVec<[f32; 64]> = SmallVec::from_elem(0.0, self.features.width());
         self.features.encode(obs, &mut x);
-        self.net.0.forward_one(&self.params[..self.net.0.n_params()], &x, out);
+        self.net.forward_one(&self.params[..self.net.n_params()], &x, out);
     }
 
     fn forward(&self, obs: &[f32]) -> SmallVec<[f32; 16]> {
@@ -1022,7 +1141,7 @@ impl LearnedPolicy {
     ) -> f64 {
         grad.iter_mut().for_each(|g| *g = 0.0);
         let d = self.obs_dim();
-        let n_in = self.sizes[0];
+        let n_in = self.features.width();
         let n_out = self.n_outputs();
         let b = idx.len();
         let inv_b = 1.0 / b.max(1) as f32;
@@ -1032,12 +1151,12 @@ impl LearnedPolicy {
         for (row, &i) in scratch.x.chunks_exact_mut(n_in.max(1)).zip(idx) {
             self.features.encode(&obs[i * d..(i + 1) * d], row);
         }
-        let n_net = self.net.0.n_params();
+        let n_net = self.net.n_params();
         let (net_p, head_p) = self.params.split_at(n_net);
         let (g_net, g_head) = grad.split_at_mut(n_net);
         let head = self.head.0;
         let mut total = 0.0f64;
-        let r = self.net.0.grad_with(
+        let r = self.net.grad_with(
             net_p,
             &scratch.x,
             b,
@@ -1104,20 +1223,30 @@ impl LearnedPolicy {
             Space::Discrete(d) => d.n(),
             Space::Box(b) => b.dim(),
         };
-        if sizes[0] != n_in || sizes[sizes.len() - 1] != n_out {
+        // The dense layers' input: the encoded observation, or for a CNN its convolution
+        // features joined with the vector part.
+        let (dense_in, n_conv) = match &self.class {
+            PolicyClass::Cnn { .. } => {
+                let net = NetSlot::build(&self.class, n_in, n_out)?;
+                let NetSlot::Cnn(c) = &net else { unreachable!("a CNN class builds a CNN") };
+                (c.mlp().input_dim(), c.n_conv_params())
+            }
+            _ => (n_in, 0),
+        };
+        if sizes[0] != dense_in || sizes[sizes.len() - 1] != n_out {
             return Err(format!(
-                "layer sizes {sizes:?} do not start at {n_in} inputs and end at {n_out} outputs"
+                "layer sizes {sizes:?} do not start at {dense_in} inputs and end at {n_out} outputs"
             ));
         }
         match &self.class {
             PolicyClass::Linear if sizes.len() == 2 => {}
-            PolicyClass::Mlp { hidden } if hidden[..] == sizes[1..sizes.len() - 1] => {}
+            PolicyClass::Mlp { hidden } | PolicyClass::Cnn { hidden, .. } if hidden[..] == sizes[1..sizes.len() - 1] => {}
             c => return Err(format!("layer sizes {sizes:?} do not fit the class {c:?}")),
         }
         if !loss_fits(self.loss, &self.action_space) {
             return Err(format!("loss {:?} does not fit the action space {}", self.loss, self.action_space));
         }
-        let mut want = 0usize;
+        let mut want = n_conv;
         for w in sizes.windows(2) {
             want = w[0]
                 .checked_mul(w[1])
@@ -1205,6 +1334,10 @@ impl Policy for LearnedPolicy {
         match &self.class {
             PolicyClass::Linear => "learned:linear".into(),
             PolicyClass::Mlp { hidden } => format!("learned:mlp{hidden:?}"),
+            PolicyClass::Cnn { image, conv, hidden } => format!(
+                "learned:cnn{image:?}{:?}{hidden:?}",
+                conv.iter().map(|c| c.channels).collect::<Vec<_>>()
+            ),
         }
     }
 }
@@ -1271,6 +1404,95 @@ mod tests {
                 g[k]
             );
         }
+    }
+
+    fn tiny_cnn() -> PolicyClass {
+        PolicyClass::Cnn {
+            image: [1, 5, 4],
+            conv: vec![ConvLayerSpec { channels: 2, kernel: 2, stride: 1, padding: 1, pool: 2 }],
+            hidden: vec![3],
+        }
+    }
+
+    /// The CNN class through the policy's own loss and gradient: image, pooling, the vector
+    /// branch (two coordinates after the 5×4 image) and each head kind.
+    #[test]
+    fn cnn_policy_gradients_match_finite_differences() {
+        let obs = Space::flat_box(vec![-5.0; 22], vec![5.0; 22]);
+        finite_difference_check(
+            tiny_cnn(),
+            Loss::CrossEntropy,
+            obs.clone(),
+            Space::discrete(3),
+            Labels::Discrete(vec![0, 2, 1, 2]),
+        );
+        let cont = Space::flat_box(vec![-2.0; 2], vec![2.0; 2]);
+        let y = Labels::Continuous { dim: 2, values: vec![0.5, -1.0, 1.5, 0.2, -0.3, 0.9] };
+        finite_difference_check(tiny_cnn(), Loss::GaussianNll, obs.clone(), cont.clone(), y.clone());
+        finite_difference_check(tiny_cnn(), Loss::GaussianMixture { k: 2 }, obs, cont, y);
+    }
+
+    /// A CNN policy saves and loads, refits its vector standardisation without changing its
+    /// function (image coordinates stay raw), and BC on images learns what an MLP on the same
+    /// pixels would: which half of a 8×8 image holds a bright bar. Threshold: 95% on fresh
+    /// images (chance is 50%), seed 0.
+    #[test]
+    fn cnn_policy_learns_saves_and_refits() {
+        let mut rng = crate::rng::split(0, "cnn-policy");
+        let side = 8;
+        let d = side * side + 1;
+        let obs_space = Space::flat_box(vec![0.0; d], vec![1.0; d]);
+        let conv = |c| ConvLayerSpec { channels: c, kernel: 3, stride: 1, padding: 1, pool: 2 };
+        let class = PolicyClass::Cnn { image: [1, side, side], conv: vec![conv(4), conv(8)], hidden: vec![16] };
+        let mut p =
+            LearnedPolicy::new(class, Loss::CrossEntropy, &obs_space, &Space::discrete(2), &mut rng).unwrap();
+        let make = |rng: &mut Rng, n: usize| {
+            let (mut obs, mut y) = (Vec::new(), Vec::new());
+            for _ in 0..n {
+                let right = rng.random_bool(0.5);
+                let col = if right { rng.random_range(side / 2..side) } else { rng.random_range(0..side / 2) };
+                for r in 0..side {
+                    for c in 0..side {
+                        let noise: f32 = rng.random_range(0.0..0.3);
+                        obs.push(if c == col { 1.0 } else { noise } * if r % 3 == 0 { 0.8 } else { 1.0 });
+                    }
+                }
+                obs.push(rng.random_range(0.0..5.0)); // an uninformative vector coordinate
+                y.push(usize::from(right));
+            }
+            (obs, Labels::Discrete(y))
+        };
+        let (obs, labels) = make(&mut rng, 256);
+        p.fit_features(&obs);
+        let (mean, inv) = p.standardization().unwrap();
+        assert!(mean[..side * side].iter().all(|&m| m == 0.0) && inv[..side * side].iter().all(|&s| s == 1.0));
+        assert!(mean[side * side] > 1.0, "the vector coordinate is standardised");
+        let mut opt =
+            crate::approx::nn::Optimizer::new(crate::approx::nn::OptimizerConfig::adam(), p.params().len()).unwrap();
+        let mut g = vec![0.0; p.params().len()];
+        for step in 0..300 {
+            let idx: Vec<usize> = (0..32).map(|k| (step * 32 + k) % 256).collect();
+            p.loss_grad(&obs, &labels, &idx, 0.0, &mut g);
+            opt.step(3e-3, p.params_mut(), &g);
+        }
+        let (test, test_y) = make(&mut rng, 200);
+        let err = p.disagreement(&test, &test_y, None, 0.0);
+        assert!(err < 0.05, "CNN policy test error {err}");
+        // Save and load: same function.
+        let q = LearnedPolicy::from_safetensors(&p.to_safetensors().unwrap()).unwrap();
+        let (mut a, mut b) = ([0.0f32; 2], [0.0f32; 2]);
+        p.output(&test[..d], &mut a);
+        q.clone().output(&test[..d], &mut b);
+        assert_eq!(a, b);
+        // Refit on shifted vector statistics: the function is unchanged.
+        let shifted: Vec<f32> = obs.chunks(d).flat_map(|r| r[..d - 1].iter().copied().chain([r[d - 1] * 3.0 + 7.0])).collect();
+        p.refit_features(&shifted);
+        p.output(&test[..d], &mut b);
+        assert!((a[0] - b[0]).abs() < 1e-4 && (a[1] - b[1]).abs() < 1e-4, "{a:?} vs {b:?}");
+        assert!(p.name().starts_with("learned:cnn"));
+        // An image larger than the observation is refused.
+        let big = PolicyClass::Cnn { image: [1, 9, 9], conv: vec![conv(2)], hidden: vec![] };
+        assert!(LearnedPolicy::new(big, Loss::CrossEntropy, &obs_space, &Space::discrete(2), &mut rng).is_err());
     }
 
     #[test]

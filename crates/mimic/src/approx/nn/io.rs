@@ -14,7 +14,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::{LinearModel, Loss, Mlp, Model, ModelSpec, NnError, ObsEncoder};
+use super::{Cnn, LinearModel, Loss, Mlp, Model, ModelSpec, NnError, ObsEncoder};
 use crate::env::{EnvSpec, Space};
 use crate::rng::Rng;
 pub use crate::tensor_io::{guard_load, safetensors_bytes};
@@ -96,6 +96,8 @@ impl NetHeader {
 pub enum AnyModel {
     /// An MLP on burn.
     Mlp(Mlp),
+    /// A convolutional network.
+    Cnn(Cnn),
     /// A linear model.
     Linear(LinearModel),
 }
@@ -105,6 +107,7 @@ impl AnyModel {
     pub fn new(spec: &ModelSpec, rng: &mut Rng) -> Result<Self, NnError> {
         Ok(match spec {
             ModelSpec::Mlp(s) => AnyModel::Mlp(Mlp::new(s.clone(), rng)?),
+            ModelSpec::Cnn(s) => AnyModel::Cnn(Cnn::new(s.clone(), rng)?),
             ModelSpec::Linear { input, output } => AnyModel::Linear(LinearModel::new(*input, *output, rng)?),
         })
     }
@@ -112,18 +115,21 @@ impl AnyModel {
     pub fn zeros(spec: &ModelSpec) -> Result<Self, NnError> {
         Ok(match spec {
             ModelSpec::Mlp(s) => AnyModel::Mlp(Mlp::zeros(s.clone())?),
+            ModelSpec::Cnn(s) => AnyModel::Cnn(Cnn::zeros(s.clone())?),
             ModelSpec::Linear { input, output } => AnyModel::Linear(LinearModel::zeros(*input, *output)?),
         })
     }
     fn inner(&self) -> &dyn Model {
         match self {
             AnyModel::Mlp(m) => m,
+            AnyModel::Cnn(m) => m,
             AnyModel::Linear(m) => m,
         }
     }
     fn inner_mut(&mut self) -> &mut dyn Model {
         match self {
             AnyModel::Mlp(m) => m,
+            AnyModel::Cnn(m) => m,
             AnyModel::Linear(m) => m,
         }
     }

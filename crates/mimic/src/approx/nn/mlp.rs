@@ -54,7 +54,7 @@ pub enum Activation {
 
 impl Activation {
     #[inline(always)]
-    fn host(self, x: f32) -> f32 {
+    pub(crate) fn host(self, x: f32) -> f32 {
         match self {
             Activation::Relu => x.max(0.0),
             Activation::Tanh => tanh(x),
@@ -76,7 +76,7 @@ impl Activation {
             Activation::Identity => 1.0,
         }
     }
-    fn tensor(self, x: Tensor<2>) -> Tensor<2> {
+    pub(crate) fn tensor(self, x: Tensor<2>) -> Tensor<2> {
         match self {
             Activation::Relu => activation::relu(x),
             Activation::Tanh => activation::tanh(x),
@@ -158,7 +158,7 @@ impl ComputeDevice {
 pub const MAX_PARAMS: usize = 50_000_000;
 
 /// `bytes` as B, kB, MB, GB or TB.
-fn human_bytes(bytes: usize) -> String {
+pub(crate) fn human_bytes(bytes: usize) -> String {
     let units = ["B", "kB", "MB", "GB", "TB", "PB", "EB"];
     let mut x = bytes as f64;
     let mut u = 0;
@@ -315,33 +315,13 @@ impl MlpLayout {
     /// correction of `orthogonal_`); every bias 0. Hidden layers get `hidden_gain`, the output
     /// layer `output_gain`. Stable-Baselines3's actor: `hidden_gain = √2`, `output_gain = 0.01`.
     pub fn init_orthogonal(&self, params: &mut [f32], hidden_gain: f32, output_gain: f32, rng: &mut Rng) {
-        use rand_distr::{Distribution, StandardNormal};
         let n_layers = self.layers.len();
         for (k, l) in self.layers.iter().enumerate() {
-            let gain = if k + 1 == n_layers { output_gain } else { hidden_gain } as f64;
-            // `count` orthonormal vectors of length `len`: the columns (one per input) when
-            // d_out > d_in, else the rows (one per output).
-            let (count, len) = (l.d_in.min(l.d_out), l.d_in.max(l.d_out));
-            let mut basis: Vec<Vec<f64>> = Vec::with_capacity(count);
-            while basis.len() < count {
-                let mut v: Vec<f64> = (0..len).map(|_| StandardNormal.sample(&mut *rng)).collect();
-                for _ in 0..2 {
-                    // Modified Gram–Schmidt, twice for orthogonality to rounding.
-                    for u in &basis {
-                        let d: f64 = v.iter().zip(u).map(|(a, b)| a * b).sum();
-                        v.iter_mut().zip(u).for_each(|(a, b)| *a -= d * b);
-                    }
-                }
-                let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
-                if norm > 1e-8 {
-                    v.iter_mut().for_each(|a| *a /= norm);
-                    basis.push(v);
-                }
-            }
+            let gain = if k + 1 == n_layers { output_gain } else { hidden_gain };
+            let q = orthogonal(l.d_out, l.d_in, gain, rng);
             for i in 0..l.d_in {
                 for o in 0..l.d_out {
-                    let q = if l.d_out > l.d_in { basis[i][o] } else { basis[o][i] };
-                    params[l.w + i * l.d_out + o] = (gain * q) as f32;
+                    params[l.w + i * l.d_out + o] = q[o * l.d_in + i];
                 }
             }
             params[l.b..l.b + l.d_out].iter_mut().for_each(|b| *b = 0.0);
@@ -607,10 +587,45 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 
 /// `y ← y + α x` (contiguous: vectorises).
 #[inline(always)]
-fn axpy(alpha: f32, x: &[f32], y: &mut [f32]) {
+pub(crate) fn axpy(alpha: f32, x: &[f32], y: &mut [f32]) {
     for (yi, &xi) in y.iter_mut().zip(x) {
         *yi += alpha * xi;
     }
+}
+
+/// `gain ·` a `rows × cols` matrix (row-major, PyTorch's `[d_out, d_in]` for a weight) with
+/// orthonormal rows (`rows ≤ cols`) or columns (`rows > cols`), drawn uniformly (Haar) as the Q
+/// factor of a standard normal matrix: `torch.nn.init.orthogonal_` (modified Gram–Schmidt in f64,
+/// twice, which gives R a positive diagonal: the sign correction of `orthogonal_`). Used by
+/// [`MlpLayout::init_orthogonal`] and by the convolution layers (weights seen as
+/// `[c_out, c_in·k·k]`, as `orthogonal_` flattens them).
+pub(crate) fn orthogonal(rows: usize, cols: usize, gain: f32, rng: &mut Rng) -> Vec<f32> {
+    use rand_distr::{Distribution, StandardNormal};
+    // `count` orthonormal vectors of length `len`: the columns when rows > cols, else the rows.
+    let (count, len) = (rows.min(cols), rows.max(cols));
+    let mut basis: Vec<Vec<f64>> = Vec::with_capacity(count);
+    while basis.len() < count {
+        let mut v: Vec<f64> = (0..len).map(|_| StandardNormal.sample(&mut *rng)).collect();
+        for _ in 0..2 {
+            for u in &basis {
+                let d: f64 = v.iter().zip(u).map(|(a, b)| a * b).sum();
+                v.iter_mut().zip(u).for_each(|(a, b)| *a -= d * b);
+            }
+        }
+        let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if norm > 1e-8 {
+            v.iter_mut().for_each(|a| *a /= norm);
+            basis.push(v);
+        }
+    }
+    let mut q = vec![0.0f32; rows * cols];
+    for r in 0..rows {
+        for c in 0..cols {
+            let v = if rows > cols { basis[c][r] } else { basis[r][c] };
+            q[r * cols + c] = (gain as f64 * v) as f32;
+        }
+    }
+    q
 }
 
 /// The largest batch forward pass (FLOPs, 2 per multiply-add) that [`Mlp`] runs on the fused host
@@ -748,7 +763,7 @@ impl Mlp {
     }
 }
 
-fn to_vec(t: Tensor<2>) -> Result<Vec<f32>, NnError> {
+pub(crate) fn to_vec(t: Tensor<2>) -> Result<Vec<f32>, NnError> {
     t.into_data()
         .try_into_vec::<f32>()
         .map_err(|e| NnError::File(format!("reading a tensor back from burn failed: {e:?}")))

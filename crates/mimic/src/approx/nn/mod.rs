@@ -6,7 +6,10 @@
 //!   method, [`Model::grad_with`]: forward on a batch, a *head* turns the raw outputs into a loss and
 //!   `∂L/∂outputs`, backward gives `∂L/∂θ`. Implementations: [`Mlp`] (the one multi-layer
 //!   perceptron, on [`MlpLayout`]: fused host passes on the CPU, burn with autodiff on `cuda`/`wgpu`;
-//!   the host gradient is tested against burn's) and [`LinearModel`] (`y = W x + b`).
+//!   the host gradient is tested against burn's), [`Cnn`] (convolution layers with ReLU and
+//!   max-pooling on an image, flattened and joined with a vector branch, then the same MLP as a
+//!   head: Pan et al.'s camera-plus-speeds learner; burn's `conv2d`/`max_pool2d` with autodiff for
+//!   batches, a host loop for one observation) and [`LinearModel`] (`y = W x + b`).
 //! - [`Loss`]: the one set of losses (MSE, Huber = PyTorch's `smooth_l1_loss`, cross-entropy,
 //!   Gaussian negative log-likelihood), with their gradients on the raw outputs.
 //! - [`OptimizerConfig`] / [`Optimizer`]: Adam, AdamW, SGD and RMSProp with PyTorch's update
@@ -33,6 +36,7 @@
 //! same raw outputs; see [`crate::approx::policy`].
 
 mod alloc;
+mod cnn;
 pub mod io;
 mod linear;
 mod loss;
@@ -41,6 +45,7 @@ mod nets;
 mod optim;
 
 pub use alloc::keep_freed_memory;
+pub use cnn::{Cnn, CnnLayout, CnnSpec, ConvLayerSpec};
 pub use io::{load_net, load_net_bytes, net_to_bytes, save_net, AnyModel, LoadedNet, NetHeader, NetKind};
 pub use linear::LinearModel;
 pub use loss::{cross_entropy_row, gaussian_log_density, gaussian_nll_row, log_softmax_at, Loss, Targets};
@@ -200,6 +205,8 @@ pub struct LossValue {
 pub enum ModelSpec {
     /// A multi-layer perceptron.
     Mlp(MlpSpec),
+    /// A convolutional network with an optional vector branch ([`Cnn`]).
+    Cnn(CnnSpec),
     /// `y = W x + b`.
     Linear {
         /// input width
@@ -214,6 +221,7 @@ impl ModelSpec {
     pub fn input_dim(&self) -> usize {
         match self {
             ModelSpec::Mlp(s) => s.input,
+            ModelSpec::Cnn(s) => s.input_dim(),
             ModelSpec::Linear { input, .. } => *input,
         }
     }
@@ -221,6 +229,7 @@ impl ModelSpec {
     pub fn output_dim(&self) -> usize {
         match self {
             ModelSpec::Mlp(s) => s.output,
+            ModelSpec::Cnn(s) => s.output,
             ModelSpec::Linear { output, .. } => *output,
         }
     }
