@@ -141,7 +141,8 @@ fn racing_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         cfg.rounds = r;
     }
     if let Some(k) = &args.env_kwargs {
-        cfg.env_kwargs = k.clone();
+        // obs=camera brings the camera CNN (RacingConfig::with_env_kwargs).
+        cfg = cfg.with_env_kwargs(k)?;
     }
     let pb = progress_bar(cfg.seeds * cfg.rounds, "racing");
     let res = racing::run(&cfg, |seed, b, d| {

@@ -61,7 +61,7 @@ pub fn write_results(dir: &RunDir, res: &RacingResult, command: &str) -> Result<
     writeln!(
         md,
         "Env kwargs `{}` (track {:.1} m a lap); expert mppi-race with {} samples ({:.1} ms per label, \
-         this machine); learner: {:?} on lidar, MSE. {} rounds of {} labels, β_i = {}^i (round 0: the \
+         this machine); learner: {:?} (on the kwargs' `obs`), MSE. {} rounds of {} labels, β_i = {}^i (round 0: the \
          expert alone), safety check at {} of the half-width; BC: the expert's own laps, the same \
          labels. Mean ± std over {} seeds of {} report episodes each (up to {} laps, ending at a crash).\n",
         cfg.env_kwargs,

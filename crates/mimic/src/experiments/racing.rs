@@ -22,7 +22,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::algos::bc::{self, BcConfig, Demos};
-use crate::approx::policy::LearnedPolicy;
+use crate::approx::policy::{LearnedPolicy, PolicyClass};
 use crate::env::{Action, Simulator};
 use crate::envs::racing::{racing_env, RaceInfo};
 use crate::envs::EnvKwargs;
@@ -110,6 +110,28 @@ impl RacingConfig {
     /// The demo's setting: one seed, the defaults otherwise.
     pub fn demo() -> Self {
         Self { seeds: 1, ..Self::default() }
+    }
+
+    /// The camera learner (Pan et al.'s cheap sensor): `track=circuit,obs=camera,speed=6` (a
+    /// 32×32 road image plus speeds) and the CNN of [`PolicyClass::camera_cnn`]; the rest as the
+    /// default.
+    pub fn camera() -> Self {
+        Self::default().with_env_kwargs("track=circuit,obs=camera,speed=6").expect("valid kwargs")
+    }
+
+    /// These `Racing-v0` kwargs and the learner that fits their observation: for `obs=camera`
+    /// the CNN of [`PolicyClass::camera_cnn`] on the image side (an MLP on 1,024+ raw pixels is
+    /// not the learner of the lecture's example), unless `bc.policy` is already a CNN; the lidar
+    /// and state observations keep `bc.policy`.
+    pub fn with_env_kwargs(mut self, kwargs: &str) -> Result<Self, ExperimentError> {
+        let kw: EnvKwargs = kwargs.parse()?;
+        let env_cfg = crate::envs::racing::RacingConfig::from_kwargs(&kw)?;
+        if env_cfg.obs == crate::envs::racing::ObsKind::Camera && !matches!(self.bc.policy, PolicyClass::Cnn { .. })
+        {
+            self.bc.policy = PolicyClass::camera_cnn(env_cfg.camera);
+        }
+        self.env_kwargs = kwargs.to_string();
+        Ok(self)
     }
 
     /// Reject settings out of range.

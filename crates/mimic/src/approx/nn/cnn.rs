@@ -21,13 +21,22 @@
 //! applies gain √2 to its CNN), then the MLP's init.
 //!
 //! Where the passes run ([`CnnLayout`] owns no parameters, like [`MlpLayout`]):
-//! - batched forward and training passes run on burn (`conv2d`, `max_pool2d`, matrix products,
-//!   autodiff), on the CPU (`flex`) or an accelerator (`cuda`/`wgpu` features): a convolution's
-//!   arithmetic per call is large enough that burn's per-operation overhead does not dominate;
-//! - one observation ([`CnnLayout::forward_one`], what acting costs) is a host loop over the
-//!   weights with thread-local work buffers (no framework call, no allocation once warm); a test
-//!   checks it against burn's forward, and burn's gradient against finite differences for every
-//!   layer kind (convolution with stride and padding, pooling, flatten, the joined vector, dense).
+//! - on the CPU (`flex`, the default) batched forward and training passes are host passes: every
+//!   convolution is im2col (patches in kernel-row, kernel-column, channel order over NHWC maps)
+//!   times the weight through the `gemm` crate (the matrix library burn-flex itself calls), the
+//!   dense layers the same products, backward the transposed products, col2im and the pooling
+//!   argmax. burn's own CPU convolution was the bottleneck: a train step of issue 11's
+//!   benchmark CNN took 61 ms through burn's `conv2d` and autodiff against PyTorch's 24 ms on
+//!   the same core (docs/nn.md has the table);
+//! - on `cuda`/`wgpu` (cargo features) the same passes run on burn (`conv2d`, `max_pool2d`,
+//!   matrix products, autodiff): [`CnnLayout::grad_with_burn`], which on `flex` is the reference
+//!   the host gradient is tested against;
+//! - one observation ([`CnnLayout::forward_one`], what acting costs) is a direct loop over the
+//!   weights with thread-local work buffers (no framework call, no allocation once warm).
+//!
+//! Tests check the three against each other and the gradients against finite differences for
+//! every layer kind (convolution with stride and padding, pooling, flatten, the joined vector,
+//! dense).
 
 use std::cell::RefCell;
 
@@ -405,6 +414,33 @@ impl CnnLayout {
         if n == 0 {
             return Ok(());
         }
+        if device == ComputeDevice::Flex {
+            HOST_WORK.with(|w| {
+                let mut w = w.borrow_mut();
+                self.host_forward(params, x, n, &mut w);
+                out.extend_from_slice(w.dense.last().expect("an output layer"));
+            });
+            return Ok(());
+        }
+        self.forward_batch_burn(device, params, x, n, out)
+    }
+
+    /// [`forward_batch`](Self::forward_batch) on burn (the accelerator path; on `flex` the
+    /// reference the host pass is tested against).
+    pub fn forward_batch_burn(
+        &self,
+        device: ComputeDevice,
+        params: &[f32],
+        x: &[f32],
+        n: usize,
+        out: &mut Vec<f32>,
+    ) -> Result<(), NnError> {
+        check_len("input batch", x.len(), n * self.input_dim())?;
+        check_len("parameters", params.len(), self.n_params())?;
+        out.clear();
+        if n == 0 {
+            return Ok(());
+        }
         let dev = device.burn()?;
         let ws = self.upload(params, &dev, false);
         *out = tensor_vec(self.forward_tensor(x, n, &ws, &dev))?;
@@ -415,6 +451,41 @@ impl CnnLayout {
     /// dL/doutputs)` (returns the loss), then backward: `grad` (length
     /// [`n_params`](Self::n_params)) receives `∂L/∂θ`. A non-finite loss is an error.
     pub fn grad_with(
+        &self,
+        device: ComputeDevice,
+        params: &[f32],
+        x: &[f32],
+        n: usize,
+        head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
+        grad: &mut [f32],
+    ) -> Result<f32, NnError> {
+        check_len("input batch", x.len(), n * self.input_dim())?;
+        check_len("parameters", params.len(), self.n_params())?;
+        check_len("gradient buffer", grad.len(), self.n_params())?;
+        if device != ComputeDevice::Flex {
+            return self.grad_with_burn(device, params, x, n, head, grad);
+        }
+        let d_out = self.output_dim();
+        HOST_WORK.with(|w| {
+            let mut w = w.borrow_mut();
+            self.host_forward(params, x, n, &mut w);
+            let mut delta = std::mem::take(&mut w.delta);
+            delta.clear();
+            delta.resize(n * d_out, 0.0);
+            let loss = head(w.dense.last().expect("an output layer"), &mut delta);
+            w.delta = delta;
+            if !loss.is_finite() {
+                return Err(NnError::NonFinite { loss });
+            }
+            self.host_backward(params, n, grad, &mut w);
+            Ok(loss)
+        })
+    }
+
+    /// [`grad_with`](Self::grad_with) on burn with autodiff (`conv2d`, `max_pool2d`, matrix
+    /// products): the `cuda`/`wgpu` path, and on `flex` the reference the host gradient is
+    /// tested against.
+    pub fn grad_with_burn(
         &self,
         device: ComputeDevice,
         params: &[f32],
@@ -458,6 +529,392 @@ impl CnnLayout {
             put(self.n_conv + b0, sizes[l + 1], bt.grad(&grads).map(tensor_vec))?;
         }
         Ok(l)
+    }
+}
+
+/// `C (m×n) = beta_c·C + A·B` on row-major buffers through the `gemm` crate, one thread (the same
+/// bits every run). `a_t`/`b_t` read `A`/`B` transposed from row-major storage of `Aᵀ`/`Bᵀ`.
+#[allow(clippy::too_many_arguments)]
+fn matmul(
+    m: usize,
+    n: usize,
+    k: usize,
+    c: &mut [f32],
+    accumulate: bool,
+    a: &[f32],
+    a_t: bool,
+    b: &[f32],
+    b_t: bool,
+) {
+    debug_assert!(c.len() >= m * n && a.len() >= m * k && b.len() >= k * n);
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            c[..m * n].fill(0.0);
+        }
+        return;
+    }
+    // Element (i, j) of A sits at i·rs + j·cs.
+    let (a_rs, a_cs) = if a_t { (1, m as isize) } else { (k as isize, 1) };
+    let (b_rs, b_cs) = if b_t { (1, k as isize) } else { (n as isize, 1) };
+    // SAFETY: the slices hold at least m×n, m×k and k×n elements (checked above in debug, and by
+    // construction of every caller), and the strides address exactly those row-major layouts.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            a.as_ptr(),
+            a_cs,
+            a_rs,
+            b.as_ptr(),
+            b_cs,
+            b_rs,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        )
+    }
+}
+
+/// Buffers of the host batched passes (grown once, reused).
+#[derive(Debug, Default)]
+struct HostWork {
+    /// `maps[0]` the input images (NHWC), `maps[l + 1]` the output of convolution layer `l`.
+    maps: Vec<Vec<f32>>,
+    /// Per layer: im2col patches `[n·h_conv·w_conv, k·k·c_in]` (kernel row, kernel column,
+    /// channel).
+    cols: Vec<Vec<f32>>,
+    /// Per layer: the post-ReLU convolution output (NHWC) when the layer pools, and the argmax
+    /// of each pooling window into it.
+    relu: Vec<Vec<f32>>,
+    argmax: Vec<Vec<u32>>,
+    /// Per layer: its weights as `[k·k·c_in, c_out]` (the im2col order).
+    wp: Vec<Vec<f32>>,
+    /// Dense activations: `dense[0]` the joined features, `dense[j]` after dense layer `j`.
+    dense: Vec<Vec<f32>>,
+    delta: Vec<f32>,
+    prev: Vec<f32>,
+    dmap: Vec<f32>,
+    dz: Vec<f32>,
+    dcols: Vec<f32>,
+    gwp: Vec<f32>,
+}
+
+thread_local! {
+    static HOST_WORK: RefCell<HostWork> = RefCell::new(HostWork::default());
+}
+
+impl CnnLayout {
+    /// The batched forward pass on the host (im2col and `gemm` for every layer), leaving every
+    /// intermediate in `w` for [`Self::host_backward`]; the outputs end in `w.dense.last()`.
+    /// The loops around the products run with AVX2 where the CPU has it (chosen at run time, as
+    /// the MLP's: the same IEEE operations, so the same bits).
+    fn host_forward(&self, params: &[f32], x: &[f32], n: usize, w: &mut HostWork) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { self.host_forward_avx2(params, x, n, w) };
+            return;
+        }
+        self.host_forward_generic(params, x, n, w)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn host_forward_avx2(&self, params: &[f32], x: &[f32], n: usize, w: &mut HostWork) {
+        self.host_forward_generic(params, x, n, w)
+    }
+
+    fn host_backward(&self, params: &[f32], n: usize, grad: &mut [f32], w: &mut HostWork) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { self.host_backward_avx2(params, n, grad, w) };
+            return;
+        }
+        self.host_backward_generic(params, n, grad, w)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn host_backward_avx2(&self, params: &[f32], n: usize, grad: &mut [f32], w: &mut HostWork) {
+        self.host_backward_generic(params, n, grad, w)
+    }
+
+    #[inline(always)]
+    fn host_forward_generic(&self, params: &[f32], x: &[f32], n: usize, w: &mut HostWork) {
+        let [c, h, wd] = self.spec.image;
+        let n_img = c * h * wd;
+        let d = self.input_dim();
+        let nl = self.convs.len();
+        w.maps.resize_with(nl + 1, Vec::new);
+        w.cols.resize_with(nl, Vec::new);
+        w.relu.resize_with(nl, Vec::new);
+        w.argmax.resize_with(nl, Vec::new);
+        w.wp.resize_with(nl, Vec::new);
+        // CHW rows to NHWC.
+        let m0 = &mut w.maps[0];
+        m0.clear();
+        m0.resize(n * n_img, 0.0);
+        for (b, row) in x.chunks_exact(d).enumerate() {
+            for ch in 0..c {
+                for p in 0..h * wd {
+                    m0[(b * h * wd + p) * c + ch] = row[ch * h * wd + p];
+                }
+            }
+        }
+        for (l, g) in self.convs.iter().enumerate() {
+            let kk = g.k * g.k * g.c_in;
+            let rows = n * g.h_conv * g.w_conv;
+            // im2col: row (b, y, x), column (u, v, ci).
+            let (before, after) = w.maps.split_at_mut(l + 1);
+            let input = &before[l];
+            let cols = &mut w.cols[l];
+            cols.clear();
+            cols.resize(rows * kk, 0.0);
+            for b in 0..n {
+                for y in 0..g.h_conv {
+                    for xo in 0..g.w_conv {
+                        let r = (b * g.h_conv + y) * g.w_conv + xo;
+                        let dst = &mut cols[r * kk..(r + 1) * kk];
+                        for u in 0..g.k {
+                            let iy = (g.s * y + u) as isize - g.pad as isize;
+                            if iy < 0 || iy >= g.h_in as isize {
+                                continue;
+                            }
+                            for v in 0..g.k {
+                                let ix = (g.s * xo + v) as isize - g.pad as isize;
+                                if ix < 0 || ix >= g.w_in as isize {
+                                    continue;
+                                }
+                                let src = ((b * g.h_in + iy as usize) * g.w_in + ix as usize) * g.c_in;
+                                let o = (u * g.k + v) * g.c_in;
+                                dst[o..o + g.c_in].copy_from_slice(&input[src..src + g.c_in]);
+                            }
+                        }
+                    }
+                }
+            }
+            // Wp[(u, v, ci), co] = W[co, ci, u, v].
+            let wp = &mut w.wp[l];
+            wp.clear();
+            wp.resize(kk * g.c_out, 0.0);
+            for co in 0..g.c_out {
+                for ci in 0..g.c_in {
+                    for u in 0..g.k {
+                        for v in 0..g.k {
+                            wp[((u * g.k + v) * g.c_in + ci) * g.c_out + co] =
+                                params[g.w + ((co * g.c_in + ci) * g.k + u) * g.k + v];
+                        }
+                    }
+                }
+            }
+            let out = if g.pool > 1 { &mut w.relu[l] } else { &mut after[0] };
+            out.clear();
+            for _ in 0..rows {
+                out.extend_from_slice(&params[g.b..g.b + g.c_out]);
+            }
+            if kk <= 16 {
+                // A first layer on few channels (K = 9 for a 3×3 grey image): gemm's packing
+                // costs more than the products; a row loop over the small weight vectorises.
+                for (zr, cr) in out.chunks_exact_mut(g.c_out).zip(cols.chunks_exact(kk)) {
+                    for (q, &a) in cr.iter().enumerate() {
+                        axpy(a, &wp[q * g.c_out..(q + 1) * g.c_out], zr);
+                    }
+                    zr.iter_mut().for_each(|z| *z = z.max(0.0));
+                }
+            } else {
+                matmul(rows, g.c_out, kk, out, true, cols, false, wp, false);
+                out.iter_mut().for_each(|z| *z = z.max(0.0));
+            }
+            if g.pool > 1 {
+                let (p, relu) = (g.pool, &w.relu[l]);
+                let pooled = &mut after[0];
+                let am = &mut w.argmax[l];
+                pooled.clear();
+                am.clear();
+                for b in 0..n {
+                    for y in 0..g.h_out {
+                        for xo in 0..g.w_out {
+                            for co in 0..g.c_out {
+                                let mut best = (f32::NEG_INFINITY, 0u32);
+                                for u in 0..p {
+                                    for v in 0..p {
+                                        let i = ((b * g.h_conv + y * p + u) * g.w_conv + xo * p + v) * g.c_out + co;
+                                        if relu[i] > best.0 {
+                                            best = (relu[i], i as u32);
+                                        }
+                                    }
+                                }
+                                pooled.push(best.0);
+                                am.push(best.1);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // Flatten in CHW order (nn.Flatten on NCHW) and join the vector.
+        let sizes = self.mlp.spec().sizes();
+        w.dense.resize_with(sizes.len(), Vec::new);
+        let (feat_w, last) = (sizes[0], &w.maps[nl]);
+        let (ho, wo, co) = self.convs.last().map_or((h, wd, c), |g| (g.h_out, g.w_out, g.c_out));
+        let plane = ho * wo;
+        let f0 = &mut w.dense[0];
+        f0.clear();
+        f0.resize(n * feat_w, 0.0);
+        for (b, row) in x.chunks_exact(d).enumerate() {
+            let fr = &mut f0[b * feat_w..(b + 1) * feat_w];
+            for p in 0..plane {
+                for ch in 0..co {
+                    fr[ch * plane + p] = last[(b * plane + p) * co + ch];
+                }
+            }
+            fr[co * plane..].copy_from_slice(&row[n_img..]);
+        }
+        let mp = &params[self.n_conv..];
+        let nd = sizes.len() - 1;
+        for j in 0..nd {
+            let (wo_, bo) = self.mlp.layer_offsets(j).expect("layer exists");
+            let (di, dout) = (sizes[j], sizes[j + 1]);
+            let (lo, hi) = w.dense.split_at_mut(j + 1);
+            let y = &mut hi[0];
+            y.clear();
+            for _ in 0..n {
+                y.extend_from_slice(&mp[bo..bo + dout]);
+            }
+            matmul(n, dout, di, y, true, &lo[j], false, &mp[wo_..bo], false);
+            if j + 1 < nd {
+                let act = self.spec.activation;
+                y.iter_mut().for_each(|v| *v = act.host(*v));
+            }
+        }
+    }
+
+    /// Backward from `w.delta` (`∂L/∂y`) through the intermediates of [`Self::host_forward`]:
+    /// `∂L/∂θ` into `grad` (every entry written).
+    #[inline(always)]
+    fn host_backward_generic(&self, params: &[f32], n: usize, grad: &mut [f32], w: &mut HostWork) {
+        let sizes = self.mlp.spec().sizes();
+        let nd = sizes.len() - 1;
+        let mp = &params[self.n_conv..];
+        let (gconv, gdense) = grad.split_at_mut(self.n_conv);
+        // Dense layers: gW = hᵀ δ, gb = Σ δ, δ_prev = δ Wᵀ ⊙ σ'(h) (no σ' at the joined features).
+        for j in (0..nd).rev() {
+            let (wo_, bo) = self.mlp.layer_offsets(j).expect("layer exists");
+            let (di, dout) = (sizes[j], sizes[j + 1]);
+            let h = &w.dense[j];
+            matmul(di, dout, n, &mut gdense[wo_..bo], false, h, true, &w.delta, false);
+            let gb = &mut gdense[bo..bo + dout];
+            gb.fill(0.0);
+            for dr in w.delta.chunks_exact(dout) {
+                gb.iter_mut().zip(dr).for_each(|(g, d)| *g += d);
+            }
+            w.prev.clear();
+            w.prev.resize(n * di, 0.0);
+            matmul(n, di, dout, &mut w.prev, false, &w.delta, false, &mp[wo_..bo], true);
+            if j > 0 {
+                let act = self.spec.activation;
+                w.prev.iter_mut().zip(h).for_each(|(p, &hv)| *p *= act.derivative_from_output(hv));
+            }
+            std::mem::swap(&mut w.delta, &mut w.prev);
+        }
+        let nl = self.convs.len();
+        if nl == 0 {
+            return;
+        }
+        // Unflatten ∂L/∂features (CHW) to the last map (NHWC); the vector part has no parameters.
+        let feat_w = sizes[0];
+        let gl = self.convs[nl - 1];
+        let plane = gl.h_out * gl.w_out;
+        w.dmap.clear();
+        w.dmap.resize(n * plane * gl.c_out, 0.0);
+        for b in 0..n {
+            for p in 0..plane {
+                for ch in 0..gl.c_out {
+                    w.dmap[(b * plane + p) * gl.c_out + ch] = w.delta[b * feat_w + ch * plane + p];
+                }
+            }
+        }
+        for l in (0..nl).rev() {
+            let g = self.convs[l];
+            let kk = g.k * g.k * g.c_in;
+            let rows = n * g.h_conv * g.w_conv;
+            // Through the pool (to each window's argmax) and the ReLU.
+            w.dz.clear();
+            if g.pool > 1 {
+                w.dz.resize(rows * g.c_out, 0.0);
+                for (&i, &d) in w.argmax[l].iter().zip(&w.dmap) {
+                    w.dz[i as usize] += d;
+                }
+                w.dz.iter_mut().zip(&w.relu[l]).for_each(|(d, &r)| *d = if r > 0.0 { *d } else { 0.0 });
+            } else {
+                let out = &w.maps[l + 1];
+                w.dz.extend(w.dmap.iter().zip(out).map(|(&d, &r)| if r > 0.0 { d } else { 0.0 }));
+            }
+            // gWp = colsᵀ dz, back to [c_out, c_in, k, k]; gb = Σ dz.
+            w.gwp.clear();
+            w.gwp.resize(kk * g.c_out, 0.0);
+            matmul(kk, g.c_out, rows, &mut w.gwp, false, &w.cols[l], true, &w.dz, false);
+            for co in 0..g.c_out {
+                for ci in 0..g.c_in {
+                    for u in 0..g.k {
+                        for v in 0..g.k {
+                            gconv[g.w + ((co * g.c_in + ci) * g.k + u) * g.k + v] =
+                                w.gwp[((u * g.k + v) * g.c_in + ci) * g.c_out + co];
+                        }
+                    }
+                }
+            }
+            let gb = &mut gconv[g.b..g.b + g.c_out];
+            gb.fill(0.0);
+            for dr in w.dz.chunks_exact(g.c_out) {
+                gb.iter_mut().zip(dr).for_each(|(s, d)| *s += d);
+            }
+            if l == 0 {
+                break;
+            }
+            // ∂L/∂input: dcols = dz Wpᵀ, then col2im (scatter-add into the NHWC input map).
+            w.dcols.clear();
+            w.dcols.resize(rows * kk, 0.0);
+            matmul(rows, kk, g.c_out, &mut w.dcols, false, &w.dz, false, &w.wp[l], true);
+            w.dmap.clear();
+            w.dmap.resize(n * g.h_in * g.w_in * g.c_in, 0.0);
+            for b in 0..n {
+                for y in 0..g.h_conv {
+                    for xo in 0..g.w_conv {
+                        let r = (b * g.h_conv + y) * g.w_conv + xo;
+                        for u in 0..g.k {
+                            let iy = (g.s * y + u) as isize - g.pad as isize;
+                            if iy < 0 || iy >= g.h_in as isize {
+                                continue;
+                            }
+                            for v in 0..g.k {
+                                let ix = (g.s * xo + v) as isize - g.pad as isize;
+                                if ix < 0 || ix >= g.w_in as isize {
+                                    continue;
+                                }
+                                let dst = ((b * g.h_in + iy as usize) * g.w_in + ix as usize) * g.c_in;
+                                let src = r * kk + (u * g.k + v) * g.c_in;
+                                for ci in 0..g.c_in {
+                                    w.dmap[dst + ci] += w.dcols[src + ci];
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
     }
 }
 
@@ -647,22 +1104,49 @@ mod tests {
         let m = Cnn::new(spec(), rng).unwrap();
         let n = 5;
         let x = input(n, m.input_dim(), rng);
-        let mut burn_out = Vec::new();
-        m.predict(&x, n, &mut burn_out).unwrap();
+        let (mut burn_out, mut host_out) = (Vec::new(), Vec::new());
+        m.layout.forward_batch_burn(ComputeDevice::Flex, &m.params, &x, n, &mut burn_out).unwrap();
+        m.predict(&x, n, &mut host_out).unwrap();
         let mut one = vec![0.0; 3];
         for r in 0..n {
             m.predict_one(&x[r * m.input_dim()..(r + 1) * m.input_dim()], &mut one);
-            for (a, b) in one.iter().zip(&burn_out[r * 3..(r + 1) * 3]) {
-                assert!((a - b).abs() < 1e-5, "row {r}: host {a} burn {b}");
+            for ((a, b), c) in one.iter().zip(&burn_out[r * 3..(r + 1) * 3]).zip(&host_out[r * 3..(r + 1) * 3]) {
+                assert!((a - b).abs() < 1e-5 && (c - b).abs() < 1e-5, "row {r}: one {a} batch {c} burn {b}");
+            }
+        }
+    }
+
+    /// The host gradient equals burn's autodiff gradient, parameter by parameter.
+    #[test]
+    fn host_gradient_matches_burn() {
+        let rng = &mut crate::rng::split(6, "cnn-burn");
+        let mut s = spec();
+        s.conv.push(ConvLayerSpec { channels: 2, kernel: 1, stride: 1, padding: 0, pool: 0 });
+        let m = Cnn::new(s, rng).unwrap();
+        let n = 4;
+        let x = input(n, m.input_dim(), rng);
+        let mut head = |out: &[f32], dout: &mut [f32]| {
+            dout.iter_mut().zip(out).enumerate().for_each(|(k, (d, o))| *d = o * (1.0 + k as f32 * 0.1));
+            out.iter().map(|o| o * o).sum::<f32>()
+        };
+        let (mut g_host, mut g_burn) = (vec![0.0; m.params.len()], vec![0.0; m.params.len()]);
+        let lh = m.grad_with(&x, n, &mut head, &mut g_host).unwrap();
+        let lb = m.layout.grad_with_burn(ComputeDevice::Flex, &m.params, &x, n, &mut head, &mut g_burn).unwrap();
+        assert!((lh - lb).abs() < 1e-5 * (1.0 + lb.abs()));
+        for (name, shape, off) in m.param_tensors() {
+            for j in off..off + shape.iter().product::<usize>() {
+                let (a, b) = (g_host[j], g_burn[j]);
+                assert!((a - b).abs() < 1e-4 * (1.0 + b.abs()), "{name}[{}]: host {a} burn {b}", j - off);
             }
         }
     }
 
     /// Every parameter's gradient (convolution weights and biases of both layers, through stride,
     /// padding and pooling; the dense head through the joined vector) against central
-    /// differences of the host forward, in f64 accumulation of a smooth loss.
+    /// differences of the one-observation forward, in f64 accumulation of a smooth loss: the
+    /// host pass's gradient here, burn's in [`host_gradient_matches_burn`].
     #[test]
-    fn burn_gradient_matches_finite_differences_for_every_layer() {
+    fn host_gradient_matches_finite_differences_for_every_layer() {
         let rng = &mut crate::rng::split(4, "cnn-grad");
         let mut m = Cnn::new(spec(), rng).unwrap();
         let n = 3;

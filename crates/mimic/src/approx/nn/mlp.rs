@@ -63,7 +63,7 @@ impl Activation {
     }
     /// `σ'` written in terms of the activation's output `h = σ(z)`.
     #[inline(always)]
-    fn derivative_from_output(self, h: f32) -> f32 {
+    pub(crate) fn derivative_from_output(self, h: f32) -> f32 {
         match self {
             Activation::Relu => {
                 if h > 0.0 {
