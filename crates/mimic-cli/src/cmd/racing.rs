@@ -165,12 +165,20 @@ pub fn write_results(dir: &RunDir, res: &RacingResult, command: &str) -> Result<
         &series,
     )?;
     write_track_picture(&dir.path("paths"), res)?;
+    let gif = write_lap_gif(&dir.path("lap.gif"), res)?;
     writeln!(
         md,
         "\nPictures: `paths.png`/`paths.svg` (track, the first report episode of seed {} for the expert, BC and \
          DAgger in the last round, crashes marked ×), `crashes_per_lap.png`/`.svg` (mean ± std over seeds).",
         res.seeds[0].seed
     )?;
+    if gif {
+        writeln!(
+            md,
+            "`lap.gif`: DAgger's last-round camera learner on that episode (its first lap, real time), the \
+             track with its trail on the left and the camera image it drives from on the right."
+        )?;
+    }
     dir.write("results.md", md.as_bytes())?;
     let last = cfg.rounds - 1;
     let get = |l: &str| res.row(l, last).cloned();
@@ -283,4 +291,118 @@ pub fn write_track_picture(stem: &Path, res: &RacingResult) -> Result<()> {
     std::fs::rename(&tmp_png, &png)?;
     std::fs::rename(&tmp_svg, &svg)?;
     Ok(())
+}
+
+/// `lap.gif` for a camera run (`obs=camera`): DAgger's last-round path of the first seed's first
+/// report episode (its first lap, every second control step, so 10 frames a second is real
+/// time at 20 Hz), the track seen from above with the car and its trail on the left, and the
+/// camera image the learner acted on at that pose on the right (re-rendered from the recorded
+/// pose with the env's own camera). Returns whether it wrote one (not for lidar or state runs).
+pub fn write_lap_gif(path: &Path, res: &RacingResult) -> Result<bool> {
+    let kw: mimic::envs::EnvKwargs = res.config.env_kwargs.parse()?;
+    let sim = mimic::envs::make_with(mimic::envs::racing::ID, &kw)?;
+    let env = mimic::envs::racing::racing_env(&*sim).ok_or_else(|| anyhow!("not a Racing-v0 env"))?;
+    let cfg = env.config();
+    let Some(seed) = res.seeds.first() else { return Ok(false) };
+    let p = &seed.paths[1];
+    if cfg.obs != mimic::envs::racing::ObsKind::Camera || p.xy.is_empty() || p.yaw.len() != p.xy.len() {
+        return Ok(false);
+    }
+    // The first lap: until the path has covered the track length (or the episode's end).
+    let length = res.track_length;
+    let mut end = p.xy.len();
+    let mut dist = 0.0;
+    for k in 1..p.xy.len() {
+        dist += ((p.xy[k][0] - p.xy[k - 1][0]).powi(2) + (p.xy[k][1] - p.xy[k - 1][1]).powi(2)).sqrt();
+        if dist >= length {
+            end = k + 1;
+            break;
+        }
+    }
+    const SIDE: usize = 192;
+    let (w, h) = (2 * SIDE + 8, SIDE);
+    // Palette: 0 background, 1 road, 2 trail, 3 car, 4 crash, 5.. 16 greys for the camera.
+    let mut palette = vec![24u8, 24, 28, 105, 105, 110, 70, 150, 255, 255, 60, 60, 255, 200, 0];
+    for g in 0..16u8 {
+        let v = g * 17;
+        palette.extend_from_slice(&[v, v, v]);
+    }
+    let track = env.track();
+    let bb = track.bbox();
+    let margin = 1.0;
+    let span = (bb[2] - bb[0]).max(bb[3] - bb[1]) + 2.0 * margin;
+    let scale = SIDE as f64 / span;
+    let to_px = |x: f64, y: f64| -> (isize, isize) {
+        (((x - bb[0] + margin) * scale) as isize, (SIDE as f64 - (y - bb[1] + margin) * scale) as isize)
+    };
+    // The static left panel: road where the raster says on-track.
+    let mut base = vec![0u8; w * h];
+    for py in 0..SIDE {
+        for px in 0..SIDE {
+            let x = bb[0] - margin + (px as f64 + 0.5) / scale;
+            let y = bb[1] - margin + (SIDE as f64 - py as f64 - 0.5) / scale;
+            let (gx, gy) = track.raster().to_grid(x, y);
+            if track.raster().on_track_grid(gx, gy) {
+                base[py * w + px] = 1;
+            }
+        }
+    }
+    let put = |buf: &mut [u8], (x, y): (isize, isize), c: u8| {
+        if x >= 0 && y >= 0 && (x as usize) < SIDE && (y as usize) < SIDE {
+            buf[y as usize * w + x as usize] = c;
+        }
+    };
+    let mut bytes = Vec::new();
+    {
+        let mut enc = gif::Encoder::new(&mut bytes, w as u16, h as u16, &palette)?;
+        enc.set_repeat(gif::Repeat::Infinite)?;
+        let size = cfg.camera;
+        let mut cam = vec![0.0f32; size * size];
+        let cell = SIDE / size;
+        let off = (SIDE - cell * size) / 2;
+        let mut frame_buf = base.clone();
+        for k in (0..end).step_by(2) {
+            frame_buf.copy_from_slice(&base);
+            for q in p.xy[..=k].iter() {
+                put(&mut frame_buf, to_px(q[0], q[1]), 2);
+            }
+            let [x, y] = p.xy[k];
+            let (cx, cy) = to_px(x, y);
+            for dy in -2..=2 {
+                for dx in -2..=2 {
+                    put(&mut frame_buf, (cx + dx, cy + dy), 3);
+                }
+            }
+            // Heading: a short line ahead of the car.
+            for t in 3..8 {
+                let (hx, hy) = (x + t as f64 / scale * p.yaw[k].cos(), y + t as f64 / scale * p.yaw[k].sin());
+                put(&mut frame_buf, to_px(hx, hy), 3);
+            }
+            if k + 2 >= end {
+                if let Some([x, y]) = p.crash {
+                    let (cx, cy) = to_px(x, y);
+                    for d in -4..=4 {
+                        put(&mut frame_buf, (cx + d, cy + d), 4);
+                        put(&mut frame_buf, (cx + d, cy - d), 4);
+                    }
+                }
+            }
+            // The camera image, nearest-neighbour upscaled into the right panel.
+            mimic::envs::racing::sensors::camera(track.raster(), x, y, p.yaw[k], cfg.camera_depth, size, &mut cam);
+            for (r, row) in cam.chunks_exact(size).enumerate() {
+                for (c, &v) in row.iter().enumerate() {
+                    let g = 5 + (v.clamp(0.0, 1.0) * 15.0).round() as u8;
+                    for yy in 0..cell {
+                        let line = (off + r * cell + yy) * w + SIDE + 8 + off + c * cell;
+                        frame_buf[line..line + cell].fill(g);
+                    }
+                }
+            }
+            let mut frame = gif::Frame::from_indexed_pixels(w as u16, h as u16, frame_buf.clone(), None);
+            frame.delay = 10;
+            enc.write_frame(&frame)?;
+        }
+    }
+    crate::output::write_atomic(path, &bytes)?;
+    Ok(true)
 }

@@ -202,6 +202,9 @@ pub struct RoundStats {
 pub struct Path {
     /// Positions (m), one per control step.
     pub xy: Vec<[f64; 2]>,
+    /// Heading (rad), one per control step (what a camera frame is rendered from).
+    #[serde(default)]
+    pub yaw: Vec<f64>,
     /// Where it crashed, if it did.
     pub crash: Option<[f64; 2]>,
 }
@@ -369,6 +372,7 @@ fn drive(
             let i = info(&*env);
             if k == 0 {
                 path.xy.push([i.x, i.y]);
+                path.yaw.push(racing_env(&*env).expect("Racing-v0").car().yaw);
             }
             if i.lap >= 1 && first_lap.is_none() {
                 first_lap = Some(i.last_lap_time.unwrap_or(i.time));
