@@ -141,3 +141,46 @@ fn env_kwargs_are_recorded_and_rebuilt_by_eval() {
     let toml = std::fs::read_to_string(dg.join("run.toml")).unwrap();
     assert!(toml.contains("env_kwargs = \"beams=8,max_steps=20\""), "{toml}");
 }
+
+/// The camera learner from the command line: a DaggerConfig TOML whose `bc.policy` is a CNN
+/// (image `[1, 16, 16]` of `camera=16`, two conv layers, a dense layer) trains on Racing-v0's
+/// camera observations, saves, and `mimic eval` rebuilds and drives it. A CNN whose image does
+/// not fit the observation is refused with the image named.
+#[test]
+fn dagger_trains_a_camera_cnn_from_a_config_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let kw = "obs=camera,camera=16,max_steps=20";
+    let cfg = dir.path().join("cnn.toml");
+    let write = |image: &str| {
+        std::fs::write(
+            &cfg,
+            format!(
+                "rounds = 1\nmin_steps = 20\neval_episodes = 1\n[bc]\nepochs = 2\n[bc.policy]\ntype = \"cnn\"\n\
+                 image = {image}\nhidden = [8]\nconv = [{{ channels = 4, kernel = 3, stride = 2 }}, \
+                 {{ channels = 4, kernel = 3, stride = 1, pool = 2 }}]\n"
+            ),
+        )
+        .unwrap()
+    };
+    write("[1, 16, 16]");
+    let run = dir.path().join("dg");
+    let r = run.to_str().unwrap();
+    let args = |c: &str, out: &str| -> Vec<String> {
+        ["dagger", "--env", "Racing-v0", "--env-kwargs", kw, "--expert", "mppi-race", "--config", c, "--out", out, "--json"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let a = args(cfg.to_str().unwrap(), r);
+    ok_json(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let policy: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("policy.json")).unwrap()).unwrap();
+    assert_eq!(policy["class"]["type"].as_str(), Some("cnn"), "{}", policy["class"]);
+    let v = ok_json(&["eval", "--run", r, "--episodes", "1", "--json"]);
+    assert_eq!(v["episodes"].as_u64(), Some(1), "{v}");
+    write("[1, 32, 32]");
+    let bad = dir.path().join("bad");
+    let a = args(cfg.to_str().unwrap(), bad.to_str().unwrap());
+    let e = err_text(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    assert!(e.contains("[1, 32, 32]") && e.contains("1024"), "{e}");
+}
