@@ -31,10 +31,11 @@
 //! - on `cuda`/`wgpu` (cargo features) the same passes run on burn (`conv2d`, `max_pool2d`,
 //!   matrix products, autodiff): [`CnnLayout::grad_with_burn`], which on `flex` is the reference
 //!   the host gradient is tested against;
-//! - one observation ([`CnnLayout::forward_one`], what acting costs) is a direct loop over the
-//!   weights with thread-local work buffers (no framework call, no allocation once warm).
+//! - one observation ([`CnnLayout::forward_one`], what acting costs) is the same host pass on one
+//!   row, with thread-local work buffers (no framework call, no allocation once warm).
 //!
-//! Tests check the three against each other and the gradients against finite differences for
+//! Tests check these against each other and against a direct convolution loop, and the
+//! gradients against finite differences for
 //! every layer kind (convolution with stride and padding, pooling, flatten, the joined vector,
 //! dense).
 
@@ -46,7 +47,7 @@ use burn::tensor::{activation, Tensor, TensorData};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use super::mlp::{axpy, human_bytes, orthogonal};
+use super::mlp::{axpy, human_bytes, matmul, orthogonal};
 use super::{check_len, Activation, ComputeDevice, MlpLayout, MlpSpec, Model, ModelSpec, NnError, MAX_PARAMS};
 use crate::rng::Rng;
 
@@ -227,8 +228,9 @@ impl CnnSpec {
     }
 }
 
+#[cfg(test)]
 thread_local! {
-    /// Two ping-pong feature maps for [`CnnLayout::forward_one`].
+    /// Two ping-pong feature maps for the direct reference forward.
     static WORK: RefCell<(Vec<f32>, Vec<f32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
 }
 
@@ -274,6 +276,7 @@ impl CnnLayout {
     pub fn output_dim(&self) -> usize {
         self.spec.output
     }
+    #[cfg(test)]
     fn image_len(&self) -> usize {
         self.spec.image.iter().product()
     }
@@ -314,8 +317,21 @@ impl CnnLayout {
         v
     }
 
-    /// Outputs for one input row (`[image | vector]`), on the host.
+    /// Outputs for one input row (`[image | vector]`), on the host: the batched host pass on one
+    /// row (im2col and `gemm`; thread-local buffers, no allocation once warm). A direct
+    /// convolution loop ([`conv_layer_host`], kept as the tests' independent reference) took
+    /// 331 µs for the 32×32 camera CNN against this pass's figure in docs/nn.md.
     pub fn forward_one(&self, params: &[f32], x: &[f32], out: &mut [f32]) {
+        HOST_WORK.with(|w| {
+            let mut w = w.borrow_mut();
+            self.host_forward(params, x, 1, &mut w);
+            out.copy_from_slice(w.dense.last().expect("an output layer"));
+        });
+    }
+
+    /// [`forward_one`](Self::forward_one) by direct convolution loops (the tests' reference).
+    #[cfg(test)]
+    fn forward_one_direct(&self, params: &[f32], x: &[f32], out: &mut [f32]) {
         let n_img = self.image_len();
         WORK.with(|w| {
             let mut w = w.borrow_mut();
@@ -529,60 +545,6 @@ impl CnnLayout {
             put(self.n_conv + b0, sizes[l + 1], bt.grad(&grads).map(tensor_vec))?;
         }
         Ok(l)
-    }
-}
-
-/// `C (m×n) = beta_c·C + A·B` on row-major buffers through the `gemm` crate, one thread (the same
-/// bits every run). `a_t`/`b_t` read `A`/`B` transposed from row-major storage of `Aᵀ`/`Bᵀ`.
-#[allow(clippy::too_many_arguments)]
-fn matmul(
-    m: usize,
-    n: usize,
-    k: usize,
-    c: &mut [f32],
-    accumulate: bool,
-    a: &[f32],
-    a_t: bool,
-    b: &[f32],
-    b_t: bool,
-) {
-    debug_assert!(c.len() >= m * n && a.len() >= m * k && b.len() >= k * n);
-    if m == 0 || n == 0 {
-        return;
-    }
-    if k == 0 {
-        if !accumulate {
-            c[..m * n].fill(0.0);
-        }
-        return;
-    }
-    // Element (i, j) of A sits at i·rs + j·cs.
-    let (a_rs, a_cs) = if a_t { (1, m as isize) } else { (k as isize, 1) };
-    let (b_rs, b_cs) = if b_t { (1, k as isize) } else { (n as isize, 1) };
-    // SAFETY: the slices hold at least m×n, m×k and k×n elements (checked above in debug, and by
-    // construction of every caller), and the strides address exactly those row-major layouts.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            accumulate,
-            a.as_ptr(),
-            a_cs,
-            a_rs,
-            b.as_ptr(),
-            b_cs,
-            b_rs,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        )
     }
 }
 
@@ -930,9 +892,10 @@ fn tensor_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, NnError> {
         .map_err(|e| NnError::File(format!("reading a tensor back from burn failed: {e:?}")))
 }
 
-/// One convolution layer on the host: `input` (`c_in × h_in × w_in`) to `out`
+/// One convolution layer by direct loops (the tests' reference): `input` (`c_in × h_in × w_in`) to `out`
 /// (`c_out × h_out × w_out`): convolution (output channel outer, kernel tap in the middle, the
 /// output row inner), ReLU, max-pool.
+#[cfg(test)]
 fn conv_layer_host(g: &ConvGeom, params: &[f32], input: &[f32], out: &mut Vec<f32>) {
     let (hc, wc) = (g.h_conv, g.w_conv);
     let plane = hc * wc;
@@ -1107,11 +1070,17 @@ mod tests {
         let (mut burn_out, mut host_out) = (Vec::new(), Vec::new());
         m.layout.forward_batch_burn(ComputeDevice::Flex, &m.params, &x, n, &mut burn_out).unwrap();
         m.predict(&x, n, &mut host_out).unwrap();
-        let mut one = vec![0.0; 3];
+        let (mut one, mut direct) = (vec![0.0; 3], vec![0.0; 3]);
         for r in 0..n {
-            m.predict_one(&x[r * m.input_dim()..(r + 1) * m.input_dim()], &mut one);
-            for ((a, b), c) in one.iter().zip(&burn_out[r * 3..(r + 1) * 3]).zip(&host_out[r * 3..(r + 1) * 3]) {
-                assert!((a - b).abs() < 1e-5 && (c - b).abs() < 1e-5, "row {r}: one {a} batch {c} burn {b}");
+            let row = &x[r * m.input_dim()..(r + 1) * m.input_dim()];
+            m.predict_one(row, &mut one);
+            m.layout.forward_one_direct(&m.params, row, &mut direct);
+            for (k, b) in burn_out[r * 3..(r + 1) * 3].iter().enumerate() {
+                let (a, c, e) = (one[k], host_out[r * 3 + k], direct[k]);
+                assert!(
+                    (a - b).abs() < 1e-5 && (c - b).abs() < 1e-5 && (e - b).abs() < 1e-5,
+                    "row {r}: one {a} batch {c} direct {e} burn {b}"
+                );
             }
         }
     }

@@ -17,14 +17,15 @@
 //! default ([`crate::approx::policy::PolicyInit`]).
 //!
 //! Where the passes run:
-//! - On the CPU (`ComputeDevice::Flex`, the default) small batched passes (up to
-//!   [`HOST_PASS_MAX_FLOPS`] per forward pass) are a fused host loop over the parameters where
-//!   they live (no copy into a framework, no per-op dispatch: burn's per-operation overhead
-//!   dominates the small networks RL uses); larger ones run on burn's matrix products, which beat
-//!   this loop there. Rows are
-//!   processed four at a time so that each weight row is read once per four samples; loops run
-//!   with AVX2 where the CPU has it (chosen at run time, same IEEE operations in the same order,
-//!   so the same bits as the baseline build).
+//! - On the CPU (`ComputeDevice::Flex`, the default) every batched pass is a host pass over the
+//!   parameters where they live (no copy into a framework, no per-op dispatch: burn's
+//!   per-operation overhead dominates the small networks RL uses). Small layers (under 4,096
+//!   weights or 16 rows: the 32-wide policy networks) are loops that process rows four at a time
+//!   so that each weight row is read once per four samples, with AVX2 where the CPU has it
+//!   (chosen at run time, same IEEE operations in the same order, so the same bits as the
+//!   baseline build); larger ones call the `gemm` crate's blocked matrix product (the library
+//!   burn-flex's own matmul calls) for `hW`, `hᵀδ` and `δWᵀ`. Before the `gemm` path, batches
+//!   above 300k FLOPs went to burn, whose products beat the loops there (docs/nn.md).
 //! - On `cuda`/`wgpu` (cargo features of those names) the batched passes run on burn with
 //!   autodiff. [`Mlp::grad_with_burn`] runs the same burn pass on the CPU; the tests check that the
 //!   fused host gradient agrees with it and with finite differences for every activation.
@@ -415,7 +416,14 @@ impl MlpLayout {
             let (lo, hi) = work.acts.split_at_mut(k + 1);
             let (h, y) = (&lo[k], &mut hi[0]);
             y.resize(n * l.d_out, 0.0);
-            dense_forward(&params[l.w..l.b], &params[l.b..l.b + l.d_out], h, l.d_in, l.d_out, y);
+            if use_gemm(l, n) {
+                for row in y.chunks_exact_mut(l.d_out) {
+                    row.copy_from_slice(&params[l.b..l.b + l.d_out]);
+                }
+                matmul(n, l.d_out, l.d_in, y, true, h, false, &params[l.w..l.b], false);
+            } else {
+                dense_forward(&params[l.w..l.b], &params[l.b..l.b + l.d_out], h, l.d_in, l.d_out, y);
+            }
             if k + 1 < n_layers {
                 let act = self.spec.activation;
                 y.iter_mut().for_each(|v| *v = act.host(*v));
@@ -473,6 +481,21 @@ impl MlpLayout {
             let h = &work.acts[k];
             let delta = &work.delta;
             let (gw, gb) = grad[l.w..l.b + l.d_out].split_at_mut(l.d_in * l.d_out);
+            if use_gemm(l, n) {
+                // gW = hᵀ δ, gb = Σ_rows δ, δ_prev = (δ Wᵀ) ⊙ σ'(h), as below with blocked products.
+                matmul(l.d_in, l.d_out, n, gw, false, h, true, delta, false);
+                for dr in delta.chunks_exact(l.d_out) {
+                    gb.iter_mut().zip(dr).for_each(|(g, &d)| *g += d);
+                }
+                if k > 0 {
+                    work.prev.clear();
+                    work.prev.resize(n * l.d_in, 0.0);
+                    matmul(n, l.d_in, l.d_out, &mut work.prev, false, delta, false, &params[l.w..l.b], true);
+                    work.prev.iter_mut().zip(h).for_each(|(p, &hv)| *p *= act.derivative_from_output(hv));
+                    std::mem::swap(&mut work.delta, &mut work.prev);
+                }
+                continue;
+            }
             dense_backward_params(h, delta, l.d_in, l.d_out, gw, gb);
             if k > 0 {
                 let w = &params[l.w..l.b];
@@ -593,6 +616,68 @@ pub(crate) fn axpy(alpha: f32, x: &[f32], y: &mut [f32]) {
     }
 }
 
+/// `C (m×n) = C + A·B` (`accumulate`) or `A·B` on row-major buffers through the `gemm` crate,
+/// one thread (the same bits every run). `a_t`/`b_t` read `A`/`B` transposed from row-major storage of `Aᵀ`/`Bᵀ`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn matmul(
+    m: usize,
+    n: usize,
+    k: usize,
+    c: &mut [f32],
+    accumulate: bool,
+    a: &[f32],
+    a_t: bool,
+    b: &[f32],
+    b_t: bool,
+) {
+    debug_assert!(c.len() >= m * n && a.len() >= m * k && b.len() >= k * n);
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        if !accumulate {
+            c[..m * n].fill(0.0);
+        }
+        return;
+    }
+    // Element (i, j) of A sits at i·rs + j·cs.
+    let (a_rs, a_cs) = if a_t { (1, m as isize) } else { (k as isize, 1) };
+    let (b_rs, b_cs) = if b_t { (1, k as isize) } else { (n as isize, 1) };
+    // SAFETY: the slices hold at least m×n, m×k and k×n elements (checked above in debug, and by
+    // construction of every caller), and the strides address exactly those row-major layouts.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            a.as_ptr(),
+            a_cs,
+            a_rs,
+            b.as_ptr(),
+            b_cs,
+            b_rs,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        )
+    }
+}
+
+/// Whether a dense layer's batched products go through [`matmul`] (`gemm`, cache-blocked and
+/// register-tiled) rather than the four-row loops: from 16 rows and 4,096 weights (a 64×64 layer)
+/// up, where blocking pays; the small policy networks (32 wide) keep the loops.
+#[inline(always)]
+fn use_gemm(l: &Layer, n: usize) -> bool {
+    n >= 16 && l.d_in * l.d_out >= 4096
+}
+
 /// `gain ·` a `rows × cols` matrix (row-major, PyTorch's `[d_out, d_in]` for a weight) with
 /// orthonormal rows (`rows ≤ cols`) or columns (`rows > cols`), drawn uniformly (Haar) as the Q
 /// factor of a standard normal matrix: `torch.nn.init.orthogonal_` (modified Gram–Schmidt in f64,
@@ -627,11 +712,6 @@ pub(crate) fn orthogonal(rows: usize, cols: usize, gain: f32, rng: &mut Rng) -> 
     }
     q
 }
-
-/// The largest batch forward pass (FLOPs, 2 per multiply-add) that [`Mlp`] runs on the fused host
-/// loop on the CPU; above it batched passes run on burn (see [`Mlp::host_pass`]). Policies
-/// ([`crate::approx::policy`]) always run the host loop.
-pub const HOST_PASS_MAX_FLOPS: usize = 300_000;
 
 /// A multi-layer perceptron: an [`MlpLayout`] with its parameters (see the module docs).
 #[derive(Debug)]
@@ -673,13 +753,6 @@ impl Mlp {
     /// The layout (the passes over any parameter slice).
     pub fn layout(&self) -> &MlpLayout {
         &self.layout
-    }
-    /// Whether a batch of `n` rows runs the fused host pass on the CPU: when one forward pass of
-    /// the batch is at most [`HOST_PASS_MAX_FLOPS`] (where burn's per-operation overhead
-    /// dominates); larger batches go through burn's matrix products (measured in `docs/nn.md`:
-    /// burn was 3× faster on 4-256-256-2 at batch 64, the two were equal on 4-64-64-2 at batch 32).
-    pub fn host_pass(&self, n: usize) -> bool {
-        self.layout.spec.forward_flops().saturating_mul(n) <= HOST_PASS_MAX_FLOPS
     }
     /// Run batched passes on `device` (checked now).
     pub fn set_device(&mut self, device: ComputeDevice) -> Result<(), NnError> {
@@ -791,7 +864,7 @@ impl Model for Mlp {
             out.clear();
             return Ok(());
         }
-        if self.device == ComputeDevice::Flex && self.host_pass(n) {
+        if self.device == ComputeDevice::Flex {
             let mut work = self.work.lock().unwrap_or_else(|e| e.into_inner());
             let y = self.layout.forward_batch(&self.params, x, n, &mut work)?;
             out.clear();
@@ -814,7 +887,7 @@ impl Model for Mlp {
         head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
         grad: &mut [f32],
     ) -> Result<f32, NnError> {
-        if self.device != ComputeDevice::Flex || !self.host_pass(n) {
+        if self.device != ComputeDevice::Flex {
             return self.grad_with_burn(self.device, x, n, head, grad);
         }
         let mut work = self.work.lock().unwrap_or_else(|e| e.into_inner());
@@ -865,6 +938,33 @@ mod tests {
                 for j in 0..2 {
                     assert!((one[j] - out[i * 2 + j]).abs() < 1e-5, "{act:?}");
                 }
+            }
+        }
+    }
+
+    /// Layers of 4,096 weights and more at 16 rows and more run their products through `gemm`
+    /// ([`use_gemm`]): outputs and gradient against burn's autodiff, per activation, on a
+    /// 4-64-80-3 net (64×80 and the 4×64 / 80×3 loop layers mixed) at 37 rows.
+    #[test]
+    fn gemm_path_matches_burn() {
+        for act in [Activation::Relu, Activation::Tanh] {
+            let spec = MlpSpec { input: 4, hidden: vec![64, 80], output: 3, activation: act };
+            let mut m = Mlp::new(spec, &mut crate::rng::split(2, "gemm")).unwrap();
+            m.params_mut().iter_mut().enumerate().for_each(|(i, p)| *p += (i as f32 * 0.37).sin() * 0.05);
+            let n = 37;
+            assert!(use_gemm(&m.layout.layers[1], n) && !use_gemm(&m.layout.layers[0], n));
+            let x: Vec<f32> = (0..n * 4).map(|i| (i as f32 * 0.41).cos() * 2.0).collect();
+            let y: Vec<f32> = (0..n * 3).map(|i| (i as f32 * 0.23).sin()).collect();
+            let t = Targets::Values(&y);
+            let mut work = MlpWork::default();
+            let mut g_host = vec![0.0; m.params().len()];
+            let mut head = |o: &[f32], d: &mut [f32]| Loss::Mse.eval(o, n, 3, &t, d).0;
+            let l_host = m.layout.grad_with(&m.params, &x, n, &mut head, &mut g_host, &mut work).unwrap();
+            let mut g_burn = vec![0.0; m.params().len()];
+            let l_burn = m.grad_with_burn(ComputeDevice::Flex, &x, n, &mut head, &mut g_burn).unwrap();
+            assert!((l_host - l_burn).abs() < 1e-5 * (1.0 + l_burn.abs()), "{act:?}: {l_host} vs {l_burn}");
+            for (j, (a, b)) in g_host.iter().zip(&g_burn).enumerate() {
+                assert!((a - b).abs() < 1e-5 + 1e-4 * b.abs(), "{act:?} param {j}: host {a} vs burn {b}");
             }
         }
     }
