@@ -10,10 +10,15 @@
 //! `[−a_max, a_max]`, reduced above `v_switch` to `a_max · v_switch / v` (the motor's power limit),
 //! and zeroed at the speed limits `v ∈ [−5, 20]`.
 //!
-//! Below `|v| < 0.5 m/s` the kinematic single-track model drives (no tyre forces; slip stays put);
+//! Below `v < 0.5 m/s` the kinematic single-track model drives (no tyre forces; slip stays put);
 //! above it the dynamic model with linear tyres whose cornering stiffnesses `C_Sf, C_Sr` (1/rad, per
-//! unit normal load) carry the load transfer `± a h` and the friction coefficient `μ`, the same
-//! switch f1tenth_gym makes.
+//! unit normal load) carry the load transfer `± a h` and the friction coefficient `μ`. f1tenth_gym
+//! switches on `|v| < 0.5`, so it also runs the dynamic model in reverse; mimic does not: with
+//! `v < 0` the yaw-rate equation's damping term `−μ m (lf² c_f + lr² c_r) ψ̇ / (v I L)` changes sign,
+//! the linear tyres (no friction saturation) make the yaw motion grow as `e^{22.7 t}` at −5 m/s,
+//! and a learner that held full reverse on the circuit drove the state to a yaw rate of 3e154
+//! within 7.5 s (NaN labels after that). Reversing is kinematic here (test
+//! `reversing_stays_finite`); forward driving is f1tenth_gym's model unchanged.
 //!
 //! **Scale.** We drive at f1tenth's 1:10 scale: wheelbase `lf + lr = 0.3302 m`, mass 3.74 kg.
 //! The tracks of [`super::track`] are AutoRally's 1:5 test track halved (about 1.5 m wide instead
@@ -60,7 +65,7 @@ pub struct VehicleParams {
     pub v_min: f64,
     /// Highest speed (m/s; f1tenth: 20.0).
     pub v_max: f64,
-    /// Below this |v| the kinematic model drives (m/s; f1tenth_gym: 0.5).
+    /// Below this v (and in reverse) the kinematic model drives (m/s; f1tenth_gym: 0.5, on |v|).
     pub v_kinematic: f64,
     /// Car width, for drawing and sensors (m; f1tenth: 0.31).
     pub width: f64,
@@ -186,7 +191,9 @@ pub fn derivatives(p: &VehicleParams, s: &VehicleState, rate: f64, accel: f64) -
     let sv = steering_constraint(p, s.steer, rate);
     let a = accel_constraint(p, s.v, accel);
     let lwb = p.lf + p.lr;
-    if s.v.abs() < p.v_kinematic {
+    // Kinematic below v_kinematic forward and in reverse (see the module docs: f1tenth_gym's
+    // |v| < v_kinematic runs the unstable linear-tyre model in reverse).
+    if s.v < p.v_kinematic {
         // Kinematic single-track model (vehicle_dynamics_ks), with the yaw rate's derivative
         // d/dt (v tan δ / L) and the slip held, as f1tenth_gym does.
         let (sin_d, cos_d) = s.steer.sin_cos();
@@ -365,6 +372,23 @@ mod tests {
             assert_eq!(a.v, b.v);
         }
         assert!(a.v > P.v_kinematic, "the run reached the dynamic regime: {}", a.v);
+    }
+
+    /// Full reverse with the wheels turned for 20 s (what a camera learner did on seed 1 of the
+    /// racing experiment): the state stays finite, the speed at its −5 m/s limit, and the yaw
+    /// rate at the kinematic `v tan δ / L` (the dynamic model's linear tyres diverge in reverse).
+    #[test]
+    fn reversing_stays_finite() {
+        let mut s = VehicleState { v: 1.0, ..Default::default() };
+        for k in 0..400 {
+            let steer = if k < 200 { 0.3 } else { -1.0 };
+            s = step(&P, &s, Controls { steer, throttle: -1.0 }, 5, H);
+            assert!([s.x, s.y, s.v, s.yaw, s.yaw_rate, s.slip, s.steer].iter().all(|v| v.is_finite()), "{k}: {s:?}");
+        }
+        // (The limit zeroes the acceleration from the sub-step where v ≤ v_min: RK4 overshoots it a little.)
+        assert!((s.v - P.v_min).abs() < 0.05, "{}", s.v);
+        let kin = s.v / (P.lf + P.lr) * s.steer.tan();
+        assert!((s.yaw_rate - kin).abs() < 0.01 * kin.abs(), "{} vs {kin}", s.yaw_rate);
     }
 
     #[test]
