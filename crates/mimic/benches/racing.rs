@@ -1,7 +1,9 @@
 //! Racing-v0 speed: lidar control steps/s and 64×64 camera frames/s on one core, and the MPPI
 //! expert's decision time (1,000 samples, 2 s horizon) on the rayon pool.
 //! `cargo bench -p mimic --bench racing` (`RAYON_NUM_THREADS=2` for the issue's 2-core figure).
-//! Issue 12's goals: ≥ 200k lidar steps/s, ≥ 50k camera frames/s, MPPI ≤ 10 ms on 2 cores.
+//! Issue 12's goals: ≥ 200k lidar steps/s, ≥ 50k camera frames/s, MPPI ≤ 10 ms on 2 cores, and the
+//! learned policy acting ≥ 1,000× faster than the expert (`racing_policy`: one decision of the
+//! experiment's lidar MLP and camera CNN, untrained weights of the same shapes).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use mimic::env::{Action, Env};
@@ -73,5 +75,29 @@ fn mppi(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, lidar_steps, mppi);
+fn policy_act(c: &mut Criterion) {
+    use mimic::approx::policy::{LearnedPolicy, Loss, PolicyClass};
+    let mut g = c.benchmark_group("racing_policy");
+    for (kw, class) in [
+        ("track=circuit,obs=lidar", PolicyClass::mlp32()),
+        ("track=circuit,obs=camera", PolicyClass::camera_cnn(32)),
+    ] {
+        let mut env = make_with("Racing-v0", &kw.parse().unwrap()).unwrap();
+        let spec = env.spec().clone();
+        let mut obs = vec![0.0f32; spec.observation_space.flat_dim()];
+        env.reset(Some(0), &mut obs).unwrap();
+        let mut pi = LearnedPolicy::new(
+            class,
+            Loss::Mse,
+            &spec.observation_space,
+            &spec.action_space,
+            &mut mimic::rng::split(0, "bench"),
+        )
+        .unwrap();
+        g.bench_function(format!("act {kw}"), |b| b.iter(|| pi.act_mode(std::hint::black_box(&obs))));
+    }
+    g.finish();
+}
+
+criterion_group!(benches, lidar_steps, mppi, policy_act);
 criterion_main!(benches);

@@ -49,3 +49,27 @@ fn dagger_crashes_less_than_bc_at_equal_labels() {
     assert!(dg_c >= bc_c + 0.1, "completion: DAgger {dg_c:.2} vs BC {bc_c:.2}");
     assert!(bc_cpl > 0.0, "BC did not crash: the task is too easy to show the effect");
 }
+
+/// The same claim for the camera learner (`RacingConfig::camera()`: a 32×32 road image plus the
+/// speeds, the CNN of `PolicyClass::camera_cnn`), seed 0: Pan et al.'s cheap sensor.
+#[test]
+fn camera_cnn_dagger_crashes_less_than_bc_at_equal_labels() {
+    let cfg = RacingConfig { seeds: 1, expert_row: false, ..RacingConfig::camera() };
+    assert!(matches!(cfg.bc.policy, mimic::approx::policy::PolicyClass::Cnn { .. }));
+    let res = racing::run(&cfg, |_, _, _| {}).unwrap();
+    let last = cfg.rounds - 1;
+    let mean = |who: &str, f: &dyn Fn(&racing::Summary) -> f64| {
+        (1..cfg.rounds).map(|r| f(res.row(who, r).unwrap())).sum::<f64>() / last as f64
+    };
+    let (bc_cpl, dg_cpl) = (mean("bc", &|s| s.crashes_per_lap.0), mean("dagger", &|s| s.crashes_per_lap.0));
+    let (bc_c, dg_c) = (mean("bc", &|s| s.completion.0), mean("dagger", &|s| s.completion.0));
+    eprintln!("camera, rounds 1-3: BC {bc_cpl:.2} crashes/lap, completion {bc_c:.2}; DAgger {dg_cpl:.2}, {dg_c:.2}");
+    // Seed 0 measured (docs/racing.md, `mimic experiment racing --env-kwargs
+    // track=circuit,obs=camera,speed=6 --seeds 5`): over rounds 1–3 BC 7.74 crashes per lap,
+    // completion 0.15; DAgger 2.91 and 0.33; DAgger is below BC on both on every seed 0–4. The
+    // thresholds are the lidar test's (DAgger at most 0.8 of BC's crashes per lap, 0.1 more
+    // completion): a random or constant policy crashes within a metre or two and cannot pass.
+    assert!(dg_cpl <= 0.8 * bc_cpl, "DAgger {dg_cpl:.2} crashes/lap vs BC {bc_cpl:.2}");
+    assert!(dg_c >= bc_c + 0.1, "completion: DAgger {dg_c:.2} vs BC {bc_c:.2}");
+    assert!(bc_cpl > 0.0, "BC did not crash: the task is too easy to show the effect");
+}

@@ -175,8 +175,8 @@ pub fn write_results(dir: &RunDir, res: &RacingResult, command: &str) -> Result<
     if gif {
         writeln!(
             md,
-            "`lap.gif`: DAgger's last-round camera learner on that episode (its first lap, real time), the \
-             track with its trail on the left and the camera image it drives from on the right."
+            "`lap.gif`: DAgger's last-round camera learner on that episode (its first lap, or up to its \
+             crash; real time), the track with its trail on the left and the camera image it drives from on the right."
         )?;
     }
     dir.write("results.md", md.as_bytes())?;
@@ -294,7 +294,7 @@ pub fn write_track_picture(stem: &Path, res: &RacingResult) -> Result<()> {
 }
 
 /// `lap.gif` for a camera run (`obs=camera`): DAgger's last-round path of the first seed's first
-/// report episode (its first lap, every second control step, so 10 frames a second is real
+/// report episode (its first lap, or up to its crash; every second control step, so 10 frames a second is real
 /// time at 20 Hz), the track seen from above with the car and its trail on the left, and the
 /// camera image the learner acted on at that pose on the right (re-rendered from the recorded
 /// pose with the env's own camera). Returns whether it wrote one (not for lidar or state runs).
