@@ -1,6 +1,8 @@
 //! Issue 12's learning claim on Racing-v0, on the demo's setting (`RacingConfig::demo()`, seed 0):
 //! BC trained on the expert's own laps drifts and crashes; DAgger, at the same number of expert
-//! labels, crashes less and drives further (it does not yet lap reliably: docs/racing.md). Known answers for the environment and the expert are in `tests/racing.rs`.
+//! labels, crashes less and drives further (it does not yet lap reliably: docs/racing.md); the
+//! same for the camera CNN (`RacingConfig::camera()`). Known answers for the environment and the
+//! expert are in `tests/racing.rs`.
 
 use mimic::experiments::racing::{self, RacingConfig};
 
@@ -37,7 +39,7 @@ fn dagger_crashes_less_than_bc_at_equal_labels() {
     let (bc_c, dg_c) = (mean("bc", &|s| s.completion.0), mean("dagger", &|s| s.completion.0));
     eprintln!("rounds 1-3: BC {bc_cpl:.2} crashes/lap, completion {bc_c:.2}; DAgger {dg_cpl:.2}, {dg_c:.2}");
     // Seed 0 measured (docs/racing.md): over rounds 1–3 BC 4.86 crashes per lap, completion 0.21;
-    // DAgger 2.93 and 0.36 (round 3 alone: BC 5.01 / 0.20, DAgger 4.03 / 0.25, a narrower gap
+    // DAgger 2.90 and 0.36 (round 3 alone: BC 5.01 / 0.20, DAgger 3.94 / 0.25, a narrower gap
     // than this test's margins). Over seeds 0–4 DAgger's mean is below BC's in every round 1–3.
     // With PyTorch's init (and 2 report episodes) the two tied; see `BcConfig::init`.
     // The thresholds: DAgger at most 0.8 of BC's crashes per lap and 0.1 more of the first lap
