@@ -165,12 +165,15 @@ impl Raster {
     /// The raster value at `(x, y)` (nearest cell; −1 outside the grid).
     #[inline]
     pub fn at(&self, x: f64, y: f64) -> f32 {
-        let i = ((x - self.x0) * self.inv_cell).floor();
-        let j = ((y - self.y0) * self.inv_cell).floor();
-        if i < 0.0 || j < 0.0 || i >= self.nx as f64 || j >= self.ny as f64 {
+        // The cell is ⌊g⌋ per axis; for g in [0, n) truncation is the floor, and g < 0 (or NaN)
+        // is outside, so no `floor` call (a libm call on the baseline x86-64 target: 15% of a
+        // lidar step).
+        let gi = (x - self.x0) * self.inv_cell;
+        let gj = (y - self.y0) * self.inv_cell;
+        if !(gi >= 0.0 && gj >= 0.0 && gi < self.nx as f64 && gj < self.ny as f64) {
             return -1.0;
         }
-        self.sdf[j as usize * self.nx + i as usize]
+        self.sdf[gj as usize * self.nx + gi as usize]
     }
 }
 
