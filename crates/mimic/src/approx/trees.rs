@@ -321,8 +321,10 @@ impl Forest {
         let done = 'walk: loop {
             for l in 0..LANES {
                 let nd = nodes[cur[l] as usize];
-                let nx = nd.left + u32::from(xs[row[l] * d + nd.feature as usize] >= nd.threshold);
-                if nx == cur[l] {
+                // A leaf is its own left child. (Testing `nx == cur` after the step instead
+                // walked off a leaf on an input of +∞, which is ≥ the leaf's +∞ threshold: wrong
+                // values, or an index past the last node.)
+                if nd.is_leaf(cur[l]) {
                     acc[row[l]] += nd.value;
                     if next_row == n {
                         break 'walk l;
@@ -331,7 +333,7 @@ impl Forest {
                     next_row += 1;
                     cur[l] = root;
                 } else {
-                    cur[l] = nx;
+                    cur[l] = nd.left + u32::from(xs[row[l] * d + nd.feature as usize] >= nd.threshold);
                 }
             }
         };
@@ -410,17 +412,82 @@ impl BatchRegressor for Forest {
             return Ok(());
         }
         let m = self.roots.len() as f32;
-        out.par_chunks_mut(BLOCK).zip(x.par_chunks(BLOCK * d)).for_each(|(o, xs)| {
-            o.fill(0.0);
-            for &r in &self.roots {
-                self.add_tree(r, xs, d, o);
-            }
-            for v in o.iter_mut() {
-                *v /= m;
-            }
-        });
+        let run = |x: &[f32], out: &mut [f32]| {
+            out.par_chunks_mut(BLOCK).zip(x.par_chunks(BLOCK * d)).for_each(|(o, xs)| {
+                o.fill(0.0);
+                for &r in &self.roots {
+                    self.add_tree(r, xs, d, o);
+                }
+                for v in o.iter_mut() {
+                    *v /= m;
+                }
+            });
+        };
+        if n < SORT_MIN_ROWS || d > 16 {
+            run(x, out);
+            return Ok(());
+        }
+        // Walk the rows in Z-order (Morton) of their inputs, so that consecutive walks share
+        // most of their path and find its nodes in cache; each row's sum is the same (tree
+        // order), so the outputs are the same bits in any row order.
+        let order = morton_order(x, n, d);
+        let mut xs = Vec::with_capacity(n * d);
+        for &i in &order {
+            xs.extend_from_slice(&x[i as usize * d..(i as usize + 1) * d]);
+        }
+        let mut sorted = vec![0.0f32; n];
+        run(&xs, &mut sorted);
+        for (&i, &v) in order.iter().zip(&sorted) {
+            out[i as usize] = v;
+        }
         Ok(())
     }
+}
+
+/// From this many rows [`Forest::predict_rows`] walks them in Z-order (see [`morton_order`]).
+const SORT_MIN_ROWS: usize = 4096;
+
+/// The row indices of `x` (`n × d`) sorted by the Morton (Z-order) key of their inputs: each
+/// input scaled to `⌊64/d⌋` bits over the batch's finite range (non-finite values take the ends),
+/// bits interleaved from the most significant; ties keep row order. (Putting an integral input,
+/// FQI's action index, below the others so that a state's rows sit side by side was measured
+/// slower: 0.226 s against 0.216 s CPU on the car-on-the-hill bench.)
+fn morton_order(x: &[f32], n: usize, d: usize) -> Vec<u32> {
+    let bits = (64 / d).min(21) as u32;
+    let top = ((1u64 << bits) - 1) as f32;
+    let mut lo = vec![f32::INFINITY; d];
+    let mut hi = vec![f32::NEG_INFINITY; d];
+    for row in x.chunks_exact(d) {
+        for j in 0..d {
+            if row[j].is_finite() {
+                lo[j] = lo[j].min(row[j]);
+                hi[j] = hi[j].max(row[j]);
+            }
+        }
+    }
+    let scale: Vec<f32> =
+        (0..d).map(|j| if hi[j] > lo[j] { top / (hi[j] - lo[j]) } else { 0.0 }).collect();
+    let mut keyed: Vec<(u64, u32)> = x
+        .chunks_exact(d)
+        .enumerate()
+        .map(|(i, row)| {
+            let mut q = [0u64; 16];
+            for j in 0..d {
+                let v = ((row[j] - lo[j]) * scale[j]).clamp(0.0, top);
+                q[j] = if v.is_nan() { 0 } else { v as u64 };
+            }
+            let mut key = 0u64;
+            for b in (0..bits).rev() {
+                for qj in &q[..d] {
+                    key = (key << 1) | ((qj >> b) & 1);
+                }
+            }
+            (key, i as u32)
+        })
+        .collect();
+    keyed.sort_unstable();
+    debug_assert_eq!(keyed.len(), n);
+    keyed.into_iter().map(|(_, i)| i).collect()
 }
 
 /// A threshold strictly above `lo` and at most `hi` (for `lo < hi`): rows `x < t` go left, so
@@ -707,8 +774,11 @@ mod tests {
         let (x, y) = grid(3000);
         let mut f = Forest::new(ForestConfig { n_trees: 9, ..ForestConfig::extra_trees() });
         f.fit_rows(&x, 3000, &y, &mut crate::rng::split(5, "t")).unwrap();
+        // Above SORT_MIN_ROWS, so the rows are walked in Z-order; a NaN and infinities among them.
         let n = BLOCK + 13;
-        let q: Vec<f32> = (0..2 * n).map(|i| ((i * 7717) % 1009) as f32 / 1009.0 - 0.1).collect();
+        assert!(n >= SORT_MIN_ROWS);
+        let mut q: Vec<f32> = (0..2 * n).map(|i| ((i * 7717) % 1009) as f32 / 1009.0 - 0.1).collect();
+        (q[1], q[6], q[9]) = (f32::NAN, f32::INFINITY, f32::NEG_INFINITY);
         let mut out = vec![0.0; n];
         f.predict_rows(&q, n, &mut out).unwrap();
         for (i, o) in out.iter().enumerate() {
