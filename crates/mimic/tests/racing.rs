@@ -134,7 +134,13 @@ fn discrete_actions_get_grid_labels() {
     let mut env = make_with("Racing-v0", &"actions=discrete".parse().unwrap()).unwrap();
     let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
     env.reset(Some(0), &mut obs).unwrap();
-    let cfg = RacingMppiConfig { samples: 200, ..RacingMppiConfig::default() };
+    // The default 1,000 samples. With 200 (this test's setting before reversing became
+    // kinematic) the discrete expert now dithers at rest between one step of reverse and one of
+    // full throttle for the whole second (progress −0.24 m): reversing rollouts used to diverge
+    // and so were never chosen; now they are valid, and 200 samples snapped to the 3×3 grid do
+    // not separate them from driving off. 1,000 samples (the expert's default, what every run
+    // uses) drive off.
+    let cfg = RacingMppiConfig::default();
     let mut expert = RacingMppiExpert::new(cfg, &*env).unwrap();
     let mut rng = split(0, "x");
     let mut throttles = Vec::new();
