@@ -166,10 +166,23 @@ fn dagger_trains_a_camera_cnn_from_a_config_file() {
     let run = dir.path().join("dg");
     let r = run.to_str().unwrap();
     let args = |c: &str, out: &str| -> Vec<String> {
-        ["dagger", "--env", "Racing-v0", "--env-kwargs", kw, "--expert", "mppi-race", "--config", c, "--out", out, "--json"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect()
+        [
+            "dagger",
+            "--env",
+            "Racing-v0",
+            "--env-kwargs",
+            kw,
+            "--expert",
+            "mppi-race",
+            "--config",
+            c,
+            "--out",
+            out,
+            "--json",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
     };
     let a = args(cfg.to_str().unwrap(), r);
     ok_json(&a.iter().map(String::as_str).collect::<Vec<_>>());

@@ -97,7 +97,9 @@ fn bench(c: &mut Criterion) {
     let mut reg = Regressor::new(m, Loss::Mse, OptimizerConfig::adam(), 1e-3).unwrap();
     g.throughput(Throughput::Elements(fwd * n as u64 * 3));
     g.sample_size(20);
-    g.bench_function("train_step_batch64", |bch| bch.iter(|| reg.train_step(&x, n, &Targets::Values(&y)).unwrap()));
+    g.bench_function("train_step_batch64", |bch| {
+        bch.iter(|| reg.train_step(&x, n, &Targets::Values(&y)).unwrap())
+    });
     let mut out = [0.0f32; 2];
     g.throughput(Throughput::Elements(fwd));
     g.bench_function("act_single_observation", |bch| {

@@ -65,7 +65,9 @@ fn camera_cnn_dagger_crashes_less_than_bc_at_equal_labels() {
     };
     let (bc_cpl, dg_cpl) = (mean("bc", &|s| s.crashes_per_lap.0), mean("dagger", &|s| s.crashes_per_lap.0));
     let (bc_c, dg_c) = (mean("bc", &|s| s.completion.0), mean("dagger", &|s| s.completion.0));
-    eprintln!("camera, rounds 1-3: BC {bc_cpl:.2} crashes/lap, completion {bc_c:.2}; DAgger {dg_cpl:.2}, {dg_c:.2}");
+    eprintln!(
+        "camera, rounds 1-3: BC {bc_cpl:.2} crashes/lap, completion {bc_c:.2}; DAgger {dg_cpl:.2}, {dg_c:.2}"
+    );
     // Seed 0 measured (docs/racing.md, `mimic experiment racing --env-kwargs
     // track=circuit,obs=camera,speed=6 --seeds 5`): over rounds 1–3 BC 7.74 crashes per lap,
     // completion 0.15; DAgger 2.91 and 0.33; DAgger is below BC on both on every seed 0–4. The

@@ -388,7 +388,15 @@ pub fn write_lap_gif(path: &Path, res: &RacingResult) -> Result<bool> {
                 }
             }
             // The camera image, nearest-neighbour upscaled into the right panel.
-            mimic::envs::racing::sensors::camera(track.raster(), x, y, p.yaw[k], cfg.camera_depth, size, &mut cam);
+            mimic::envs::racing::sensors::camera(
+                track.raster(),
+                x,
+                y,
+                p.yaw[k],
+                cfg.camera_depth,
+                size,
+                &mut cam,
+            );
             for (r, row) in cam.chunks_exact(size).enumerate() {
                 for (c, &v) in row.iter().enumerate() {
                     let g = 5 + (v.clamp(0.0, 1.0) * 15.0).round() as u8;

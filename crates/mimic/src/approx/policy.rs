@@ -49,7 +49,9 @@ use smallvec::SmallVec;
 
 pub use crate::approx::nn::Loss;
 use crate::approx::nn::{cross_entropy_row, gaussian_log_density, gaussian_nll_row, log_softmax_at};
-use crate::approx::nn::{one_hot, Activation, CnnLayout, CnnSpec, ComputeDevice, ConvLayerSpec, MlpLayout, MlpSpec, MlpWork};
+use crate::approx::nn::{
+    one_hot, Activation, CnnLayout, CnnSpec, ComputeDevice, ConvLayerSpec, MlpLayout, MlpSpec, MlpWork,
+};
 use crate::env::{Action, ActionVec, Space};
 use crate::numeric::argmax;
 use crate::policy::Policy;
@@ -1240,7 +1242,8 @@ impl LearnedPolicy {
         }
         match &self.class {
             PolicyClass::Linear if sizes.len() == 2 => {}
-            PolicyClass::Mlp { hidden } | PolicyClass::Cnn { hidden, .. } if hidden[..] == sizes[1..sizes.len() - 1] => {}
+            PolicyClass::Mlp { hidden } | PolicyClass::Cnn { hidden, .. }
+                if hidden[..] == sizes[1..sizes.len() - 1] => {}
             c => return Err(format!("layer sizes {sizes:?} do not fit the class {c:?}")),
         }
         if !loss_fits(self.loss, &self.action_space) {
@@ -1443,14 +1446,16 @@ mod tests {
         let d = side * side + 1;
         let obs_space = Space::flat_box(vec![0.0; d], vec![1.0; d]);
         let conv = |c| ConvLayerSpec { channels: c, kernel: 3, stride: 1, padding: 1, pool: 2 };
-        let class = PolicyClass::Cnn { image: [1, side, side], conv: vec![conv(4), conv(8)], hidden: vec![16] };
+        let class =
+            PolicyClass::Cnn { image: [1, side, side], conv: vec![conv(4), conv(8)], hidden: vec![16] };
         let mut p =
             LearnedPolicy::new(class, Loss::CrossEntropy, &obs_space, &Space::discrete(2), &mut rng).unwrap();
         let make = |rng: &mut Rng, n: usize| {
             let (mut obs, mut y) = (Vec::new(), Vec::new());
             for _ in 0..n {
                 let right = rng.random_bool(0.5);
-                let col = if right { rng.random_range(side / 2..side) } else { rng.random_range(0..side / 2) };
+                let col =
+                    if right { rng.random_range(side / 2..side) } else { rng.random_range(0..side / 2) };
                 for r in 0..side {
                     for c in 0..side {
                         let noise: f32 = rng.random_range(0.0..0.3);
@@ -1465,10 +1470,13 @@ mod tests {
         let (obs, labels) = make(&mut rng, 256);
         p.fit_features(&obs);
         let (mean, inv) = p.standardization().unwrap();
-        assert!(mean[..side * side].iter().all(|&m| m == 0.0) && inv[..side * side].iter().all(|&s| s == 1.0));
+        assert!(
+            mean[..side * side].iter().all(|&m| m == 0.0) && inv[..side * side].iter().all(|&s| s == 1.0)
+        );
         assert!(mean[side * side] > 1.0, "the vector coordinate is standardised");
         let mut opt =
-            crate::approx::nn::Optimizer::new(crate::approx::nn::OptimizerConfig::adam(), p.params().len()).unwrap();
+            crate::approx::nn::Optimizer::new(crate::approx::nn::OptimizerConfig::adam(), p.params().len())
+                .unwrap();
         let mut g = vec![0.0; p.params().len()];
         for step in 0..300 {
             let idx: Vec<usize> = (0..32).map(|k| (step * 32 + k) % 256).collect();
@@ -1485,14 +1493,17 @@ mod tests {
         q.clone().output(&test[..d], &mut b);
         assert_eq!(a, b);
         // Refit on shifted vector statistics: the function is unchanged.
-        let shifted: Vec<f32> = obs.chunks(d).flat_map(|r| r[..d - 1].iter().copied().chain([r[d - 1] * 3.0 + 7.0])).collect();
+        let shifted: Vec<f32> =
+            obs.chunks(d).flat_map(|r| r[..d - 1].iter().copied().chain([r[d - 1] * 3.0 + 7.0])).collect();
         p.refit_features(&shifted);
         p.output(&test[..d], &mut b);
         assert!((a[0] - b[0]).abs() < 1e-4 && (a[1] - b[1]).abs() < 1e-4, "{a:?} vs {b:?}");
         assert!(p.name().starts_with("learned:cnn"));
         // An image larger than the observation is refused.
         let big = PolicyClass::Cnn { image: [1, 9, 9], conv: vec![conv(2)], hidden: vec![] };
-        assert!(LearnedPolicy::new(big, Loss::CrossEntropy, &obs_space, &Space::discrete(2), &mut rng).is_err());
+        assert!(
+            LearnedPolicy::new(big, Loss::CrossEntropy, &obs_space, &Space::discrete(2), &mut rng).is_err()
+        );
     }
 
     #[test]

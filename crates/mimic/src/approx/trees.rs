@@ -465,8 +465,7 @@ fn morton_order(x: &[f32], n: usize, d: usize) -> Vec<u32> {
             }
         }
     }
-    let scale: Vec<f32> =
-        (0..d).map(|j| if hi[j] > lo[j] { top / (hi[j] - lo[j]) } else { 0.0 }).collect();
+    let scale: Vec<f32> = (0..d).map(|j| if hi[j] > lo[j] { top / (hi[j] - lo[j]) } else { 0.0 }).collect();
     let mut keyed: Vec<(u64, u32)> = x
         .chunks_exact(d)
         .enumerate()

@@ -126,7 +126,8 @@ impl RacingConfig {
     pub fn with_env_kwargs(mut self, kwargs: &str) -> Result<Self, ExperimentError> {
         let kw: EnvKwargs = kwargs.parse()?;
         let env_cfg = crate::envs::racing::RacingConfig::from_kwargs(&kw)?;
-        if env_cfg.obs == crate::envs::racing::ObsKind::Camera && !matches!(self.bc.policy, PolicyClass::Cnn { .. })
+        if env_cfg.obs == crate::envs::racing::ObsKind::Camera
+            && !matches!(self.bc.policy, PolicyClass::Cnn { .. })
         {
             self.bc.policy = PolicyClass::camera_cnn(env_cfg.camera);
         }

@@ -48,7 +48,9 @@ use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
 use super::mlp::{axpy, human_bytes, matmul, orthogonal};
-use super::{check_len, Activation, ComputeDevice, MlpLayout, MlpSpec, Model, ModelSpec, NnError, MAX_PARAMS};
+use super::{
+    check_len, Activation, ComputeDevice, MlpLayout, MlpSpec, Model, ModelSpec, NnError, MAX_PARAMS,
+};
 use crate::rng::Rng;
 
 fn one() -> usize {
@@ -149,7 +151,10 @@ impl CnnSpec {
             }
             if l.kernel > h_in + 2 * l.padding || l.kernel > w_in + 2 * l.padding {
                 return Err(bad(
-                    format!("conv[{i}] kernel {} on a {h_in}×{w_in} input with padding {}", l.kernel, l.padding),
+                    format!(
+                        "conv[{i}] kernel {} on a {h_in}×{w_in} input with padding {}",
+                        l.kernel, l.padding
+                    ),
                     "the kernel must fit the padded input",
                 ));
             }
@@ -222,8 +227,7 @@ impl CnnSpec {
     /// FLOPs of one forward pass for one input (2 per multiply-add).
     pub fn forward_flops(&self) -> usize {
         let Ok((geoms, _)) = self.geometry() else { return 0 };
-        let conv: usize =
-            geoms.iter().map(|g| 2 * g.c_out * g.h_conv * g.w_conv * g.c_in * g.k * g.k).sum();
+        let conv: usize = geoms.iter().map(|g| 2 * g.c_out * g.h_conv * g.w_conv * g.c_in * g.k * g.k).sum();
         conv + self.mlp_spec().map_or(0, |m| m.forward_flops())
     }
 }
@@ -363,7 +367,10 @@ impl CnnLayout {
                     TensorData::new(params[g.w..g.b].to_vec(), [g.c_out, g.c_in, g.k, g.k]),
                     dev,
                 );
-                let b = Tensor::<1>::from_data(TensorData::new(params[g.b..g.b + g.c_out].to_vec(), [g.c_out]), dev);
+                let b = Tensor::<1>::from_data(
+                    TensorData::new(params[g.b..g.b + g.c_out].to_vec(), [g.c_out]),
+                    dev,
+                );
                 (req(w, grad), req(b, grad))
             })
             .collect();
@@ -712,7 +719,9 @@ impl CnnLayout {
                                 let mut best = (f32::NEG_INFINITY, 0u32);
                                 for u in 0..p {
                                     for v in 0..p {
-                                        let i = ((b * g.h_conv + y * p + u) * g.w_conv + xo * p + v) * g.c_out + co;
+                                        let i = ((b * g.h_conv + y * p + u) * g.w_conv + xo * p + v)
+                                            * g.c_out
+                                            + co;
                                         if relu[i] > best.0 {
                                             best = (relu[i], i as u32);
                                         }
@@ -1100,7 +1109,8 @@ mod tests {
         };
         let (mut g_host, mut g_burn) = (vec![0.0; m.params.len()], vec![0.0; m.params.len()]);
         let lh = m.grad_with(&x, n, &mut head, &mut g_host).unwrap();
-        let lb = m.layout.grad_with_burn(ComputeDevice::Flex, &m.params, &x, n, &mut head, &mut g_burn).unwrap();
+        let lb =
+            m.layout.grad_with_burn(ComputeDevice::Flex, &m.params, &x, n, &mut head, &mut g_burn).unwrap();
         assert!((lh - lb).abs() < 1e-5 * (1.0 + lb.abs()));
         for (name, shape, off) in m.param_tensors() {
             for j in off..off + shape.iter().product::<usize>() {

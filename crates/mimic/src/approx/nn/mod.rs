@@ -49,9 +49,7 @@ pub use cnn::{Cnn, CnnLayout, CnnSpec, ConvLayerSpec};
 pub use io::{load_net, load_net_bytes, net_to_bytes, save_net, AnyModel, LoadedNet, NetHeader, NetKind};
 pub use linear::LinearModel;
 pub use loss::{cross_entropy_row, gaussian_log_density, gaussian_nll_row, log_softmax_at, Loss, Targets};
-pub use mlp::{
-    tanh, Activation, ComputeDevice, Mlp, MlpLayout, MlpSpec, MlpWork, MAX_PARAMS,
-};
+pub use mlp::{tanh, Activation, ComputeDevice, Mlp, MlpLayout, MlpSpec, MlpWork, MAX_PARAMS};
 pub use nets::{one_hot, ObsEncoder, QNet, QNetwork};
 pub use optim::{clip_grad_norm, grad_norm, Optimizer, OptimizerConfig, OptimizerState};
 

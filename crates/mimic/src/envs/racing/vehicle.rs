@@ -383,7 +383,10 @@ mod tests {
         for k in 0..400 {
             let steer = if k < 200 { 0.3 } else { -1.0 };
             s = step(&P, &s, Controls { steer, throttle: -1.0 }, 5, H);
-            assert!([s.x, s.y, s.v, s.yaw, s.yaw_rate, s.slip, s.steer].iter().all(|v| v.is_finite()), "{k}: {s:?}");
+            assert!(
+                [s.x, s.y, s.v, s.yaw, s.yaw_rate, s.slip, s.steer].iter().all(|v| v.is_finite()),
+                "{k}: {s:?}"
+            );
         }
         // (The limit zeroes the acceleration from the sub-step where v ≤ v_min: RK4 overshoots it a little.)
         assert!((s.v - P.v_min).abs() < 0.05, "{}", s.v);
