@@ -489,20 +489,23 @@ impl CnnLayout {
             return self.grad_with_burn(device, params, x, n, head, grad);
         }
         let d_out = self.output_dim();
-        HOST_WORK.with(|w| {
-            let mut w = w.borrow_mut();
-            self.host_forward(params, x, n, &mut w);
-            let mut delta = std::mem::take(&mut w.delta);
-            delta.clear();
-            delta.resize(n * d_out, 0.0);
-            let loss = head(w.dense.last().expect("an output layer"), &mut delta);
-            w.delta = delta;
-            if !loss.is_finite() {
-                return Err(NnError::NonFinite { loss });
-            }
+        // The buffers are taken out of the thread's slot for the pass (and put back after), so a
+        // head that itself runs a CNN on this thread gets buffers of its own.
+        let mut w = HOST_WORK.with(|w| std::mem::take(&mut *w.borrow_mut()));
+        self.host_forward(params, x, n, &mut w);
+        let mut delta = std::mem::take(&mut w.delta);
+        delta.clear();
+        delta.resize(n * d_out, 0.0);
+        let loss = head(w.dense.last().expect("an output layer"), &mut delta);
+        w.delta = delta;
+        let result = if loss.is_finite() {
             self.host_backward(params, n, grad, &mut w);
             Ok(loss)
-        })
+        } else {
+            Err(NnError::NonFinite { loss })
+        };
+        HOST_WORK.with(|slot| *slot.borrow_mut() = w);
+        result
     }
 
     /// [`grad_with`](Self::grad_with) on burn with autodiff (`conv2d`, `max_pool2d`, matrix
@@ -1092,6 +1095,32 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A head may run the network itself (on the same thread) while the training pass holds its
+    /// buffers: it gets buffers of its own, and the gradient is unchanged.
+    #[test]
+    fn a_head_may_run_the_network_during_a_training_pass() {
+        let rng = &mut crate::rng::split(7, "cnn-nested");
+        let m = Cnn::new(spec(), rng).unwrap();
+        let n = 3;
+        let x = input(n, m.input_dim(), rng);
+        let mut plain = |o: &[f32], d: &mut [f32]| {
+            d.copy_from_slice(o);
+            0.5 * o.iter().map(|v| v * v).sum::<f32>()
+        };
+        let mut g1 = vec![0.0; m.params.len()];
+        m.grad_with(&x, n, &mut plain, &mut g1).unwrap();
+        let mut seen = Vec::new();
+        let mut nested = |o: &[f32], d: &mut [f32]| {
+            m.predict(&x, n, &mut seen).unwrap();
+            d.copy_from_slice(o);
+            0.5 * o.iter().map(|v| v * v).sum::<f32>()
+        };
+        let mut g2 = vec![0.0; m.params.len()];
+        m.grad_with(&x, n, &mut nested, &mut g2).unwrap();
+        assert_eq!(g1, g2);
+        assert_eq!(seen.len(), n * 3);
     }
 
     /// The host gradient equals burn's autodiff gradient, parameter by parameter.
