@@ -13,6 +13,10 @@
 //! 5. a restored [`Snapshot`](super::Snapshot) replays the same future as the original, and the
 //!    [`Simulator::state`] after restore equals the state at the snapshot;
 //! 6. an action outside the action space is an error.
+//!
+//! Its resets use `cfg.seed`, `cfg.seed + 1`, … directly, not [`crate::seeds`]: the checker is not
+//! a run (it trains, selects and reports nothing), and the contract must hold for every seed, so
+//! any seed is as good a probe as another.
 
 use super::{Action, Env, Simulator, Space, TimeLimit};
 use crate::rng::{split, Rng};
