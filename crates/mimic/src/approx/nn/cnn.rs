@@ -422,7 +422,19 @@ impl CnnLayout {
         feat
     }
 
-    /// Outputs for a batch of `n` rows, on burn (`device`), into `out` (`n × d_out`).
+    /// The lengths every batched pass checks: `n` input rows, the parameters, and (training) the
+    /// gradient buffer.
+    fn check_pass(&self, params: &[f32], x: &[f32], n: usize, grad: Option<&[f32]>) -> Result<(), NnError> {
+        check_len("input batch", x.len(), n * self.input_dim())?;
+        check_len("parameters", params.len(), self.n_params())?;
+        match grad {
+            Some(g) => check_len("gradient buffer", g.len(), self.n_params()),
+            None => Ok(()),
+        }
+    }
+
+    /// Outputs for a batch of `n` rows into `out` (`n × d_out`): the host pass on `flex`, burn on
+    /// an accelerator.
     pub fn forward_batch(
         &self,
         device: ComputeDevice,
@@ -431,8 +443,7 @@ impl CnnLayout {
         n: usize,
         out: &mut Vec<f32>,
     ) -> Result<(), NnError> {
-        check_len("input batch", x.len(), n * self.input_dim())?;
-        check_len("parameters", params.len(), self.n_params())?;
+        self.check_pass(params, x, n, None)?;
         out.clear();
         if n == 0 {
             return Ok(());
@@ -458,8 +469,7 @@ impl CnnLayout {
         n: usize,
         out: &mut Vec<f32>,
     ) -> Result<(), NnError> {
-        check_len("input batch", x.len(), n * self.input_dim())?;
-        check_len("parameters", params.len(), self.n_params())?;
+        self.check_pass(params, x, n, None)?;
         out.clear();
         if n == 0 {
             return Ok(());
@@ -482,9 +492,7 @@ impl CnnLayout {
         head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
         grad: &mut [f32],
     ) -> Result<f32, NnError> {
-        check_len("input batch", x.len(), n * self.input_dim())?;
-        check_len("parameters", params.len(), self.n_params())?;
-        check_len("gradient buffer", grad.len(), self.n_params())?;
+        self.check_pass(params, x, n, Some(grad))?;
         if device != ComputeDevice::Flex {
             return self.grad_with_burn(device, params, x, n, head, grad);
         }
@@ -520,9 +528,7 @@ impl CnnLayout {
         head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
         grad: &mut [f32],
     ) -> Result<f32, NnError> {
-        check_len("input batch", x.len(), n * self.input_dim())?;
-        check_len("parameters", params.len(), self.n_params())?;
-        check_len("gradient buffer", grad.len(), self.n_params())?;
+        self.check_pass(params, x, n, Some(grad))?;
         let d_out = self.output_dim();
         let dev = device.burn()?.autodiff();
         let ws = self.upload(params, &dev, true);
