@@ -938,9 +938,22 @@ impl LearnedPolicy {
     /// The raw outputs for one observation (features, then the network's host loop: no
     /// allocation for networks up to 512 wide).
     fn forward_into(&self, obs: &[f32], out: &mut [f32]) {
-        let mut x: SmallVec<[f32; 64]> = SmallVec::from_elem(0.0, self.features.width());
+        let width = self.features.width();
+        let net = &self.params[..self.net.n_params()];
+        if width <= 64 {
+            let mut x: SmallVec<[f32; 64]> = SmallVec::from_elem(0.0, width);
+            self.features.encode(obs, &mut x);
+            self.net.forward_one(net, &x, out);
+            return;
+        }
+        // Wider inputs (a camera image) reuse one thread-local buffer: no allocation per act.
+        thread_local!(static ENCODED: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) });
+        let mut x = ENCODED.with(|b| std::mem::take(&mut *b.borrow_mut()));
+        x.clear();
+        x.resize(width, 0.0);
         self.features.encode(obs, &mut x);
-        self.net.forward_one(&self.params[..self.net.n_params()], &x, out);
+        self.net.forward_one(net, &x, out);
+        ENCODED.with(|b| *b.borrow_mut() = x);
     }
 
     fn forward(&self, obs: &[f32]) -> SmallVec<[f32; 16]> {

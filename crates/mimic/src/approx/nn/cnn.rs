@@ -47,7 +47,7 @@ use burn::tensor::{activation, Tensor, TensorData};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use super::mlp::{axpy, human_bytes, matmul, orthogonal};
+use super::mlp::{axpy, human_bytes, matmul, orthogonal, to_vec};
 use super::{
     check_len, Activation, ComputeDevice, MlpLayout, MlpSpec, Model, ModelSpec, NnError, MAX_PARAMS,
 };
@@ -456,7 +456,7 @@ impl CnnLayout {
             });
             return Ok(());
         }
-        self.forward_batch_burn(device, params, x, n, out)
+        self.burn_forward(device, params, x, n, out)
     }
 
     /// [`forward_batch`](Self::forward_batch) on burn (the accelerator path; on `flex` the
@@ -474,9 +474,21 @@ impl CnnLayout {
         if n == 0 {
             return Ok(());
         }
+        self.burn_forward(device, params, x, n, out)
+    }
+
+    /// The burn forward pass on checked inputs (`n ≥ 1`).
+    fn burn_forward(
+        &self,
+        device: ComputeDevice,
+        params: &[f32],
+        x: &[f32],
+        n: usize,
+        out: &mut Vec<f32>,
+    ) -> Result<(), NnError> {
         let dev = device.burn()?;
         let ws = self.upload(params, &dev, false);
-        *out = tensor_vec(self.forward_tensor(x, n, &ws, &dev))?;
+        *out = to_vec(self.forward_tensor(x, n, &ws, &dev))?;
         Ok(())
     }
 
@@ -535,7 +547,7 @@ impl CnnLayout {
         let out = self.forward_tensor(x, n, &ws, &dev);
         // The head's loss is evaluated on the host; its gradient ∂L/∂out is pushed back through
         // the network as the vector-Jacobian product of Σ out ⊙ ∂L/∂out.
-        let out_host = tensor_vec(out.clone().detach())?;
+        let out_host = to_vec(out.clone().detach())?;
         let mut dout = vec![0.0; n * d_out];
         let l = head(&out_host, &mut dout);
         if !l.is_finite() {
@@ -551,14 +563,14 @@ impl CnnLayout {
             Ok(())
         };
         for (g, (wt, bt)) in self.convs.iter().zip(&ws.convs) {
-            put(g.w, g.n_weights(), wt.grad(&grads).map(tensor_vec))?;
-            put(g.b, g.c_out, bt.grad(&grads).map(tensor_vec))?;
+            put(g.w, g.n_weights(), wt.grad(&grads).map(to_vec))?;
+            put(g.b, g.c_out, bt.grad(&grads).map(to_vec))?;
         }
         let sizes = self.mlp.spec().sizes();
         for (l, (wt, bt)) in ws.dense.iter().enumerate() {
             let (w0, b0) = self.mlp.layer_offsets(l).expect("layer exists");
-            put(self.n_conv + w0, sizes[l] * sizes[l + 1], wt.grad(&grads).map(tensor_vec))?;
-            put(self.n_conv + b0, sizes[l + 1], bt.grad(&grads).map(tensor_vec))?;
+            put(self.n_conv + w0, sizes[l] * sizes[l + 1], wt.grad(&grads).map(to_vec))?;
+            put(self.n_conv + b0, sizes[l + 1], bt.grad(&grads).map(to_vec))?;
         }
         Ok(l)
     }
@@ -902,12 +914,6 @@ impl CnnLayout {
 struct Uploaded {
     convs: Vec<(Tensor<4>, Tensor<1>)>,
     dense: Vec<(Tensor<2>, Tensor<2>)>,
-}
-
-fn tensor_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, NnError> {
-    t.into_data()
-        .try_into_vec::<f32>()
-        .map_err(|e| NnError::File(format!("reading a tensor back from burn failed: {e:?}")))
 }
 
 /// One convolution layer by direct loops (the tests' reference): `input` (`c_in × h_in × w_in`) to `out`

@@ -836,7 +836,8 @@ impl Mlp {
     }
 }
 
-pub(crate) fn to_vec(t: Tensor<2>) -> Result<Vec<f32>, NnError> {
+/// A burn tensor's values, read back to the host (any rank).
+pub(crate) fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, NnError> {
     t.into_data()
         .try_into_vec::<f32>()
         .map_err(|e| NnError::File(format!("reading a tensor back from burn failed: {e:?}")))
