@@ -4,6 +4,8 @@
 //! same for the camera CNN (`RacingConfig::camera()`). Known answers for the environment and the
 //! expert are in `tests/racing.rs`.
 
+mod support;
+
 use mimic::experiments::racing::{self, RacingConfig};
 
 #[test]
@@ -76,4 +78,39 @@ fn camera_cnn_dagger_crashes_less_than_bc_at_equal_labels() {
     assert!(dg_cpl <= 0.8 * bc_cpl, "DAgger {dg_cpl:.2} crashes/lap vs BC {bc_cpl:.2}");
     assert!(dg_c >= bc_c + 0.1, "completion: DAgger {dg_c:.2} vs BC {bc_c:.2}");
     assert!(bc_cpl > 0.0, "BC did not crash: the task is too easy to show the effect");
+}
+
+/// docs/racing.md "More rounds" (a 6-minute sweep, `MIMIC_SLOW=1`): Pan et al.'s protocol with 8
+/// rounds over seeds 0–4 (`mimic experiment racing --seeds 5 --rounds 8`). Measured: at 1,600
+/// labels DAgger 1.42 crashes per lap and completion 0.62 (round 1: 0.30), BC 3.08 and 0.33. The
+/// claim: more labels on the learner's own states help DAgger (completion up by at least 0.2 from
+/// round 1, and below 0.6 of BC's crashes per lap at the end), more expert laps do not help BC
+/// (its completion stays under 0.45 at the end).
+#[test]
+fn more_rounds_help_dagger_and_not_bc() {
+    if !support::slow() {
+        return;
+    }
+    let cfg = RacingConfig { rounds: 8, expert_row: false, ..RacingConfig::default() };
+    let res = racing::run(&cfg, |_, _, _| {}).unwrap();
+    let last = cfg.rounds - 1;
+    let (bc, dg) = (res.row("bc", last).unwrap(), res.row("dagger", last).unwrap());
+    let dg1 = res.row("dagger", 1).unwrap();
+    eprintln!(
+        "8 rounds, seeds 0-4: BC {:.2} crashes/lap, completion {:.2}; DAgger {:.2}, {:.2} (round 1: {:.2})",
+        bc.crashes_per_lap.0, bc.completion.0, dg.crashes_per_lap.0, dg.completion.0, dg1.completion.0
+    );
+    assert!(
+        dg.completion.0 >= dg1.completion.0 + 0.2,
+        "DAgger completion {:?} vs round 1 {:?}",
+        dg.completion,
+        dg1.completion
+    );
+    assert!(
+        dg.crashes_per_lap.0 <= 0.6 * bc.crashes_per_lap.0,
+        "DAgger {:?} vs BC {:?}",
+        dg.crashes_per_lap,
+        bc.crashes_per_lap
+    );
+    assert!(bc.completion.0 < 0.45, "BC completion {:?}", bc.completion);
 }
