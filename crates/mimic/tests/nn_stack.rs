@@ -249,3 +249,39 @@ fn run_folders_from_before_the_shared_stack_still_load_and_act_the_same() {
         }
     }
 }
+
+/// The GRU's forward pass and gradient equal PyTorch's `nn.GRU` + `nn.Linear` (float64 in
+/// PyTorch, float32 here) on parameters set by a formula. Golden numbers:
+/// `tests/fixtures/torch/gru_torch.py` (its docstring gives the formula and the command).
+#[test]
+fn gru_matches_pytorch() {
+    use mimic::approx::nn::{Gru, GruWork};
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/torch/gru.json");
+    let g: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let sizes: Vec<usize> =
+        g["sizes"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
+    let (d, h, o, t) = (sizes[0], sizes[1], sizes[2], sizes[3]);
+    let floats =
+        |k: &str| -> Vec<f64> { g[k].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect() };
+    let net = Gru::new(d, h, o).unwrap();
+    let params: Vec<f32> =
+        (0..net.n_params()).map(|i| (0.6 * (0.37 * i as f64 + 0.1).sin()) as f32).collect();
+    let xs: Vec<f32> =
+        (0..t).flat_map(|s| (0..d).map(move |j| (0.5 * s as f64 + 1.3 * j as f64).cos() as f32)).collect();
+    let ys: Vec<f32> =
+        (0..t).flat_map(|s| (0..o).map(move |k| (0.3 * (s as f64 - k as f64).sin()) as f32)).collect();
+    let mut out = vec![0.0f32; t * o];
+    let mut work = GruWork::default();
+    net.forward_sequence(&params, &xs, &mut out, &mut work).unwrap();
+    for (i, (&a, b)) in out.iter().zip(floats("out")).enumerate() {
+        assert!((a as f64 - b).abs() < 1e-5, "output {i}: mimic {a}, PyTorch {b}");
+    }
+    let dout: Vec<f32> = out.iter().zip(&ys).map(|(a, y)| a - y).collect();
+    let mut grad = vec![0.0f32; net.n_params()];
+    net.backward_sequence(&params, &xs, &dout, &mut work, &mut grad).unwrap();
+    let want = floats("grad");
+    assert_eq!(want.len(), grad.len(), "parameter count against PyTorch's");
+    for (i, (&a, b)) in grad.iter().zip(want).enumerate() {
+        assert!((a as f64 - b).abs() < 1e-4 * (1.0 + b.abs()), "gradient {i}: mimic {a}, PyTorch {b}");
+    }
+}

@@ -1230,7 +1230,7 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
     };
     let n = args.seeds.unwrap_or(cfg.seeds.len().max(5));
     cfg.seeds = (args.seed..args.seed + n as u64).collect();
-    let total = n * (4 + cfg.history.len());
+    let total = n * (5 + cfg.history.len());
     let pb = progress_bar(total, "failure-modes");
     let mut base = 0usize;
     let mut last = 0usize;
@@ -1365,14 +1365,16 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         writeln!(
             md,
             "## 2. History on a non-Markovian expert (`Cue-v0`)\n\nThe cue is in the first observation only; the \
-             expert turns at step 4. BC (MSE head) on a frame stack of k observations (return +1 at the right goal, \
-             −1 at the wrong one, 0 between).\n"
+             expert turns at step 4. BC (MSE head) on a frame stack of k observations, and a recurrent learner (a GRU \
+             of {} units that sees one observation per step, BC through time on the same demonstrations; return +1 \
+             at the right goal, −1 at the wrong one, 0 between).\n",
+            cfg.gru.hidden
         )?;
-        writeln!(md, "| k | return | right-goal rate |")?;
-        writeln!(md, "|---|---|---|")?;
+        writeln!(md, "| learner | k | return | right-goal rate |")?;
+        writeln!(md, "|---|---|---|---|")?;
         let (mut pts, mut band) = (Vec::new(), Vec::new());
         for &k in &cfg.history {
-            let rows: Vec<_> = r.history.iter().filter(|x| x.k == k).collect();
+            let rows: Vec<_> = r.history.iter().filter(|x| x.k == k && x.learner == "mlp").collect();
             let ret = put(
                 &mut csv,
                 &mut summary,
@@ -1389,14 +1391,42 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
                 "goal_rate",
                 &rows.iter().map(|x| x.goal_rate).collect::<Vec<_>>(),
             );
-            writeln!(md, "| {k} | {} | {} |", pm(ret, 2), pm(g, 2))?;
+            writeln!(md, "| MLP, frame stack | {k} | {} | {} |", pm(ret, 2), pm(g, 2))?;
             pts.push((k as f64, ret.0));
             band.push(ret.1);
+        }
+        let gru: Vec<_> = r.history.iter().filter(|x| x.learner == "gru").collect();
+        let mut series =
+            vec![Series::with_band("BC, MSE head, frame stack of k (mean ± std)", pts.clone(), band)];
+        if !gru.is_empty() {
+            let ret = put(
+                &mut csv,
+                &mut summary,
+                "history",
+                "gru",
+                "return",
+                &gru.iter().map(|x| x.mean_return).collect::<Vec<_>>(),
+            );
+            let g = put(
+                &mut csv,
+                &mut summary,
+                "history",
+                "gru",
+                "goal_rate",
+                &gru.iter().map(|x| x.goal_rate).collect::<Vec<_>>(),
+            );
+            writeln!(md, "| GRU (one observation per step) | 1 | {} | {} |", pm(ret, 2), pm(g, 2))?;
+            let xs = pts.iter().map(|p| p.0);
+            let (lo, hi) = (xs.clone().fold(f64::INFINITY, f64::min), xs.fold(f64::NEG_INFINITY, f64::max));
+            series.push(Series {
+                dashed: true,
+                ..Series::line("GRU on single observations (mean)", vec![(lo, ret.0), (hi, ret.0)])
+            });
         }
         write_plot(
             &dir.path("return_vs_history"),
             &Chart::linear("Cue-v0: return against history length", "frames stacked k", "return"),
-            &[Series::with_band("BC, MSE head (mean ± std)", pts, band)],
+            &series,
         )?;
         writeln!(md, "\n![return against k](return_vs_history.png)\n")?;
     }

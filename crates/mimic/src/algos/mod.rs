@@ -2,6 +2,7 @@
 //! concrete environment.
 
 pub mod bc;
+pub mod bc_recurrent;
 pub mod common;
 pub mod dagger;
 pub mod dqn;

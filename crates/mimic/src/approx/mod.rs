@@ -55,6 +55,7 @@ mod linear;
 pub mod mixture;
 pub mod nn;
 pub mod policy;
+pub mod recurrent;
 pub mod regressor;
 mod tabular;
 pub mod trees;

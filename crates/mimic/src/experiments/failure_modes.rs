@@ -14,7 +14,8 @@
 //! 2. **History on a non-Markovian expert** ([`run_history`]). On `Cue-v0` BC (MSE head) on a
 //!    [`FrameStack`] of `k` observations for each `k` of `history`: with `k ≤ 4` the cue has left
 //!    the window when the expert turns and the learner ends between the goals; from `k = 5` on it
-//!    sees the cue.
+//!    sees the cue. Beside them a recurrent learner ([`crate::algos::bc_recurrent`], a GRU that sees
+//!    one observation per step and carries its memory), on the same demonstrations.
 //! 3. **Gated DAgger** ([`run_gated`]). On `Obstacle2DGap-v0` (a deterministic expert; MSE head)
 //!    plain DAgger ([`DaggerTrainer`], β = 0: the learner acts every round, every visited state is
 //!    labelled) against [`GatedDagger`] (novelty and safety gates), from the same
@@ -31,6 +32,7 @@ use serde::{Deserialize, Serialize};
 
 use super::ExperimentError;
 use crate::algos::bc::{self, BcConfig, Demos};
+use crate::algos::bc_recurrent::{self, RecurrentBcConfig};
 use crate::algos::dagger::{collect_demos, BetaSchedule, DaggerConfig, DaggerTrainer};
 use crate::algos::gated_dagger::{GatedConfig, GatedDagger};
 use crate::approx::policy::{Labels, LearnedPolicy, Loss};
@@ -104,6 +106,9 @@ pub struct FailureModesConfig {
     pub grid: usize,
     /// Frame-stack lengths of part 2. Default [1, 2, 4, 5, 8].
     pub history: Vec<usize>,
+    /// The recurrent learner of part 2 (a GRU on single observations). Default
+    /// [`RecurrentBcConfig::default`]: 32 units, 200 epochs, 8 episodes per step, lr 3e-3.
+    pub gru: RecurrentBcConfig,
     /// Episodes whose paths are recorded for the obstacle plot (seed 0 of `seeds`). Default 10.
     pub path_episodes: usize,
     /// Gated DAgger (part 3); its `rounds`, `episodes_per_round`, `demo_episodes` and `bc` also
@@ -132,6 +137,7 @@ impl Default for FailureModesConfig {
             obstacle_mixture_k: 2,
             grid: 5,
             history: vec![1, 2, 4, 5, 8],
+            gru: RecurrentBcConfig::default(),
             path_episodes: 10,
             // 300 epochs (early stopping ends sooner): the first rounds hold a few hundred pairs,
             // a few gradient steps per epoch.
@@ -167,6 +173,7 @@ impl FailureModesConfig {
                 self.mixture_k, self.grid, self.history
             ));
         }
+        self.gru.validate().map_err(|e| ExperimentError::Config(e.to_string()))?;
         self.bc.validate().map_err(|e| ExperimentError::Config(e.to_string()))
     }
 }
@@ -215,9 +222,12 @@ pub struct Path {
     pub obstacle_y: f64,
 }
 
-/// One history length on one seed on `Cue-v0`.
+/// One learner (a history length, or the GRU) on one seed on `Cue-v0`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HistoryRun {
+    /// `mlp` (BC's MLP on a frame stack of `k`) or `gru` (the recurrent learner, `k` = 1: it sees
+    /// one observation per step).
+    pub learner: String,
     /// Frames stacked.
     pub k: usize,
     /// Run seed.
@@ -445,7 +455,7 @@ pub fn run_history(
 ) -> Result<Vec<HistoryRun>, ExperimentError> {
     cfg.check()?;
     let mut out = Vec::new();
-    let total = cfg.seeds.len() * cfg.history.len();
+    let total = cfg.seeds.len() * (cfg.history.len() + 1);
     for (si, &seed) in cfg.seeds.iter().enumerate() {
         let seeds = EpisodeSeeds::new(seed).map_err(err)?;
         for (ki, &k) in cfg.history.iter().enumerate() {
@@ -457,13 +467,34 @@ pub fn run_history(
             let (eps, _) = rollouts(&mut env, &mut pi, &seeds, cfg.report_episodes, 0, &mut rng)?;
             let n = eps.len() as f64;
             out.push(HistoryRun {
+                learner: "mlp".into(),
                 k,
                 seed,
                 mean_return: eps.iter().map(|e| e.0).sum::<f64>() / n,
                 goal_rate: eps.iter().filter(|e| e.0 > 0.5).count() as f64 / n,
             });
-            progress(si * cfg.history.len() + ki + 1, total);
+            progress(si * (cfg.history.len() + 1) + ki + 1, total);
         }
+        // The recurrent learner on one observation per step, from as many demonstration episodes
+        // (the same seeds; each episode kept whole for backpropagation through time).
+        let mut env = crate::envs::make(cue::ID)?;
+        let mut rng = split(seed, "failure-modes/cue/gru");
+        let mut expert = ScriptedExpert::new(env.spec()).map_err(err)?;
+        let first = seeds.first(Purpose::Train);
+        let episodes = (0..cfg.demo_episodes as u64)
+            .map(|e| Ok(collect_demos(&mut *env, &mut expert, 1, first + e, None, &mut rng).map_err(err)?.0))
+            .collect::<Result<Vec<Demos>, ExperimentError>>()?;
+        let (mut pi, _) = bc_recurrent::train(&cfg.gru, &episodes, &mut rng).map_err(err)?;
+        let (eps, _) = rollouts(&mut *env, &mut pi, &seeds, cfg.report_episodes, 0, &mut rng)?;
+        let n = eps.len() as f64;
+        out.push(HistoryRun {
+            learner: "gru".into(),
+            k: 1,
+            seed,
+            mean_return: eps.iter().map(|e| e.0).sum::<f64>() / n,
+            goal_rate: eps.iter().filter(|e| e.0 > 0.5).count() as f64 / n,
+        });
+        progress((si + 1) * (cfg.history.len() + 1), total);
     }
     Ok(out)
 }

@@ -9,7 +9,9 @@
 //!   the host gradient is tested against burn's), [`Cnn`] (convolution layers with ReLU and
 //!   max-pooling on an image, flattened and joined with a vector branch, then the same MLP as a
 //!   head: Pan et al.'s camera-plus-speeds learner; burn's `conv2d`/`max_pool2d` with autodiff for
-//!   batches, a host loop for one observation) and [`LinearModel`] (`y = W x + b`).
+//!   batches, a host loop for one observation) and [`LinearModel`] (`y = W x + b`). [`Gru`] is the
+//!   recurrent model (one GRU layer and a linear read-out, PyTorch's `nn.GRU`), trained on whole
+//!   sequences by backpropagation through time rather than through [`Model::grad_with`].
 //! - [`Loss`]: the one set of losses (MSE, Huber = PyTorch's `smooth_l1_loss`, cross-entropy,
 //!   Gaussian negative log-likelihood), with their gradients on the raw outputs.
 //! - [`OptimizerConfig`] / [`Optimizer`]: Adam, AdamW, SGD and RMSProp with PyTorch's update
@@ -37,6 +39,7 @@
 
 mod alloc;
 mod cnn;
+mod gru;
 pub mod io;
 mod linear;
 mod loss;
@@ -46,6 +49,7 @@ mod optim;
 
 pub use alloc::keep_freed_memory;
 pub use cnn::{Cnn, CnnLayout, CnnSpec, ConvLayerSpec};
+pub use gru::{Gru, GruWork};
 pub use io::{load_net, load_net_bytes, net_to_bytes, save_net, AnyModel, LoadedNet, NetHeader, NetKind};
 pub use linear::LinearModel;
 pub use loss::{cross_entropy_row, gaussian_log_density, gaussian_nll_row, log_softmax_at, Loss, Targets};

@@ -2,20 +2,26 @@
 //!
 //! A point starts at `(0, y₀)`, `y₀ ~ U(−0.05, 0.05)`, and moves forward by [`SPEED`] = 0.25 per
 //! step; the action `a ∈ [−1, 1]` steers it sideways, `y ← y + 0.25 a`. A disc of radius [`RADIUS`]
-//! = 1 centred at `(5, o_y)`, `o_y ~ U(−0.3, 0.3)` (observed), blocks the way; the goal line is
-//! `x = 10`. Observation `[x, y, o_y]` (float32 of the float64 state).
+//! = 1 centred at `(5, o_y)` blocks the way; the goal line is `x = 10`. Observation `[x, y, o_y]`
+//! (float32 of the float64 state). In `Obstacle2D-v0` the obstacle is dead ahead, `o_y = 0`, so
+//! the two sides are exactly symmetric; in `Obstacle2DGap-v0` `o_y ~ U(−0.5, 0.5)`.
 //!
-//! The expert holds the centre line `y = 0` until `x = 3`, then steers at full lock to the side
-//! `s` (`y* = o_y + 1.6 s`), holds it past the obstacle and returns to `y = 0` after `x = 6.5`.
-//! **Which side:** in `Obstacle2D-v0` the env draws `s = ±1` 50/50 at reset from its generator
-//! (`random() < 0.5` → left, `s = +1`); it is privileged state, not in the observation. Once the
-//! point is clearly on one side (`|y − o_y| > 0.3` after `x = 3`) the expert keeps that side, so
-//! that it labels a learner's states sensibly. In `Obstacle2DGap-v0` the side is the wider gap,
-//! `s = −sign(o_y)` (`+1` at 0), `o_y ~ U(−0.5, 0.5)`: a deterministic function of the
-//! observation.
+//! The expert holds the centre line `y = 0` until [`SWERVE_X`] = 3.25, then steers at full lock to
+//! the side `s` (`y* = o_y + 1.6 s`), holds it past the obstacle and returns to `y = 0` after
+//! `x = 6.5`. **Which side:** in `Obstacle2D-v0` the env draws `s = ±1` 50/50 at reset from its
+//! generator (`random() < 0.5` → left, `s = +1`); it is privileged state, not in the observation.
+//! Once the point is clearly on one side (`|y − o_y| > 0.3` after the swerve point) the expert
+//! keeps that side, so that it labels a learner's states sensibly. In `Obstacle2DGap-v0` the side
+//! is the wider gap, `s = −sign(o_y)` (`+1` at 0): a deterministic function of the observation.
 //!
-//! The two sides are equally right and their average (steering 0) runs into the obstacle: the
-//! expert swerves at full lock from `x = 3`, with little room to spare.
+//! The two sides are equally right and their average (steering 0) runs into the obstacle. The
+//! expert swerves as late as full lock allows: from `x = 3.25` it is `1.0` to the side at
+//! `x = 4.25`, where the disc needs `0.66`, so a learner that hesitates a step or two at `y = 0`
+//! (as a mean of "left" and "right" does, until the feedback of its own drift tips it) is too late.
+//! Why these two choices (issue 13): with the swerve at `x = 3` and `o_y ~ U(−0.3, 0.3)` the
+//! MSE head escaped in 85% of its episodes (a random `o_y` lets 20 coin flips correlate
+//! spuriously with it, and four spare steps let a slow drift get round), so it did not show the
+//! averaging that the lecture's example is about.
 //!
 //! Rewards and ends (all `terminated`): a collision (the point inside the disc after a step) −1;
 //! leaving `|y| ≤ 4` −1; the goal line `x ≥ 10` +1 when `|y| < 1`, else 0. Every other step 0.
@@ -44,8 +50,9 @@ pub const OBSTACLE_X: f64 = 5.0;
 pub const RADIUS: f64 = 1.0;
 /// The goal line.
 pub const GOAL_X: f64 = 10.0;
-/// Where the expert starts to swerve.
-pub const SWERVE_X: f64 = 3.0;
+/// Where the expert starts to swerve: the latest grid point (steps of 0.25) from which full lock
+/// clears the disc with `o_y` up to ±0.5 on the wider side (module docs).
+pub const SWERVE_X: f64 = 3.25;
 /// The expert's clearance target `|y* − o_y|`.
 pub const CLEARANCE: f64 = 1.6;
 
@@ -123,10 +130,7 @@ impl Model for Obstacle {
     fn reset(&self, state: &mut [f64], rng: &mut GymRng) {
         let y0 = rng.uniform(-0.05, 0.05);
         let (oy, side) = match self.rule {
-            SideRule::Coin => {
-                let oy = rng.uniform(-0.3, 0.3);
-                (oy, if rng.random() < 0.5 { 1.0 } else { -1.0 })
-            }
+            SideRule::Coin => (0.0, if rng.random() < 0.5 { 1.0 } else { -1.0 }),
             SideRule::Gap => {
                 let oy = rng.uniform(-0.5, 0.5);
                 (oy, if oy > 0.0 { -1.0 } else { 1.0 })

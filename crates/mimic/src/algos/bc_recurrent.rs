@@ -1,0 +1,212 @@
+//! Behavior cloning with a recurrent policy: a GRU trained on whole demonstration episodes by
+//! backpropagation through time.
+//!
+//! A Markovian learner `π(a | o_t)` cannot imitate an expert whose action depends on something
+//! the current observation does not show (a cue seen earlier, a velocity it does not measure).
+//! Two fixes: give the learner a window of past observations (a frame stack,
+//! [`crate::envs::failure::FrameStack`], with plain [`crate::algos::bc`]), or a memory, a
+//! recurrent policy `a_t = f(h_t)`, `h_t = GRU(o_t, h_{t−1})`, `h_0 = 0`
+//! ([`crate::approx::recurrent::GruPolicy`]), as recurrent BC baselines do (e.g. robomimic's
+//! BC-RNN, Mandlekar et al. 2021). The loss is the per-step BC loss averaged over every step of the
+//! minibatch's episodes,
+//!
+//! ```text
+//! L(θ) = (1 / Σ_e T_e) Σ_e Σ_t ℓ(f_θ(h_t^e), a_t^e),
+//! ```
+//!
+//! with ℓ the mean squared error for `Box` actions (averaged over coordinates, as PyTorch's
+//! `mse_loss`) and cross-entropy for `Discrete` ones; its gradient flows back through every step of
+//! each episode (no truncation). Minibatches of whole episodes, drawn without replacement per
+//! epoch, and Adam (PyTorch's update, [`crate::approx::nn::Optimizer`]). Observations are
+//! standardised by the training data's per-coordinate mean and standard deviation.
+
+use crate::algos::bc::{BcError, Demos};
+use crate::approx::nn::{Gru, GruWork, Loss, Optimizer, OptimizerConfig, Targets};
+use crate::approx::policy::Labels;
+use crate::approx::recurrent::GruPolicy;
+use crate::env::Space;
+use crate::rng::Rng;
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+/// Settings of recurrent BC.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecurrentBcConfig {
+    /// GRU hidden units. Default 32 (the width of the BC MLP's layers, `imitation`'s
+    /// `FeedForward32Policy`).
+    pub hidden: usize,
+    /// Passes over the episodes. Default 200 (the failure-modes BC setting).
+    pub epochs: usize,
+    /// Episodes per minibatch (one Adam step each). Default 8.
+    pub batch_episodes: usize,
+    /// Adam step size. Default 3e-3 (the failure-modes BC setting).
+    pub lr: f64,
+    /// Clip the gradient to this global L2 norm before each step (`None`: no clipping). Default
+    /// `Some(1.0)`, the usual guard against exploding gradients through time (Pascanu et al. 2013).
+    pub max_grad_norm: Option<f32>,
+}
+
+impl Default for RecurrentBcConfig {
+    fn default() -> Self {
+        Self { hidden: 32, epochs: 200, batch_episodes: 8, lr: 3e-3, max_grad_norm: Some(1.0) }
+    }
+}
+
+impl RecurrentBcConfig {
+    /// Check every field.
+    pub fn validate(&self) -> Result<(), BcError> {
+        if self.hidden == 0 || self.epochs == 0 || self.batch_episodes == 0 {
+            return Err(BcError::Config(format!(
+                "hidden ({}), epochs ({}) and batch_episodes ({}) must be at least 1",
+                self.hidden, self.epochs, self.batch_episodes
+            )));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(BcError::Config(format!("lr = {} must be a positive number", self.lr)));
+        }
+        if self.max_grad_norm.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
+            return Err(BcError::Config(format!(
+                "max_grad_norm = {:?} must be a positive number",
+                self.max_grad_norm
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// What training did: the mean loss over the steps of each epoch.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RecurrentBcReport {
+    /// Per epoch, the step-weighted mean minibatch loss.
+    pub epoch_loss: Vec<f64>,
+    /// Episodes and steps trained on.
+    pub episodes: usize,
+    /// Steps over all episodes.
+    pub steps: usize,
+}
+
+/// Recurrent BC on `episodes` (one [`Demos`] per episode, steps in order; all with the same
+/// spaces): a fresh [`GruPolicy`] drawn from `rng`, trained as the module docs say.
+///
+/// ```
+/// use mimic::algos::bc::Demos;
+/// use mimic::algos::bc_recurrent::{train, RecurrentBcConfig};
+/// use mimic::approx::policy::Labels;
+/// use mimic::env::{Action, Space};
+/// use mimic::policy::Policy;
+/// // The label is the first observation's sign, repeated: no Markovian policy of the current
+/// // observation (always 0 after the first step) can produce it; a recurrent one can.
+/// let space = Space::flat_box(vec![-1.0], vec![1.0]);
+/// let eps: Vec<Demos> = (0..8)
+///     .map(|e| {
+///         let c = if e % 2 == 0 { 1.0 } else { -1.0 };
+///         let obs: Vec<f32> = (0..5).map(|t| if t == 0 { c } else { 0.0 }).collect();
+///         Demos::from_arrays(&space, &space, obs, Labels::Continuous { dim: 1, values: vec![c; 5] }).unwrap()
+///     })
+///     .collect();
+/// let cfg = RecurrentBcConfig { hidden: 8, epochs: 300, batch_episodes: 8, ..Default::default() };
+/// let rng = &mut mimic::rng::split(0, "bc-rnn");
+/// let (mut pi, report) = train(&cfg, &eps, rng).unwrap();
+/// assert!(report.epoch_loss.last().unwrap() < &0.01);
+/// pi.reset();
+/// let mut last = 0.0;
+/// for t in 0..5 {
+///     if let Action::Continuous(a) = pi.act(&[if t == 0 { -1.0 } else { 0.0 }], rng) {
+///         last = a[0];
+///     }
+/// }
+/// assert!(last < -0.8, "remembers the cue: {last}");
+/// ```
+pub fn train(
+    cfg: &RecurrentBcConfig,
+    episodes: &[Demos],
+    rng: &mut Rng,
+) -> Result<(GruPolicy, RecurrentBcReport), BcError> {
+    cfg.validate()?;
+    let first = episodes.iter().find(|e| !e.is_empty()).ok_or(BcError::Empty)?;
+    let (obs_space, act_space) = (first.observation_space().clone(), first.action_space().clone());
+    let Space::Box(ob) = &obs_space else {
+        return Err(BcError::SpaceMismatch(format!("recurrent BC takes Box observations, not {obs_space}")));
+    };
+    let d = ob.dim();
+    for (i, e) in episodes.iter().enumerate() {
+        if e.observation_space() != &obs_space || e.action_space() != &act_space {
+            return Err(BcError::SpaceMismatch(format!(
+                "episode {i} has spaces {} / {}, episode 0 {obs_space} / {act_space}",
+                e.observation_space(),
+                e.action_space()
+            )));
+        }
+    }
+    let (loss, d_out) = match &act_space {
+        Space::Discrete(n) => (Loss::CrossEntropy, n.n()),
+        Space::Box(b) => (Loss::Mse, b.dim()),
+    };
+    // Standardisation from every observation (f64 sums).
+    let steps: usize = episodes.iter().map(|e| e.len()).sum();
+    let (mut mean, mut inv_std) = (vec![0.0f32; d], vec![1.0f32; d]);
+    for j in 0..d {
+        let vals = || episodes.iter().flat_map(|e| e.obs().chunks_exact(d).map(move |o| o[j] as f64));
+        let m = vals().sum::<f64>() / steps as f64;
+        let v = vals().map(|x| (x - m).powi(2)).sum::<f64>() / steps as f64;
+        mean[j] = m as f32;
+        inv_std[j] = (1.0 / v.sqrt().max(1e-6)) as f32;
+    }
+    let xs: Vec<Vec<f32>> = episodes
+        .iter()
+        .map(|e| {
+            e.obs().chunks_exact(d).flat_map(|o| (0..d).map(|j| (o[j] - mean[j]) * inv_std[j])).collect()
+        })
+        .collect();
+
+    let net = Gru::new(d, cfg.hidden, d_out).map_err(|e| BcError::Config(e.to_string()))?;
+    let mut params = net.init(rng);
+    let mut opt =
+        Optimizer::new(OptimizerConfig::adam(), params.len()).map_err(|e| BcError::Config(e.to_string()))?;
+    let mut grad = vec![0.0f32; params.len()];
+    let mut work = GruWork::default();
+    let (mut out, mut dout) = (Vec::new(), Vec::new());
+    let mut order: Vec<usize> = (0..episodes.len()).filter(|&i| !episodes[i].is_empty()).collect();
+    let mut epoch_loss = Vec::with_capacity(cfg.epochs);
+    for _ in 0..cfg.epochs {
+        order.shuffle(rng);
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for batch in order.chunks(cfg.batch_episodes) {
+            grad.fill(0.0);
+            let total: usize = batch.iter().map(|&i| episodes[i].len()).sum();
+            for &i in batch {
+                let t = episodes[i].len();
+                out.resize(t * d_out, 0.0);
+                dout.resize(t * d_out, 0.0);
+                net.forward_sequence(&params, &xs[i], &mut out, &mut work)
+                    .map_err(|e| BcError::Demos(e.to_string()))?;
+                let targets = match episodes[i].labels() {
+                    Labels::Continuous { values, .. } => Targets::Values(values),
+                    Labels::Discrete(c) => Targets::Classes(c),
+                };
+                loss.check(&targets, t, d_out).map_err(|e| BcError::Demos(e.to_string()))?;
+                // Loss::eval averages over this episode's steps; weight it by T_e / Σ T_e so that the
+                // minibatch loss is the mean over all its steps (module docs).
+                let (l, _) = loss.eval(&out, t, d_out, &targets, &mut dout);
+                let w = t as f32 / total as f32;
+                dout.iter_mut().for_each(|g| *g *= w);
+                sum += l as f64 * t as f64;
+                n += t;
+                net.backward_sequence(&params, &xs[i], &dout, &mut work, &mut grad)
+                    .map_err(|e| BcError::Demos(e.to_string()))?;
+            }
+            if let Some(m) = cfg.max_grad_norm {
+                crate::approx::nn::clip_grad_norm(&mut grad, m);
+            }
+            opt.step(cfg.lr as f32, &mut params, &grad);
+        }
+        let mean_loss = sum / n.max(1) as f64;
+        if !mean_loss.is_finite() {
+            return Err(BcError::Demos(format!("the loss became {mean_loss} (non-finite)")));
+        }
+        epoch_loss.push(mean_loss);
+    }
+    let policy = GruPolicy::new(net, params, mean, inv_std, act_space).map_err(BcError::Demos)?;
+    Ok((policy, RecurrentBcReport { epoch_loss, episodes: order.len(), steps }))
+}
