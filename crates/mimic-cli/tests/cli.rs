@@ -552,3 +552,14 @@ fn dagger_regret_runs_through_the_main_trainer_on_cartpole() {
     ]);
     assert!(e.contains("only for dagger-regret"), "{e}");
 }
+
+/// `--weaving` (part 4 of failure-modes, the heads on the race track with cones) is refused for
+/// the other experiments, before any folder is made.
+#[test]
+fn weaving_is_only_for_failure_modes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("w");
+    let e = err_text(&["experiment", "ftrl-regret", "--weaving", "--out", out.to_str().unwrap()]);
+    assert!(e.contains("--weaving is only for failure-modes"), "{e}");
+    assert!(!out.exists());
+}

@@ -156,3 +156,54 @@ fn discrete_actions_get_grid_labels() {
     let info = racing_env(&*env).unwrap().info();
     assert!(info.speed > 0.1 && info.progress > 0.0, "{info:?}");
 }
+
+#[test]
+fn mppi_weaves_between_cones() {
+    // The weaving task (issue 13 §1, `obstacles=6`): over 4 episodes (seeds 1000–1003) the
+    // privileged MPPI expert laps the oval at 4 m/s past every cone without touching one. A
+    // driver that ignored the cones would hit the middle-lane ones, which sit where the centre
+    // line runs. Which side it takes round a middle cone depends on its sampled plans: with these
+    // label streams 6 left and 0 right (the left is the inside of the anticlockwise oval); with
+    // another stream 4 and 2; docs/failure-modes.md §4 reports the expert's share over seeds.
+    let kwargs = "track=oval,obstacles=6,speed=4";
+    let mut env = make_with("Racing-v0", &kwargs.parse().unwrap()).unwrap();
+    let mut ex = RacingMppiExpert::new(RacingMppiConfig::default(), &*env).unwrap();
+    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+    let (mut left, mut right) = (0, 0);
+    for e in 0..4u64 {
+        env.reset(Some(1000 + e), &mut obs).unwrap();
+        ex.reset();
+        let mut rng = split(e, "weave");
+        let r = racing_env(&*env).unwrap();
+        let cones = r.obstacles().to_vec();
+        assert_eq!(cones.len(), 6);
+        let hit_r = r.hit_radius();
+        let mut passed = vec![false; cones.len()];
+        let mut lapped = false;
+        for _ in 0..400 {
+            let a = ex.label(&*env, &obs, &mut rng).unwrap();
+            let s = env.step(&a, &mut obs).unwrap();
+            let i = racing_env(&*env).unwrap().info();
+            assert!(!s.terminated, "episode {e}: crashed (cone: {}) at {:.1} m", i.hit_obstacle, i.progress);
+            for (c, p) in cones.iter().zip(passed.iter_mut()) {
+                if !*p && i.progress >= c.s + hit_r {
+                    *p = true;
+                    if c.lane == 0 {
+                        if i.offset > 0.0 {
+                            left += 1
+                        } else {
+                            right += 1
+                        }
+                    }
+                }
+            }
+            if i.lap >= 1 {
+                lapped = true;
+                break;
+            }
+        }
+        assert!(lapped && passed.iter().all(|&p| p), "episode {e}: lap {lapped}, cones passed {passed:?}");
+    }
+    assert!(left + right >= 3, "middle cones passed left {left}, right {right}");
+    eprintln!("middle cones passed left {left}, right {right}");
+}

@@ -83,6 +83,10 @@ pub struct Args {
     /// Racing-v0 kwargs for `racing` (default: the experiment's, `track=circuit,obs=lidar,speed=6`).
     #[arg(long = "env-kwargs")]
     env_kwargs: Option<String>,
+    /// failure-modes: add part 4, the three heads on Racing-v0 with cones (BC and DAgger with the
+    /// MPPI expert; about two minutes a seed).
+    #[arg(long)]
+    weaving: bool,
     /// Print one JSON object on stdout.
     #[arg(long)]
     json: bool,
@@ -117,6 +121,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     if args.rounds == Some(0) {
         bail!("--rounds must be at least 1");
+    }
+    if args.weaving && args.name != Name::FailureModes {
+        bail!("--weaving is only for failure-modes");
     }
     if args.seeds == Some(0) {
         bail!("--seeds must be at least 1");
@@ -1230,7 +1237,10 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
     };
     let n = args.seeds.unwrap_or(cfg.seeds.len().max(5));
     cfg.seeds = (args.seed..args.seed + n as u64).collect();
-    let total = n * (5 + cfg.history.len());
+    if args.weaving {
+        cfg.weaving = Some(failure_modes::WeavingConfig::default());
+    }
+    let total = n * (5 + cfg.history.len() + if args.weaving { HEADS.len() } else { 0 });
     let pb = progress_bar(total, "failure-modes");
     let mut base = 0usize;
     let mut last = 0usize;
@@ -1499,6 +1509,47 @@ fn failure_modes_cmd(args: &Args, dir: &RunDir) -> Result<()> {
             &series,
         )?;
         writeln!(md, "\n![labels against return](labels_vs_return.png)\n")?;
+    }
+    if let (false, Some(w)) = (r.weaving.is_empty(), &cfg.weaving) {
+        writeln!(
+            md,
+            "## 4. Weaving between cones on the race track (`Racing-v0`, `{}`)\n\nFor each head the racing comparison \
+             (BC on the expert's laps and DAgger at equal labels, {} rounds of {} labels, the `mppi-race` expert); \
+             the last round of each learner and the expert's own episodes. Heads: MSE, a mixture of {} Gaussians on \
+             [steer, throttle], categorical over the env's 15 discrete actions (`actions=discrete`). Cone hit rate: \
+             cones hit over cones reached; left share: middle-lane cones passed on the left over those passed.\n",
+            w.racing.env_kwargs, w.racing.rounds, w.racing.labels_per_round, w.mixture_k
+        )?;
+        writeln!(md, "| head | learner | labels | completion | crashes/lap | cone hit rate | middle cones passed left |")?;
+        writeln!(md, "|---|---|---|---|---|---|---|")?;
+        for h in HEADS {
+            for learner in ["bc", "dagger", "expert"] {
+                let rows: Vec<_> = r.weaving.iter().filter(|x| x.head == h && x.learner == learner).collect();
+                if rows.is_empty() {
+                    continue;
+                }
+                let key = format!("{h}/{learner}");
+                let col =
+                    |m: &str,
+                     f: &dyn Fn(&failure_modes::WeavingRun) -> Option<f64>,
+                     csv: &mut Csv,
+                     summary: &mut serde_json::Map<String, serde_json::Value>| {
+                        let xs: Vec<f64> = rows.iter().filter_map(|x| f(x)).collect();
+                        if xs.is_empty() {
+                            "–".to_string()
+                        } else {
+                            pm(put(csv, summary, "weaving", &key, m, &xs), 2)
+                        }
+                    };
+                let c = col("completion", &|x| Some(x.completion), &mut csv, &mut summary);
+                let cpl = col("crashes_per_lap", &|x| Some(x.crashes_per_lap), &mut csv, &mut summary);
+                let hit = col("cone_hit_rate", &|x| Some(x.cone_hit_rate), &mut csv, &mut summary);
+                let left = col("left_share", &|x| x.left_share, &mut csv, &mut summary);
+                let labels = if learner == "expert" { "–".to_string() } else { rows[0].labels.to_string() };
+                writeln!(md, "| {h} | {learner} | {labels} | {c} | {cpl} | {hit} | {left} |")?;
+            }
+        }
+        writeln!(md)?;
     }
     summary.insert("experiment".into(), json!("failure-modes"));
     summary.insert("seeds".into(), json!(cfg.seeds));

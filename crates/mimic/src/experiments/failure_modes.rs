@@ -23,7 +23,14 @@
 //!    crashes during training, the final return on report episodes, and labels against return per
 //!    round.
 //!
-//! The experts are the envs' scripted ones ([`crate::envs::failure::scripted_action`]), reading the
+//! 4. **Weaving on the race track** ([`run_weaving`]). `Racing-v0` with cones in random lanes
+//!    (`obstacles=`, the weaving task of HG-DAgger, Kelly et al. 2019) and the privileged MPPI
+//!    expert (`mppi-race`), which passes a cone in the middle lane on whichever side its sampled
+//!    plans find first: BC on its laps with the same three heads (the categorical one over a grid
+//!    of steering × throttle), measured per cone reached: hits, and the share of middle-lane cones
+//!    passed on the left.
+//!
+//! The experts of parts 1–3 are the envs' scripted ones ([`crate::envs::failure::scripted_action`]), reading the
 //! privileged state, as [`ScriptedExpert`]. Episode seeds follow [`crate::seeds`]: demonstrations
 //! and rollouts are training episodes, the per-round evaluations selection episodes, every
 //! reported number comes from report episodes.
@@ -116,6 +123,57 @@ pub struct FailureModesConfig {
     pub gated: GatedConfig,
     /// Run parts 1, 2, 3. Default all true.
     pub parts: [bool; 3],
+    /// Part 4, weaving on the race track; `None` skips it. Default `None` (it takes about two
+    /// minutes a seed on 2 cores: the MPPI expert labels every state; `mimic experiment
+    /// failure-modes --weaving` runs it with [`WeavingConfig::default`]).
+    pub weaving: Option<WeavingConfig>,
+}
+
+/// Settings of part 4 (weaving between cones on `Racing-v0`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WeavingConfig {
+    /// The racing comparison run per head (its `seeds` and `seed` are replaced by the
+    /// experiment's). Default: [`super::racing::RacingConfig::default`] on
+    /// `track=oval,obstacles=6,speed=4` (the 38 m oval with six cones, where the expert laps
+    /// every time; middle-lane cones in a probe: 4 passed left, 2 right) with 8 rounds.
+    pub racing: super::racing::RacingConfig,
+    /// Mixture components. Default 2 (the two sides of a cone).
+    pub mixture_k: usize,
+}
+
+impl Default for WeavingConfig {
+    fn default() -> Self {
+        let racing = super::racing::RacingConfig {
+            env_kwargs: "track=oval,obstacles=6,speed=4".into(),
+            rounds: 8,
+            ..Default::default()
+        };
+        Self { racing, mixture_k: 2 }
+    }
+}
+
+/// One head and learner on one seed of part 4 (the last round of the racing comparison).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WeavingRun {
+    /// `mse`, `mixture` or `categorical`.
+    pub head: String,
+    /// `bc`, `dagger` or `expert`.
+    pub learner: String,
+    /// Run seed.
+    pub seed: u64,
+    /// Labels trained on.
+    pub labels: usize,
+    /// Fraction of the first lap driven before a crash.
+    pub completion: f64,
+    /// Crashes per lap driven.
+    pub crashes_per_lap: f64,
+    /// Cones reached (passed or hit).
+    pub cones_reached: usize,
+    /// Cones hit over cones reached.
+    pub cone_hit_rate: f64,
+    /// Middle-lane cones passed on the left over those passed (`None`: none passed).
+    pub left_share: Option<f64>,
 }
 
 impl Default for FailureModesConfig {
@@ -143,6 +201,7 @@ impl Default for FailureModesConfig {
             // a few gradient steps per epoch.
             gated: GatedConfig { rounds: 8, bc: BcConfig { epochs: 300, ..bc }, ..GatedConfig::default() },
             parts: [true; 3],
+            weaving: None,
         }
     }
 }
@@ -279,6 +338,9 @@ pub struct FailureModesResult {
     pub history: Vec<HistoryRun>,
     /// Part 3.
     pub gates: Vec<GateRun>,
+    /// Part 4.
+    #[serde(default)]
+    pub weaving: Vec<WeavingRun>,
 }
 
 fn err<E: std::fmt::Display>(e: E) -> ExperimentError {
@@ -664,5 +726,61 @@ pub fn run(
     let (heads, routes, paths) = if cfg.parts[0] { run_heads(cfg, progress)? } else { Default::default() };
     let history = if cfg.parts[1] { run_history(cfg, progress)? } else { Vec::new() };
     let gates = if cfg.parts[2] { run_gated(cfg, progress)? } else { Vec::new() };
-    Ok(FailureModesResult { heads, routes, paths, history, gates })
+    let weaving = match &cfg.weaving {
+        Some(w) => run_weaving(w, &cfg.seeds, progress)?,
+        None => Vec::new(),
+    };
+    Ok(FailureModesResult { heads, routes, paths, history, gates, weaving })
+}
+
+/// Part 4: for each head, the racing comparison (BC and DAgger at equal labels, the `mppi-race`
+/// expert) on `Racing-v0` with cones; the last round of each learner and the expert's row.
+/// The categorical head is the env's `actions=discrete` (15 steer × throttle actions, labelled
+/// by the expert's best grid action), the others the continuous controls.
+pub fn run_weaving(
+    cfg: &WeavingConfig,
+    seeds: &[u64],
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<WeavingRun>, ExperimentError> {
+    if cfg.mixture_k == 0 || seeds.is_empty() {
+        return Err(ExperimentError::Config("weaving: mixture_k ≥ 1 and at least one seed needed".into()));
+    }
+    let mut out = Vec::new();
+    let total = HEADS.len() * seeds.len();
+    for (hi, head) in HEADS.into_iter().enumerate() {
+        let mut rc = cfg.racing.clone();
+        match head {
+            "mse" => rc.bc.loss = Some(Loss::Mse),
+            "mixture" => rc.bc.loss = Some(Loss::GaussianMixture { k: cfg.mixture_k }),
+            _ => {
+                rc.bc.loss = Some(Loss::CrossEntropy);
+                rc = rc.with_env_kwargs(&format!("{},actions=discrete", cfg.racing.env_kwargs))?;
+            }
+        }
+        for (si, &seed) in seeds.iter().enumerate() {
+            let rc = super::racing::RacingConfig { seeds: 1, seed, ..rc.clone() };
+            let r = super::racing::run_seed(&rc, seed, |_, _, _| {})?;
+            let last = |v: &[super::racing::RoundStats]| v.last().cloned().expect("rounds ≥ 1");
+            let mut rows = vec![("bc", last(&r.bc)), ("dagger", last(&r.dagger))];
+            if let Some(e) = r.expert.clone() {
+                rows.push(("expert", super::racing::RoundStats { drive: e, ..last(&r.dagger) }));
+            }
+            for (learner, st) in rows {
+                let d = &st.drive;
+                out.push(WeavingRun {
+                    head: head.into(),
+                    learner: learner.into(),
+                    seed,
+                    labels: st.labels,
+                    completion: d.completion,
+                    crashes_per_lap: d.crashes_per_lap,
+                    cones_reached: d.cones_reached,
+                    cone_hit_rate: d.cone_hits as f64 / d.cones_reached.max(1) as f64,
+                    left_share: (d.middle_passed > 0).then(|| d.middle_left as f64 / d.middle_passed as f64),
+                });
+            }
+            progress(hi * seeds.len() + si + 1, total);
+        }
+    }
+    Ok(out)
 }

@@ -181,6 +181,19 @@ pub struct DriveStats {
     pub distance: f64,
     /// Mean |a − a*| over the controls on the learner's states (NaN: not measured).
     pub disagreement: f64,
+    /// Cones reached (`obstacles=`): passed (arc length beyond the cone's plus the hit radius)
+    /// or hit. 0 without cones.
+    #[serde(default)]
+    pub cones_reached: usize,
+    /// Crashes that were cones.
+    #[serde(default)]
+    pub cone_hits: usize,
+    /// Middle-lane cones passed (not hit).
+    #[serde(default)]
+    pub middle_passed: usize,
+    /// Middle-lane cones passed on the left.
+    #[serde(default)]
+    pub middle_left: usize,
 }
 
 /// One learner in one round of one seed.
@@ -339,11 +352,18 @@ fn drive(
     let (mut completion, mut crashes, mut distance, mut time) = (0.0, 0usize, 0.0, 0.0);
     let (mut lap_times, mut n_lab, mut n_diff) = (Vec::new(), 0usize, 0.0f64);
     let mut path = Path::default();
+    let (mut reached, mut hits, mut mid, mut mid_left) = (0usize, 0usize, 0usize, 0usize);
+    let mut cones = Vec::new();
     for k in 0..episodes {
         let seed =
             seeds.seed(Purpose::Report, k as u64).map_err(|e| ExperimentError::Config(e.to_string()))?;
         env.reset(Some(seed), &mut obs)?;
         expert.reset();
+        // Each cone's next pass point (arc length travelled; a lap later once passed).
+        let r = racing_env(env).expect("Racing-v0");
+        let hit_r = r.hit_radius();
+        cones.clear();
+        cones.extend(r.obstacles().iter().map(|c| (c.s + hit_r, c.lane)));
         let mut first_lap: Option<f64> = None;
         let mut t = 0usize;
         loop {
@@ -371,6 +391,20 @@ fn drive(
             let step = env.step(&a, &mut obs)?;
             t += 1;
             let i = info(&*env);
+            for (next, lane) in cones.iter_mut() {
+                if i.progress >= *next && !i.hit_obstacle {
+                    *next += length;
+                    reached += 1;
+                    if *lane == 0 {
+                        mid += 1;
+                        mid_left += (i.offset > 0.0) as usize;
+                    }
+                }
+            }
+            if i.hit_obstacle {
+                hits += 1;
+                reached += 1;
+            }
             if k == 0 {
                 path.xy.push([i.x, i.y]);
                 path.yaw.push(racing_env(&*env).expect("Racing-v0").car().yaw);
@@ -411,6 +445,10 @@ fn drive(
         crashes,
         distance,
         disagreement: if n_lab == 0 { f64::NAN } else { n_diff / n_lab as f64 },
+        cones_reached: reached,
+        cone_hits: hits,
+        middle_passed: mid,
+        middle_left: mid_left,
     };
     Ok((stats, path))
 }

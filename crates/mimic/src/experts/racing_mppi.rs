@@ -14,7 +14,9 @@
 //!    middle half of the track, rising linearly to 1 at the edge (AutoRally's costmap, zeroed below
 //!    0.5); a rollout whose normalised offset reaches `crash_at` (or whose state stops being
 //!    finite) crashes and is charged `crash_cost` for each remaining step (AutoRally charges its
-//!    crash cost every step the crash indicator is on) and stopped;
+//!    crash cost every step the crash indicator is on) and stopped; so is a rollout that comes
+//!    within the env's hit radius plus `obstacle_margin` of a cone (`obstacles=`: the expert reads
+//!    the cones' positions, privileged like the state);
 //! 3. weights the samples `w_k ∝ exp(−(S_k − min S) / λ)` and moves the plan by the weighted
 //!    noise, `U ← clip(U + Σ_k w_k ε_k)` (one iteration per control step, as AutoRally);
 //! 4. returns `U_0` and keeps `U` shifted by one step (last step repeated) as the next warm
@@ -38,7 +40,7 @@ use super::{unfit, Expert, ExpertError};
 use crate::env::{Action, Simulator};
 use crate::envs::racing::track::Track;
 use crate::envs::racing::vehicle::{self, Controls, VehicleParams, VehicleState};
-use crate::envs::racing::{racing_env, Racing, DISCRETE_STEER, DISCRETE_THROTTLE, ID};
+use crate::envs::racing::{racing_env, Obstacle, Racing, DISCRETE_STEER, DISCRETE_THROTTLE, ID};
 use crate::rng::Rng;
 
 /// Settings of the racing MPPI expert (defaults: AutoRally's, see the module docs).
@@ -77,6 +79,14 @@ pub struct RacingMppiConfig {
     pub throttle_range: [f64; 2],
     /// Warm-start from the shifted last plan. Default true.
     pub warm_start: bool,
+    /// Clearance (m) added to the env's cone hit radius in the rollouts, for the difference
+    /// between the rollouts' 2 sub-steps and the env's 5. Default 0.05.
+    #[serde(default = "default_obstacle_margin")]
+    pub obstacle_margin: f64,
+}
+
+fn default_obstacle_margin() -> f64 {
+    0.05
 }
 
 impl Default for RacingMppiConfig {
@@ -96,6 +106,7 @@ impl Default for RacingMppiConfig {
             substeps: Some(2),
             throttle_range: [-1.0, 1.0],
             warm_start: true,
+            obstacle_margin: default_obstacle_margin(),
         }
     }
 }
@@ -116,6 +127,9 @@ struct Model<'a> {
     substeps: usize,
     h: f64,
     v_target: f64,
+    cones: &'a [Obstacle],
+    /// Squared distance within which a rollout hits a cone.
+    cone_r2: f64,
 }
 
 impl RacingMppiExpert {
@@ -160,6 +174,8 @@ impl RacingMppiExpert {
             substeps: cfg.substeps.unwrap_or(env.config().substeps()),
             h: env.config().dt() / cfg.substeps.unwrap_or(env.config().substeps()) as f64,
             v_target: cfg.target_speed.unwrap_or(env.config().target_speed),
+            cones: env.obstacles(),
+            cone_r2: (env.hit_radius() + cfg.obstacle_margin).powi(2),
         };
         let seg0 = env.segment();
         let plan = &self.plan;
@@ -212,6 +228,8 @@ impl RacingMppiExpert {
             substeps: sub,
             h: env.config().dt() / sub as f64,
             v_target: cfg.target_speed.unwrap_or(env.config().target_speed),
+            cones: env.obstacles(),
+            cone_r2: (env.hit_radius() + cfg.obstacle_margin).powi(2),
         };
         // `decide` has shifted the plan: the applied control is gone, plan[0] is the next one.
         let h_len = self.plan.len();
@@ -269,7 +287,8 @@ fn rollout(
         let p = m.track.project(x.x, x.y, seg);
         seg = p.segment;
         let n = p.normalised_offset();
-        if !x.is_finite() || n >= cfg.crash_at {
+        let hit = m.cones.iter().any(|o| (o.x - x.x).powi(2) + (o.y - x.y).powi(2) < m.cone_r2);
+        if !x.is_finite() || n >= cfg.crash_at || hit {
             cost += cfg.crash_cost * (h_len - t) as f64;
             eps[t + 1..].iter_mut().for_each(|e| *e = [0.0, 0.0]);
             return cost;

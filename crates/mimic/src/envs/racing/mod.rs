@@ -23,6 +23,15 @@
 //!   episode length).
 //! - **Start**: at the track's first point heading along it, at rest, with a lateral offset
 //!   `U(−0.1, 0.1)` m and a heading error `U(−0.05, 0.05)` rad drawn from the env's `GymRng`.
+//! - **Obstacles** (`obstacles=N`, default 0; issue 13's weaving task after HG-DAgger, Kelly et
+//!   al. 2019): `N` stationary cones of radius `obstacle_radius` (default 0.1 m), drawn at each
+//!   reset after the start pose: cone `i` at arc length `s_i = 8 + (i + u_i) (L − 12) / N` m
+//!   (`u_i ~ U(0.25, 0.75)`, clear of the start) in a random lane `l_i ∈ {−1, 0, +1}` (uniform),
+//!   laterally at `l_i · 0.6 ·` the half-width (left positive). The car hits a cone when its centre
+//!   comes within `obstacle_radius +` [`CAR_RADIUS`] of the cone's: a crash (terminated). A cone in
+//!   the middle lane can be passed on either side (a multimodal expert); one in a side lane only
+//!   on the other. The lidar sees cones (ray–circle intersection), the camera shows them as
+//!   off-road pixels, the privileged expert reads them through [`Racing::obstacles`].
 //!
 //! Kwargs ([`crate::envs::make_with`], e.g. `track=circuit,obs=camera`): see [`KWARGS`] and
 //! [`RacingConfig`]. Per-step information (lap, lap time, crash, offset, speed, position) is read
@@ -57,7 +66,7 @@ pub const START_OFFSET: f64 = 0.1;
 /// Start-pose noise: heading half-range (rad).
 pub const START_HEADING: f64 = 0.05;
 /// The kwargs `Racing-v0` takes.
-pub const KWARGS: [&str; 13] = [
+pub const KWARGS: [&str; 15] = [
     "track",
     "scale",
     "obs",
@@ -71,7 +80,26 @@ pub const KWARGS: [&str; 13] = [
     "control_hz",
     "physics_hz",
     "max_steps",
+    "obstacles",
+    "obstacle_radius",
 ];
+/// The car's collision radius for cones (m): half f1tenth's 0.31 m width, rounded.
+pub const CAR_RADIUS: f64 = 0.15;
+/// Lateral position of the side lanes, as a fraction of the half-width.
+pub const LANE: f64 = 0.6;
+
+/// A stationary cone on the track.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Obstacle {
+    /// Position (m).
+    pub x: f64,
+    /// Position (m).
+    pub y: f64,
+    /// Arc length of its lane position (m).
+    pub s: f64,
+    /// Its lane: −1 right, 0 middle, +1 left.
+    pub lane: i8,
+}
 
 /// Which observation.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -114,6 +142,10 @@ pub struct RacingConfig {
     pub physics_hz: usize,
     /// `max_steps`: the time limit (control steps) [60 s at the control rate].
     pub max_steps: usize,
+    /// `obstacles`: cones on the track, 0 to 64 [0] (module docs).
+    pub obstacles: usize,
+    /// `obstacle_radius`: the cones' radius (m) [0.1].
+    pub obstacle_radius: f64,
 }
 
 impl Default for RacingConfig {
@@ -132,6 +164,8 @@ impl Default for RacingConfig {
             control_hz: 20,
             physics_hz: 100,
             max_steps: 1200,
+            obstacles: 0,
+            obstacle_radius: 0.1,
         }
     }
 }
@@ -206,6 +240,8 @@ impl RacingConfig {
             ));
         }
         c.max_steps = int("max_steps", 60 * c.control_hz, 1, usize::MAX)?;
+        c.obstacles = int("obstacles", c.obstacles, 0, 64)?;
+        c.obstacle_radius = pos("obstacle_radius", c.obstacle_radius)?;
         Ok(c)
     }
 
@@ -258,6 +294,8 @@ pub struct RaceInfo {
     pub progress: f64,
     /// Seconds since the start.
     pub time: f64,
+    /// The crash was a cone (`crashed` is then true too).
+    pub hit_obstacle: bool,
 }
 
 /// Length of [`Simulator::state`]: 7 vehicle states, then segment hint, progress, laps, time,
@@ -283,6 +321,8 @@ pub struct Racing {
     lap_start: f64,
     last_lap: f64,
     crashed: bool,
+    hit_obstacle: bool,
+    obstacles: Vec<Obstacle>,
     started: bool,
     rng: Option<GymRng>,
     state: [f64; STATE_LEN],
@@ -411,6 +451,8 @@ impl Racing {
             lap_start: 0.0,
             last_lap: -1.0,
             crashed: false,
+            hit_obstacle: false,
+            obstacles: Vec::new(),
             started: false,
             rng: None,
             state: [0.0; STATE_LEN],
@@ -457,7 +499,24 @@ impl Racing {
             s: self.s,
             progress: self.progress,
             time: self.time,
+            hit_obstacle: self.hit_obstacle,
         }
+    }
+
+    /// The cones of this episode (drawn at reset; empty without `obstacles=`).
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+
+    /// The distance within which the car's centre hits a cone's (m).
+    pub fn hit_radius(&self) -> f64 {
+        self.cfg.obstacle_radius + CAR_RADIUS
+    }
+
+    /// Whether a car centred at `(x, y)` hits a cone.
+    pub fn hits_obstacle(&self, x: f64, y: f64) -> bool {
+        let r2 = self.hit_radius().powi(2);
+        self.obstacles.iter().any(|o| (o.x - x).powi(2) + (o.y - y).powi(2) < r2)
     }
 
     /// The controls of an action (already checked against the space).
@@ -492,6 +551,29 @@ impl Racing {
         self.crashed = !p.on_track();
     }
 
+    /// Draw this episode's cones from the env's generator (module docs); none without
+    /// `obstacles=`, and then no draws, so episodes without cones are unchanged.
+    fn place_obstacles(&mut self) {
+        self.obstacles.clear();
+        let n = self.cfg.obstacles;
+        if n == 0 {
+            return;
+        }
+        let len = self.track.length();
+        let rng = self.rng.as_mut().expect("reset seeds the generator first");
+        let span = (len - 12.0).max(0.0) / n as f64;
+        for i in 0..n {
+            let u = rng.uniform(0.25, 0.75);
+            let lane = ((rng.random() * 3.0) as i8).min(2) - 1;
+            let s = 8.0 + (i as f64 + u) * span;
+            let (p, h) = self.track.at(s);
+            let q = self.track.project_global(p[0], p[1]);
+            let half = if lane >= 0 { q.w_left } else { q.w_right };
+            let off = lane as f64 * LANE * half;
+            self.obstacles.push(Obstacle { x: p[0] - off * h.sin(), y: p[1] + off * h.cos(), s, lane });
+        }
+    }
+
     /// Write the observation of the current state.
     pub fn write_obs(&self, obs: &mut [f32]) {
         let c = &self.car;
@@ -507,12 +589,29 @@ impl Racing {
             ObsKind::Lidar => {
                 let (beams, rest) = obs.split_at_mut(cfg.beams);
                 sensors::lidar(raster, c.x, c.y, c.yaw, cfg.fov_deg.to_radians(), cfg.range as f32, beams);
+                if !self.obstacles.is_empty() {
+                    let fov = cfg.fov_deg.to_radians();
+                    sensors::lidar_cones(&self.obstacles, cfg.obstacle_radius, c.x, c.y, c.yaw, fov, beams);
+                }
                 speeds(rest);
             }
             ObsKind::Camera => {
                 let n = cfg.camera * cfg.camera;
                 let (img, rest) = obs.split_at_mut(n);
                 sensors::camera(raster, c.x, c.y, c.yaw, cfg.camera_depth, cfg.camera, img);
+                if !self.obstacles.is_empty() {
+                    let r = cfg.obstacle_radius;
+                    sensors::camera_cones(
+                        &self.obstacles,
+                        r,
+                        c.x,
+                        c.y,
+                        c.yaw,
+                        cfg.camera_depth,
+                        cfg.camera,
+                        img,
+                    );
+                }
                 speeds(rest);
             }
             ObsKind::State => {
@@ -563,6 +662,8 @@ impl Env for Racing {
         self.lap_start = 0.0;
         self.last_lap = -1.0;
         self.crashed = false;
+        self.hit_obstacle = false;
+        self.place_obstacles();
         self.started = true;
         self.sync_state();
         self.write_obs(obs);
@@ -582,6 +683,10 @@ impl Env for Racing {
         if next.is_finite() {
             self.car = next;
             self.project();
+            if !self.crashed && self.hits_obstacle(self.car.x, self.car.y) {
+                self.crashed = true;
+                self.hit_obstacle = true;
+            }
         } else {
             self.crashed = true;
         }
@@ -634,6 +739,9 @@ impl Env for Racing {
                 grid[r as usize][c as usize] = ch_;
             }
         };
+        for o in &self.obstacles {
+            put(o.x, o.y, 'o');
+        }
         let car = self.car;
         put(car.x + 0.8 * car.yaw.cos(), car.y + 0.8 * car.yaw.sin(), '>');
         put(car.x, car.y, '@');
@@ -662,7 +770,15 @@ impl Simulator for Racing {
         Snapshot {
             env_id: ID.into(),
             state: self.state.to_vec(),
-            extra: vec![],
+            // The cones (x, y, s, lane each) and whether the crash was one; empty without cones.
+            extra: if self.obstacles.is_empty() && !self.hit_obstacle {
+                vec![]
+            } else {
+                let mut e: Vec<f64> =
+                    self.obstacles.iter().flat_map(|o| [o.x, o.y, o.s, o.lane as f64]).collect();
+                e.push(self.hit_obstacle as u8 as f64);
+                e
+            },
             rng: self.rng.clone(),
             elapsed_steps: 0,
             started: self.started,
@@ -674,8 +790,12 @@ impl Simulator for Racing {
         if snap.env_id != ID {
             return bad(format!("it was made by '{}'", snap.env_id));
         }
-        if snap.state.len() != STATE_LEN || !snap.extra.is_empty() {
+        if snap.state.len() != STATE_LEN {
             return bad(format!("state has length {}, expected {STATE_LEN}", snap.state.len()));
+        }
+        if !snap.extra.is_empty() && (snap.extra.len() % 4 != 1 || snap.extra.iter().any(|v| !v.is_finite()))
+        {
+            return bad(format!("extra has length {}, expected 4 per cone plus 1", snap.extra.len()));
         }
         if snap.state.iter().any(|v| !v.is_finite()) {
             return bad("state is not finite".into());
@@ -699,6 +819,17 @@ impl Simulator for Racing {
         self.offset = p.offset;
         self.heading = p.heading;
         self.crashed = snap.state[13] != 0.0;
+        self.obstacles.clear();
+        self.hit_obstacle = false;
+        if let Some((flag, cones)) = snap.extra.split_last() {
+            self.hit_obstacle = *flag != 0.0;
+            self.obstacles.extend(cones.chunks_exact(4).map(|c| Obstacle {
+                x: c[0],
+                y: c[1],
+                s: c[2],
+                lane: c[3] as i8,
+            }));
+        }
         self.rng = snap.rng.clone();
         self.started = snap.started;
         self.sync_state();
@@ -717,6 +848,69 @@ impl Simulator for Racing {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cones_are_drawn_per_seed_hit_the_car_and_survive_a_snapshot() {
+        let mut env = Racing::new(&"track=oval,obstacles=5".parse().unwrap()).unwrap();
+        let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+        env.reset(Some(3), &mut obs).unwrap();
+        let cones = env.obstacles().to_vec();
+        assert_eq!(cones.len(), 5);
+        let len = env.track().length();
+        for (i, c) in cones.iter().enumerate() {
+            // On the lap, clear of the start, in order, in a lane at 0 or ±0.6 of the half-width.
+            assert!(c.s > 8.0 && c.s < len - 4.0, "cone {i} at s = {}", c.s);
+            let p = env.track().project_global(c.x, c.y);
+            let want = c.lane as f64 * LANE * if c.lane >= 0 { p.w_left } else { p.w_right };
+            assert!((p.offset - want).abs() < 0.02, "cone {i}: offset {} vs lane {}", p.offset, c.lane);
+        }
+        assert!(cones.windows(2).all(|w| w[0].s < w[1].s));
+        // The same seed draws the same cones; another seed others; no cones, no draws: the start
+        // pose is that of the env without cones.
+        env.reset(Some(3), &mut obs).unwrap();
+        assert_eq!(env.obstacles(), &cones[..]);
+        env.reset(Some(4), &mut obs).unwrap();
+        assert_ne!(env.obstacles(), &cones[..]);
+        let mut plain = Racing::new(&"track=oval".parse().unwrap()).unwrap();
+        plain.reset(Some(4), &mut obs).unwrap();
+        assert_eq!(plain.car(), env.car());
+        assert!(plain.obstacles().is_empty());
+        // A snapshot carries the cones; restoring it into a fresh env brings them back.
+        let snap = env.snapshot();
+        let mut other = Racing::new(&"track=oval,obstacles=5".parse().unwrap()).unwrap();
+        other.restore(&snap).unwrap();
+        assert_eq!(other.obstacles(), env.obstacles());
+        assert_eq!(other.state(), env.state());
+        // Driving straight at a middle-lane cone hits it: a terminated crash flagged as a cone.
+        let first_mid = (0..50).find_map(|seed| {
+            env.reset(Some(seed), &mut obs).unwrap();
+            env.obstacles().first().filter(|c| c.lane == 0).map(|_| seed)
+        });
+        let seed = first_mid.expect("a seed whose first cone is in the middle lane");
+        env.reset(Some(seed), &mut obs).unwrap();
+        let c = env.obstacles()[0];
+        // Put the car just before the cone, heading along the track, and roll forward.
+        let (p, h) = env.track().at(c.s - 0.6);
+        let car = VehicleState { x: p[0], y: p[1], yaw: h, v: 2.0, ..VehicleState::default() };
+        let mut s = env.snapshot();
+        s.state[..7].copy_from_slice(&car.to_array());
+        s.state[7] = env.track().project_global(p[0], p[1]).segment as f64;
+        env.restore(&s).unwrap();
+        let mut hit = false;
+        for _ in 0..20 {
+            let st = env.step(&Action::continuous(&[0.0, 0.0]), &mut obs).unwrap();
+            if st.terminated {
+                hit = env.info().hit_obstacle && env.info().crashed;
+                break;
+            }
+        }
+        assert!(hit, "driving into a middle cone ends the episode as a cone crash");
+        // Bad kwargs name themselves.
+        let e = Racing::new(&"obstacles=65".parse().unwrap()).unwrap_err().to_string();
+        assert!(e.contains("obstacles") && e.contains("0 to 64"), "{e}");
+        let e = Racing::new(&"obstacle_radius=-1".parse().unwrap()).unwrap_err().to_string();
+        assert!(e.contains("obstacle_radius"), "{e}");
+    }
 
     #[test]
     fn kwargs_errors_name_the_key_and_the_valid_ones() {
