@@ -158,6 +158,28 @@ fn discrete_actions_get_grid_labels() {
 }
 
 #[test]
+fn discrete_expert_pulls_away_from_rest() {
+    // A learner that has stopped (it coasts at rest, index 7 = steer 0, throttle 0) asks the
+    // discrete expert what to do at each of 10 rest states: full throttle (throttle index 2),
+    // every time. Before the grid rollouts integrated as the env does, a full-throttle start
+    // diverged in the 2-sub-step rollout (slip to 1e80, still finite) and the expert labelled
+    // coasting or reversing at rest (1, 10, 1, 10, 10, 1, 1, 0, 9, 8 on this seed), so DAgger's
+    // stopped learners never restarted (docs/failure-modes.md §4).
+    let mut env = make_with("Racing-v0", &"track=oval,speed=4,actions=discrete".parse().unwrap()).unwrap();
+    let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+    env.reset(Some(5), &mut obs).unwrap();
+    let mut expert = RacingMppiExpert::new(RacingMppiConfig::default(), &*env).unwrap();
+    let mut rng = split(0, "rest");
+    let mut labels = Vec::new();
+    for _ in 0..10 {
+        labels.push(expert.label(&*env, &obs, &mut rng).unwrap().as_discrete().unwrap());
+        env.step(&Action::Discrete(7), &mut obs).unwrap();
+    }
+    assert_eq!(racing_env(&*env).unwrap().info().speed, 0.0, "the learner stayed at rest");
+    assert!(labels.iter().all(|a| a % 3 == 2), "labels at rest: {labels:?}");
+}
+
+#[test]
 fn mppi_weaves_between_cones() {
     // The weaving task (issue 13 §1, `obstacles=6`): over 4 episodes (seeds 1000–1003) the
     // privileged MPPI expert laps the oval at 4 m/s past every cone without touching one. A

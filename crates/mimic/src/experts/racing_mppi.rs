@@ -219,9 +219,17 @@ impl RacingMppiExpert {
     /// For `actions=discrete`: the grid action that, followed by the rest of the plan, has the
     /// lowest cost (one noise-free rollout per grid action). Rounding the plan's first control to
     /// the nearest grid point instead loses the throttle (a planned 0.4 rounds to coasting).
+    ///
+    /// These 15 rollouts integrate as the env does (its sub-steps, not `substeps`): with the
+    /// samples' 2 sub-steps a full-throttle start from rest passes through the speeds (about 0.5
+    /// to 1 m/s) where RK4 at 0.025 s is unstable on the yaw-rate mode, the rollout's slip grows
+    /// to 1e80 while staying finite, and "coast" won: the discrete expert labelled coasting at
+    /// rest and a learner that stopped never started again (found through issue 13's weaving
+    /// runs; test `discrete_expert_pulls_away_from_rest`). The samples keep 2 sub-steps: a
+    /// diverged sample's weight is 0 either way.
     fn best_grid_action(&mut self, env: &Racing) -> usize {
         let cfg = &self.cfg;
-        let sub = cfg.substeps.unwrap_or(env.config().substeps());
+        let sub = env.config().substeps();
         let model = Model {
             params: env.params(),
             track: env.track(),
