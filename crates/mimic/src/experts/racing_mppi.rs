@@ -72,8 +72,11 @@ pub struct RacingMppiConfig {
     pub target_speed: Option<f64>,
     /// Physics (RK4) sub-steps per control step in the rollouts; `None`: the env's. Default 2
     /// (0.025 s at 20 Hz): laps as well as the env's 5 at 40 % of the cost (`benches/racing.rs`);
-    /// RK4 on the yaw-rate mode is then stable above about 1 m/s, and the rare rollout that
-    /// diverges between 0.5 and 1 m/s ends non-finite, counts as a crash and gets no weight.
+    /// RK4 on the yaw-rate mode is then stable above about 1 m/s. A rollout that diverges
+    /// between 0.5 and 1 m/s (a hard start from rest does) either ends non-finite and counts as
+    /// a crash, or grows to an astronomically large but finite slip whose cost alone gives it no
+    /// weight; the discrete expert's grid rollouts therefore use the env's sub-steps
+    /// (`best_grid_action`).
     pub substeps: Option<usize>,
     /// Throttle bounds of the samples (normalised). Default `[-1, 1]`.
     pub throttle_range: [f64; 2],
