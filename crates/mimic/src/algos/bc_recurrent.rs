@@ -210,3 +210,58 @@ pub fn train(
     let policy = GruPolicy::new(net, params, mean, inv_std, act_space).map_err(BcError::Demos)?;
     Ok((policy, RecurrentBcReport { epoch_loss, episodes: order.len(), steps }))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn episodes() -> Vec<Demos> {
+        let space = Space::flat_box(vec![-1.0, -1.0], vec![1.0, 1.0]);
+        let act = Space::flat_box(vec![-1.0], vec![1.0]);
+        (0..6)
+            .map(|e| {
+                let c = if e % 2 == 0 { 1.0 } else { -1.0 };
+                let t = 4 + e;
+                let obs: Vec<f32> =
+                    (0..t).flat_map(|s| [if s == 0 { c } else { 0.0 }, s as f32 / 10.0]).collect();
+                Demos::from_arrays(&space, &act, obs, Labels::Continuous { dim: 1, values: vec![c; t] })
+                    .unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn same_seed_same_policy_other_seed_other_policy() {
+        let cfg = RecurrentBcConfig { hidden: 6, epochs: 20, batch_episodes: 4, ..Default::default() };
+        let eps = episodes();
+        let run = |seed| train(&cfg, &eps, &mut crate::rng::split(seed, "bc-rnn")).unwrap();
+        let (a, ra) = run(1);
+        let (b, rb) = run(1);
+        assert_eq!(a.params(), b.params(), "bit-identical for one seed");
+        assert_eq!(ra, rb);
+        assert_eq!((ra.episodes, ra.steps), (6, (4..10).sum::<usize>()));
+        let (c, _) = run(2);
+        assert_ne!(a.params(), c.params());
+    }
+
+    #[test]
+    fn bad_configs_and_data_are_errors() {
+        let eps = episodes();
+        let rng = &mut crate::rng::split(0, "bc-rnn");
+        let bad = RecurrentBcConfig { hidden: 0, ..Default::default() };
+        assert!(matches!(train(&bad, &eps, rng), Err(BcError::Config(_))));
+        let bad = RecurrentBcConfig { max_grad_norm: Some(-1.0), ..Default::default() };
+        assert!(matches!(train(&bad, &eps, rng), Err(BcError::Config(_))));
+        assert_eq!(train(&RecurrentBcConfig::default(), &[], rng).unwrap_err(), BcError::Empty);
+        // Episodes with other spaces are refused, naming the episode.
+        let mut mixed = eps.clone();
+        let s3 = Space::flat_box(vec![-1.0; 3], vec![1.0; 3]);
+        let act = Space::flat_box(vec![-1.0], vec![1.0]);
+        mixed.push(
+            Demos::from_arrays(&s3, &act, vec![0.0; 3], Labels::Continuous { dim: 1, values: vec![0.0] })
+                .unwrap(),
+        );
+        let e = train(&RecurrentBcConfig::default(), &mixed, rng).unwrap_err().to_string();
+        assert!(e.contains("episode 6"), "{e}");
+    }
+}
