@@ -553,13 +553,19 @@ fn dagger_regret_runs_through_the_main_trainer_on_cartpole() {
     assert!(e.contains("only for dagger-regret"), "{e}");
 }
 
-/// `--weaving` (part 4 of failure-modes, the heads on the race track with cones) is refused for
-/// the other experiments, before any folder is made.
+/// `--weaving` (part 4 of failure-modes, the heads on the race track with cones) and `--hidden`
+/// (racing) are refused for the other experiments, before any folder is made.
 #[test]
-fn weaving_is_only_for_failure_modes() {
+fn weaving_and_hidden_belong_to_their_experiments() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("w");
     let e = err_text(&["experiment", "ftrl-regret", "--weaving", "--out", out.to_str().unwrap()]);
     assert!(e.contains("--weaving is only for failure-modes"), "{e}");
+    assert!(!out.exists());
+    // --hidden (the racing learner's layers) likewise, and widths of 0 are refused.
+    let e = err_text(&["experiment", "ftrl-regret", "--hidden", "64,64", "--out", out.to_str().unwrap()]);
+    assert!(e.contains("--hidden is only for racing"), "{e}");
+    let e = err_text(&["experiment", "racing", "--hidden", "64,0", "--out", out.to_str().unwrap()]);
+    assert!(e.contains("at least 1"), "{e}");
     assert!(!out.exists());
 }

@@ -83,6 +83,10 @@ pub struct Args {
     /// Racing-v0 kwargs for `racing` (default: the experiment's, `track=circuit,obs=lidar,speed=6`).
     #[arg(long = "env-kwargs")]
     env_kwargs: Option<String>,
+    /// racing: the learner's hidden layers for a lidar or state observation, e.g. `64,64`
+    /// (default the experiment's 32,32).
+    #[arg(long, value_delimiter = ',')]
+    hidden: Option<Vec<usize>>,
     /// failure-modes: add part 4, the three heads on Racing-v0 with cones (BC and DAgger with the
     /// MPPI expert; about two minutes a seed).
     #[arg(long)]
@@ -125,6 +129,12 @@ pub fn run(args: Args) -> Result<()> {
     if args.weaving && args.name != Name::FailureModes {
         bail!("--weaving is only for failure-modes");
     }
+    if args.hidden.is_some() && args.name != Name::Racing {
+        bail!("--hidden is only for racing");
+    }
+    if args.hidden.as_ref().is_some_and(|h| h.is_empty() || h.contains(&0)) {
+        bail!("--hidden takes layer widths of at least 1, e.g. 64,64");
+    }
     if args.seeds == Some(0) {
         bail!("--seeds must be at least 1");
     }
@@ -150,6 +160,12 @@ fn racing_cmd(args: &Args, dir: &RunDir) -> Result<()> {
     if let Some(k) = &args.env_kwargs {
         // obs=camera brings the camera CNN (RacingConfig::with_env_kwargs).
         cfg = cfg.with_env_kwargs(k)?;
+    }
+    if let Some(h) = &args.hidden {
+        if matches!(cfg.bc.policy, mimic::approx::policy::PolicyClass::Cnn { .. }) {
+            bail!("--hidden sets an MLP learner; obs=camera uses the camera CNN");
+        }
+        cfg.bc.policy = mimic::approx::policy::PolicyClass::Mlp { hidden: h.clone() };
     }
     let pb = progress_bar(cfg.seeds * cfg.rounds, "racing");
     let res = racing::run(&cfg, |seed, b, d| {
