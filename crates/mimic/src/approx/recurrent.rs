@@ -9,7 +9,8 @@
 //! and the buffers live in the policy.
 
 use crate::approx::nn::Gru;
-use crate::env::{Action, ActionVec, Space};
+use crate::approx::policy::PolicyHead;
+use crate::env::{Action, Space};
 use crate::policy::Policy;
 use crate::rng::Rng;
 
@@ -91,24 +92,9 @@ impl Policy for GruPolicy {
             *x = (o - m) * s;
         }
         self.net.step(&self.params, &self.x, &mut self.h, &mut self.scratch, &mut self.out);
-        match &self.action_space {
-            Space::Discrete(_) => {
-                let mut best = 0;
-                for (i, &v) in self.out.iter().enumerate() {
-                    if v > self.out[best] {
-                        best = i;
-                    }
-                }
-                Action::Discrete(best)
-            }
-            Space::Box(b) => Action::Continuous(
-                self.out
-                    .iter()
-                    .zip(b.low().iter().zip(b.high()))
-                    .map(|(x, (lo, hi))| x.clamp(*lo, *hi))
-                    .collect::<ActionVec>(),
-            ),
-        }
+        // The read-out as the action: the argmax of the logits, or the mean clipped to the bounds
+        // (the MLP policies' mode, `PolicyHead::mode`).
+        PolicyHead::UnitGaussian.mode(&self.out, &self.action_space)
     }
     fn reset(&mut self) {
         self.h.fill(0.0);
