@@ -38,10 +38,10 @@ pub const LOCK_FILE: &str = ".mimic.lock";
 
 /// Names a run folder of mimic may hold, which `--force` deletes: the files every run writes
 /// (`run.toml`, `config.toml`, metrics, curves, weights, checkpoints, policies, DAgger's round
-/// files, an experiment's `results.md`), the lock file and the temporary files of interrupted atomic writes. Anything else in
+/// files, an experiment's `results.md`, the racing camera run's `lap.gif`), the lock file and the temporary files of interrupted atomic writes. Anything else in
 /// the folder (a subfolder, a user's notes) makes `--force` refuse rather than delete it.
 fn is_run_file(name: &str) -> bool {
-    const EXTS: [&str; 7] = [".toml", ".csv", ".png", ".svg", ".safetensors", ".json", ".md"];
+    const EXTS: [&str; 8] = [".toml", ".csv", ".png", ".svg", ".gif", ".safetensors", ".json", ".md"];
     name == LOCK_FILE
         || (name.starts_with('.') && (name.contains(".tmp-") || name.ends_with(".tmp")))
         || (!name.starts_with('.') && EXTS.iter().any(|e| name.ends_with(e)))
@@ -352,8 +352,17 @@ mod tests {
         let r = dir.path().join("r");
         let run = RunDir::create(&r, false).unwrap();
         run.write_info(&RunInfo::new("dqn", "CartPole-v1", 0)).unwrap();
-        for f in ["best.safetensors", "eval.csv", "round-001.json", "curve.png", ".x.tmp-9", "state.json.tmp"]
-        {
+        // lap.gif: the racing camera run's animation (`--force` on that run's own folder once
+        // refused it as a file runs do not write).
+        for f in [
+            "best.safetensors",
+            "eval.csv",
+            "round-001.json",
+            "curve.png",
+            "lap.gif",
+            ".x.tmp-9",
+            "state.json.tmp",
+        ] {
             run.write(f, b"old").unwrap();
         }
         drop(run);

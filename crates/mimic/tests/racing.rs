@@ -229,3 +229,36 @@ fn mppi_weaves_between_cones() {
     assert!(left + right >= 3, "middle cones passed left {left}, right {right}");
     eprintln!("middle cones passed left {left}, right {right}");
 }
+
+/// Two experts labelling the same states with independent samples: without AutoRally's
+/// Savitzky–Golay smoothing of the plan they disagree by more than the labels' own size (the
+/// warm-started plan random-walks); with it (the default) by well under half as much. Measured
+/// (seed 7 start, 800 states, `examples/label_noise.rs` in the commit that added this): steer rms
+/// difference 0.437 unsmoothed, 0.150 smoothed, the labels' rms 0.34 / 0.21.
+#[test]
+fn smoothing_makes_two_independent_experts_agree() {
+    let rms_diff = |smooth: bool| -> (f64, f64) {
+        let mut env = make_with("Racing-v0", &"track=circuit,speed=6".parse().unwrap()).unwrap();
+        let mut obs = vec![0.0f32; env.spec().observation_space.flat_dim()];
+        env.reset(Some(7), &mut obs).unwrap();
+        let cfg = RacingMppiConfig { smooth, ..RacingMppiConfig::default() };
+        let mut a = RacingMppiExpert::new(cfg.clone(), &*env).unwrap();
+        let mut b = RacingMppiExpert::new(cfg, &*env).unwrap();
+        let (mut ra, mut rb) = (split(1, "a"), split(2, "b"));
+        let (mut d, mut s, mut n) = (0.0, 0.0, 0.0);
+        for _ in 0..200 {
+            let x = a.label(&*env, &obs, &mut ra).unwrap();
+            let y = b.label(&*env, &obs, &mut rb).unwrap();
+            let (Action::Continuous(p), Action::Continuous(q)) = (&x, &y) else { panic!("continuous") };
+            d += ((p[0] - q[0]) as f64).powi(2);
+            s += (p[0] as f64).powi(2);
+            n += 1.0;
+            assert!(!env.step(&x, &mut obs).unwrap().done(), "the expert drives on");
+        }
+        ((d / n).sqrt(), (s / n).sqrt())
+    };
+    let (raw, raw_size) = rms_diff(false);
+    let (smooth, _) = rms_diff(true);
+    assert!(raw > raw_size, "unsmoothed: difference {raw:.3} vs labels {raw_size:.3}");
+    assert!(smooth < 0.5 * raw, "smoothed {smooth:.3} vs unsmoothed {raw:.3}");
+}

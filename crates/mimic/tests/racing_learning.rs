@@ -1,7 +1,7 @@
-//! Issue 12's learning claim on Racing-v0, on the demo's setting (`RacingConfig::demo()`, seed 0):
-//! BC trained on the expert's own laps drifts and crashes; DAgger, at the same number of expert
-//! labels, crashes less and drives further (it does not yet lap reliably: docs/racing.md); the
-//! same for the camera CNN (`RacingConfig::camera()`). Known answers for the environment and the
+//! Issue 12's learning claim on Racing-v0, on the demo's setting (`RacingConfig::demo()`, run
+//! seeds 0–2): BC trained on the expert's own laps drifts and crashes; DAgger, at the same number
+//! of expert labels, crashes less and drives further (it laps on some seeds, not on all:
+//! docs/racing.md); the same for the camera CNN (`RacingConfig::camera()`, seed 0). Known answers for the environment and the
 //! expert are in `tests/racing.rs`.
 
 mod support;
@@ -10,9 +10,10 @@ use mimic::experiments::racing::{self, RacingConfig};
 
 #[test]
 fn dagger_crashes_less_than_bc_at_equal_labels() {
-    // Seed 0 of the demo's setting; no expert row (it is not what is asserted, and it costs
-    // ~30 ms a label).
-    let cfg = RacingConfig { expert_row: false, ..RacingConfig::demo() };
+    // Seeds 0–2 of the demo's setting (one seed's rounds are a lottery: seed 0's DAgger crashes
+    // 1.88 times a lap in round 3 where seeds 1 and 2 lap); no expert row (it is not what is
+    // asserted, and it costs a label a step).
+    let cfg = RacingConfig { seeds: 3, expert_row: false, ..RacingConfig::demo() };
     let res = racing::run(&cfg, |seed, b, d| {
         eprintln!(
             "seed {seed} round {} labels {}: BC crashes/lap {:.2} completion {:.2} | DAgger {:.2} {:.2}",
@@ -33,20 +34,21 @@ fn dagger_crashes_less_than_bc_at_equal_labels() {
     );
     // Rounds 1..=3, where DAgger's data differ from BC's (round 0 is the same fit), each an
     // independent fit at equal labels with 50 report episodes per learner (`Purpose::Report`
-    // seeds, disjoint from the training rollouts): 150 episodes a learner.
+    // seeds, disjoint from the training rollouts): 450 episodes a learner over the 3 seeds.
     let mean = |who: &str, f: &dyn Fn(&racing::Summary) -> f64| {
         (1..cfg.rounds).map(|r| f(res.row(who, r).unwrap())).sum::<f64>() / last as f64
     };
     let (bc_cpl, dg_cpl) = (mean("bc", &|s| s.crashes_per_lap.0), mean("dagger", &|s| s.crashes_per_lap.0));
     let (bc_c, dg_c) = (mean("bc", &|s| s.completion.0), mean("dagger", &|s| s.completion.0));
     eprintln!("rounds 1-3: BC {bc_cpl:.2} crashes/lap, completion {bc_c:.2}; DAgger {dg_cpl:.2}, {dg_c:.2}");
-    // Seed 0 measured (docs/racing.md): over rounds 1–3 BC 4.86 crashes per lap, completion 0.21;
-    // DAgger 2.90 and 0.36 (round 3 alone: BC 5.01 / 0.20, DAgger 3.94 / 0.25, a narrower gap
-    // than this test's margins). Over seeds 0–4 DAgger's mean is below BC's in every round 1–3.
-    // With PyTorch's init (and 2 report episodes) the two tied; see `BcConfig::init`.
-    // The thresholds: DAgger at most 0.8 of BC's crashes per lap and 0.1 more of the first lap
-    // driven before its first crash. A 150-episode completion mean has a standard error of about
-    // 0.025, so a learner that does not gain from DAgger's own-state labels fails the 0.1 margin.
+    // Seeds 0–2 measured (docs/racing.md, `mimic experiment racing --seeds 5`): over rounds 1–3
+    // BC 2.05 crashes per lap, completion 0.53; DAgger 1.16 and 0.80. Over seeds 0–4 DAgger's
+    // mean is below BC's in rounds 1–3 (1.43 against 2.53), and on the held-out run seeds
+    // 10–19 too (docs/racing.md). With PyTorch's init (and 2 report episodes) the two tied; see
+    // `BcConfig::init`. The thresholds: DAgger at most 0.8 of BC's crashes per lap and 0.1 more
+    // of the first lap driven before its first crash. A 450-episode completion mean has a
+    // standard error under 0.02, so a learner that does not gain from DAgger's own-state labels
+    // fails the 0.1 margin.
     // A random or constant policy crashes within a metre or two (completion ≈ 0, crashes per lap
     // near 100), so it cannot pass either.
     assert!(dg_cpl <= 0.8 * bc_cpl, "DAgger {dg_cpl:.2} crashes/lap vs BC {bc_cpl:.2}");

@@ -55,9 +55,13 @@ pub struct Args {
     /// Evaluation episodes per learner and round (default 10; Racing-v0: 50, the expert row 2).
     #[arg(long)]
     episodes: Option<usize>,
-    /// Seed.
+    /// Seed (Racing-v0: the first run seed).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Racing-v0: run seeds `seed, seed + 1, ...` (default 5: one seed's last round is a
+    /// lottery, docs/racing.md). The CartPole demo runs one.
+    #[arg(long)]
+    seeds: Option<usize>,
     /// Output folder (default: runs/demo, or runs/demo-2, ... if that exists).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -124,6 +128,9 @@ pub fn run(args: Args) -> Result<()> {
     }
     let started = std::time::Instant::now();
     let out = default_out(&args);
+    if args.seeds.is_some_and(|n| n != 1) {
+        bail!("--seeds: the {} demo runs one seed (Racing-v0's runs several)", args.env);
+    }
     let rounds = args.rounds.unwrap_or(5);
     let labels_per_round = args.labels_per_round.unwrap_or(500);
     let episodes = args.episodes.unwrap_or(10);
@@ -286,8 +293,9 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// The racing demo: [`mimic::experiments::racing`] on its demo preset (one seed), per round
-/// crashes per lap and completion printed, results and pictures in the run folder.
+/// The racing demo: [`mimic::experiments::racing`] on its demo preset (5 seeds), per seed and
+/// round crashes per lap and completion printed, then their means over the seeds; results and
+/// pictures in the run folder.
 fn racing_demo(args: Args) -> Result<()> {
     use mimic::experiments::racing::{self, RacingConfig};
     let started = std::time::Instant::now();
@@ -299,6 +307,7 @@ fn racing_demo(args: Args) -> Result<()> {
         bail!("--policy {}: the racing demo's learner is the lidar MLP (mlp)", args.policy);
     }
     let mut cfg = RacingConfig { seed: args.seed, ..RacingConfig::demo() };
+    cfg.seeds = args.seeds.unwrap_or(cfg.seeds);
     if !args.env_kwargs.is_empty() {
         cfg.env_kwargs = args.env_kwargs.clone();
     }
@@ -315,19 +324,20 @@ fn racing_demo(args: Args) -> Result<()> {
     run.write_toml("config.toml", &cfg)?;
     if !args.json {
         println!(
-            "BC vs DAgger on Racing-v0 ({}), expert mppi-race, learner: lidar MLP; {} rounds of {} labels, β_i = {}^i",
-            cfg.env_kwargs, cfg.rounds, cfg.labels_per_round, cfg.beta0
+            "BC vs DAgger on Racing-v0 ({}), expert mppi-race, learner: lidar MLP; {} rounds of {} labels, β_i = {}^i; {} seed(s) from {}",
+            cfg.env_kwargs, cfg.rounds, cfg.labels_per_round, cfg.beta0, cfg.seeds, cfg.seed
         );
         println!(
-            "{:>5} {:>7} | {:>14} {:>13} | {:>14} {:>13}",
-            "round", "labels", "BC crashes/lap", "BC completion", "DAgger crash/l", "DAgger compl."
+            "{:>4} {:>5} {:>7} | {:>14} {:>13} | {:>14} {:>13}",
+            "seed", "round", "labels", "BC crashes/lap", "BC completion", "DAgger crash/l", "DAgger compl."
         );
     }
     let json = args.json;
-    let res = racing::run(&cfg, |_, b, d| {
+    let res = racing::run(&cfg, |seed, b, d| {
         if !json {
             println!(
-                "{:>5} {:>7} | {:>14.2} {:>13.2} | {:>14.2} {:>13.2}",
+                "{:>4} {:>5} {:>7} | {:>14.2} {:>13.2} | {:>14.2} {:>13.2}",
+                seed,
                 b.round,
                 b.labels,
                 b.drive.crashes_per_lap,
@@ -341,6 +351,25 @@ fn racing_demo(args: Args) -> Result<()> {
     let (_, summary) = super::racing::write_results(&run, &res, &command)?;
     if json {
         return super::print_json(&summary);
+    }
+    println!("mean ± std over the {} seed(s):", cfg.seeds);
+    println!(
+        "{:>5} {:>7} | {:>14} {:>13} | {:>14} {:>13}",
+        "round", "labels", "BC crashes/lap", "BC completion", "DAgger crash/l", "DAgger compl."
+    );
+    for round in 0..cfg.rounds {
+        if let (Some(b), Some(d)) = (res.row("bc", round), res.row("dagger", round)) {
+            let pm = |(m, s): (f64, f64)| format!("{m:.2} ± {s:.2}");
+            println!(
+                "{:>5} {:>7} | {:>14} {:>13} | {:>14} {:>13}",
+                round,
+                b.labels,
+                pm(b.crashes_per_lap),
+                pm(b.completion),
+                pm(d.crashes_per_lap),
+                pm(d.completion)
+            );
+        }
     }
     if let Some(e) = res.row("expert", cfg.rounds - 1) {
         println!("expert: crashes/lap {:.2}, completion {:.2}", e.crashes_per_lap.0, e.completion.0);

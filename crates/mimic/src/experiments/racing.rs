@@ -67,15 +67,29 @@ pub struct RacingConfig {
     pub disagreement_every: usize,
     /// Sampled control sequences of the MPPI expert. Default 1,000 (AutoRally's scale).
     pub expert_samples: usize,
+    /// Smooth the expert's plan (AutoRally's Savitzky–Golay filter, [`RacingMppiConfig::smooth`]).
+    /// Default true; false gives the raw MPPI plan, whose labels are mostly sampling noise
+    /// (docs/racing.md, "The expert's labels").
+    pub expert_smooth: bool,
     /// Evaluate the expert itself (the expert row) in the last round. Default true.
     pub expert_row: bool,
     /// Report episodes of the expert row. Default 2: the expert costs a label every step (up to
     /// 800 a 2-lap episode) and never crashed in them, so it needs fewer than the learners.
     pub expert_episodes: usize,
-    /// The learner and its training (MSE on continuous controls). Default: MLP 32×32,
-    /// 100 epochs, lr 3e-3, batch 64, no early stopping, [`BcConfig`]'s default init (SB3's
+    /// The learner and its training (MSE on continuous controls). Default: MLP 32×32, at most
+    /// 100 epochs, lr 3e-3, batch 64, early stopping on a random 20% of the pairs held out
+    /// (patience 10 epochs, the best epoch's weights kept), [`BcConfig`]'s default init (SB3's
     /// orthogonal actor init: with PyTorch's `nn.Linear` init BC and DAgger tied, docs/racing.md).
+    /// Without the held-out stop the learner overfits the few hundred labels: 400 epochs gave
+    /// 15.6 (BC) and 7.1 (DAgger) crashes per lap where 100 gave 3.3 and 2.4 (docs/racing.md,
+    /// "Ablation").
     pub bc: BcConfig,
+    /// Start each round's training from the learner's policy of the previous round (DAgger's from
+    /// DAgger's, BC's from BC's), as `imitation`'s DAgger trainer keeps training one policy on
+    /// the growing aggregate; `false` trains a fresh policy each round. Default true: over run
+    /// seeds 0–9 it took DAgger's last round from 1.26 to 0.69 crashes per lap and BC's from 3.70
+    /// to 2.35 (docs/racing.md).
+    pub warm_start: bool,
 }
 
 impl Default for RacingConfig {
@@ -92,24 +106,27 @@ impl Default for RacingConfig {
             eval_laps: 2,
             disagreement_every: 4,
             expert_samples: 1000,
+            expert_smooth: true,
             expert_row: true,
             expert_episodes: 2,
             bc: BcConfig {
                 epochs: 100,
                 lr: 3e-3,
                 batch_size: 64,
-                patience: None,
-                validation_fraction: 0.0,
+                patience: Some(10),
+                validation_fraction: 0.2,
                 ..BcConfig::default()
             },
+            warm_start: true,
         }
     }
 }
 
 impl RacingConfig {
-    /// The demo's setting: one seed, the defaults otherwise.
+    /// The demo's setting: the defaults, 5 seeds (one seed's last round is a lottery: over run
+    /// seeds 0–9 DAgger's last-round crashes per lap ranged from 0.00 to 2.19, docs/racing.md).
     pub fn demo() -> Self {
-        Self { seeds: 1, ..Self::default() }
+        Self { seeds: 5, ..Self::default() }
     }
 
     /// The camera learner (Pan et al.'s cheap sensor): `track=circuit,obs=camera,speed=6` (a
@@ -459,9 +476,11 @@ fn fit(
     seed: u64,
     round: usize,
     who: &str,
+    previous: &LearnedPolicy,
 ) -> Result<LearnedPolicy, ExperimentError> {
     let mut rng = split(seed, &format!("racing/{who}/fit/{round}"));
-    let (p, _) = bc::train(&cfg.bc, demos, None, &mut rng, |_| {})
+    let init = cfg.warm_start.then(|| previous.clone());
+    let (p, _) = bc::train(&cfg.bc, demos, init, &mut rng, |_| {})
         .map_err(|e| ExperimentError::Dagger(format!("{who} round {round}: {e}")))?;
     Ok(p)
 }
@@ -488,9 +507,13 @@ pub fn run_seed(
     cfg.validate()?;
     let kw: EnvKwargs = cfg.env_kwargs.parse()?;
     let mut env = env_for(&kw)?;
-    let expert_cfg = RacingMppiConfig { samples: cfg.expert_samples, ..RacingMppiConfig::default() };
-    let mut expert =
-        RacingMppiExpert::new(expert_cfg, &*env).map_err(|e| ExperimentError::Dagger(e.to_string()))?;
+    let expert_cfg = RacingMppiConfig {
+        samples: cfg.expert_samples,
+        smooth: cfg.expert_smooth,
+        ..RacingMppiConfig::default()
+    };
+    let mut expert = RacingMppiExpert::new(expert_cfg.clone(), &*env)
+        .map_err(|e| ExperimentError::Dagger(e.to_string()))?;
     let seeds = EpisodeSeeds::new(seed).map_err(|e| ExperimentError::Config(e.to_string()))?;
     let budget = cfg.rounds * cfg.labels_per_round;
     let mut secs = (0.0f64, 0usize);
@@ -526,44 +549,61 @@ pub fn run_seed(
     let mut mix_rng = split(seed, "racing/dagger/mixture");
     let mut eval_rng = split(seed, "racing/report");
     let mut paths = [Path::default(), Path::default(), Path::default()];
-    let mut dagger_pi = fit(cfg, &data, seed, 0, "dagger")?;
+    let mut dagger_pi = {
+        let mut rng = split(seed, "racing/dagger/fit/0");
+        bc::train(&cfg.bc, &data, None, &mut rng, |_| {})
+            .map_err(|e| ExperimentError::Dagger(format!("round 0: {e}")))?
+            .0
+    };
+    let mut bc_prev = dagger_pi.clone();
     let mut expert_stats = None;
+    // DAgger's training rollouts are one driving session that carries on across rounds, with its
+    // own env and expert (the report episodes reset `env`): round i's labels continue from where
+    // round i − 1 stopped, as the car in Pan et al. keeps lapping while the policy is updated.
+    // Restarting at the line each round labelled only the first half-lap (200 labels are 10 s,
+    // a circuit lap about 19 s), while BC's expert laps cover the whole track.
+    let mut roll_env = env_for(&kw)?;
+    let mut roll_expert =
+        RacingMppiExpert::new(expert_cfg, &*roll_env).map_err(|e| ExperimentError::Dagger(e.to_string()))?;
+    let mut roll_obs = vec![0.0f32; obs.len()];
+    let mut started = false;
     for round in 0..cfg.rounds {
         let beta = cfg.beta0.powi(round as i32);
         let mut training_crashes = 0;
         if round > 0 {
             // One rollout of the mixture, every state labelled; the safety check stops it.
             let target = data.len() + cfg.labels_per_round;
-            let mut started = false;
             while data.len() < target {
                 if !started {
-                    env.reset(Some(next_train_seed(&mut train_k)?), &mut obs)?;
-                    expert.reset();
+                    roll_env.reset(Some(next_train_seed(&mut train_k)?), &mut roll_obs)?;
+                    roll_expert.reset();
                     started = true;
                 }
                 let t0 = std::time::Instant::now();
-                let star = label(&mut expert, &*env, &obs, &mut label_rng)?;
+                let star = label(&mut roll_expert, &*roll_env, &roll_obs, &mut label_rng)?;
                 secs.0 += t0.elapsed().as_secs_f64();
                 secs.1 += 1;
-                data.push(&obs, &star).map_err(|e| ExperimentError::Dagger(e.to_string()))?;
-                let a = if mix_rng.random::<f64>() < beta { star } else { dagger_pi.act_mode(&obs) };
-                let step = env.step(&a, &mut obs)?;
-                let unsafe_now = norm_offset(&*env) >= cfg.safety_offset;
-                if unsafe_now || info(&*env).crashed {
+                // Ross 2011 Alg. 3.1: D_i = {(s, π*(s))} on the states π_i = β_i π* + (1 − β_i) π̂_i visits.
+                data.push(&roll_obs, &star).map_err(|e| ExperimentError::Dagger(e.to_string()))?;
+                let a = if mix_rng.random::<f64>() < beta { star } else { dagger_pi.act_mode(&roll_obs) };
+                let step = roll_env.step(&a, &mut roll_obs)?;
+                let unsafe_now = norm_offset(&*roll_env) >= cfg.safety_offset;
+                if unsafe_now || info(&*roll_env).crashed {
                     training_crashes += 1;
                     started = false;
                 } else if step.done() {
                     started = false;
                 }
             }
-            dagger_pi = fit(cfg, &data, seed, round, "dagger")?;
+            dagger_pi = fit(cfg, &data, seed, round, "dagger", &dagger_pi)?;
         }
         let labels = data.len();
         let mut bc_pi = if round == 0 {
             dagger_pi.clone()
         } else {
-            fit(cfg, &prefix(&expert_demos, labels)?, seed, round, "bc")?
+            fit(cfg, &prefix(&expert_demos, labels)?, seed, round, "bc", &bc_prev)?
         };
+        bc_prev = bc_pi.clone();
         let (bc_drive, bc_path) = drive(
             cfg,
             &mut *env,

@@ -86,10 +86,46 @@ pub struct RacingMppiConfig {
     /// between the rollouts' 2 sub-steps and the env's 5. Default 0.05.
     #[serde(default = "default_obstacle_margin")]
     pub obstacle_margin: f64,
+    /// Smooth the plan after each update with the 5-point quadratic Savitzky–Golay filter
+    /// `(−3, 12, 17, 12, −3) / 35` over time, the last two applied controls padding its start
+    /// and the last planned control its end, as AutoRally's `savitskyGolay()` does after every
+    /// iteration. Default true. Without it the warm-started plan is a random walk of the weighted
+    /// noise (each control is updated about H times before it is applied): two independent
+    /// experts on the same states differed by 0.40 rms in normalised steering, more than the
+    /// labels' own 0.34 rms (`docs/racing.md`, "The expert's labels").
+    #[serde(default = "default_smooth")]
+    pub smooth: bool,
 }
 
 fn default_obstacle_margin() -> f64 {
     0.05
+}
+
+fn default_smooth() -> bool {
+    true
+}
+
+/// The 5-point quadratic Savitzky–Golay smoothing coefficients (AutoRally's).
+const SAVITZKY_GOLAY: [f64; 5] = [-3.0 / 35.0, 12.0 / 35.0, 17.0 / 35.0, 12.0 / 35.0, -3.0 / 35.0];
+
+/// Smooth `plan` in place with [`SAVITZKY_GOLAY`]: the sequence filtered is
+/// `[history[0], history[1], plan…, last, last]`; `work` holds it (length `plan.len() + 4`).
+fn savitzky_golay(plan: &mut [[f64; 2]], history: [[f64; 2]; 2], work: &mut [[f64; 2]]) {
+    let h = plan.len();
+    let Some(&last) = plan.last() else { return };
+    work[0] = history[0];
+    work[1] = history[1];
+    work[2..2 + h].copy_from_slice(plan);
+    work[2 + h] = last;
+    work[3 + h] = last;
+    for (t, u) in plan.iter_mut().enumerate() {
+        let mut acc = [0.0; 2];
+        for (j, c) in SAVITZKY_GOLAY.iter().enumerate() {
+            acc[0] += c * work[t + j][0];
+            acc[1] += c * work[t + j][1];
+        }
+        *u = acc;
+    }
 }
 
 impl Default for RacingMppiConfig {
@@ -110,6 +146,7 @@ impl Default for RacingMppiConfig {
             throttle_range: [-1.0, 1.0],
             warm_start: true,
             obstacle_margin: default_obstacle_margin(),
+            smooth: default_smooth(),
         }
     }
 }
@@ -121,6 +158,10 @@ pub struct RacingMppiExpert {
     noise: Vec<[f64; 2]>,
     costs: Vec<f64>,
     has_plan: bool,
+    /// The last two controls returned (oldest first): the smoothing's left padding.
+    history: [[f64; 2]; 2],
+    /// The smoothing's padded sequence (`horizon + 4`).
+    smooth_work: Vec<[f64; 2]>,
 }
 
 /// What one rollout needs, shared by the samples.
@@ -150,6 +191,8 @@ impl RacingMppiExpert {
             noise: vec![[0.0; 2]; k.max(2) * h],
             costs: vec![0.0; k],
             has_plan: false,
+            history: [[0.0; 2]; 2],
+            smooth_work: vec![[0.0; 2]; h + 4],
             cfg,
         })
     }
@@ -209,7 +252,18 @@ impl RacingMppiExpert {
             u[0] = (u[0] + d0 / total).clamp(-1.0, 1.0);
             u[1] = (u[1] + d1 / total).clamp(cfg.throttle_range[0], cfg.throttle_range[1]);
         }
+        if cfg.smooth {
+            // AutoRally: the updated control sequence is smoothed before it is applied.
+            savitzky_golay(&mut self.plan, self.history, &mut self.smooth_work);
+            let lo = [-1.0, cfg.throttle_range[0]];
+            let hi = [1.0, cfg.throttle_range[1]];
+            for u in self.plan.iter_mut() {
+                u[0] = u[0].clamp(lo[0], hi[0]);
+                u[1] = u[1].clamp(lo[1], hi[1]);
+            }
+        }
         let now = self.plan[0];
+        self.history = [self.history[1], now];
         self.plan.rotate_left(1);
         let last = self.plan[h_len.saturating_sub(2).min(h_len - 1)];
         self.plan[h_len - 1] = last;
@@ -323,9 +377,33 @@ impl Expert for RacingMppiExpert {
 
     fn reset(&mut self) {
         self.has_plan = false;
+        self.history = [[0.0; 2]; 2];
     }
 
     fn name(&self) -> String {
         "mppi-race".into()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn savitzky_golay_keeps_cubics_inside_and_shrinks_white_noise_by_17_over_35() {
+        // Away from the padded ends the 5-point quadratic filter reproduces any cubic exactly.
+        let f = |t: f64| 0.3 - 0.2 * t + 0.05 * t * t - 0.004 * t * t * t;
+        let h = 12;
+        let mut plan: Vec<[f64; 2]> = (0..h).map(|t| [f(t as f64), -f(t as f64)]).collect();
+        let history = [[f(-2.0), -f(-2.0)], [f(-1.0), -f(-1.0)]];
+        let mut work = vec![[0.0; 2]; h + 4];
+        savitzky_golay(&mut plan, history, &mut work);
+        for (t, u) in plan.iter().enumerate().take(h - 2) {
+            assert!((u[0] - f(t as f64)).abs() < 1e-12 && (u[1] + f(t as f64)).abs() < 1e-12, "t {t}: {u:?}");
+        }
+        // Independent unit-variance noise leaves with variance Σ c² = 595 / 1225 = 17 / 35.
+        let sum_sq: f64 = SAVITZKY_GOLAY.iter().map(|c| c * c).sum();
+        assert!((sum_sq - 17.0 / 35.0).abs() < 1e-15);
+        assert!((SAVITZKY_GOLAY.iter().sum::<f64>() - 1.0).abs() < 1e-15, "a constant passes");
     }
 }
