@@ -328,12 +328,15 @@ fn a_rejected_config_creates_nothing() {
     ok(&["collect", "--env", "CartPole-v1", "--expert", "heuristic", "--episodes", "1", "--out", d]);
     let out = dir.path().join("x");
     let o = out.to_str().unwrap();
-    let rejected: [&[&str]; 5] = [
+    let rejected: [&[&str]; 7] = [
         &["bc", "--env", "CartPole-v1", "--demos", d, "--set", "batch_size=0", "--out", o],
         &["dagger", "--env", "CartPole-v1", "--rounds", "0", "--out", o],
         &["train", "fqi", "--env", "CartPole-v1", "--set", "net_arch=[0]", "--out", o],
         &["train", "online-q", "--env", "CartPole-v1", "--set", "net_arch=[0]", "--out", o],
         &["demo", "--env", "CartPole-v1", "--rounds", "0", "--out", o],
+        // The CartPole demo runs one seed; Racing-v0's needs at least one.
+        &["demo", "--env", "CartPole-v1", "--seeds", "2", "--out", o],
+        &["demo", "--seeds", "0", "--out", o],
     ];
     for args in rejected {
         err_text(args);

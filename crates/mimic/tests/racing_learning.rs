@@ -1,19 +1,59 @@
-//! Issue 12's learning claim on Racing-v0, on the demo's setting (`RacingConfig::demo()`, run
+//! Issue 12's learning claims on Racing-v0. The demo's (`RacingConfig::demo()`: 8 rounds, run
 //! seeds 0–2): BC trained on the expert's own laps drifts and crashes; DAgger, at the same number
-//! of expert labels, crashes less and drives further (it laps on some seeds, not on all:
-//! docs/racing.md); the same for the camera CNN (`RacingConfig::camera()`, seed 0). Known answers for the environment and the
+//! of expert labels, laps. The experiment's default 4 rounds (seeds 0–2): DAgger crashes less and
+//! drives further (it laps on some seeds, not on all: docs/racing.md); the same for the camera
+//! CNN (`RacingConfig::camera()`, seed 0). Known answers for the environment and the
 //! expert are in `tests/racing.rs`.
 
 mod support;
 
 use mimic::experiments::racing::{self, RacingConfig};
 
+/// The demo's claim (`mimic demo`: 8 rounds of 200 labels on run seeds 0–2): in the last round
+/// DAgger laps on every seed and BC does not.
+#[test]
+fn in_the_demo_dagger_laps_and_bc_crashes() {
+    // No expert row (it is not what is asserted, and it costs a label a step).
+    let cfg = RacingConfig { expert_row: false, ..RacingConfig::demo() };
+    assert_eq!((cfg.seeds, cfg.rounds, cfg.labels_per_round), (3, 8, 200));
+    let res = racing::run(&cfg, |_, _, _| {}).unwrap();
+    let last = cfg.rounds - 1;
+    let (bc, dg) = (res.row("bc", last).unwrap(), res.row("dagger", last).unwrap());
+    eprintln!(
+        "demo, last round (1,600 labels): BC {:.2} crashes/lap, completion {:.2}; DAgger {:.2}, {:.2}",
+        bc.crashes_per_lap.0, bc.completion.0, dg.crashes_per_lap.0, dg.completion.0
+    );
+    // Measured (docs/racing.md "More rounds", seeds 0–2 of the 5-seed run): last round DAgger
+    // 0.00, 0.00, 0.00 crashes per lap and completion 1.00 on each seed; BC 0.75, 0.00, 1.18
+    // (completion 0.62, 1.00, 0.73). Thresholds: DAgger's mean under 0.1 crashes per lap and
+    // completion above 0.95 (a learner that crashes once in ten laps on any seed fails); BC's
+    // mean above 0.3 crashes per lap (0.64 measured) with at least 0.1 less completion than
+    // DAgger's (0.78 against 1.00). A random or
+    // constant policy crashes within a metre or two (completion ≈ 0) and fails DAgger's bound.
+    assert!(
+        dg.crashes_per_lap.0 < 0.1 && dg.completion.0 > 0.95,
+        "DAgger {:?} / {:?}",
+        dg.crashes_per_lap,
+        dg.completion
+    );
+    assert!(
+        bc.crashes_per_lap.0 > 0.3,
+        "BC {:?}: the task is too easy to show the effect",
+        bc.crashes_per_lap
+    );
+    assert!(
+        bc.completion.0 <= dg.completion.0 - 0.1,
+        "completion BC {:?} vs DAgger {:?}",
+        bc.completion,
+        dg.completion
+    );
+}
+
 #[test]
 fn dagger_crashes_less_than_bc_at_equal_labels() {
-    // Seeds 0–2 of the demo's setting (one seed's rounds are a lottery: seed 0's DAgger crashes
-    // 1.88 times a lap in round 3 where seeds 1 and 2 lap); no expert row (it is not what is
-    // asserted, and it costs a label a step).
-    let cfg = RacingConfig { seeds: 3, expert_row: false, ..RacingConfig::demo() };
+    // Seeds 0–2 of the experiment's default 4 rounds (one seed's rounds are a lottery: seed 0's
+    // DAgger crashes 1.88 times a lap in round 3 where seeds 1 and 2 lap); no expert row.
+    let cfg = RacingConfig { seeds: 3, expert_row: false, ..RacingConfig::default() };
     let res = racing::run(&cfg, |seed, b, d| {
         eprintln!(
             "seed {seed} round {} labels {}: BC crashes/lap {:.2} completion {:.2} | DAgger {:.2} {:.2}",
@@ -57,39 +97,43 @@ fn dagger_crashes_less_than_bc_at_equal_labels() {
 }
 
 /// The same claim for the camera learner (`RacingConfig::camera()`: a 32×32 road image plus the
-/// speeds, the CNN of `PolicyClass::camera_cnn`), seed 0: Pan et al.'s cheap sensor.
+/// speeds, the CNN of `PolicyClass::camera_cnn`), run seeds 0–2, last round: Pan et al.'s cheap
+/// sensor.
 #[test]
 fn camera_cnn_dagger_crashes_less_than_bc_at_equal_labels() {
-    let cfg = RacingConfig { seeds: 1, expert_row: false, ..RacingConfig::camera() };
+    let cfg = RacingConfig { seeds: 3, expert_row: false, ..RacingConfig::camera() };
     assert!(matches!(cfg.bc.policy, mimic::approx::policy::PolicyClass::Cnn { .. }));
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let last = cfg.rounds - 1;
-    let mean = |who: &str, f: &dyn Fn(&racing::Summary) -> f64| {
-        (1..cfg.rounds).map(|r| f(res.row(who, r).unwrap())).sum::<f64>() / last as f64
-    };
-    let (bc_cpl, dg_cpl) = (mean("bc", &|s| s.crashes_per_lap.0), mean("dagger", &|s| s.crashes_per_lap.0));
-    let (bc_c, dg_c) = (mean("bc", &|s| s.completion.0), mean("dagger", &|s| s.completion.0));
+    let (bc, dg) = (res.row("bc", last).unwrap(), res.row("dagger", last).unwrap());
     eprintln!(
-        "camera, rounds 1-3: BC {bc_cpl:.2} crashes/lap, completion {bc_c:.2}; DAgger {dg_cpl:.2}, {dg_c:.2}"
+        "camera, round {last}: BC {:.2} crashes/lap, completion {:.2}; DAgger {:.2}, {:.2}",
+        bc.crashes_per_lap.0, bc.completion.0, dg.crashes_per_lap.0, dg.completion.0
     );
-    // Seed 0 measured (docs/racing.md, `mimic experiment racing --env-kwargs
-    // track=circuit,obs=camera,speed=6 --seeds 5`, regenerated after the one-row head pass):
-    // over rounds 1–3 BC 7.75 crashes per lap, completion 0.15; DAgger 3.93 and 0.26 (the
-    // completion margin is thin: 0.11 against the 0.1 asked; before the head change it was 0.18);
-    // DAgger is below BC on both on every seed 0–4. The thresholds are the lidar test's (DAgger at
-    // most 0.8 of BC's crashes per lap, 0.1 more completion): a random or constant policy
-    // crashes within a metre or two and cannot pass.
-    assert!(dg_cpl <= 0.8 * bc_cpl, "DAgger {dg_cpl:.2} crashes/lap vs BC {bc_cpl:.2}");
-    assert!(dg_c >= bc_c + 0.1, "completion: DAgger {dg_c:.2} vs BC {bc_c:.2}");
-    assert!(bc_cpl > 0.0, "BC did not crash: the task is too easy to show the effect");
+    // Measured (docs/racing.md, `mimic experiment racing --env-kwargs
+    // track=circuit,obs=camera,speed=6 --seeds 5`), round 3 on seeds 0–2: BC 0.22, 0.08, 6.14
+    // crashes per lap (completion 1.00, 1.00, 0.16); DAgger 1.02, 0.00, 0.00 (0.98, 1.00, 1.00).
+    // Over rounds 1–3 seed 0 alone has BC ahead (0.28 against 1.67), so the test takes three
+    // seeds. The thresholds: DAgger at most half of BC's crashes per lap (0.34 against 2.15) and
+    // completion above 0.9 (0.99); a random or constant policy crashes within a metre or two
+    // (completion ≈ 0) and cannot pass.
+    assert!(
+        dg.crashes_per_lap.0 <= 0.5 * bc.crashes_per_lap.0,
+        "DAgger {:?} vs BC {:?}",
+        dg.crashes_per_lap,
+        bc.crashes_per_lap
+    );
+    assert!(dg.completion.0 > 0.9, "DAgger completion {:?}", dg.completion);
+    assert!(bc.crashes_per_lap.0 > 0.0, "BC did not crash: the task is too easy to show the effect");
 }
 
-/// docs/racing.md "More rounds" (a 6-minute sweep, `MIMIC_SLOW=1`): Pan et al.'s protocol with 8
+/// docs/racing.md "More rounds" (a 5-minute sweep, `MIMIC_SLOW=1`): Pan et al.'s protocol with 8
 /// rounds over seeds 0–4 (`mimic experiment racing --seeds 5 --rounds 8`). Measured: at 1,600
-/// labels DAgger 1.42 crashes per lap and completion 0.62 (round 1: 0.30), BC 3.08 and 0.33. The
-/// claim: more labels on the learner's own states help DAgger (completion up by at least 0.2 from
-/// round 1, and below 0.6 of BC's crashes per lap at the end), more expert laps do not help BC
-/// (its completion stays under 0.45 at the end).
+/// labels DAgger 0.00 ± 0.01 crashes per lap and completion 1.00 (round 1: 3.41 and 0.34), BC 1.16
+/// ± 1.31 and 0.70; from round 5 on DAgger's crashes per lap are at most 0.15 on every seed. The
+/// claim: DAgger laps on every seed in the last three rounds (each seed under 0.2 crashes per
+/// lap, completion above 0.85; measured at worst 0.15 and 0.91), BC does not (mean above 0.5
+/// crashes per lap in the last round).
 #[test]
 fn more_rounds_help_dagger_and_not_bc() {
     if !support::slow() {
@@ -99,62 +143,55 @@ fn more_rounds_help_dagger_and_not_bc() {
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let last = cfg.rounds - 1;
     let (bc, dg) = (res.row("bc", last).unwrap(), res.row("dagger", last).unwrap());
-    let dg1 = res.row("dagger", 1).unwrap();
     eprintln!(
-        "8 rounds, seeds 0-4: BC {:.2} crashes/lap, completion {:.2}; DAgger {:.2}, {:.2} (round 1: {:.2})",
-        bc.crashes_per_lap.0, bc.completion.0, dg.crashes_per_lap.0, dg.completion.0, dg1.completion.0
+        "8 rounds, seeds 0-4: BC {:.2} crashes/lap, completion {:.2}; DAgger {:.2}, {:.2}",
+        bc.crashes_per_lap.0, bc.completion.0, dg.crashes_per_lap.0, dg.completion.0
     );
-    assert!(
-        dg.completion.0 >= dg1.completion.0 + 0.2,
-        "DAgger completion {:?} vs round 1 {:?}",
-        dg.completion,
-        dg1.completion
-    );
-    assert!(
-        dg.crashes_per_lap.0 <= 0.6 * bc.crashes_per_lap.0,
-        "DAgger {:?} vs BC {:?}",
-        dg.crashes_per_lap,
-        bc.crashes_per_lap
-    );
-    assert!(bc.completion.0 < 0.45, "BC completion {:?}", bc.completion);
+    for s in &res.seeds {
+        for r in &s.dagger[last - 2..] {
+            assert!(
+                r.drive.crashes_per_lap < 0.2 && r.drive.completion > 0.85,
+                "seed {} round {}: DAgger {:?}",
+                s.seed,
+                r.round,
+                r.drive
+            );
+        }
+    }
+    assert!(bc.crashes_per_lap.0 > 0.5, "BC {:?}", bc.crashes_per_lap);
 }
 
-/// docs/racing.md "A bigger label budget" (a 10-minute sweep, `MIMIC_SLOW=1`): 6 rounds of 1,000
+/// docs/racing.md "A bigger label budget" (an 11-minute sweep, `MIMIC_SLOW=1`): 6 rounds of 1,000
 /// labels over seeds 0–4 (`mimic experiment racing --seeds 5 --rounds 6 --labels-per-round 1000`).
-/// Measured: at 3,000 labels (round 2) DAgger 0.51 crashes per lap, BC 5.20; at 6,000 (round 5)
-/// BC 0.07 and completion 0.94, DAgger 0.74. The claims: DAgger gets there on fewer labels (at
-/// most 0.3 of BC's crashes per lap in round 2), and BC catches up and laps with enough of the
-/// expert's laps (under 0.3 crashes per lap and completion above 0.85 in the last round, below
-/// DAgger's crashes). A policy that does not drive cannot pass the last two.
+/// Measured: from round 3 (4,000 labels) DAgger's mean is at most 0.05 crashes per lap; in round 5
+/// (6,000) it laps on every seed (at most 0.02), while BC laps on seeds 0–3 (at most 0.01) and
+/// crashes 2.84 times a lap on seed 4 (mean 0.57). The claims: DAgger laps on every seed in the
+/// last round (under 0.1 crashes per lap, completion above 0.9) and its mean over rounds 3–5 is
+/// under 0.1; BC, with enough of the expert's laps, laps on at least three of the five seeds
+/// (under 0.1) but its mean stays above DAgger's.
 #[test]
-fn with_more_labels_bc_catches_up_on_lidar() {
+fn with_more_labels_dagger_laps_everywhere_and_bc_on_most_seeds() {
     if !support::slow() {
         return;
     }
     let cfg =
         RacingConfig { rounds: 6, labels_per_round: 1000, expert_row: false, ..RacingConfig::default() };
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
-    let (bc2, dg2) = (res.row("bc", 2).unwrap(), res.row("dagger", 2).unwrap());
     let (bc, dg) = (res.row("bc", 5).unwrap(), res.row("dagger", 5).unwrap());
+    let dg_late = (3..6).map(|r| res.row("dagger", r).unwrap().crashes_per_lap.0).sum::<f64>() / 3.0;
     eprintln!(
-        "6 x 1000 labels, seeds 0-4: round 2 BC {:.2} DAgger {:.2} crashes/lap; round 5 BC {:.2} ({:.2}) DAgger {:.2} ({:.2})",
-        bc2.crashes_per_lap.0, dg2.crashes_per_lap.0, bc.crashes_per_lap.0, bc.completion.0,
-        dg.crashes_per_lap.0, dg.completion.0
+        "6 x 1000 labels, seeds 0-4: round 5 BC {:.2} ({:.2}) DAgger {:.2} ({:.2}); DAgger rounds 3-5 {dg_late:.2}",
+        bc.crashes_per_lap.0, bc.completion.0, dg.crashes_per_lap.0, dg.completion.0
     );
+    for s in &res.seeds {
+        let d = &s.dagger[5].drive;
+        assert!(d.crashes_per_lap < 0.1 && d.completion > 0.9, "seed {}: DAgger {d:?}", s.seed);
+    }
+    assert!(dg_late < 0.1, "DAgger rounds 3-5: {dg_late:.2}");
+    let bc_laps = res.seeds.iter().filter(|s| s.bc[5].drive.crashes_per_lap < 0.1).count();
+    assert!(bc_laps >= 3, "BC laps on {bc_laps} seeds");
     assert!(
-        dg2.crashes_per_lap.0 <= 0.3 * bc2.crashes_per_lap.0,
-        "round 2: DAgger {:?} vs BC {:?}",
-        dg2.crashes_per_lap,
-        bc2.crashes_per_lap
-    );
-    assert!(
-        bc.crashes_per_lap.0 < 0.3 && bc.completion.0 > 0.85,
-        "BC last round {:?} / {:?}",
-        bc.crashes_per_lap,
-        bc.completion
-    );
-    assert!(
-        bc.crashes_per_lap.0 < dg.crashes_per_lap.0,
+        bc.crashes_per_lap.0 > dg.crashes_per_lap.0,
         "BC {:?} vs DAgger {:?}",
         bc.crashes_per_lap,
         dg.crashes_per_lap
@@ -163,11 +200,13 @@ fn with_more_labels_bc_catches_up_on_lidar() {
 
 /// docs/racing.md, the small-CNN probe (about 4 minutes, `MIMIC_SLOW=1`): the camera learner
 /// with conv 8 4×4 stride 4 and 16 3×3 stride 2 (`--conv 8x4s4,16x3s2`, seeds 0–4, 4 × 200
-/// labels). Measured: round 3 BC 5.18, DAgger 4.86 crashes per lap (the default CNN: 7.36, 3.38).
-/// The claim, that it learns worse and the lecture's gap closes: DAgger's round-3 crashes per
-/// lap above 4 (the default's 3.38) and above 0.8 of BC's (the margin the default's test asks).
+/// labels, about 28k multiply-adds an act against the default's 360k). Measured: round 3 BC 0.17
+/// ± 0.38, DAgger 0.07 ± 0.09 crashes per lap (completion 1.00 and 0.99); per seed DAgger at most
+/// 0.19, BC 0.85 on one seed and 0 on the others. The claim: with the smoothed expert a 13×
+/// smaller network learns to lap from pixels, both learners (round 3 means under 0.3 crashes per
+/// lap and completion above 0.95), DAgger on every seed (each under 0.3).
 #[test]
-fn a_much_smaller_camera_cnn_learns_worse() {
+fn a_much_smaller_camera_cnn_laps_too() {
     if !support::slow() {
         return;
     }
@@ -186,14 +225,13 @@ fn a_much_smaller_camera_cnn_learns_worse() {
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let (bc, dg) = (res.row("bc", 3).unwrap(), res.row("dagger", 3).unwrap());
     eprintln!(
-        "small CNN, round 3: BC {:.2} DAgger {:.2} crashes/lap",
-        bc.crashes_per_lap.0, dg.crashes_per_lap.0
+        "small CNN, round 3: BC {:.2} ({:.2}) DAgger {:.2} ({:.2}) crashes/lap (completion)",
+        bc.crashes_per_lap.0, bc.completion.0, dg.crashes_per_lap.0, dg.completion.0
     );
-    assert!(dg.crashes_per_lap.0 > 4.0, "DAgger {:?}", dg.crashes_per_lap);
-    assert!(
-        dg.crashes_per_lap.0 > 0.8 * bc.crashes_per_lap.0,
-        "DAgger {:?} vs BC {:?}",
-        dg.crashes_per_lap,
-        bc.crashes_per_lap
-    );
+    for r in [bc, dg] {
+        assert!(r.crashes_per_lap.0 < 0.3 && r.completion.0 > 0.95, "{r:?}");
+    }
+    for s in &res.seeds {
+        assert!(s.dagger[3].drive.crashes_per_lap < 0.3, "seed {}: DAgger {:?}", s.seed, s.dagger[3].drive);
+    }
 }

@@ -42,7 +42,7 @@ pub struct Args {
     /// Expert spec (see `mimic dagger --help`).
     #[arg(long, default_value = "heuristic")]
     expert: String,
-    /// DAgger rounds; BC gets the same label budget after each (default 5; Racing-v0: 4).
+    /// DAgger rounds; BC gets the same label budget after each (default 5; Racing-v0: 8).
     #[arg(long)]
     rounds: Option<usize>,
     /// Expert labels collected per round, exactly (a round's last episode is cut at its budget;
@@ -58,8 +58,7 @@ pub struct Args {
     /// Seed (Racing-v0: the first run seed).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Racing-v0: run seeds `seed, seed + 1, ...` (default 5: one seed's last round is a
-    /// lottery, docs/racing.md). The CartPole demo runs one.
+    /// Racing-v0: run seeds `seed, seed + 1, ...` (default 3). The CartPole demo runs one.
     #[arg(long)]
     seeds: Option<usize>,
     /// Output folder (default: runs/demo, or runs/demo-2, ... if that exists).
@@ -293,7 +292,7 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
-/// The racing demo: [`mimic::experiments::racing`] on its demo preset (5 seeds), per seed and
+/// The racing demo: [`mimic::experiments::racing`] on its demo preset (8 rounds, 3 seeds), per seed and
 /// round crashes per lap and completion printed, then their means over the seeds; results and
 /// pictures in the run folder.
 fn racing_demo(args: Args) -> Result<()> {

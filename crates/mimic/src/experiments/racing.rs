@@ -123,10 +123,12 @@ impl Default for RacingConfig {
 }
 
 impl RacingConfig {
-    /// The demo's setting: the defaults, 5 seeds (one seed's last round is a lottery: over run
-    /// seeds 0–9 DAgger's last-round crashes per lap ranged from 0.00 to 2.19, docs/racing.md).
+    /// The demo's setting: 8 rounds (1,600 labels each at the end) on 3 seeds, the defaults
+    /// otherwise. At 8 rounds DAgger laps on every seed 0–4 from round 5 on (last round 0.00 ±
+    /// 0.01 crashes per lap, completion 1.00) while BC crashes 1.16 ± 1.31 times a lap
+    /// (docs/racing.md, "More rounds"); 3 seeds keep the demo near 2 minutes on 2 cores.
     pub fn demo() -> Self {
-        Self { seeds: 5, ..Self::default() }
+        Self { seeds: 3, rounds: 8, ..Self::default() }
     }
 
     /// The camera learner (Pan et al.'s cheap sensor): `track=circuit,obs=camera,speed=6` (a
