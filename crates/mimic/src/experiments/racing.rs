@@ -478,10 +478,10 @@ fn fit(
     seed: u64,
     round: usize,
     who: &str,
-    previous: &LearnedPolicy,
+    previous: Option<&LearnedPolicy>,
 ) -> Result<LearnedPolicy, ExperimentError> {
     let mut rng = split(seed, &format!("racing/{who}/fit/{round}"));
-    let init = cfg.warm_start.then(|| previous.clone());
+    let init = previous.filter(|_| cfg.warm_start).cloned();
     let (p, _) = bc::train(&cfg.bc, demos, init, &mut rng, |_| {})
         .map_err(|e| ExperimentError::Dagger(format!("{who} round {round}: {e}")))?;
     Ok(p)
@@ -551,12 +551,7 @@ pub fn run_seed(
     let mut mix_rng = split(seed, "racing/dagger/mixture");
     let mut eval_rng = split(seed, "racing/report");
     let mut paths = [Path::default(), Path::default(), Path::default()];
-    let mut dagger_pi = {
-        let mut rng = split(seed, "racing/dagger/fit/0");
-        bc::train(&cfg.bc, &data, None, &mut rng, |_| {})
-            .map_err(|e| ExperimentError::Dagger(format!("round 0: {e}")))?
-            .0
-    };
+    let mut dagger_pi = fit(cfg, &data, seed, 0, "dagger", None)?;
     let mut bc_prev = dagger_pi.clone();
     let mut expert_stats = None;
     // DAgger's training rollouts are one driving session that carries on across rounds, with its
@@ -597,13 +592,13 @@ pub fn run_seed(
                     started = false;
                 }
             }
-            dagger_pi = fit(cfg, &data, seed, round, "dagger", &dagger_pi)?;
+            dagger_pi = fit(cfg, &data, seed, round, "dagger", Some(&dagger_pi))?;
         }
         let labels = data.len();
         let mut bc_pi = if round == 0 {
             dagger_pi.clone()
         } else {
-            fit(cfg, &prefix(&expert_demos, labels)?, seed, round, "bc", &bc_prev)?
+            fit(cfg, &prefix(&expert_demos, labels)?, seed, round, "bc", Some(&bc_prev))?
         };
         bc_prev = bc_pi.clone();
         let (bc_drive, bc_path) = drive(
