@@ -235,3 +235,34 @@ fn a_much_smaller_camera_cnn_laps_too() {
         assert!(s.dagger[3].drive.crashes_per_lap < 0.3, "seed {}: DAgger {:?}", s.seed, s.dagger[3].drive);
     }
 }
+
+/// docs/racing.md "More rounds", the held-out check (an 8-minute sweep, `MIMIC_SLOW=1`): the
+/// demo's 8 rounds on run seeds 10–14, which played no part in choosing the training settings
+/// (`mimic experiment racing --seed 10 --seeds 5 --rounds 8`). Measured: last round DAgger 0.25 ±
+/// 0.47 crashes per lap (per seed 0.00, 1.09, 0.15, 0.00, 0.00), BC 0.67 ± 0.52 (0.63, 0.14, 0.21,
+/// 1.35, 1.03). The claims: DAgger's mean at most half of BC's, DAgger laps (under 0.1 crashes per
+/// lap) on at least three of the five seeds, BC on none.
+#[test]
+fn more_rounds_on_held_out_seeds() {
+    if !support::slow() {
+        return;
+    }
+    let cfg = RacingConfig { seed: 10, rounds: 8, expert_row: false, ..RacingConfig::default() };
+    let res = racing::run(&cfg, |_, _, _| {}).unwrap();
+    let last = cfg.rounds - 1;
+    let (bc, dg) = (res.row("bc", last).unwrap(), res.row("dagger", last).unwrap());
+    let laps = |f: &dyn Fn(&racing::SeedResult) -> f64| res.seeds.iter().filter(|s| f(s) < 0.1).count();
+    let (dg_laps, bc_laps) =
+        (laps(&|s| s.dagger[last].drive.crashes_per_lap), laps(&|s| s.bc[last].drive.crashes_per_lap));
+    eprintln!(
+        "8 rounds, seeds 10-14: BC {:.2} (laps on {bc_laps}), DAgger {:.2} (laps on {dg_laps})",
+        bc.crashes_per_lap.0, dg.crashes_per_lap.0
+    );
+    assert!(
+        dg.crashes_per_lap.0 <= 0.5 * bc.crashes_per_lap.0,
+        "DAgger {:?} vs BC {:?}",
+        dg.crashes_per_lap,
+        bc.crashes_per_lap
+    );
+    assert!(dg_laps >= 3 && bc_laps == 0, "DAgger laps on {dg_laps}, BC on {bc_laps}");
+}
