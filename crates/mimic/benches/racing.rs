@@ -3,7 +3,8 @@
 //! `cargo bench -p mimic --bench racing` (`RAYON_NUM_THREADS=2` for the issue's 2-core figure).
 //! Issue 12's goals: ≥ 200k lidar steps/s, ≥ 50k camera frames/s, MPPI ≤ 10 ms on 2 cores, and the
 //! learned policy acting ≥ 1,000× faster than the expert (`racing_policy`: one decision of the
-//! experiment's lidar MLP and camera CNN, untrained weights of the same shapes).
+//! experiment's lidar MLP, its camera CNN and the small camera CNN of docs/racing.md, untrained
+//! weights of the same shapes).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use mimic::env::{Action, Env};
@@ -76,11 +77,22 @@ fn mppi(c: &mut Criterion) {
 }
 
 fn policy_act(c: &mut Criterion) {
+    use mimic::approx::nn::ConvLayerSpec;
     use mimic::approx::policy::{LearnedPolicy, Loss, PolicyClass};
     let mut g = c.benchmark_group("racing_policy");
-    for (kw, class) in [
-        ("track=circuit,obs=lidar", PolicyClass::mlp32()),
-        ("track=circuit,obs=camera", PolicyClass::camera_cnn(32)),
+    // The small camera CNN of docs/racing.md's probe (`--conv 8x4s4,16x3s2`).
+    let small = PolicyClass::Cnn {
+        image: [1, 32, 32],
+        conv: vec![
+            ConvLayerSpec { channels: 8, kernel: 4, stride: 4, padding: 0, pool: 0 },
+            ConvLayerSpec { channels: 16, kernel: 3, stride: 2, padding: 0, pool: 0 },
+        ],
+        hidden: vec![64],
+    };
+    for (name, kw, class) in [
+        ("lidar mlp32", "track=circuit,obs=lidar", PolicyClass::mlp32()),
+        ("camera cnn 16-32", "track=circuit,obs=camera", PolicyClass::camera_cnn(32)),
+        ("camera cnn 8x4s4-16x3s2", "track=circuit,obs=camera", small),
     ] {
         let mut env = make_with("Racing-v0", &kw.parse().unwrap()).unwrap();
         let spec = env.spec().clone();
@@ -94,7 +106,7 @@ fn policy_act(c: &mut Criterion) {
             &mut mimic::rng::split(0, "bench"),
         )
         .unwrap();
-        g.bench_function(format!("act {kw}"), |b| b.iter(|| pi.act_mode(std::hint::black_box(&obs))));
+        g.bench_function(format!("act {name} ({kw})"), |b| b.iter(|| pi.act_mode(std::hint::black_box(&obs))));
     }
     g.finish();
 }

@@ -31,8 +31,10 @@
 //! - on `cuda`/`wgpu` (cargo features) the same passes run on burn (`conv2d`, `max_pool2d`,
 //!   matrix products, autodiff): [`CnnLayout::grad_with_burn`], which on `flex` is the reference
 //!   the host gradient is tested against;
-//! - one observation ([`CnnLayout::forward_one`], what acting costs) is the same host pass on one
-//!   row, with thread-local work buffers (no framework call, no allocation once warm).
+//! - one observation ([`CnnLayout::forward_one`], what acting costs) is a direct convolution
+//!   over the image (no im2col, no matrix-product call; blocks of output channels in registers)
+//!   on weights reordered once per parameter change, not per act, then the head's one-row loop;
+//!   thread-local buffers (no framework call, no allocation once warm).
 //!
 //! Tests check these against each other and against a direct convolution loop, and the
 //! gradients against finite differences for
@@ -321,21 +323,95 @@ impl CnnLayout {
         v
     }
 
-    /// Outputs for one input row (`[image | vector]`), on the host: the batched host pass's
-    /// convolutions on one row (im2col and `gemm`; thread-local buffers), then the head by
-    /// [`MlpLayout::forward_one`] (which reads the 1,571 features of the 32×32 camera CNN where
-    /// they lie and keeps only the hidden activations on the stack: no allocation). A direct
-    /// convolution loop ([`conv_layer_host`], kept as the tests' independent reference) took
-    /// 331 µs for the 32×32 camera CNN against this pass's figure in docs/nn.md.
+    /// Outputs for one input row (`[image | vector]`), on the host: each convolution by direct
+    /// loops over the NHWC map ([`conv_one`]: no im2col, no matrix-product call, blocks of
+    /// output channels held in registers), then the head by [`MlpLayout::forward_one`] (which
+    /// reads the joined features where they lie). Thread-local buffers: no allocation once warm.
+    /// The batched pass on one row (im2col and `gemm`, as training runs it) took 51.4 µs for
+    /// the 32×32 camera CNN where this one takes the figure in docs/racing.md; the two agree to
+    /// rounding (`tests::one_image_pass_matches_the_batched_pass`), not to the bit: the sums run
+    /// in another order.
     pub fn forward_one(&self, params: &[f32], x: &[f32], out: &mut [f32]) {
-        HOST_WORK.with(|w| {
+        ONE_WORK.with(|w| {
             let mut w = w.borrow_mut();
-            // The convolutions as the batched pass runs them, then the head by the MLP's
-            // one-row path: a product with one row would pack the whole weight matrix (for the
-            // 32×32 camera CNN 100k numbers of the 1,571 → 64 layer) on every call.
-            self.host_forward_to(params, x, 1, &mut w, false);
-            self.mlp.forward_one(&params[self.n_conv..], &w.dense[0], out);
+            let OneWork { a, b, packed } = &mut *w;
+            self.features_one(params, x, a, b, packed);
+            self.mlp.forward_one(&params[self.n_conv..], a, out);
         });
+    }
+
+    /// The joined features of one input row into `a` (the flattened last map in CHW order, then
+    /// the vector), through [`conv_one`] for each layer; `b` is a work buffer, `packed` the
+    /// reordered weights (rebuilt here when `params` differ from the ones they were made from).
+    fn features_one(&self, params: &[f32], x: &[f32], a: &mut Vec<f32>, b: &mut Vec<f32>, packed: &mut Packed) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { self.features_one_avx2(params, x, a, b, packed) };
+            return;
+        }
+        self.features_one_generic::<false>(params, x, a, b, packed)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn features_one_avx2(&self, params: &[f32], x: &[f32], a: &mut Vec<f32>, b: &mut Vec<f32>, packed: &mut Packed) {
+        self.features_one_generic::<true>(params, x, a, b, packed)
+    }
+
+    /// `AVX`: the caller runs with AVX2 enabled (the kernels then use its intrinsics; the same
+    /// multiplies and adds lane by lane as the baseline loops).
+    #[inline(always)]
+    fn features_one_generic<const AVX: bool>(
+        &self,
+        params: &[f32],
+        x: &[f32],
+        a: &mut Vec<f32>,
+        b: &mut Vec<f32>,
+        packed: &mut Packed,
+    ) {
+        let [c, h, wd] = self.spec.image;
+        let n_img = c * h * wd;
+        packed.refresh(&self.convs, &params[..self.n_conv]);
+        let mut wps = packed.wps.iter();
+        // CHW to HWC; a one-channel image is read where it lies.
+        let mut layers = self.convs.iter();
+        if c == 1 {
+            if let Some(g) = layers.next() {
+                conv_one::<AVX>(g, params, wps.next().expect("a layer"), &x[..n_img], a);
+            } else {
+                a.clear();
+                a.extend_from_slice(&x[..n_img]);
+            }
+        } else {
+            b.clear();
+            b.resize(n_img, 0.0);
+            for ch in 0..c {
+                for p in 0..h * wd {
+                    b[p * c + ch] = x[ch * h * wd + p];
+                }
+            }
+            match layers.next() {
+                Some(g) => conv_one::<AVX>(g, params, wps.next().expect("a layer"), b, a),
+                None => std::mem::swap(a, b),
+            }
+        }
+        for g in layers {
+            conv_one::<AVX>(g, params, wps.next().expect("a layer"), a, b);
+            std::mem::swap(a, b);
+        }
+        // Flatten in CHW order (nn.Flatten on NCHW) and join the vector.
+        let (ho, wo, co) = self.convs.last().map_or((h, wd, c), |g| (g.h_out, g.w_out, g.c_out));
+        let plane = ho * wo;
+        b.clear();
+        b.resize(co * plane, 0.0);
+        for p in 0..plane {
+            for ch in 0..co {
+                b[ch * plane + p] = a[p * co + ch];
+            }
+        }
+        b.extend_from_slice(&x[n_img..]);
+        std::mem::swap(a, b);
     }
 
     /// [`forward_one`](Self::forward_one) by direct convolution loops (the tests' reference).
@@ -607,7 +683,238 @@ struct HostWork {
 
 thread_local! {
     static HOST_WORK: RefCell<HostWork> = RefCell::new(HostWork::default());
+    static ONE_WORK: RefCell<OneWork> = RefCell::new(OneWork::default());
 }
+
+/// Buffers of the one-image pass ([`CnnLayout::forward_one`]): two feature maps and the
+/// reordered convolution weights.
+#[derive(Debug, Default)]
+struct OneWork {
+    a: Vec<f32>,
+    b: Vec<f32>,
+    packed: Packed,
+}
+
+/// Each convolution layer's weight reordered for [`conv_one`] (`wp[(u, v, ci), co]`, rows
+/// zero-padded to a multiple of [`CONV_BLOCK`]), with the geometry and the exact parameter bits
+/// they were made from. Acting compares the network's convolution parameters with `src` (a
+/// memory compare: 5 KB for the small camera CNN, 19 KB for the default) and reorders only when
+/// they differ, i.e. once after each update, not on every act; any change of the parameters,
+/// by any path, is seen.
+#[derive(Debug, Default)]
+struct Packed {
+    geometry: Vec<ConvGeom>,
+    src: Vec<u32>,
+    wps: Vec<Vec<f32>>,
+}
+
+impl Packed {
+    fn refresh(&mut self, convs: &[ConvGeom], conv_params: &[f32]) {
+        let bits = f32_bits(conv_params);
+        if self.geometry == convs && self.src == bits {
+            return;
+        }
+        self.geometry.clear();
+        self.geometry.extend_from_slice(convs);
+        self.src.clear();
+        self.src.extend_from_slice(bits);
+        self.wps.resize_with(convs.len(), Vec::new);
+        for (g, wp) in convs.iter().zip(&mut self.wps) {
+            pack_conv(g, conv_params, wp);
+        }
+    }
+}
+
+/// The bit patterns of `x` (`f32` and `u32` have one size and alignment), so that a compare
+/// tells `-0.0` from `0.0` and sees a NaN's bits.
+fn f32_bits(x: &[f32]) -> &[u32] {
+    // SAFETY: f32 and u32 have the same size and alignment and every bit pattern is a valid
+    // u32; the slice borrows `x` for its lifetime.
+    unsafe { std::slice::from_raw_parts(x.as_ptr().cast::<u32>(), x.len()) }
+}
+
+/// Layer `g`'s weight `W[co, ci, u, v]` (in `params`, the network's convolution parameters)
+/// as `wp[(u, v, ci), co]`, each row zero-padded to a multiple of [`CONV_BLOCK`].
+fn pack_conv(g: &ConvGeom, params: &[f32], wp: &mut Vec<f32>) {
+    let (k, ci_n, co_n) = (g.k, g.c_in, g.c_out);
+    let kk = k * k * ci_n;
+    let cp = co_n.div_ceil(CONV_BLOCK) * CONV_BLOCK;
+    wp.clear();
+    wp.resize(kk * cp, 0.0);
+    // Write the reordered rows in order (row (u, v, ci) gathers W[·, ci, u, v]).
+    let wsrc = &params[g.w..g.w + g.n_weights()];
+    for (r, row) in wp.chunks_exact_mut(cp).enumerate() {
+        let (t, ci) = (r / ci_n, r % ci_n);
+        let src = &wsrc[ci * k * k + t..];
+        for (co, d) in row[..co_n].iter_mut().enumerate() {
+            *d = src[co * kk];
+        }
+    }
+}
+
+/// One convolution layer on one image, by direct loops: `input` (NHWC without the batch axis,
+/// `h_in × w_in × c_in`) to `out` (`h_out × w_out × c_out`): convolution, ReLU, max-pool.
+/// `wp` is the layer's weight as [`pack_conv`] reorders it, so that each input value multiplies
+/// a contiguous row of output channels. Output channels go in blocks of [`CONV_BLOCK`] held in local arrays (registers),
+/// two output pixels at a time so that each weight row loaded serves both; each output is
+/// `b[co] + Σ_{(u, v, ci) in order} x · W` with separate multiplies and adds (no FMA), so the
+/// AVX2 and baseline builds give the same bits. Zero padding: taps outside the image are
+/// skipped.
+#[inline(always)]
+fn conv_one<const AVX: bool>(g: &ConvGeom, params: &[f32], wp: &[f32], input: &[f32], out: &mut Vec<f32>) {
+    let (k, ci_n, co_n) = (g.k, g.c_in, g.c_out);
+    let cp = co_n.div_ceil(CONV_BLOCK) * CONV_BLOCK;
+    let mut bias = [0.0f32; CONV_BLOCK];
+    let (hc, wc) = (g.h_conv, g.w_conv);
+    let row_len = k * ci_n;
+    // The convolution (post-ReLU) into `out` at full resolution; pooled in place below.
+    out.clear();
+    out.resize(hc * wc * co_n, 0.0);
+    for c0 in (0..co_n).step_by(CONV_BLOCK) {
+        let nb = CONV_BLOCK.min(co_n - c0);
+        bias[..nb].copy_from_slice(&params[g.b + c0..g.b + c0 + nb]);
+        for y in 0..hc {
+            for x in (0..wc).step_by(2) {
+                let two = x + 1 < wc;
+                let (mut acc0, mut acc1) = (bias, bias);
+                for u in 0..k {
+                    let Some(iy) = (g.s * y + u).checked_sub(g.pad).filter(|&iy| iy < g.h_in) else {
+                        continue;
+                    };
+                    let w = &wp[u * row_len * cp + c0..];
+                    let irow = &input[iy * g.w_in * ci_n..(iy + 1) * g.w_in * ci_n];
+                    // Kernel row u of output pixel x: input columns s·x − pad .. + k, each
+                    // with its ci_n channels, against weight rows (u, v, ci) in the same order.
+                    let span = |x: usize| -> Option<&[f32]> {
+                        let x0 = (g.s * x).checked_sub(g.pad)?;
+                        (x0 + k <= g.w_in).then(|| &irow[x0 * ci_n..(x0 + k) * ci_n])
+                    };
+                    match (span(x), if two { span(x + 1) } else { None }) {
+                        (Some(a0), Some(a1)) => taps2::<AVX>(a0, a1, w, cp, &mut acc0, &mut acc1),
+                        (Some(a0), None) if !two => taps1::<AVX>(a0, w, cp, &mut acc0),
+                        _ => {
+                            // A window over the zero padding: the taps inside the image, one by one.
+                            for (xi, acc) in [(x, &mut acc0), (x + 1, &mut acc1)].into_iter().take(1 + two as usize) {
+                                for v in 0..k {
+                                    let Some(ix) = (g.s * xi + v).checked_sub(g.pad).filter(|&ix| ix < g.w_in) else {
+                                        continue;
+                                    };
+                                    taps1::<AVX>(&irow[ix * ci_n..(ix + 1) * ci_n], &w[v * ci_n * cp..], cp, acc);
+                                }
+                            }
+                        }
+                    }
+                }
+                let o0 = (y * wc + x) * co_n + c0;
+                out[o0..o0 + nb].iter_mut().zip(&acc0).for_each(|(o, a)| *o = a.max(0.0));
+                if two {
+                    let o1 = o0 + co_n;
+                    out[o1..o1 + nb].iter_mut().zip(&acc1).for_each(|(o, a)| *o = a.max(0.0));
+                }
+            }
+        }
+    }
+    if g.pool > 1 {
+        // In place: output pixel (y, x) is written at or before the first input of its window.
+        let p = g.pool;
+        for y in 0..g.h_out {
+            for x in 0..g.w_out {
+                for co in 0..co_n {
+                    let mut m = f32::NEG_INFINITY;
+                    for u in 0..p {
+                        for v in 0..p {
+                            m = m.max(out[((y * p + u) * wc + x * p + v) * co_n + co]);
+                        }
+                    }
+                    out[(y * g.w_out + x) * co_n + co] = m;
+                }
+            }
+        }
+        out.truncate(g.h_out * g.w_out * co_n);
+    }
+}
+
+/// `acc0 += Σ_i a0[i] · w[i]` and `acc1 += Σ_i a1[i] · w[i]` in order of `i`, `w[i]` the
+/// block's weight row `i` (rows `stride` apart): a multiply then an add per lane, as AVX2
+/// intrinsics when `AVX` (the caller has AVX2 enabled) and plain loops otherwise, the same
+/// IEEE operations either way.
+#[inline(always)]
+fn taps2<const AVX: bool>(
+    a0: &[f32],
+    a1: &[f32],
+    w: &[f32],
+    stride: usize,
+    acc0: &mut [f32; CONV_BLOCK],
+    acc1: &mut [f32; CONV_BLOCK],
+) {
+    assert!(a1.len() == a0.len() && w.len() >= (a0.len().max(1) - 1) * stride + CONV_BLOCK);
+    #[cfg(target_arch = "x86_64")]
+    if AVX {
+        use std::arch::x86_64::*;
+        // SAFETY: AVX is only true in callers compiled with AVX2 enabled on a CPU that has it;
+        // every load is inside `w` (asserted above) and the stores are into the arrays.
+        unsafe {
+            let (mut p0, mut p1) = (_mm256_loadu_ps(acc0.as_ptr()), _mm256_loadu_ps(acc0.as_ptr().add(8)));
+            let (mut q0, mut q1) = (_mm256_loadu_ps(acc1.as_ptr()), _mm256_loadu_ps(acc1.as_ptr().add(8)));
+            let wptr = w.as_ptr();
+            for (i, (&x0, &x1)) in a0.iter().zip(a1).enumerate() {
+                let r = wptr.add(i * stride);
+                let (w0, w1) = (_mm256_loadu_ps(r), _mm256_loadu_ps(r.add(8)));
+                let (b0, b1) = (_mm256_set1_ps(x0), _mm256_set1_ps(x1));
+                p0 = _mm256_add_ps(p0, _mm256_mul_ps(b0, w0));
+                p1 = _mm256_add_ps(p1, _mm256_mul_ps(b0, w1));
+                q0 = _mm256_add_ps(q0, _mm256_mul_ps(b1, w0));
+                q1 = _mm256_add_ps(q1, _mm256_mul_ps(b1, w1));
+            }
+            _mm256_storeu_ps(acc0.as_mut_ptr(), p0);
+            _mm256_storeu_ps(acc0.as_mut_ptr().add(8), p1);
+            _mm256_storeu_ps(acc1.as_mut_ptr(), q0);
+            _mm256_storeu_ps(acc1.as_mut_ptr().add(8), q1);
+        }
+        return;
+    }
+    for (i, (&x0, &x1)) in a0.iter().zip(a1).enumerate() {
+        let row: &[f32; CONV_BLOCK] = w[i * stride..i * stride + CONV_BLOCK].try_into().expect("a block");
+        for j in 0..CONV_BLOCK {
+            acc0[j] += x0 * row[j];
+            acc1[j] += x1 * row[j];
+        }
+    }
+}
+
+/// [`taps2`] for one pixel.
+#[inline(always)]
+fn taps1<const AVX: bool>(a: &[f32], w: &[f32], stride: usize, acc: &mut [f32; CONV_BLOCK]) {
+    assert!(w.len() >= (a.len().max(1) - 1) * stride + CONV_BLOCK);
+    #[cfg(target_arch = "x86_64")]
+    if AVX {
+        use std::arch::x86_64::*;
+        // SAFETY: as in `taps2`.
+        unsafe {
+            let (mut p0, mut p1) = (_mm256_loadu_ps(acc.as_ptr()), _mm256_loadu_ps(acc.as_ptr().add(8)));
+            let wptr = w.as_ptr();
+            for (i, &x) in a.iter().enumerate() {
+                let r = wptr.add(i * stride);
+                let b = _mm256_set1_ps(x);
+                p0 = _mm256_add_ps(p0, _mm256_mul_ps(b, _mm256_loadu_ps(r)));
+                p1 = _mm256_add_ps(p1, _mm256_mul_ps(b, _mm256_loadu_ps(r.add(8))));
+            }
+            _mm256_storeu_ps(acc.as_mut_ptr(), p0);
+            _mm256_storeu_ps(acc.as_mut_ptr().add(8), p1);
+        }
+        return;
+    }
+    for (i, &x) in a.iter().enumerate() {
+        let row: &[f32; CONV_BLOCK] = w[i * stride..i * stride + CONV_BLOCK].try_into().expect("a block");
+        for j in 0..CONV_BLOCK {
+            acc[j] += x * row[j];
+        }
+    }
+}
+
+/// Output channels per register block of [`conv_one`] (two 8-wide AVX2 registers a pixel, four
+/// for the pair).
+const CONV_BLOCK: usize = 16;
 
 impl CnnLayout {
     /// The batched forward pass on the host (im2col and `gemm` for every layer), leaving every
@@ -615,25 +922,19 @@ impl CnnLayout {
     /// The loops around the products run with AVX2 where the CPU has it (chosen at run time, as
     /// the MLP's: the same IEEE operations, so the same bits).
     fn host_forward(&self, params: &[f32], x: &[f32], n: usize, w: &mut HostWork) {
-        self.host_forward_to(params, x, n, w, true)
-    }
-
-    /// [`Self::host_forward`], or with `dense` false only up to the head's input (`w.dense[0]`:
-    /// the flattened feature maps joined with the vector).
-    fn host_forward_to(&self, params: &[f32], x: &[f32], n: usize, w: &mut HostWork, dense: bool) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { self.host_forward_avx2(params, x, n, w, dense) };
+            unsafe { self.host_forward_avx2(params, x, n, w) };
             return;
         }
-        self.host_forward_generic(params, x, n, w, dense)
+        self.host_forward_generic(params, x, n, w)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn host_forward_avx2(&self, params: &[f32], x: &[f32], n: usize, w: &mut HostWork, dense: bool) {
-        self.host_forward_generic(params, x, n, w, dense)
+    unsafe fn host_forward_avx2(&self, params: &[f32], x: &[f32], n: usize, w: &mut HostWork) {
+        self.host_forward_generic(params, x, n, w)
     }
 
     fn host_backward(&self, params: &[f32], n: usize, grad: &mut [f32], w: &mut HostWork) {
@@ -653,7 +954,7 @@ impl CnnLayout {
     }
 
     #[inline(always)]
-    fn host_forward_generic(&self, params: &[f32], x: &[f32], n: usize, w: &mut HostWork, dense: bool) {
+    fn host_forward_generic(&self, params: &[f32], x: &[f32], n: usize, w: &mut HostWork) {
         let [c, h, wd] = self.spec.image;
         let n_img = c * h * wd;
         let d = self.input_dim();
@@ -784,9 +1085,6 @@ impl CnnLayout {
                 }
             }
             fr[co * plane..].copy_from_slice(&row[n_img..]);
-        }
-        if !dense {
-            return;
         }
         let mp = &params[self.n_conv..];
         let nd = sizes.len() - 1;
@@ -1121,6 +1419,85 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The one-image pass (acting) on the shapes it must get right beyond `spec()`'s: full
+    /// blocks of 16 output channels, a short block (20 = 16 + 4), an odd output width (the
+    /// unpaired last pixel), a second input channel, padding and pooling; it equals the batched
+    /// pass (im2col and `gemm`) and the direct loops to rounding, and its AVX2 build equals its
+    /// baseline build bit for bit.
+    #[test]
+    fn one_image_pass_matches_the_batched_pass() {
+        let rng = &mut crate::rng::split(11, "cnn-one");
+        let conv = |channels, kernel, stride, padding, pool| ConvLayerSpec { channels, kernel, stride, padding, pool };
+        for (image, layers) in [
+            ([1, 32, 32], vec![conv(16, 3, 2, 0, 0), conv(32, 3, 2, 0, 0)]),
+            ([1, 32, 32], vec![conv(8, 4, 4, 0, 0), conv(16, 3, 2, 0, 0)]),
+            ([2, 13, 11], vec![conv(20, 3, 1, 1, 2), conv(5, 3, 2, 1, 0)]),
+        ] {
+            let s = CnnSpec { image, conv: layers, vector: 3, hidden: vec![64], output: 2, activation: Activation::Tanh };
+            let m = Cnn::new(s, rng).unwrap();
+            let n = 4;
+            let x = input(n, m.input_dim(), rng);
+            let mut batch = Vec::new();
+            m.predict(&x, n, &mut batch).unwrap();
+            let (mut one, mut direct) = (vec![0.0; 2], vec![0.0; 2]);
+            for r in 0..n {
+                let row = &x[r * m.input_dim()..(r + 1) * m.input_dim()];
+                m.predict_one(row, &mut one);
+                m.layout.forward_one_direct(&m.params, row, &mut direct);
+                for k in 0..2 {
+                    let b = batch[r * 2 + k];
+                    assert!(
+                        (one[k] - b).abs() < 1e-5 && (direct[k] - b).abs() < 1e-5,
+                        "{image:?} row {r}: one {} batch {b} direct {}",
+                        one[k],
+                        direct[k]
+                    );
+                }
+                let (mut a, mut bb, mut wp) = (Vec::new(), Vec::new(), Packed::default());
+                m.layout.features_one(&m.params, row, &mut a, &mut bb, &mut wp);
+                let mut base = (Vec::new(), Vec::new(), Packed::default());
+                m.layout.features_one_generic::<false>(&m.params, row, &mut base.0, &mut base.1, &mut base.2);
+                assert_eq!(a, base.0, "{image:?}: AVX2 and baseline features differ");
+            }
+        }
+    }
+
+    /// The one-image pass keeps the reordered weights between acts; a change of any parameter
+    /// bit (an update, a sign of zero) or another network on the same thread is seen.
+    #[test]
+    fn one_image_pass_sees_every_parameter_change() {
+        let rng = &mut crate::rng::split(12, "cnn-cache");
+        let conv = |channels| ConvLayerSpec { channels, kernel: 3, stride: 2, padding: 0, pool: 0 };
+        let s = CnnSpec { image: [1, 16, 16], conv: vec![conv(16), conv(16)], vector: 0, hidden: vec![8], output: 2, activation: Activation::Tanh };
+        let mut m = Cnn::new(s.clone(), rng).unwrap();
+        let other = Cnn::new(s, rng).unwrap();
+        let x = input(1, m.input_dim(), rng);
+        let check = |m: &Cnn| {
+            let (mut one, mut batch) = (vec![0.0; 2], Vec::new());
+            m.predict_one(&x, &mut one);
+            m.predict(&x, 1, &mut batch).unwrap();
+            assert!(one.iter().zip(&batch).all(|(a, b)| (a - b).abs() < 1e-5), "one {one:?} batch {batch:?}");
+            one
+        };
+        let before = check(&m);
+        // Alternate with another network of the same shape.
+        check(&other);
+        assert_eq!(check(&m), before);
+        // An update to one weight of the last convolution layer (after the first act).
+        let g = m.layout.convs[1];
+        m.params[g.w + 5] += 0.5;
+        assert_ne!(check(&m), before);
+        // Every weight of the first layer zeroed, then set to -0.0: the packed copy follows.
+        let g0 = m.layout.convs[0];
+        m.params[g0.w..g0.w + g0.n_weights()].fill(0.0);
+        let zero = check(&m);
+        m.params[g0.w..g0.w + g0.n_weights()].fill(-0.0);
+        let mut packed = Packed::default();
+        packed.refresh(&m.layout.convs, &m.params[..m.layout.n_conv]);
+        assert!(packed.wps[0].iter().take(16).all(|v| v.to_bits() == (-0.0f32).to_bits()));
+        assert_eq!(check(&m), zero);
     }
 
     /// A head may run the network itself (on the same thread) while the training pass holds its
