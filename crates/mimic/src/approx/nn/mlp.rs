@@ -258,6 +258,11 @@ pub struct MlpWork {
     acts: Vec<Vec<f32>>,
     delta: Vec<f32>,
     prev: Vec<f32>,
+    /// A narrow layer's weight and gradient transposed (`[d_out, d_in]`), see [`narrow_backward`].
+    wt: Vec<f32>,
+    gwt: Vec<f32>,
+    /// A block of input rows transposed, see [`narrow_forward`].
+    xt: Vec<f32>,
 }
 
 impl Clone for MlpWork {
@@ -424,6 +429,8 @@ impl MlpLayout {
                     row.copy_from_slice(&params[l.b..l.b + l.d_out]);
                 }
                 matmul(n, l.d_out, l.d_in, y, true, h, false, &params[l.w..l.b], false);
+            } else if l.d_out < 8 {
+                narrow_forward(&params[l.w..l.b], &params[l.b..l.b + l.d_out], h, l.d_in, l.d_out, y, &mut work.xt);
             } else {
                 dense_forward(&params[l.w..l.b], &params[l.b..l.b + l.d_out], h, l.d_in, l.d_out, y);
             }
@@ -478,7 +485,8 @@ impl MlpLayout {
     /// (`δ_L = ∂L/∂y`) and the activations of the forward pass.
     #[inline(always)]
     fn backward_generic(&self, params: &[f32], n: usize, grad: &mut [f32], work: &mut MlpWork) {
-        grad.fill(0.0);
+        // Every layer writes all of its slice of `grad` (the layers tile it): the products
+        // overwrite gW, the loops below accumulate into slices they zero first.
         let act = self.spec.activation;
         for (k, l) in self.layers.iter().enumerate().rev() {
             let h = &work.acts[k];
@@ -487,6 +495,7 @@ impl MlpLayout {
             if use_gemm(l, n) {
                 // gW = hᵀ δ, gb = Σ_rows δ, δ_prev = (δ Wᵀ) ⊙ σ'(h), as below with blocked products.
                 matmul(l.d_in, l.d_out, n, gw, false, h, true, delta, false);
+                gb.fill(0.0);
                 for dr in delta.chunks_exact(l.d_out) {
                     gb.iter_mut().zip(dr).for_each(|(g, &d)| *g += d);
                 }
@@ -499,6 +508,15 @@ impl MlpLayout {
                 }
                 continue;
             }
+            if l.d_out < 8 {
+                narrow_backward(&params[l.w..l.b], h, delta, l.d_in, l.d_out, gw, gb, &mut work.wt, &mut work.gwt, (k > 0).then_some((&mut work.prev, act)));
+                if k > 0 {
+                    std::mem::swap(&mut work.delta, &mut work.prev);
+                }
+                continue;
+            }
+            gw.fill(0.0);
+            gb.fill(0.0);
             dense_backward_params(h, delta, l.d_in, l.d_out, gw, gb);
             if k > 0 {
                 let w = &params[l.w..l.b];
@@ -587,6 +605,119 @@ fn dense_backward_params(
                     axpy(a, drow, &mut gw[i * d_out..(i + 1) * d_out]);
                 }
             }
+        }
+    }
+}
+
+/// Rows per block of [`narrow_forward`] (two 8-wide AVX2 registers per output).
+const NARROW_ROWS: usize = 16;
+
+/// `y = x W + b` for a layer with fewer than 8 outputs, vectorised over blocks of
+/// [`NARROW_ROWS`] rows (the block's inputs transposed into `xt`) instead of over the outputs;
+/// each output is `(((b_j + x₀ W₀ⱼ) + x₁ W₁ⱼ) + …)` in input order, the operations and order of
+/// [`dense_forward`], so the same bits.
+#[inline(always)]
+fn narrow_forward(w: &[f32], b: &[f32], x: &[f32], d_in: usize, d_out: usize, y: &mut [f32], xt: &mut Vec<f32>) {
+    for (xr, yr) in x.chunks(NARROW_ROWS * d_in).zip(y.chunks_mut(NARROW_ROWS * d_out)) {
+        let rows = xr.len() / d_in;
+        xt.clear();
+        xt.resize(d_in * NARROW_ROWS, 0.0);
+        for (r, xrow) in xr.chunks_exact(d_in).enumerate() {
+            for (i, &v) in xrow.iter().enumerate() {
+                xt[i * NARROW_ROWS + r] = v;
+            }
+        }
+        for j in 0..d_out {
+            let mut acc = [b[j]; NARROW_ROWS];
+            for (i, xi) in xt.chunks_exact(NARROW_ROWS).enumerate() {
+                let wij = w[i * d_out + j];
+                for (a, &v) in acc.iter_mut().zip(xi) {
+                    *a += v * wij;
+                }
+            }
+            for (r, &a) in acc[..rows].iter().enumerate() {
+                yr[r * d_out + j] = a;
+            }
+        }
+    }
+}
+
+/// The backward pass of a layer with fewer than 8 outputs (a Q-network's or policy's output
+/// layer), vectorised over its inputs instead of its outputs, with every number computed by the
+/// same IEEE operations in the same order as [`dense_backward_params`] and the [`dot`] loop of
+/// `backward_generic` (so the same bits): `gW[i, j] += ((h₀ᵢ δ₀ⱼ + h₁ᵢ δ₁ⱼ) + h₂ᵢ δ₂ⱼ) + h₃ᵢ δ₃ⱼ`
+/// per block of four rows into the transposed gradient, and, when `prev` is given,
+/// `δ_prev[r, i] = (0 + ((0 + W[i, 0] δ[r, 0]) + W[i, 1] δ[r, 1] + …)) · σ'(h[r, i])` (what
+/// [`dot`] returns for fewer than 8 terms: its tail sum added to its zero partial sums) from the
+/// transposed weight. Each output's loop over `j` then runs along a contiguous row of `d_in`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn narrow_backward(
+    w: &[f32],
+    h: &[f32],
+    delta: &[f32],
+    d_in: usize,
+    d_out: usize,
+    gw: &mut [f32],
+    gb: &mut [f32],
+    wt: &mut Vec<f32>,
+    gwt: &mut Vec<f32>,
+    prev: Option<(&mut Vec<f32>, Activation)>,
+) {
+    gb.fill(0.0);
+    for dr in delta.chunks_exact(d_out) {
+        for (g, &d) in gb.iter_mut().zip(dr) {
+            *g += d;
+        }
+    }
+    gwt.clear();
+    gwt.resize(d_out * d_in, 0.0);
+    for (hr, dr) in h.chunks(4 * d_in).zip(delta.chunks(4 * d_out)) {
+        if dr.len() == 4 * d_out {
+            let (h0, rest) = hr.split_at(d_in);
+            let (h1, rest) = rest.split_at(d_in);
+            let (h2, h3) = rest.split_at(d_in);
+            for j in 0..d_out {
+                let (e0, e1, e2, e3) = (dr[j], dr[d_out + j], dr[2 * d_out + j], dr[3 * d_out + j]);
+                let gj = &mut gwt[j * d_in..(j + 1) * d_in];
+                for ((((g, &a0), &a1), &a2), &a3) in gj.iter_mut().zip(h0).zip(h1).zip(h2).zip(h3) {
+                    *g += a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3;
+                }
+            }
+        } else {
+            // As `axpy(a, drow, gW[i])`: gW[i, j] += h[i] δ[j], row by row.
+            for (hrow, drow) in hr.chunks_exact(d_in).zip(dr.chunks_exact(d_out)) {
+                for (j, &d) in drow.iter().enumerate() {
+                    for (g, &a) in gwt[j * d_in..(j + 1) * d_in].iter_mut().zip(hrow) {
+                        *g += d * a;
+                    }
+                }
+            }
+        }
+    }
+    for j in 0..d_out {
+        for i in 0..d_in {
+            gw[i * d_out + j] = gwt[j * d_in + i];
+        }
+    }
+    let Some((prev, act)) = prev else { return };
+    wt.clear();
+    wt.resize(d_out * d_in, 0.0);
+    for i in 0..d_in {
+        for j in 0..d_out {
+            wt[j * d_in + i] = w[i * d_out + j];
+        }
+    }
+    prev.clear();
+    prev.resize(delta.len() / d_out * d_in, 0.0);
+    for ((pr, dr), hr) in prev.chunks_exact_mut(d_in).zip(delta.chunks_exact(d_out)).zip(h.chunks_exact(d_in)) {
+        for (j, &d) in dr.iter().enumerate() {
+            for (p, &wv) in pr.iter_mut().zip(&wt[j * d_in..(j + 1) * d_in]) {
+                *p += wv * d;
+            }
+        }
+        for (p, &hv) in pr.iter_mut().zip(hr) {
+            *p = (0.0 + *p) * act.derivative_from_output(hv);
         }
     }
 }
@@ -906,6 +1037,66 @@ impl Model for Mlp {
 mod tests {
     use super::*;
     use crate::approx::nn::{Loss, Targets};
+
+    /// The narrow-layer forward pass gives the bits of [`dense_forward`] for 1–7 outputs, with
+    /// a batch that leaves partial blocks (of 16 rows and of 4).
+    #[test]
+    fn narrow_forward_gives_the_bits_of_the_general_loop() {
+        use rand::Rng as _;
+        let rng = &mut crate::rng::split(6, "narrow-fwd");
+        for (d_in, n) in [(13, 37), (256, 64), (3, 5)] {
+            for d_out in 1..8 {
+                let mut r = |k: usize| -> Vec<f32> { (0..k).map(|i| if i % 7 == 0 { -0.0 } else { rng.random_range(-1.0f32..1.0) }).collect() };
+                let (w, b, x) = (r(d_in * d_out), r(d_out), r(n * d_in));
+                let (mut y, mut y2, mut xt) = (vec![0.0; n * d_out], vec![5.0; n * d_out], vec![1.0; 3]);
+                dense_forward(&w, &b, &x, d_in, d_out, &mut y);
+                narrow_forward(&w, &b, &x, d_in, d_out, &mut y2, &mut xt);
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&y), bits(&y2), "{d_in} inputs, {d_out} outputs, {n} rows");
+            }
+        }
+    }
+
+    /// The narrow-layer backward pass gives the bits of the general loops it replaces, for
+    /// every width it takes (1–7 outputs), with a batch that leaves a partial block of rows,
+    /// zeros of both signs and both activations' derivatives.
+    #[test]
+    fn narrow_backward_gives_the_bits_of_the_general_loops() {
+        use rand::Rng as _;
+        let rng = &mut crate::rng::split(5, "narrow");
+        let (d_in, n) = (13, 11);
+        for d_out in 1..8 {
+            for act in [Activation::Relu, Activation::Tanh] {
+                let mut r = |k: usize| -> Vec<f32> {
+                    (0..k)
+                        .map(|i| match i % 9 {
+                            0 => 0.0,
+                            1 => -0.0,
+                            _ => rng.random_range(-1.0f32..1.0),
+                        })
+                        .collect()
+                };
+                let (w, h, delta) = (r(d_in * d_out), r(n * d_in), r(n * d_out));
+                // The general loops.
+                let (mut gw, mut gb) = (vec![0.0; d_in * d_out], vec![0.0; d_out]);
+                dense_backward_params(&h, &delta, d_in, d_out, &mut gw, &mut gb);
+                let mut prev = vec![0.0; n * d_in];
+                for ((pr, dr), hr) in prev.chunks_exact_mut(d_in).zip(delta.chunks_exact(d_out)).zip(h.chunks_exact(d_in)) {
+                    for (i, (p, &hv)) in pr.iter_mut().zip(hr).enumerate() {
+                        *p = dot(&w[i * d_out..(i + 1) * d_out], dr) * act.derivative_from_output(hv);
+                    }
+                }
+                // The narrow pass, on dirty buffers.
+                let (mut gw2, mut gb2) = (vec![7.0; d_in * d_out], vec![7.0; d_out]);
+                let (mut wt, mut gwt, mut prev2) = (vec![3.0; 5], vec![3.0; 99], vec![1.0; 3]);
+                narrow_backward(&w, &h, &delta, d_in, d_out, &mut gw2, &mut gb2, &mut wt, &mut gwt, Some((&mut prev2, act)));
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&gw), bits(&gw2), "gW, {d_out} outputs");
+                assert_eq!(bits(&gb), bits(&gb2), "gb, {d_out} outputs");
+                assert_eq!(bits(&prev), bits(&prev2), "δ_prev, {d_out} outputs, {act:?}");
+            }
+        }
+    }
 
     fn net(act: Activation) -> Mlp {
         let spec = MlpSpec { input: 3, hidden: vec![5, 4], output: 2, activation: act };
