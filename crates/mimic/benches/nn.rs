@@ -7,10 +7,10 @@
 //!
 //! `cargo bench -p mimic --bench nn`. Throughput is reported in FLOP (2 per multiply-add; the
 //! gradient step counts the target-network forward, the online forward and backward ≈ 2× forward),
-//! so criterion's "elem/s" is FLOP/s. Compare it with what the same matrix library reaches on one
-//! large product on this core (`RAYON_NUM_THREADS=1 cargo run --release -p mimic --example
-//! dqn_results -- --speed` prints both: 84.5 GFLOP/s for 1024³ on the development machine's AMD
-//! EPYC core, where the 256-wide DQN step reached 45.8 GFLOP/s, 54%).
+//! so criterion's "elem/s" is FLOP/s. The first group, `reference_matmul`, is what the same matrix
+//! library (burn-flex's matmul, which calls the `gemm` crate the host passes call) reaches on one
+//! 1024³ product on this core: issue 11's "matmul rate", measured in the same run as the steps
+//! so that their ratio (docs/nn.md) comes from one run of one machine.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use mimic::approx::nn::{
@@ -34,6 +34,20 @@ fn bench(c: &mut Criterion) {
     let obs: Vec<f32> = (0..b * 4).map(|i| ((i * 7919) % 200) as f32 / 100.0 - 1.0).collect();
     let actions: Vec<usize> = (0..b).map(|i| i % 2).collect();
     let targets: Vec<f32> = (0..b).map(|i| (i % 5) as f32).collect();
+
+    let mut g = c.benchmark_group("reference_matmul");
+    {
+        use burn::tensor::{Tensor, TensorData};
+        let dev = burn::tensor::Device::flex();
+        let n = 1024;
+        let a: Vec<f32> = (0..n * n).map(|i| ((i * 31) % 97) as f32 / 97.0).collect();
+        let ta = Tensor::<2>::from_data(TensorData::new(a.clone(), [n, n]), &dev);
+        let tb = Tensor::<2>::from_data(TensorData::new(a, [n, n]), &dev);
+        g.throughput(Throughput::Elements(2 * (n * n * n) as u64));
+        g.sample_size(20);
+        g.bench_function("1024x1024x1024", |bch| bch.iter(|| ta.clone().matmul(tb.clone()).into_data()));
+    }
+    g.finish();
 
     let mut g = c.benchmark_group("train_step_mse_adam");
     for (hidden, n) in [(vec![256, 256], 64usize), (vec![64, 64], 32)] {

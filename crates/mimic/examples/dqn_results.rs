@@ -60,15 +60,18 @@ fn speed() -> Result<(), Box<dyn std::error::Error>> {
         let ta = Tensor::<2>::from_data(TensorData::new(a.clone(), [n, n]), &dev);
         let tb = Tensor::<2>::from_data(TensorData::new(a, [n, n]), &dev);
         let _ = ta.clone().matmul(tb.clone()).into_data();
-        let reps = 10;
-        let t0 = Instant::now();
+        // The practical peak is the best of 20 products (a VM's neighbours only ever slow one
+        // down; a mean of 10 moved by 20% between runs a minute apart).
+        let reps = 20;
+        let mut per = f64::INFINITY;
         for _ in 0..reps {
+            let t0 = Instant::now();
             let _ = std::hint::black_box(ta.clone().matmul(tb.clone()).into_data());
+            per = per.min(t0.elapsed().as_secs_f64());
         }
-        let per = t0.elapsed().as_secs_f64() / reps as f64;
         let gflops = 2.0 * (n * n * n) as f64 / per / 1e9;
         println!(
-            "reference: 1024×1024×1024 f32 matmul through burn-flex: {:.1} ms, {gflops:.1} GFLOP/s (wall)",
+            "reference: 1024×1024×1024 f32 matmul through burn-flex: {:.1} ms, {gflops:.1} GFLOP/s (wall, best of {reps})",
             per * 1e3
         );
         gflops * 1e9

@@ -359,8 +359,25 @@ impl AdamStep {
 }
 
 /// The L2 norm of `grad`, summed in f64 with eight partial sums (so that the sum vectorises; a
-/// single running sum cannot be reordered).
+/// single running sum cannot be reordered); with AVX2 where the CPU has it (chosen at run time:
+/// the same operations lane by lane, so the same bits).
 pub fn grad_norm(grad: &[f32]) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { grad_norm_avx2(grad) };
+    }
+    grad_norm_generic(grad)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn grad_norm_avx2(grad: &[f32]) -> f32 {
+    grad_norm_generic(grad)
+}
+
+#[inline(always)]
+fn grad_norm_generic(grad: &[f32]) -> f32 {
     let chunks = grad.chunks_exact(8);
     let mut tail = 0.0f64;
     for &g in chunks.remainder() {
@@ -378,6 +395,15 @@ pub fn grad_norm(grad: &[f32]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The gradient norm's AVX2 build gives the baseline build's bits.
+    #[test]
+    fn grad_norm_is_the_same_with_and_without_avx2() {
+        for n in [0, 1, 7, 8, 1003, 67_074] {
+            let g: Vec<f32> = (0..n).map(|i| ((i * 37 % 101) as f32 - 50.0) * 1e-3 * (1.0 + (i % 13) as f32)).collect();
+            assert_eq!(grad_norm(&g).to_bits(), grad_norm_generic(&g).to_bits(), "n = {n}");
+        }
+    }
 
     /// The run-time choice of loop width (AVX2 or baseline) changes nothing: same bits.
     #[test]
