@@ -496,9 +496,7 @@ impl MlpLayout {
                 // gW = hᵀ δ, gb = Σ_rows δ, δ_prev = (δ Wᵀ) ⊙ σ'(h), as below with blocked products.
                 matmul(l.d_in, l.d_out, n, gw, false, h, true, delta, false);
                 gb.fill(0.0);
-                for dr in delta.chunks_exact(l.d_out) {
-                    gb.iter_mut().zip(dr).for_each(|(g, &d)| *g += d);
-                }
+                bias_grad(delta, l.d_out, gb);
                 if k > 0 {
                     work.prev.clear();
                     work.prev.resize(n * l.d_in, 0.0);
@@ -582,11 +580,26 @@ fn dense_backward_params(
     gw: &mut [f32],
     gb: &mut [f32],
 ) {
+    bias_grad(delta, d_out, gb);
+    weight_grad(h, delta, d_in, d_out, gw);
+}
+
+/// `gb += Σ_rows δ`, rows in order.
+#[inline(always)]
+fn bias_grad(delta: &[f32], d_out: usize, gb: &mut [f32]) {
     for dr in delta.chunks_exact(d_out) {
         for (g, &d) in gb.iter_mut().zip(dr) {
             *g += d;
         }
     }
+}
+
+/// `gW += hᵀ δ` (`gW` `[d_in, d_out]`), four rows per pass over `gW`:
+/// `gW[i, j] += ((h₀ᵢ δ₀ⱼ + h₁ᵢ δ₁ⱼ) + h₂ᵢ δ₂ⱼ) + h₃ᵢ δ₃ⱼ`, then the remaining rows one by one.
+/// Called with `h` and `δ` swapped it gives `gWᵀ` with the same bits (each product commutes,
+/// the sums run in the same order): [`narrow_backward`] does that.
+#[inline(always)]
+fn weight_grad(h: &[f32], delta: &[f32], d_in: usize, d_out: usize, gw: &mut [f32]) {
     for (hr, dr) in h.chunks(4 * d_in).zip(delta.chunks(4 * d_out)) {
         if dr.len() == 4 * d_out {
             let (d0, rest) = dr.split_at(d_out);
@@ -645,8 +658,8 @@ fn narrow_forward(w: &[f32], b: &[f32], x: &[f32], d_in: usize, d_out: usize, y:
 /// The backward pass of a layer with fewer than 8 outputs (a Q-network's or policy's output
 /// layer), vectorised over its inputs instead of its outputs, with every number computed by the
 /// same IEEE operations in the same order as [`dense_backward_params`] and the [`dot`] loop of
-/// `backward_generic` (so the same bits): `gW[i, j] += ((h₀ᵢ δ₀ⱼ + h₁ᵢ δ₁ⱼ) + h₂ᵢ δ₂ⱼ) + h₃ᵢ δ₃ⱼ`
-/// per block of four rows into the transposed gradient, and, when `prev` is given,
+/// `backward_generic` (so the same bits): the transposed gradient by [`weight_grad`] with `h`
+/// and `δ` swapped, and, when `prev` is given,
 /// `δ_prev[r, i] = (0 + ((0 + W[i, 0] δ[r, 0]) + W[i, 1] δ[r, 1] + …)) · σ'(h[r, i])` (what
 /// [`dot`] returns for fewer than 8 terms: its tail sum added to its zero partial sums) from the
 /// transposed weight. Each output's loop over `j` then runs along a contiguous row of `d_in`.
@@ -665,36 +678,11 @@ fn narrow_backward(
     prev: Option<(&mut Vec<f32>, Activation)>,
 ) {
     gb.fill(0.0);
-    for dr in delta.chunks_exact(d_out) {
-        for (g, &d) in gb.iter_mut().zip(dr) {
-            *g += d;
-        }
-    }
+    bias_grad(delta, d_out, gb);
+    // gWᵀ = δᵀ h: the general loop with the roles swapped, so that it runs along d_in.
     gwt.clear();
     gwt.resize(d_out * d_in, 0.0);
-    for (hr, dr) in h.chunks(4 * d_in).zip(delta.chunks(4 * d_out)) {
-        if dr.len() == 4 * d_out {
-            let (h0, rest) = hr.split_at(d_in);
-            let (h1, rest) = rest.split_at(d_in);
-            let (h2, h3) = rest.split_at(d_in);
-            for j in 0..d_out {
-                let (e0, e1, e2, e3) = (dr[j], dr[d_out + j], dr[2 * d_out + j], dr[3 * d_out + j]);
-                let gj = &mut gwt[j * d_in..(j + 1) * d_in];
-                for ((((g, &a0), &a1), &a2), &a3) in gj.iter_mut().zip(h0).zip(h1).zip(h2).zip(h3) {
-                    *g += a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3;
-                }
-            }
-        } else {
-            // As `axpy(a, drow, gW[i])`: gW[i, j] += h[i] δ[j], row by row.
-            for (hrow, drow) in hr.chunks_exact(d_in).zip(dr.chunks_exact(d_out)) {
-                for (j, &d) in drow.iter().enumerate() {
-                    for (g, &a) in gwt[j * d_in..(j + 1) * d_in].iter_mut().zip(hrow) {
-                        *g += d * a;
-                    }
-                }
-            }
-        }
-    }
+    weight_grad(delta, h, d_out, d_in, gwt);
     for j in 0..d_out {
         for i in 0..d_in {
             gw[i * d_out + j] = gwt[j * d_in + i];
