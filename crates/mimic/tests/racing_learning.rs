@@ -128,6 +128,32 @@ fn camera_cnn_dagger_crashes_less_than_bc_at_equal_labels() {
     assert!(bc.crashes_per_lap.0 > 0.0, "BC did not crash: the task is too easy to show the effect");
 }
 
+/// docs/racing.md "The camera learner" and the README, over all five seeds (a 4-minute sweep,
+/// `MIMIC_SLOW=1`; the test above runs seeds 0–2 in the README's test command): `mimic experiment
+/// racing --env-kwargs track=circuit,obs=camera,speed=6 --seeds 5`. Measured in round 3: DAgger
+/// 0.01, 0.00, 0.00, 0.09, 0.00 crashes per lap (completion 0.98–1.00), BC 0.21, 0.11, 6.14, 0.00,
+/// 3.20 (mean 1.93, completion 0.69). The claims: DAgger laps on every seed in the last round
+/// (each under 0.2 crashes per lap, completion above 0.95) and BC does not (mean above 1 crash per
+/// lap, at least one seed above 1).
+#[test]
+fn camera_dagger_laps_on_every_seed_and_bc_does_not() {
+    if !support::slow() {
+        return;
+    }
+    let cfg = RacingConfig { expert_row: false, ..RacingConfig::camera() };
+    assert_eq!(cfg.seeds, 5);
+    let res = racing::run(&cfg, |_, _, _| {}).unwrap();
+    let last = cfg.rounds - 1;
+    for s in &res.seeds {
+        let d = &s.dagger[last].drive;
+        eprintln!("seed {}: BC {:.2}, DAgger {:.2} crashes/lap", s.seed, s.bc[last].drive.crashes_per_lap, d.crashes_per_lap);
+        assert!(d.crashes_per_lap < 0.2 && d.completion > 0.95, "seed {}: DAgger {d:?}", s.seed);
+    }
+    let bc = res.row("bc", last).unwrap();
+    assert!(bc.crashes_per_lap.0 > 1.0, "BC {:?}", bc.crashes_per_lap);
+    assert!(res.seeds.iter().any(|s| s.bc[last].drive.crashes_per_lap > 1.0), "BC laps on every seed");
+}
+
 /// docs/racing.md "More rounds" (a 5-minute sweep, `MIMIC_SLOW=1`): Pan et al.'s protocol with 8
 /// rounds over seeds 0–4 (`mimic experiment racing --seeds 5 --rounds 8`). Measured: at 1,600
 /// labels DAgger 0.00 ± 0.01 crashes per lap and completion 1.00 (round 1: 3.41 and 0.34), BC 1.16
