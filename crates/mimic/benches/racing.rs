@@ -106,7 +106,9 @@ fn policy_act(c: &mut Criterion) {
             &mut mimic::rng::split(0, "bench"),
         )
         .unwrap();
-        g.bench_function(format!("act {name} ({kw})"), |b| b.iter(|| pi.act_mode(std::hint::black_box(&obs))));
+        g.bench_function(format!("act {name} ({kw})"), |b| {
+            b.iter(|| pi.act_mode(std::hint::black_box(&obs)))
+        });
     }
     g.finish();
 }

@@ -483,3 +483,13 @@ fn best_network_is_the_best_evaluation_and_survives_resume() {
         assert_eq!(resumed.best_model().unwrap().params(), full.best_model().unwrap().params());
     });
 }
+
+/// A device this build cannot run is a config error naming the field and the missing feature,
+/// before anything is allocated.
+#[cfg(not(feature = "cuda"))]
+#[test]
+fn a_device_without_its_cargo_feature_is_a_config_error() {
+    let cfg = DqnConfig { device: mimic::approx::nn::ComputeDevice::Cuda, ..chain_cfg() };
+    let e = Dqn::new(cfg, vec![Chain::new(6)]).err().expect("cuda is not built").to_string();
+    assert!(e.contains("device") && e.contains("--features cuda"), "{e}");
+}

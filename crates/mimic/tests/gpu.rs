@@ -3,7 +3,8 @@
 //! Built with `--features cuda` (or `wgpu`), the test runs the same small CNN (16×16 image plus a
 //! 2-number vector, conv 8 and 16 filters 3×3 stride 2, one hidden layer of 32) on the device and
 //! on the CPU: the device gradient must equal the CPU's (relative 1e-3: the device sums in its own
-//! order), and 60 Adam steps on the device must halve the loss of a learnable target. Without
+//! order), and 60 Adam steps on the device, with the parameters and moments resident there, must
+//! halve the loss of a learnable target and end where the CPU's host passes end. Without
 //! those features, or on a machine whose driver offers no device, it prints why it skipped and
 //! passes: CPU is the default and what CI runs (no CI machine has a GPU).
 
@@ -53,13 +54,27 @@ fn run_on(device: ComputeDevice) -> Result<(), String> {
     for (j, (a, b)) in g_cpu.iter().zip(&g_dev).enumerate() {
         assert!((a - b).abs() <= 1e-4 + 1e-3 * a.abs(), "θ{j}: CPU {a}, {device:?} {b}");
     }
+    // Training on the device keeps the parameters and Adam's moments there between steps (only
+    // the batch goes up, the new weights come back for acting): the same 60 steps on the CPU's
+    // host passes must end at the same parameters, to the device's summation order.
     let mut reg = Regressor::new(dev, Loss::Mse, OptimizerConfig::adam(), 3e-3).map_err(|e| e.to_string())?;
+    let mut host =
+        Regressor::new(cpu, Loss::Mse, OptimizerConfig::adam(), 3e-3).map_err(|e| e.to_string())?;
     let first = reg.train_step(&x, n, &t).map_err(|e| e.to_string())?.loss;
+    host.train_step(&x, n, &t).map_err(|e| e.to_string())?;
+    assert!(reg.is_resident(), "θ not resident: {device:?} did not keep the parameters between steps");
     let mut last = first;
     for _ in 0..60 {
         last = reg.train_step(&x, n, &t).map_err(|e| e.to_string())?.loss;
+        host.train_step(&x, n, &t).map_err(|e| e.to_string())?;
     }
-    eprintln!("CNN on {device:?}: loss {first:.4} -> {last:.4} after 60 Adam steps; gradient = CPU's");
+    for (j, (a, b)) in host.model().params().iter().zip(reg.model().params()).enumerate() {
+        assert!((a - b).abs() <= 1e-3 * (1.0 + a.abs()), "θ{j} after 61 steps: CPU {a}, {device:?} {b}");
+    }
+    eprintln!(
+        "CNN on {device:?}: loss {first:.4} -> {last:.4} after 60 Adam steps with the parameters resident \
+         on the device; gradient and final parameters = CPU's"
+    );
     assert!(last < 0.5 * first, "{device:?}: loss {first} -> {last}");
     Ok(())
 }
@@ -91,6 +106,64 @@ fn cnn_trains_on_the_gpu_where_one_is_present() {
                     std::panic::resume_unwind(p);
                 }
                 eprintln!("GPU test skipped: no usable {device:?} device here ({msg})");
+            }
+        }
+    }
+}
+
+/// DQN with `device` set trains its online Q-network resident on the device: a short CartPole run
+/// (zoo preset, 3,000 env steps, the first 1,000 of them before learning starts) on the
+/// device ends with parameters that moved, stayed resident, and a checkpoint whose Adam moments
+/// were read back from the device. Skips as the CNN test does.
+#[test]
+fn dqn_trains_on_the_gpu_where_one_is_present() {
+    #[cfg(not(any(feature = "cuda", feature = "wgpu")))]
+    eprintln!("GPU DQN test skipped: mimic was built without the `cuda` and `wgpu` features");
+    #[cfg(any(feature = "cuda", feature = "wgpu"))]
+    {
+        use mimic::algos::dqn::{Dqn, DqnConfig};
+        use mimic::envs::make;
+        let device = if cfg!(feature = "cuda") { ComputeDevice::Cuda } else { ComputeDevice::Wgpu };
+        let run = || -> Result<(), String> {
+            let cfg = DqnConfig {
+                total_timesteps: 3000,
+                device,
+                ..DqnConfig::preset("zoo", "CartPole-v1").map_err(|e| e.to_string())?
+            };
+            let copies = (0..cfg.n_envs)
+                .map(|_| make("CartPole-v1"))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| e.to_string())?;
+            let mut dqn = Dqn::new(cfg, copies).map_err(|e| e.to_string())?;
+            let before = dqn.q_network().model().params().to_vec();
+            dqn.train(|_| {}).map_err(|e| e.to_string())?;
+            let reg = dqn.q_network().regressor();
+            assert!(reg.is_resident(), "θ not resident: DQN on {device:?}");
+            let after = reg.model().params();
+            let moved = before.iter().zip(after).filter(|(a, b)| a != b).count();
+            assert!(moved > before.len() / 2, "θ barely moved on {device:?}: {moved} of {}", before.len());
+            let st = reg.optimizer_state().map_err(|e| e.to_string())?;
+            assert!(
+                st.step > 0 && st.v.iter().any(|&v| v > 0.0),
+                "θ: no Adam state came back from {device:?}"
+            );
+            dqn.checkpoint().map_err(|e| e.to_string())?;
+            eprintln!(
+                "DQN on {device:?}: {} updates resident on the device, {moved} of {} parameters moved",
+                st.step,
+                before.len()
+            );
+            Ok(())
+        };
+        match std::panic::catch_unwind(run) {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => eprintln!("GPU DQN test skipped: {device:?} is not usable here: {e}"),
+            Err(p) => {
+                let msg = p.downcast_ref::<String>().cloned().unwrap_or_default();
+                if msg.starts_with('θ') {
+                    std::panic::resume_unwind(p);
+                }
+                eprintln!("GPU DQN test skipped: no usable {device:?} device here ({msg})");
             }
         }
     }

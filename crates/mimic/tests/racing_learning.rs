@@ -146,7 +146,10 @@ fn camera_dagger_laps_on_every_seed_and_bc_does_not() {
     let last = cfg.rounds - 1;
     for s in &res.seeds {
         let d = &s.dagger[last].drive;
-        eprintln!("seed {}: BC {:.2}, DAgger {:.2} crashes/lap", s.seed, s.bc[last].drive.crashes_per_lap, d.crashes_per_lap);
+        eprintln!(
+            "seed {}: BC {:.2}, DAgger {:.2} crashes/lap",
+            s.seed, s.bc[last].drive.crashes_per_lap, d.crashes_per_lap
+        );
         assert!(d.crashes_per_lap < 0.2 && d.completion > 0.95, "seed {}: DAgger {d:?}", s.seed);
     }
     let bc = res.row("bc", last).unwrap();

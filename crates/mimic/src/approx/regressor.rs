@@ -9,6 +9,18 @@
 //! row (FQI's `½Σ‖Q_φ(s_i, a_i) − y_i‖²`). [`Regressor::train_step`] is one gradient step on one
 //! batch (DQN).
 //!
+//! Where the parameters live: on the CPU (the default) the model's host vector is trained in
+//! place by the fused host passes. A model whose [`Model::device`] is an accelerator (`cuda`,
+//! `wgpu`) is trained *resident*: at the first step the parameters go to the device as one flat
+//! tensor, with the optimizer's moment buffers; each step then uploads only the batch, runs the
+//! model's [`Model::forward_burn`] with autodiff, clips and applies the optimizer there
+//! ([`Optimizer::step_tensor`]: PyTorch's equations as tensor operations) and copies the updated
+//! weights back to the host model, so that acting ([`Model::predict_one`]) stays the host loop
+//! with current weights and never touches the device. Changing the model or the optimizer
+//! through [`Regressor::model_mut`] / [`Regressor::optimizer_mut`] first brings the moments back
+//! and ends the residency (the next step uploads again). [`Regressor::train_through_burn`] runs
+//! the same resident path on the CPU backend (the path's reference in tests).
+//!
 //! [`BatchRegressor`] is the one trait of fitted Q-iteration's supervised step: fit a
 //! single-output model on `n` rows `(x_i, y_i)`, predict on rows. It is implemented by the
 //! neural regressor ([`NeuralRegressor`]: a one-output [`Regressor`] with its [`FitConfig`]), by
@@ -19,7 +31,8 @@ use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 use crate::approx::nn::{
-    clip_grad_norm, Loss, LossValue, Model, NnError, Optimizer, OptimizerConfig, Targets,
+    clip_grad_norm, ComputeDevice, Loss, LossValue, Model, NnError, Optimizer, OptimizerConfig,
+    OptimizerState, Targets,
 };
 use crate::rng::Rng;
 
@@ -184,6 +197,24 @@ pub struct Regressor<M> {
     max_grad_norm: Option<f32>,
     l2: f32,
     grad: Vec<f32>,
+    /// Train through burn on the CPU backend too (see [`Regressor::train_through_burn`]).
+    burn_on_cpu: bool,
+    /// The parameters and moments on the device, while training is resident there.
+    resident: Option<Resident>,
+}
+
+/// Parameters and optimizer moments held on a burn device between steps.
+#[derive(Clone)]
+struct Resident {
+    device: burn::tensor::Device,
+    theta: burn::tensor::Tensor<1>,
+    moments: crate::approx::nn::DeviceMoments,
+}
+
+impl std::fmt::Debug for Resident {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Resident {{ device: {:?}, params: {} }}", self.device, self.theta.dims()[0])
+    }
 }
 
 impl<M: Model> Regressor<M> {
@@ -204,7 +235,34 @@ impl<M: Model> Regressor<M> {
             max_grad_norm: None,
             l2: 0.0,
             grad: vec![0.0; n],
+            burn_on_cpu: false,
+            resident: None,
         })
+    }
+    /// Train through burn's autodiff with the parameters and optimizer state resident on a burn
+    /// device even when the model runs on the CPU (`flex`): the path an accelerator model always
+    /// takes (module docs), here on burn's CPU backend, slower than the host passes. What the
+    /// resident path's tests run on machines without a GPU. Turning it off ends the residency.
+    pub fn train_through_burn(&mut self, on: bool) -> Result<(), NnError> {
+        if !on {
+            self.leave_device()?;
+        }
+        self.burn_on_cpu = on;
+        Ok(())
+    }
+    /// Whether the parameters are resident on a burn device now (between two steps).
+    pub fn is_resident(&self) -> bool {
+        self.resident.is_some()
+    }
+
+    /// End the residency: read the optimizer's moments back into the host optimizer (the host
+    /// parameters are current after every step) and drop the device copies.
+    fn leave_device(&mut self) -> Result<(), NnError> {
+        if let Some(r) = self.resident.take() {
+            let st = self.optimizer.state_with(&r.moments)?;
+            self.optimizer.set_state(st)?;
+        }
+        Ok(())
     }
     /// Clip the global gradient norm at `max` (SB3's `max_grad_norm`); `None` disables clipping.
     pub fn set_max_grad_norm(&mut self, max: Option<f32>) -> Result<(), NnError> {
@@ -238,26 +296,43 @@ impl<M: Model> Regressor<M> {
     pub fn model(&self) -> &M {
         &self.model
     }
-    /// The model, mutable (e.g. to load parameters).
+    /// The model, mutable (e.g. to load parameters). Ends a device residency first (module docs).
     pub fn model_mut(&mut self) -> &mut M {
+        // Reading moments back only fails if the device does; the host state is then the last
+        // one read, and the next step uploads it again.
+        let _ = self.leave_device();
+        self.resident = None;
         &mut self.model
     }
     /// The model, consuming the regressor.
     pub fn into_model(self) -> M {
         self.model
     }
-    /// The optimizer (its state goes into checkpoints).
-    pub fn optimizer(&self) -> &Optimizer {
-        &self.optimizer
+    /// The optimizer's configuration.
+    pub fn optimizer_config(&self) -> &OptimizerConfig {
+        self.optimizer.config()
     }
-    /// The optimizer, mutable (to restore its state).
+    /// The optimizer's state, current (for checkpoints): read back from the device while
+    /// training is resident there.
+    pub fn optimizer_state(&self) -> Result<OptimizerState, NnError> {
+        match &self.resident {
+            Some(r) => self.optimizer.state_with(&r.moments),
+            None => Ok(self.optimizer.state().clone()),
+        }
+    }
+    /// The optimizer, mutable (to restore its state). Ends a device residency first.
     pub fn optimizer_mut(&mut self) -> &mut Optimizer {
+        let _ = self.leave_device();
+        self.resident = None;
         &mut self.optimizer
     }
 
     /// One gradient step on a batch of `n` rows. On a NaN or infinite loss or gradient, returns
     /// [`NnError::NonFinite`] and leaves the parameters and optimizer untouched.
     pub fn train_step(&mut self, x: &[f32], n: usize, targets: &Targets<'_>) -> Result<StepReport, NnError> {
+        if self.burn_on_cpu || self.model.device() != ComputeDevice::Flex {
+            return self.train_step_resident(x, n, targets);
+        }
         let LossValue { loss, mean_output } =
             self.model.loss_grad(x, n, targets, self.loss, &mut self.grad)?;
         if self.l2 > 0.0 {
@@ -274,6 +349,87 @@ impl<M: Model> Regressor<M> {
         }
         self.optimizer.step(self.learning_rate, self.model.params_mut(), &self.grad);
         Ok(StepReport { loss, mean_output, grad_norm })
+    }
+
+    /// [`Regressor::train_step`] with the parameters and moments resident on the model's burn
+    /// device (module docs): the same loss head, L2 term, clipping rule and optimizer equations as
+    /// the host step, as tensor operations; only the batch goes up and the new weights come back.
+    fn train_step_resident(
+        &mut self,
+        x: &[f32],
+        n: usize,
+        targets: &Targets<'_>,
+    ) -> Result<StepReport, NnError> {
+        let (d_in, d_out) = (self.model.input_dim(), self.model.output_dim());
+        crate::approx::nn::check_len("input batch", x.len(), n * d_in)?;
+        self.loss.check(targets, n, d_out)?;
+        if self.resident.is_none() {
+            let device = self.model.device().burn()?;
+            let theta = crate::approx::nn::upload_flat(self.model.params(), &device);
+            let moments = self.optimizer.upload_moments(&device);
+            self.resident = Some(Resident { device, theta, moments });
+        }
+        let r = self.resident.as_mut().expect("uploaded above");
+        let ad = r.device.clone().autodiff();
+        let leaf = r.theta.clone().autodiff().require_grad();
+        let (model, loss) = (&self.model, self.loss);
+        let mut mean_output = 0.0;
+        let mut head = |out: &[f32], dout: &mut [f32]| {
+            let (l, m) = loss.eval(out, n, d_out, targets, dout);
+            mean_output = m;
+            l
+        };
+        let no_pass = || NnError::Config {
+            name: "device",
+            value: format!("{:?}", model.device()).to_lowercase(),
+            why: "this model has no burn pass to train on a device",
+        };
+        if n == 0 {
+            return Err(NnError::Config {
+                name: "rows",
+                value: "0".into(),
+                why: "a step needs at least one row",
+            });
+        }
+        let out = model.forward_burn(&leaf, x, n, &ad).ok_or_else(no_pass)?;
+        let (loss, mut g) = crate::approx::nn::burn_grad(&leaf, |_| out, n, d_out, &ad, &mut head)?;
+        if self.l2 > 0.0 {
+            g = g.add(r.theta.clone().mul_scalar(2.0 * self.l2));
+        }
+        // The global norm (summed on the device in f32; the host sums in f64), read back for the
+        // report and the finiteness check, as the host step does before touching anything.
+        let grad_norm = g.clone().mul(g.clone()).sum().sqrt().try_into_scalar::<f32>().map_err(|e| {
+            NnError::File(format!("reading the gradient norm back from the device failed: {e:?}"))
+        })?;
+        if !grad_norm.is_finite() {
+            return Err(NnError::NonFinite { loss: grad_norm });
+        }
+        if let Some(m) = self.max_grad_norm {
+            let coef = m / (grad_norm + 1e-6);
+            if coef < 1.0 {
+                g = g.mul_scalar(coef);
+            }
+        }
+        r.theta = self.optimizer.step_tensor(self.learning_rate, &mut r.moments, r.theta.clone(), g);
+        // The weights come back to the host after the update, so that acting is the host loop.
+        let host = crate::approx::nn::to_host(r.theta.clone())?;
+        self.model.params_mut().copy_from_slice(&host);
+        Ok(StepReport { loss, mean_output, grad_norm })
+    }
+
+    /// Outputs for a batch of `n` rows into `out`: while training is resident on a device, the
+    /// model's burn pass on the resident parameters there (no weight upload); otherwise
+    /// [`Model::predict`].
+    pub fn predict(&self, x: &[f32], n: usize, out: &mut Vec<f32>) -> Result<(), NnError> {
+        let Some(r) = self.resident.as_ref().filter(|_| n > 0) else {
+            return self.model.predict(x, n, out);
+        };
+        crate::approx::nn::check_len("input batch", x.len(), n * self.model.input_dim())?;
+        match self.model.forward_burn(&r.theta, x, n, &r.device) {
+            Some(y) => *out = crate::approx::nn::to_host(y)?,
+            None => self.model.predict(x, n, out)?,
+        }
+        Ok(())
     }
 
     /// The loss on a batch, without a step.
@@ -351,7 +507,7 @@ impl<M: Model> Regressor<M> {
             }
         }
         if let Some((_, p)) = best.filter(|_| report.stopped_early) {
-            self.model.params_mut().copy_from_slice(&p);
+            self.model_mut().params_mut().copy_from_slice(&p);
         }
         Ok(report)
     }
@@ -449,7 +605,143 @@ impl Gathered {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::approx::nn::{Activation, LinearModel, Mlp, MlpSpec};
+    use crate::approx::nn::{Activation, Cnn, CnnSpec, ConvLayerSpec, LinearModel, Mlp, MlpSpec};
+
+    /// A DQN-like regression batch: `n` rows of width `d`, one selected output of `k` per row.
+    fn q_batch(n: usize, d: usize, k: usize, salt: usize) -> (Vec<f32>, Vec<usize>, Vec<f32>) {
+        let x = (0..n * d).map(|i| (((i * 7919 + salt * 104_729) % 257) as f32 / 128.0) - 1.0).collect();
+        let a = (0..n).map(|i| (i * 31 + salt) % k).collect();
+        let y = (0..n).map(|i| (((i * 13 + salt * 7) % 29) as f32 / 7.0) - 2.0).collect();
+        (x, a, y)
+    }
+
+    fn close(a: &[f32], b: &[f32], tol: f32) -> Result<(), String> {
+        for (j, (u, v)) in a.iter().zip(b).enumerate() {
+            if (u - v).abs() > tol * (1.0 + u.abs()) {
+                return Err(format!("θ{j}: host {u}, resident {v}"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Two regressors on the same model, one on the host passes and one resident on burn's CPU
+    /// backend, take the same `steps` steps; the parameters, the losses and the optimizer state
+    /// must agree. The gradients differ only in summation order (autodiff against the fused
+    /// host pass), so the trajectories agree to 2e-3 relative after 40 Adam steps (the host pass
+    /// is tested against burn's gradient in `mlp.rs`/`cnn.rs`; here the loop around it is).
+    fn resident_agrees_with_host<M: Model + Clone>(model: M, loss: Loss, cfg: OptimizerConfig, l2: f32) {
+        let (d, k) = (model.input_dim(), model.output_dim());
+        let mut host = Regressor::new(model.clone(), loss, cfg.clone(), 3e-3).unwrap();
+        let mut dev = Regressor::new(model, loss, cfg.clone(), 3e-3).unwrap();
+        dev.train_through_burn(true).unwrap();
+        for r in [&mut host, &mut dev] {
+            r.set_max_grad_norm(Some(1.0)).unwrap();
+            r.l2 = l2;
+        }
+        for step in 0..40 {
+            let (x, a, y) = q_batch(16, d, k, step);
+            let t = Targets::Selected { index: &a, value: &y };
+            let h = host.train_step(&x, 16, &t).unwrap();
+            let g = dev.train_step(&x, 16, &t).unwrap();
+            assert!(dev.is_resident(), "{cfg:?}: the resident path did not keep its copy");
+            assert!(
+                (h.loss - g.loss).abs() <= 2e-3 * (1.0 + h.loss.abs()),
+                "{cfg:?} step {step}: loss {} vs {}",
+                h.loss,
+                g.loss
+            );
+            assert!(
+                (h.grad_norm - g.grad_norm).abs() <= 2e-3 * (1.0 + h.grad_norm),
+                "{cfg:?} step {step}: norm"
+            );
+            if step == 19 {
+                // Reloading the weights ends the residency; the moments come back to the host and
+                // the next step uploads both again.
+                let p = dev.model().params().to_vec();
+                dev.model_mut().params_mut().copy_from_slice(&p);
+                assert!(!dev.is_resident());
+            }
+        }
+        close(host.model().params(), dev.model().params(), 2e-3).unwrap_or_else(|e| panic!("{cfg:?}: {e}"));
+        let (sh, sd) = (host.optimizer_state().unwrap(), dev.optimizer_state().unwrap());
+        assert_eq!(sh.step, sd.step);
+        for (a, b) in [(&sh.m, &sd.m), (&sh.v, &sd.v), (&sh.g, &sd.g)] {
+            assert_eq!(a.len(), b.len(), "{cfg:?}");
+            let scale = a.iter().fold(0.0f32, |s, x| s.max(x.abs())).max(1e-12);
+            for (u, v) in a.iter().zip(b.iter()) {
+                assert!((u - v).abs() <= 5e-3 * scale, "{cfg:?}: moment {u} vs {v} (scale {scale})");
+            }
+        }
+        // Moving the model off the device path leaves the moments on the host.
+        dev.train_through_burn(false).unwrap();
+        assert!(!dev.is_resident());
+        assert_eq!(dev.optimizer_state().unwrap(), sd);
+    }
+
+    #[test]
+    fn resident_mlp_training_agrees_with_the_host_passes() {
+        let spec = MlpSpec { input: 4, hidden: vec![32, 32], output: 3, activation: Activation::Relu };
+        let mlp = Mlp::new(spec, &mut crate::rng::split(0, "resident")).unwrap();
+        for cfg in [
+            OptimizerConfig::adam(),
+            OptimizerConfig::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 1e-2 },
+            OptimizerConfig::adamw(),
+            OptimizerConfig::Sgd {},
+            OptimizerConfig::rmsprop(),
+            OptimizerConfig::RmsProp {
+                alpha: 0.95,
+                eps: 0.01,
+                momentum: 0.9,
+                centered: true,
+                weight_decay: 1e-3,
+            },
+        ] {
+            resident_agrees_with_host(mlp.clone(), Loss::Huber, cfg, 0.0);
+        }
+        resident_agrees_with_host(mlp, Loss::Mse, OptimizerConfig::adam(), 1e-3);
+    }
+
+    #[test]
+    fn resident_cnn_training_agrees_with_the_host_passes() {
+        let conv = |channels, stride, pool| ConvLayerSpec { channels, kernel: 3, stride, padding: 1, pool };
+        let spec = CnnSpec {
+            image: [2, 9, 9],
+            conv: vec![conv(4, 1, 2), conv(6, 2, 0)],
+            vector: 3,
+            hidden: vec![16],
+            output: 2,
+            activation: Activation::Tanh,
+        };
+        let cnn = Cnn::new(spec, &mut crate::rng::split(1, "resident")).unwrap();
+        resident_agrees_with_host(cnn, Loss::Huber, OptimizerConfig::adam(), 0.0);
+    }
+
+    /// A model without a burn pass cannot be trained resident: an error naming the device, not
+    /// a panic; a NaN target stops the step with the parameters unchanged, as on the host.
+    #[test]
+    fn resident_errors_leave_the_parameters_alone() {
+        let mut reg =
+            Regressor::new(LinearModel::zeros(2, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), 0.1)
+                .unwrap();
+        reg.train_through_burn(true).unwrap();
+        let e = reg.train_step(&[1.0, 2.0], 1, &Targets::Values(&[1.0])).unwrap_err().to_string();
+        assert!(e.contains("device") && e.contains("burn pass"), "{e}");
+        let spec = MlpSpec { input: 2, hidden: vec![8], output: 1, activation: Activation::Tanh };
+        let mut reg = Regressor::new(
+            Mlp::new(spec, &mut crate::rng::split(2, "r")).unwrap(),
+            Loss::Mse,
+            OptimizerConfig::adam(),
+            0.1,
+        )
+        .unwrap();
+        reg.train_through_burn(true).unwrap();
+        reg.train_step(&[1.0, 2.0], 1, &Targets::Values(&[1.0])).unwrap();
+        let before = reg.model().params().to_vec();
+        let e = reg.train_step(&[1.0, 2.0], 1, &Targets::Values(&[f32::NAN])).unwrap_err();
+        assert!(matches!(e, NnError::NonFinite { .. }), "{e}");
+        assert_eq!(reg.model().params(), &before[..]);
+        assert_eq!(reg.optimizer_state().unwrap().step, 1);
+    }
 
     #[test]
     fn linear_regression_recovers_the_coefficients() {

@@ -78,6 +78,7 @@ impl<E: Simulator> Dqn<E> {
     /// Everything needed to resume, as safetensors bytes.
     pub fn checkpoint(&self) -> Result<Vec<u8>, DqnError> {
         let snapshots = self.envs.envs().iter().map(|e| e.inner.snapshot()).collect();
+        let st = self.q.regressor().optimizer_state()?;
         let header = CheckpointHeader {
             format: CKPT_FORMAT.into(),
             format_version: 1,
@@ -85,7 +86,7 @@ impl<E: Simulator> Dqn<E> {
             env_id: self.spec.id.clone(),
             config: self.cfg.clone(),
             state: self.s.clone(),
-            optimizer_step: self.q.regressor().optimizer().state().step,
+            optimizer_step: st.step,
             snapshots,
         };
         let mut w = TensorWriter::default();
@@ -95,7 +96,6 @@ impl<E: Simulator> Dqn<E> {
         if let Some(p) = &self.best_params {
             w.f32("best", vec![p.len()], p);
         }
-        let st = self.q.regressor().optimizer().state();
         w.f32("optim.m", vec![st.m.len()], &st.m);
         w.f32("optim.v", vec![st.v.len()], &st.v);
         w.f32("optim.g", vec![st.g.len()], &st.g);

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::algos::q_family::{bad, linear_epsilon, DqnError};
-use crate::approx::nn::{Activation, Loss, OptimizerConfig};
+use crate::approx::nn::{Activation, ComputeDevice, Loss, OptimizerConfig};
 use crate::seeds::{EpisodeSeeds, Purpose};
 
 /// DQN settings. Names and defaults are SB3's (`stable_baselines3.DQN`) unless said otherwise.
@@ -64,6 +64,12 @@ pub struct DqnConfig {
     pub n_eval_episodes: usize,
     /// Env steps between [`DqnEvent::Log`] reports (default 1,000).
     pub log_interval: u64,
+    /// Where the online Q-network trains: `flex` (the CPU's host passes, the default: what every
+    /// number in docs/ was measured with), `cuda` or `wgpu` (mimic built with that cargo feature;
+    /// parameters and Adam's moments stay on the device between steps, the weights come back
+    /// after each update for acting). Not SB3's `device`, which also places the target network:
+    /// here the target network's batch is a host pass on its host copy.
+    pub device: ComputeDevice,
 }
 
 impl Default for DqnConfig {
@@ -93,6 +99,7 @@ impl Default for DqnConfig {
             eval_freq: 10_000,
             n_eval_episodes: 20,
             log_interval: 1_000,
+            device: ComputeDevice::Flex,
         }
     }
 }
@@ -271,6 +278,7 @@ impl DqnConfig {
             return Err(bad("net_arch", format!("{:?}: every width must be at least 1", self.net_arch)));
         }
         self.optimizer.validate()?;
+        self.device.burn().map_err(|e| bad("device", e.to_string()))?;
         Ok(())
     }
 

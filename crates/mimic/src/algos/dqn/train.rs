@@ -101,8 +101,9 @@ impl<E: Simulator> Dqn<E> {
             activation: cfg.activation,
         };
         let mut init = split(cfg.seed, "init");
-        let model = AnyModel::new(&ModelSpec::Mlp(mspec), &mut init)?;
+        let mut model = AnyModel::new(&ModelSpec::Mlp(mspec), &mut init)?;
         let target = model.clone();
+        model.set_device(cfg.device)?;
         let mut reg = Regressor::new(model, cfg.loss, cfg.optimizer.clone(), cfg.learning_rate)?;
         reg.set_max_grad_norm(cfg.max_grad_norm)?;
         let q = QNet::new(encoder, reg)?;

@@ -343,7 +343,14 @@ impl CnnLayout {
     /// The joined features of one input row into `a` (the flattened last map in CHW order, then
     /// the vector), through [`conv_one`] for each layer; `b` is a work buffer, `packed` the
     /// reordered weights (rebuilt here when `params` differ from the ones they were made from).
-    fn features_one(&self, params: &[f32], x: &[f32], a: &mut Vec<f32>, b: &mut Vec<f32>, packed: &mut Packed) {
+    fn features_one(
+        &self,
+        params: &[f32],
+        x: &[f32],
+        a: &mut Vec<f32>,
+        b: &mut Vec<f32>,
+        packed: &mut Packed,
+    ) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
@@ -355,7 +362,14 @@ impl CnnLayout {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn features_one_avx2(&self, params: &[f32], x: &[f32], a: &mut Vec<f32>, b: &mut Vec<f32>, packed: &mut Packed) {
+    unsafe fn features_one_avx2(
+        &self,
+        params: &[f32],
+        x: &[f32],
+        a: &mut Vec<f32>,
+        b: &mut Vec<f32>,
+        packed: &mut Packed,
+    ) {
         self.features_one_generic::<true>(params, x, a, b, packed)
     }
 
@@ -432,44 +446,18 @@ impl CnnLayout {
         });
     }
 
-    fn upload(&self, params: &[f32], dev: &burn::tensor::Device, grad: bool) -> Uploaded {
-        fn req<const D: usize>(t: Tensor<D>, grad: bool) -> Tensor<D> {
-            if grad {
-                t.require_grad()
-            } else {
-                t
-            }
-        }
-        let convs = self
-            .convs
-            .iter()
-            .map(|g| {
-                let w = Tensor::<4>::from_data(
-                    TensorData::new(params[g.w..g.b].to_vec(), [g.c_out, g.c_in, g.k, g.k]),
-                    dev,
-                );
-                let b = Tensor::<1>::from_data(
-                    TensorData::new(params[g.b..g.b + g.c_out].to_vec(), [g.c_out]),
-                    dev,
-                );
-                (req(w, grad), req(b, grad))
-            })
-            .collect();
-        let sizes = self.mlp.spec().sizes();
-        let dense = (0..sizes.len() - 1)
-            .map(|l| {
-                let (w0, b0) = self.mlp.layer_offsets(l).expect("layer exists");
-                let (d_in, d_out) = (sizes[l], sizes[l + 1]);
-                let p = &params[self.n_conv..];
-                let w = Tensor::<2>::from_data(TensorData::new(p[w0..b0].to_vec(), [d_in, d_out]), dev);
-                let b = Tensor::<2>::from_data(TensorData::new(p[b0..b0 + d_out].to_vec(), [1, d_out]), dev);
-                (req(w, grad), req(b, grad))
-            })
-            .collect();
-        Uploaded { convs, dense }
-    }
-
-    fn forward_tensor(&self, x: &[f32], n: usize, ws: &Uploaded, dev: &burn::tensor::Device) -> Tensor<2> {
+    /// The batched forward pass as burn operations on parameters held in one flat tensor `theta`
+    /// (this layout's order; on `dev`, with autodiff when `dev` is an autodiff device): each
+    /// layer's weight and bias are slices of `theta` reshaped on the device (`conv2d`, ReLU,
+    /// `max_pool2d`, flatten, the vector branch joined by `cat`, then the head's
+    /// [`MlpLayout::forward_burn`]). Only the batch `x` is uploaded.
+    pub fn forward_burn(
+        &self,
+        theta: &Tensor<1>,
+        x: &[f32],
+        n: usize,
+        dev: &burn::tensor::Device,
+    ) -> Tensor<2> {
         let [c, h, w] = self.spec.image;
         let n_img = c * h * w;
         let d = self.input_dim();
@@ -480,9 +468,11 @@ impl CnnLayout {
             vec.extend_from_slice(&row[n_img..]);
         }
         let mut hmap = Tensor::<4>::from_data(TensorData::new(img, [n, c, h, w]), dev);
-        for (g, (wt, bt)) in self.convs.iter().zip(&ws.convs) {
+        for g in &self.convs {
+            let wt: Tensor<4> = theta.clone().slice([g.w..g.b]).reshape([g.c_out, g.c_in, g.k, g.k]);
+            let bt: Tensor<1> = theta.clone().slice([g.b..g.b + g.c_out]);
             let opts = ConvOptions::new([g.s, g.s], [g.pad, g.pad], [1, 1], 1);
-            hmap = activation::relu(conv2d(hmap, wt.clone(), Some(bt.clone()), opts));
+            hmap = activation::relu(conv2d(hmap, wt, Some(bt), opts));
             if g.pool > 1 {
                 hmap = max_pool2d(hmap, MaxPoolOptions::new([g.pool, g.pool]));
             }
@@ -493,14 +483,7 @@ impl CnnLayout {
             let v = Tensor::<2>::from_data(TensorData::new(vec, [n, self.spec.vector]), dev);
             feat = Tensor::cat(vec![feat, v], 1);
         }
-        let last = ws.dense.len() - 1;
-        for (l, (wt, bt)) in ws.dense.iter().enumerate() {
-            feat = feat.matmul(wt.clone()).add(bt.clone());
-            if l < last {
-                feat = self.spec.activation.tensor(feat);
-            }
-        }
-        feat
+        self.mlp.forward_burn(theta, self.n_conv, feat)
     }
 
     /// The lengths every batched pass checks: `n` input rows, the parameters, and (training) the
@@ -568,8 +551,8 @@ impl CnnLayout {
         out: &mut Vec<f32>,
     ) -> Result<(), NnError> {
         let dev = device.burn()?;
-        let ws = self.upload(params, &dev, false);
-        *out = to_vec(self.forward_tensor(x, n, &ws, &dev))?;
+        let theta = super::upload_flat(params, &dev);
+        *out = to_vec(self.forward_burn(&theta, x, n, &dev))?;
         Ok(())
     }
 
@@ -624,35 +607,9 @@ impl CnnLayout {
         self.check_pass(params, x, n, Some(grad))?;
         let d_out = self.output_dim();
         let dev = device.burn()?.autodiff();
-        let ws = self.upload(params, &dev, true);
-        let out = self.forward_tensor(x, n, &ws, &dev);
-        // The head's loss is evaluated on the host; its gradient ∂L/∂out is pushed back through
-        // the network as the vector-Jacobian product of Σ out ⊙ ∂L/∂out.
-        let out_host = to_vec(out.clone().detach())?;
-        let mut dout = vec![0.0; n * d_out];
-        let l = head(&out_host, &mut dout);
-        if !l.is_finite() {
-            return Err(NnError::NonFinite { loss: l });
-        }
-        let dt = Tensor::<2>::from_data(TensorData::new(dout, [n, d_out]), &dev);
-        let grads = out.mul(dt).sum().backward();
-        let mut put = |off: usize, len: usize, g: Option<Result<Vec<f32>, NnError>>| -> Result<(), NnError> {
-            match g.transpose()? {
-                Some(v) => grad[off..off + len].copy_from_slice(&v),
-                None => grad[off..off + len].fill(0.0),
-            }
-            Ok(())
-        };
-        for (g, (wt, bt)) in self.convs.iter().zip(&ws.convs) {
-            put(g.w, g.n_weights(), wt.grad(&grads).map(to_vec))?;
-            put(g.b, g.c_out, bt.grad(&grads).map(to_vec))?;
-        }
-        let sizes = self.mlp.spec().sizes();
-        for (l, (wt, bt)) in ws.dense.iter().enumerate() {
-            let (w0, b0) = self.mlp.layer_offsets(l).expect("layer exists");
-            put(self.n_conv + w0, sizes[l] * sizes[l + 1], wt.grad(&grads).map(to_vec))?;
-            put(self.n_conv + b0, sizes[l + 1], bt.grad(&grads).map(to_vec))?;
-        }
+        let theta = super::upload_flat(params, &dev);
+        let (l, g) = super::burn_grad(&theta, |t| self.forward_burn(t, x, n, &dev), n, d_out, &dev, head)?;
+        grad.copy_from_slice(&to_vec(g)?);
         Ok(l)
     }
 }
@@ -794,12 +751,21 @@ fn conv_one<const AVX: bool>(g: &ConvGeom, params: &[f32], wp: &[f32], input: &[
                         (Some(a0), None) if !two => taps1::<AVX>(a0, w, cp, &mut acc0),
                         _ => {
                             // A window over the zero padding: the taps inside the image, one by one.
-                            for (xi, acc) in [(x, &mut acc0), (x + 1, &mut acc1)].into_iter().take(1 + two as usize) {
+                            for (xi, acc) in
+                                [(x, &mut acc0), (x + 1, &mut acc1)].into_iter().take(1 + two as usize)
+                            {
                                 for v in 0..k {
-                                    let Some(ix) = (g.s * xi + v).checked_sub(g.pad).filter(|&ix| ix < g.w_in) else {
+                                    let Some(ix) =
+                                        (g.s * xi + v).checked_sub(g.pad).filter(|&ix| ix < g.w_in)
+                                    else {
                                         continue;
                                     };
-                                    taps1::<AVX>(&irow[ix * ci_n..(ix + 1) * ci_n], &w[v * ci_n * cp..], cp, acc);
+                                    taps1::<AVX>(
+                                        &irow[ix * ci_n..(ix + 1) * ci_n],
+                                        &w[v * ci_n * cp..],
+                                        cp,
+                                        acc,
+                                    );
                                 }
                             }
                         }
@@ -1222,12 +1188,6 @@ impl CnnLayout {
     }
 }
 
-/// The parameters as burn tensors for one pass.
-struct Uploaded {
-    convs: Vec<(Tensor<4>, Tensor<1>)>,
-    dense: Vec<(Tensor<2>, Tensor<2>)>,
-}
-
 /// One convolution layer by direct loops (the tests' reference): `input` (`c_in × h_in × w_in`) to `out`
 /// (`c_out × h_out × w_out`): convolution (output channel outer, kernel tap in the middle, the
 /// output row inner), ReLU, max-pool.
@@ -1357,6 +1317,18 @@ impl Model for Cnn {
     fn spec(&self) -> ModelSpec {
         ModelSpec::Cnn(self.layout.spec.clone())
     }
+    fn device(&self) -> ComputeDevice {
+        self.device
+    }
+    fn forward_burn(
+        &self,
+        theta: &Tensor<1>,
+        x: &[f32],
+        n: usize,
+        dev: &burn::tensor::Device,
+    ) -> Option<Tensor<2>> {
+        Some(self.layout.forward_burn(theta, x, n, dev))
+    }
 }
 
 #[cfg(test)]
@@ -1429,13 +1401,26 @@ mod tests {
     #[test]
     fn one_image_pass_matches_the_batched_pass() {
         let rng = &mut crate::rng::split(11, "cnn-one");
-        let conv = |channels, kernel, stride, padding, pool| ConvLayerSpec { channels, kernel, stride, padding, pool };
+        let conv = |channels, kernel, stride, padding, pool| ConvLayerSpec {
+            channels,
+            kernel,
+            stride,
+            padding,
+            pool,
+        };
         for (image, layers) in [
             ([1, 32, 32], vec![conv(16, 3, 2, 0, 0), conv(32, 3, 2, 0, 0)]),
             ([1, 32, 32], vec![conv(8, 4, 4, 0, 0), conv(16, 3, 2, 0, 0)]),
             ([2, 13, 11], vec![conv(20, 3, 1, 1, 2), conv(5, 3, 2, 1, 0)]),
         ] {
-            let s = CnnSpec { image, conv: layers, vector: 3, hidden: vec![64], output: 2, activation: Activation::Tanh };
+            let s = CnnSpec {
+                image,
+                conv: layers,
+                vector: 3,
+                hidden: vec![64],
+                output: 2,
+                activation: Activation::Tanh,
+            };
             let m = Cnn::new(s, rng).unwrap();
             let n = 4;
             let x = input(n, m.input_dim(), rng);
@@ -1470,7 +1455,14 @@ mod tests {
     fn one_image_pass_sees_every_parameter_change() {
         let rng = &mut crate::rng::split(12, "cnn-cache");
         let conv = |channels| ConvLayerSpec { channels, kernel: 3, stride: 2, padding: 0, pool: 0 };
-        let s = CnnSpec { image: [1, 16, 16], conv: vec![conv(16), conv(16)], vector: 0, hidden: vec![8], output: 2, activation: Activation::Tanh };
+        let s = CnnSpec {
+            image: [1, 16, 16],
+            conv: vec![conv(16), conv(16)],
+            vector: 0,
+            hidden: vec![8],
+            output: 2,
+            activation: Activation::Tanh,
+        };
         let mut m = Cnn::new(s.clone(), rng).unwrap();
         let other = Cnn::new(s, rng).unwrap();
         let x = input(1, m.input_dim(), rng);

@@ -126,6 +126,20 @@ impl AnyModel {
             AnyModel::Linear(m) => m,
         }
     }
+    /// Run batched passes (and resident training, [`crate::approx::regressor::Regressor`]) on
+    /// `device`; a linear model runs on the CPU only.
+    pub fn set_device(&mut self, device: super::ComputeDevice) -> Result<(), NnError> {
+        match self {
+            AnyModel::Mlp(m) => m.set_device(device),
+            AnyModel::Cnn(m) => m.set_device(device),
+            AnyModel::Linear(_) if device == super::ComputeDevice::Flex => Ok(()),
+            AnyModel::Linear(_) => Err(NnError::Config {
+                name: "device",
+                value: format!("{device:?}").to_lowercase(),
+                why: "a linear model runs on the CPU (flex) only",
+            }),
+        }
+    }
     fn inner_mut(&mut self) -> &mut dyn Model {
         match self {
             AnyModel::Mlp(m) => m,
@@ -168,6 +182,18 @@ impl Model for AnyModel {
     }
     fn spec(&self) -> ModelSpec {
         self.inner().spec()
+    }
+    fn device(&self) -> super::ComputeDevice {
+        self.inner().device()
+    }
+    fn forward_burn(
+        &self,
+        theta: &burn::tensor::Tensor<1>,
+        x: &[f32],
+        n: usize,
+        dev: &burn::tensor::Device,
+    ) -> Option<burn::tensor::Tensor<2>> {
+        self.inner().forward_burn(theta, x, n, dev)
     }
 }
 

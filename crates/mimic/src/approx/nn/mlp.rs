@@ -304,6 +304,24 @@ impl MlpLayout {
     pub fn layer_offsets(&self, l: usize) -> Option<(usize, usize)> {
         self.layers.get(l).map(|x| (x.w, x.b))
     }
+    /// The batched forward pass as burn operations (matmul, bias, activation per layer, with
+    /// autodiff when `theta` is on an autodiff device): this layout's parameters are
+    /// `theta[offset..offset + n_params]`, sliced into each layer's `[d_in, d_out]` weight and
+    /// `[1, d_out]` bias views on the device (no copy through the host).
+    pub fn forward_burn(&self, theta: &Tensor<1>, offset: usize, x: Tensor<2>) -> Tensor<2> {
+        let last = self.layers.len() - 1;
+        let mut h = x;
+        for (l, layer) in self.layers.iter().enumerate() {
+            let (w, b) = (offset + layer.w, offset + layer.b);
+            let wt: Tensor<2> = theta.clone().slice([w..b]).reshape([layer.d_in, layer.d_out]);
+            let bt: Tensor<2> = theta.clone().slice([b..b + layer.d_out]).reshape([1, layer.d_out]);
+            h = h.matmul(wt).add(bt);
+            if l < last {
+                h = self.spec.activation.tensor(h);
+            }
+        }
+        h
+    }
     /// PyTorch's default initialisation of `torch.nn.Linear` (see the module docs) into `params`.
     pub fn init(&self, params: &mut [f32], rng: &mut Rng) {
         for l in &self.layers {
@@ -430,7 +448,15 @@ impl MlpLayout {
                 }
                 matmul(n, l.d_out, l.d_in, y, true, h, false, &params[l.w..l.b], false);
             } else if l.d_out < 8 {
-                narrow_forward(&params[l.w..l.b], &params[l.b..l.b + l.d_out], h, l.d_in, l.d_out, y, &mut work.xt);
+                narrow_forward(
+                    &params[l.w..l.b],
+                    &params[l.b..l.b + l.d_out],
+                    h,
+                    l.d_in,
+                    l.d_out,
+                    y,
+                    &mut work.xt,
+                );
             } else {
                 dense_forward(&params[l.w..l.b], &params[l.b..l.b + l.d_out], h, l.d_in, l.d_out, y);
             }
@@ -507,7 +533,18 @@ impl MlpLayout {
                 continue;
             }
             if l.d_out < 8 {
-                narrow_backward(&params[l.w..l.b], h, delta, l.d_in, l.d_out, gw, gb, &mut work.wt, &mut work.gwt, (k > 0).then_some((&mut work.prev, act)));
+                narrow_backward(
+                    &params[l.w..l.b],
+                    h,
+                    delta,
+                    l.d_in,
+                    l.d_out,
+                    gw,
+                    gb,
+                    &mut work.wt,
+                    &mut work.gwt,
+                    (k > 0).then_some((&mut work.prev, act)),
+                );
                 if k > 0 {
                     std::mem::swap(&mut work.delta, &mut work.prev);
                 }
@@ -630,7 +667,15 @@ const NARROW_ROWS: usize = 16;
 /// each output is `(((b_j + x₀ W₀ⱼ) + x₁ W₁ⱼ) + …)` in input order, the operations and order of
 /// [`dense_forward`], so the same bits.
 #[inline(always)]
-fn narrow_forward(w: &[f32], b: &[f32], x: &[f32], d_in: usize, d_out: usize, y: &mut [f32], xt: &mut Vec<f32>) {
+fn narrow_forward(
+    w: &[f32],
+    b: &[f32],
+    x: &[f32],
+    d_in: usize,
+    d_out: usize,
+    y: &mut [f32],
+    xt: &mut Vec<f32>,
+) {
     for (xr, yr) in x.chunks(NARROW_ROWS * d_in).zip(y.chunks_mut(NARROW_ROWS * d_out)) {
         let rows = xr.len() / d_in;
         xt.clear();
@@ -698,7 +743,8 @@ fn narrow_backward(
     }
     prev.clear();
     prev.resize(delta.len() / d_out * d_in, 0.0);
-    for ((pr, dr), hr) in prev.chunks_exact_mut(d_in).zip(delta.chunks_exact(d_out)).zip(h.chunks_exact(d_in)) {
+    for ((pr, dr), hr) in prev.chunks_exact_mut(d_in).zip(delta.chunks_exact(d_out)).zip(h.chunks_exact(d_in))
+    {
         for (j, &d) in dr.iter().enumerate() {
             for (p, &wv) in pr.iter_mut().zip(&wt[j * d_in..(j + 1) * d_in]) {
                 *p += wv * d;
@@ -883,42 +929,8 @@ impl Mlp {
         Ok(())
     }
 
-    fn upload(&self, dev: &burn::tensor::Device, grad: bool) -> Vec<(Tensor<2>, Tensor<2>)> {
-        self.layout
-            .layers
-            .iter()
-            .map(|l| {
-                let w = Tensor::<2>::from_data(
-                    TensorData::new(self.params[l.w..l.b].to_vec(), [l.d_in, l.d_out]),
-                    dev,
-                );
-                let b = Tensor::<2>::from_data(
-                    TensorData::new(self.params[l.b..l.b + l.d_out].to_vec(), [1, l.d_out]),
-                    dev,
-                );
-                if grad {
-                    (w.require_grad(), b.require_grad())
-                } else {
-                    (w, b)
-                }
-            })
-            .collect()
-    }
-
-    fn forward_tensor(&self, x: Tensor<2>, ws: &[(Tensor<2>, Tensor<2>)]) -> Tensor<2> {
-        let last = ws.len() - 1;
-        let mut h = x;
-        for (l, (w, b)) in ws.iter().enumerate() {
-            h = h.matmul(w.clone()).add(b.clone());
-            if l < last {
-                h = self.layout.spec.activation.tensor(h);
-            }
-        }
-        h
-    }
-
-    /// [`Model::grad_with`] on burn with autodiff, on `device` (the accelerator path, and the
-    /// reference the fused host gradient is tested against).
+    /// [`Model::grad_with`] on burn with autodiff, on `device` (parameters uploaded for this one
+    /// pass; the reference the fused host gradient is tested against).
     pub fn grad_with_burn(
         &self,
         device: ComputeDevice,
@@ -931,30 +943,15 @@ impl Mlp {
         check_len("input batch", x.len(), n * d_in)?;
         check_len("gradient buffer", grad.len(), self.params.len())?;
         let dev = device.burn()?.autodiff();
-        let ws = self.upload(&dev, true);
-        let xt = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [n, d_in]), &dev);
-        let out = self.forward_tensor(xt, &ws);
-        // The head's loss is evaluated on the host; its gradient ∂L/∂out is pushed back through the
-        // network as the vector-Jacobian product of Σ out ⊙ ∂L/∂out.
-        let out_host = to_vec(out.clone().detach())?;
-        let mut dout = vec![0.0; n * d_out];
-        let l = head(&out_host, &mut dout);
-        if !l.is_finite() {
-            return Err(NnError::NonFinite { loss: l });
-        }
-        let dt = Tensor::<2>::from_data(TensorData::new(dout, [n, d_out]), &dev);
-        let grads = out.mul(dt).sum().backward();
-        for (layer, (w, b)) in self.layout.layers.iter().zip(&ws) {
-            let gw = w
-                .grad(&grads)
-                .map(to_vec)
-                .transpose()?
-                .unwrap_or_else(|| vec![0.0; layer.d_in * layer.d_out]);
-            let gb = b.grad(&grads).map(to_vec).transpose()?.unwrap_or_else(|| vec![0.0; layer.d_out]);
-            grad[layer.w..layer.b].copy_from_slice(&gw);
-            grad[layer.b..layer.b + layer.d_out].copy_from_slice(&gb);
-        }
+        let theta = super::upload_flat(&self.params, &dev);
+        let (l, g) = super::burn_grad(&theta, |t| self.burn_pass(t, x, n, &dev), n, d_out, &dev, head)?;
+        grad.copy_from_slice(&to_vec(g)?);
         Ok(l)
+    }
+
+    fn burn_pass(&self, theta: &Tensor<1>, x: &[f32], n: usize, dev: &burn::tensor::Device) -> Tensor<2> {
+        let xt = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [n, self.layout.spec.input]), dev);
+        self.layout.forward_burn(theta, 0, xt)
     }
 }
 
@@ -995,9 +992,8 @@ impl Model for Mlp {
             return Ok(());
         }
         let dev = self.device.burn()?;
-        let ws = self.upload(&dev, false);
-        let xt = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [n, self.layout.spec.input]), &dev);
-        *out = to_vec(self.forward_tensor(xt, &ws))?;
+        let theta = super::upload_flat(&self.params, &dev);
+        *out = to_vec(self.burn_pass(&theta, x, n, &dev))?;
         Ok(())
     }
     fn predict_one(&self, x: &[f32], out: &mut [f32]) {
@@ -1019,6 +1015,18 @@ impl Model for Mlp {
     fn spec(&self) -> ModelSpec {
         ModelSpec::Mlp(self.layout.spec.clone())
     }
+    fn device(&self) -> ComputeDevice {
+        self.device
+    }
+    fn forward_burn(
+        &self,
+        theta: &Tensor<1>,
+        x: &[f32],
+        n: usize,
+        dev: &burn::tensor::Device,
+    ) -> Option<Tensor<2>> {
+        Some(self.burn_pass(theta, x, n, dev))
+    }
 }
 
 #[cfg(test)]
@@ -1034,7 +1042,9 @@ mod tests {
         let rng = &mut crate::rng::split(6, "narrow-fwd");
         for (d_in, n) in [(13, 37), (256, 64), (3, 5)] {
             for d_out in 1..8 {
-                let mut r = |k: usize| -> Vec<f32> { (0..k).map(|i| if i % 7 == 0 { -0.0 } else { rng.random_range(-1.0f32..1.0) }).collect() };
+                let mut r = |k: usize| -> Vec<f32> {
+                    (0..k).map(|i| if i % 7 == 0 { -0.0 } else { rng.random_range(-1.0f32..1.0) }).collect()
+                };
                 let (w, b, x) = (r(d_in * d_out), r(d_out), r(n * d_in));
                 let (mut y, mut y2, mut xt) = (vec![0.0; n * d_out], vec![5.0; n * d_out], vec![1.0; 3]);
                 dense_forward(&w, &b, &x, d_in, d_out, &mut y);
@@ -1069,7 +1079,9 @@ mod tests {
                 let (mut gw, mut gb) = (vec![0.0; d_in * d_out], vec![0.0; d_out]);
                 dense_backward_params(&h, &delta, d_in, d_out, &mut gw, &mut gb);
                 let mut prev = vec![0.0; n * d_in];
-                for ((pr, dr), hr) in prev.chunks_exact_mut(d_in).zip(delta.chunks_exact(d_out)).zip(h.chunks_exact(d_in)) {
+                for ((pr, dr), hr) in
+                    prev.chunks_exact_mut(d_in).zip(delta.chunks_exact(d_out)).zip(h.chunks_exact(d_in))
+                {
                     for (i, (p, &hv)) in pr.iter_mut().zip(hr).enumerate() {
                         *p = dot(&w[i * d_out..(i + 1) * d_out], dr) * act.derivative_from_output(hv);
                     }
@@ -1077,7 +1089,18 @@ mod tests {
                 // The narrow pass, on dirty buffers.
                 let (mut gw2, mut gb2) = (vec![7.0; d_in * d_out], vec![7.0; d_out]);
                 let (mut wt, mut gwt, mut prev2) = (vec![3.0; 5], vec![3.0; 99], vec![1.0; 3]);
-                narrow_backward(&w, &h, &delta, d_in, d_out, &mut gw2, &mut gb2, &mut wt, &mut gwt, Some((&mut prev2, act)));
+                narrow_backward(
+                    &w,
+                    &h,
+                    &delta,
+                    d_in,
+                    d_out,
+                    &mut gw2,
+                    &mut gb2,
+                    &mut wt,
+                    &mut gwt,
+                    Some((&mut prev2, act)),
+                );
                 let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&gw), bits(&gw2), "gW, {d_out} outputs");
                 assert_eq!(bits(&gb), bits(&gb2), "gb, {d_out} outputs");

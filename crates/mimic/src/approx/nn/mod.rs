@@ -53,10 +53,13 @@ pub use gru::{Gru, GruWork};
 pub use io::{load_net, load_net_bytes, net_to_bytes, save_net, AnyModel, LoadedNet, NetHeader, NetKind};
 pub use linear::LinearModel;
 pub use loss::{cross_entropy_row, gaussian_log_density, gaussian_nll_row, log_softmax_at, Loss, Targets};
+pub(crate) use mlp::to_vec as to_host;
 pub use mlp::{tanh, Activation, ComputeDevice, Mlp, MlpLayout, MlpSpec, MlpWork, MAX_PARAMS};
 pub use nets::{one_hot, ObsEncoder, QNet, QNetwork};
+pub(crate) use optim::DeviceMoments;
 pub use optim::{clip_grad_norm, grad_norm, Optimizer, OptimizerConfig, OptimizerState};
 
+use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
 /// Errors from models, losses, optimizers and network files.
@@ -190,6 +193,60 @@ pub trait Model: Send {
     }
     /// A description for headers (architecture).
     fn spec(&self) -> ModelSpec;
+    /// Where this model's batched passes run ([`ComputeDevice::Flex`], the host passes, unless a
+    /// model was told otherwise). A [`crate::approx::regressor::Regressor`] on a model whose
+    /// device is not `Flex` keeps the parameters and optimizer state resident on that device.
+    fn device(&self) -> ComputeDevice {
+        ComputeDevice::Flex
+    }
+    /// The batched forward pass as burn operations on parameters held in one flat tensor `theta`
+    /// (the layout of [`Model::params`], on `dev`, which may be an autodiff device): the one burn
+    /// pass of the model, which the device path trains through and the host gradient is tested
+    /// against. `None` for a model without one (it then trains on the host only).
+    fn forward_burn(&self, theta: &Tensor<1>, x: &[f32], n: usize, dev: &Device) -> Option<Tensor<2>> {
+        let _ = (theta, x, n, dev);
+        None
+    }
+}
+
+/// `params` as one flat tensor on `dev` (an autodiff device gives a leaf that keeps its gradient).
+pub(crate) fn upload_flat(params: &[f32], dev: &Device) -> Tensor<1> {
+    let t = Tensor::<1>::from_data(TensorData::new(params.to_vec(), [params.len()]), dev);
+    if dev.is_autodiff() {
+        t.require_grad()
+    } else {
+        t
+    }
+}
+
+/// One training pass through burn's autodiff: `forward(θ)` on the batch (`n × d_out` outputs),
+/// the head's loss and `∂L/∂outputs` evaluated on the host (the outputs are read back, the
+/// output gradient sent over: `n × d_out` numbers each way), then backward as the
+/// vector-Jacobian product of `Σ out ⊙ ∂L/∂out`. `theta` is a gradient-keeping leaf on the
+/// autodiff device `dev`; returns the loss and `∂L/∂θ` (flat, on `dev`'s inner device). A
+/// non-finite loss is [`NnError::NonFinite`].
+pub(crate) fn burn_grad(
+    theta: &Tensor<1>,
+    forward: impl FnOnce(&Tensor<1>) -> Tensor<2>,
+    n: usize,
+    d_out: usize,
+    dev: &Device,
+    head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
+) -> Result<(f32, Tensor<1>), NnError> {
+    let out = forward(theta);
+    let out_host = mlp::to_vec(out.clone().detach())?;
+    let mut dout = vec![0.0; n * d_out];
+    let l = head(&out_host, &mut dout);
+    if !l.is_finite() {
+        return Err(NnError::NonFinite { loss: l });
+    }
+    let dt = Tensor::<2>::from_data(TensorData::new(dout, [n, d_out]), dev);
+    let grads = out.mul(dt).sum().backward();
+    let g = match theta.grad(&grads) {
+        Some(g) => g,
+        None => Tensor::<1>::zeros([theta.dims()[0]], &dev.clone().inner()),
+    };
+    Ok((l, g))
 }
 
 /// What [`Model::loss_grad`] reports.

@@ -184,11 +184,11 @@ impl<M: Model> QNetwork for QNet<M> {
     }
     fn q_values_batch(&self, obs: &[f32], n: usize, out: &mut Vec<f32>) -> Result<(), NnError> {
         match self.encoder {
-            ObsEncoder::Identity { .. } => self.reg.model().predict(obs, n, out),
+            ObsEncoder::Identity { .. } => self.reg.predict(obs, n, out),
             ObsEncoder::OneHot { .. } => {
                 let mut f = Vec::new();
                 self.encoder.encode_batch(obs, n, &mut f)?;
-                self.reg.model().predict(&f, n, out)
+                self.reg.predict(&f, n, out)
             }
         }
     }

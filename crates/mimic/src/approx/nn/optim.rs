@@ -8,9 +8,15 @@
 //!   `θ ← θ − lr · g / (√v + ε)` (centered: `√(v − ḡ²)`; with momentum `b ← μb + g/(√v+ε)`,
 //!   `θ ← θ − lr·b`).
 //!
+//! [`Optimizer::step_tensor`] is the same update as burn tensor operations on the device where
+//! the parameters live (the resident device path of [`crate::approx::regressor::Regressor`]):
+//! the same equations in the same operation order, so on the CPU backend it gives the host
+//! update's bits (tested).
+//!
 //! [`clip_grad_norm`] rescales a gradient to a maximal global L2 norm, as
 //! `torch.nn.utils.clip_grad_norm_` (SB3's `max_grad_norm`).
 
+use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use super::NnError;
@@ -266,6 +272,91 @@ impl Optimizer {
     }
 }
 
+/// An optimizer's moment buffers as device tensors (the resident device path); `None` where the
+/// host state's buffer is empty (plain RMSProp has no momentum buffer, SGD none at all).
+#[derive(Clone)]
+pub(crate) struct DeviceMoments {
+    m: Option<Tensor<1>>,
+    v: Option<Tensor<1>>,
+    g: Option<Tensor<1>>,
+}
+
+impl Optimizer {
+    /// The host moment buffers uploaded to `dev`.
+    pub(crate) fn upload_moments(&self, dev: &Device) -> DeviceMoments {
+        let up = |b: &Vec<f32>| (!b.is_empty()).then(|| super::upload_flat(b, dev));
+        DeviceMoments { m: up(&self.state.m), v: up(&self.state.v), g: up(&self.state.g) }
+    }
+    /// The state with the moments read back from the device (the step count is the host's).
+    pub(crate) fn state_with(&self, d: &DeviceMoments) -> Result<OptimizerState, NnError> {
+        let down = |t: &Option<Tensor<1>>| {
+            t.clone().map(super::mlp::to_vec).transpose().map(Option::unwrap_or_default)
+        };
+        Ok(OptimizerState { step: self.state.step, m: down(&d.m)?, v: down(&d.v)?, g: down(&d.g)? })
+    }
+
+    /// [`Optimizer::step`] as burn tensor operations: `params` and `grad` on one device, the
+    /// moments in `d` on the same device; returns the updated parameters. The step count is kept
+    /// on the host (it enters Adam's bias correction as scalars).
+    pub(crate) fn step_tensor(
+        &mut self,
+        lr: f32,
+        d: &mut DeviceMoments,
+        params: Tensor<1>,
+        grad: Tensor<1>,
+    ) -> Tensor<1> {
+        self.state.step += 1;
+        let take = |b: &mut Option<Tensor<1>>| b.take().expect("moment buffer uploaded with the state");
+        match self.config {
+            OptimizerConfig::Sgd {} => params.sub(grad.mul_scalar(lr)),
+            OptimizerConfig::Adam { beta1, beta2, eps, weight_decay }
+            | OptimizerConfig::AdamW { beta1, beta2, eps, weight_decay } => {
+                let t = self.state.step as i32;
+                let bc2_sqrt = (1.0 - beta2.powi(t)).sqrt();
+                let step_size = lr / (1.0 - beta1.powi(t));
+                // The host loop's operations, in its order (AdamStep::apply_generic).
+                let (p, g) = match self.config {
+                    OptimizerConfig::AdamW { .. } => (params.mul_scalar(1.0 - lr * weight_decay), grad),
+                    _ if weight_decay != 0.0 => {
+                        let g = grad.add(params.clone().mul_scalar(weight_decay));
+                        (params, g)
+                    }
+                    _ => (params, grad),
+                };
+                let m = take(&mut d.m).mul_scalar(beta1).add(g.clone().mul_scalar(1.0 - beta1));
+                let v = take(&mut d.v).mul_scalar(beta2).add(g.clone().mul_scalar(1.0 - beta2).mul(g));
+                let denom = v.clone().sqrt().div_scalar(bc2_sqrt).add_scalar(eps);
+                let p = p.sub(m.clone().mul_scalar(step_size).div(denom));
+                d.m = Some(m);
+                d.v = Some(v);
+                p
+            }
+            OptimizerConfig::RmsProp { alpha, eps, momentum, centered, weight_decay } => {
+                let g = grad.add(params.clone().mul_scalar(weight_decay));
+                let v =
+                    take(&mut d.v).mul_scalar(alpha).add(g.clone().mul_scalar(1.0 - alpha).mul(g.clone()));
+                let avg = if centered {
+                    let ga = take(&mut d.g).mul_scalar(alpha).add(g.clone().mul_scalar(1.0 - alpha));
+                    let a = v.clone().sub(ga.clone().mul(ga.clone())).sqrt().add_scalar(eps);
+                    d.g = Some(ga);
+                    a
+                } else {
+                    v.clone().sqrt().add_scalar(eps)
+                };
+                d.v = Some(v);
+                if momentum > 0.0 {
+                    let m = take(&mut d.m).mul_scalar(momentum).add(g.div(avg));
+                    let p = params.sub(m.clone().mul_scalar(lr));
+                    d.m = Some(m);
+                    p
+                } else {
+                    params.sub(g.mul_scalar(lr).div(avg))
+                }
+            }
+        }
+    }
+}
+
 /// Rescale `grad` so that its global L2 norm is at most `max_norm`; returns the norm before
 /// clipping. As `torch.nn.utils.clip_grad_norm_`: factor `min(1, max_norm / (norm + 1e-6))`.
 ///
@@ -400,7 +491,8 @@ mod tests {
     #[test]
     fn grad_norm_is_the_same_with_and_without_avx2() {
         for n in [0, 1, 7, 8, 1003, 67_074] {
-            let g: Vec<f32> = (0..n).map(|i| ((i * 37 % 101) as f32 - 50.0) * 1e-3 * (1.0 + (i % 13) as f32)).collect();
+            let g: Vec<f32> =
+                (0..n).map(|i| ((i * 37 % 101) as f32 - 50.0) * 1e-3 * (1.0 + (i % 13) as f32)).collect();
             assert_eq!(grad_norm(&g).to_bits(), grad_norm_generic(&g).to_bits(), "n = {n}");
         }
     }
@@ -418,6 +510,43 @@ mod tests {
             k.apply_generic(&mut p2, &g, &mut m2, &mut v2);
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!((bits(&p1), bits(&m1), bits(&v1)), (bits(&p2), bits(&m2), bits(&v2)));
+        }
+    }
+
+    /// The tensor form of every optimizer (the resident device path) on burn's CPU backend gives
+    /// the host update's bits: the same IEEE operations in the same order, element by element.
+    #[test]
+    fn tensor_step_gives_the_host_steps_bits_on_the_cpu_backend() {
+        let dev = burn::tensor::Device::flex();
+        let n = 1003;
+        for cfg in [
+            OptimizerConfig::Sgd {},
+            OptimizerConfig::adam(),
+            OptimizerConfig::Adam { beta1: 0.8, beta2: 0.99, eps: 1e-6, weight_decay: 1e-2 },
+            OptimizerConfig::adamw(),
+            OptimizerConfig::rmsprop(),
+            OptimizerConfig::RmsProp {
+                alpha: 0.95,
+                eps: 0.01,
+                momentum: 0.9,
+                centered: true,
+                weight_decay: 1e-3,
+            },
+        ] {
+            let mut host = Optimizer::new(cfg.clone(), n).unwrap();
+            let mut tens = host.clone();
+            let mut moments = tens.upload_moments(&dev);
+            let mut p: Vec<f32> = (0..n).map(|i| ((i * 17 % 89) as f32 - 44.0) * 1e-2).collect();
+            let mut pt = super::super::upload_flat(&p, &dev);
+            for step in 0..5 {
+                let g: Vec<f32> = (0..n).map(|i| ((i * 37 + step * 11) % 101) as f32 * 1e-2 - 0.5).collect();
+                host.step(1e-2, &mut p, &g);
+                pt = tens.step_tensor(1e-2, &mut moments, pt, super::super::upload_flat(&g, &dev));
+            }
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let back = super::super::mlp::to_vec(pt).unwrap();
+            assert_eq!(bits(&back), bits(&p), "{cfg:?}: parameters");
+            assert_eq!(tens.state_with(&moments).unwrap(), *host.state(), "{cfg:?}: state");
         }
     }
 
