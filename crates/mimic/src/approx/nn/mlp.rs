@@ -680,11 +680,7 @@ fn narrow_forward(
         let rows = xr.len() / d_in;
         xt.clear();
         xt.resize(d_in * NARROW_ROWS, 0.0);
-        for (r, xrow) in xr.chunks_exact(d_in).enumerate() {
-            for (i, &v) in xrow.iter().enumerate() {
-                xt[i * NARROW_ROWS + r] = v;
-            }
-        }
+        transpose_rows(xr, d_in, rows, xt);
         for j in 0..d_out {
             let mut acc = [b[j]; NARROW_ROWS];
             for (i, xi) in xt.chunks_exact(NARROW_ROWS).enumerate() {
@@ -695,6 +691,76 @@ fn narrow_forward(
             }
             for (r, &a) in acc[..rows].iter().enumerate() {
                 yr[r * d_out + j] = a;
+            }
+        }
+    }
+}
+
+/// `xt[i·NARROW_ROWS + r] = x[r·d_in + i]` for the `rows ≤ NARROW_ROWS` rows of `x` (a block of
+/// rows transposed: only data moves, so every path gives the same numbers). Blocks of 8 rows × 8
+/// inputs go through AVX2 registers where the CPU has it (the scalar loop's strided stores were
+/// 1.6% of a 4-256-256-2 training step); the rest is the scalar loop.
+#[inline(always)]
+fn transpose_rows(x: &[f32], d_in: usize, rows: usize, xt: &mut [f32]) {
+    assert!(rows <= NARROW_ROWS && x.len() >= rows * d_in && xt.len() >= d_in * NARROW_ROWS);
+    #[allow(unused_mut)]
+    let (mut done_rows, mut done_cols) = (0, 0);
+    #[cfg(target_arch = "x86_64")]
+    if rows >= 8 && d_in >= 8 && std::arch::is_x86_feature_detected!("avx2") {
+        done_rows = rows / 8 * 8;
+        done_cols = d_in / 8 * 8;
+        // SAFETY: AVX2 is present (checked just above); the assertion above bounds every access
+        // of the 8 × 8 blocks (rows < done_rows ≤ rows, inputs < done_cols ≤ d_in).
+        unsafe { transpose8_avx2(x, d_in, done_rows, done_cols, xt) };
+    }
+    for (r, xrow) in x.chunks_exact(d_in).take(rows).enumerate() {
+        let start = if r < done_rows { done_cols } else { 0 };
+        for (i, &v) in xrow.iter().enumerate().skip(start) {
+            xt[i * NARROW_ROWS + r] = v;
+        }
+    }
+}
+
+/// The 8 × 8 blocks of [`transpose_rows`] (`rows`, `cols` multiples of 8): the standard
+/// unpack / shuffle / lane-permute transpose.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn transpose8_avx2(x: &[f32], d_in: usize, rows: usize, cols: usize, xt: &mut [f32]) {
+    use std::arch::x86_64::*;
+    for r0 in (0..rows).step_by(8) {
+        for i0 in (0..cols).step_by(8) {
+            let p = x.as_ptr().add(r0 * d_in + i0);
+            let r: [__m256; 8] = std::array::from_fn(|k| _mm256_loadu_ps(p.add(k * d_in)));
+            // t: pairs of rows interleaved; s: four rows of columns c and c + 4; o: one column.
+            let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+            let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+            let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+            let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+            let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+            let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+            let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+            let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+            let s0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+            let s1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+            let s2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+            let s3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+            let s4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+            let s5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+            let s6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+            let s7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+            let o = [
+                _mm256_permute2f128_ps::<0x20>(s0, s4),
+                _mm256_permute2f128_ps::<0x20>(s1, s5),
+                _mm256_permute2f128_ps::<0x20>(s2, s6),
+                _mm256_permute2f128_ps::<0x20>(s3, s7),
+                _mm256_permute2f128_ps::<0x31>(s0, s4),
+                _mm256_permute2f128_ps::<0x31>(s1, s5),
+                _mm256_permute2f128_ps::<0x31>(s2, s6),
+                _mm256_permute2f128_ps::<0x31>(s3, s7),
+            ];
+            let q = xt.as_mut_ptr().add(i0 * NARROW_ROWS + r0);
+            for (k, v) in o.into_iter().enumerate() {
+                _mm256_storeu_ps(q.add(k * NARROW_ROWS), v);
             }
         }
     }
@@ -1035,12 +1101,13 @@ mod tests {
     use crate::approx::nn::{Loss, Targets};
 
     /// The narrow-layer forward pass gives the bits of [`dense_forward`] for 1–7 outputs, with
-    /// a batch that leaves partial blocks (of 16 rows and of 4).
+    /// a batch that leaves partial blocks (of 16 rows and of 4) and partial 8 × 8 transpose blocks
+    /// (13 and 20 inputs; 5 and 13 rows in the last block).
     #[test]
     fn narrow_forward_gives_the_bits_of_the_general_loop() {
         use rand::Rng as _;
         let rng = &mut crate::rng::split(6, "narrow-fwd");
-        for (d_in, n) in [(13, 37), (256, 64), (3, 5)] {
+        for (d_in, n) in [(13, 37), (256, 64), (3, 5), (20, 29), (8, 8)] {
             for d_out in 1..8 {
                 let mut r = |k: usize| -> Vec<f32> {
                     (0..k).map(|i| if i % 7 == 0 { -0.0 } else { rng.random_range(-1.0f32..1.0) }).collect()

@@ -416,14 +416,26 @@ impl AdamStep {
         self.apply_generic(p, g, m, v)
     }
 
-    /// Branch-free loops (one per kind of decay) so that each one vectorises.
+    /// Once `√(1 − β₂ᵗ)` is exactly 1 in `f32` (from step ≈ 17,320 with β₂ = 0.999), dividing by
+    /// it changes no bit, so that division (one of the three divider operations per parameter
+    /// that bound this loop) is skipped: the same result, bit for bit (tested).
     #[inline(always)]
     fn apply_generic(self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        if self.bc2_sqrt == 1.0 {
+            self.apply_loops::<true>(p, g, m, v)
+        } else {
+            self.apply_loops::<false>(p, g, m, v)
+        }
+    }
+
+    /// Branch-free loops (one per kind of decay) so that each one vectorises.
+    #[inline(always)]
+    fn apply_loops<const UNBIASED_V: bool>(self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
         let AdamStep { beta1, beta2, eps, bc2_sqrt, step_size, decay } = self;
         let update = |p: &mut f32, g: f32, m: &mut f32, v: &mut f32| {
             *m = beta1 * *m + (1.0 - beta1) * g;
             *v = beta2 * *v + (1.0 - beta2) * g * g;
-            let denom = v.sqrt() / bc2_sqrt + eps;
+            let denom = if UNBIASED_V { v.sqrt() + eps } else { v.sqrt() / bc2_sqrt + eps };
             *p -= step_size * *m / denom;
         };
         let it = p.iter_mut().zip(g).zip(m.iter_mut().zip(v.iter_mut()));
@@ -548,6 +560,27 @@ mod tests {
             assert_eq!(bits(&back), bits(&p), "{cfg:?}: parameters");
             assert_eq!(tens.state_with(&moments).unwrap(), *host.state(), "{cfg:?}: state");
         }
+    }
+
+    /// Skipping the division by `√(1 − β₂ᵗ)` once it is exactly 1 changes no bit, for any
+    /// moment values (including 0, subnormal and large ones) and every kind of decay.
+    #[test]
+    fn skipping_the_division_by_one_changes_no_bit() {
+        let n = 2003;
+        let g: Vec<f32> = (0..n).map(|i| ((i * 37 % 101) as f32 - 50.0) * 10f32.powi((i % 9) as i32 - 6)).collect();
+        let v0: Vec<f32> = (0..n).map(|i| if i % 7 == 0 { 0.0 } else { ((i * 13 % 97) as f32) * 10f32.powi((i % 11) as i32 - 40) }).collect();
+        for decay in [Decay::None, Decay::L2(1e-2), Decay::Decoupled(0.999)] {
+            let k = AdamStep { beta1: 0.9, beta2: 0.999, eps: 1e-8, bc2_sqrt: 1.0, step_size: 1e-3, decay };
+            let (mut p1, mut m1, mut v1) = (vec![0.5f32; n], vec![0.1f32; n], v0.clone());
+            let (mut p2, mut m2, mut v2) = (p1.clone(), m1.clone(), v1.clone());
+            k.apply(&mut p1, &g, &mut m1, &mut v1);
+            k.apply_loops::<false>(&mut p2, &g, &mut m2, &mut v2);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!((bits(&p1), bits(&m1), bits(&v1)), (bits(&p2), bits(&m2), bits(&v2)));
+        }
+        // The step from which the skip applies with PyTorch's β₂.
+        let first = (1..100_000).find(|&t| (1.0f32 - 0.999f32.powi(t)).sqrt() == 1.0).unwrap();
+        assert!((17_000..18_000).contains(&first), "{first}");
     }
 
     /// Golden numbers: `torch.optim.Adam([p], lr=0.1)` on p = [1.0, -2.0] with gradients
