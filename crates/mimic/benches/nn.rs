@@ -61,6 +61,20 @@ fn bench(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new(format!("batch{n}"), format!("{hidden:?}")), |bch| {
             bch.iter(|| reg.train_step(x, n, &Targets::Values(&y)).unwrap())
         });
+        if hidden[0] == 256 {
+            // The same step late in a run: past step 17,320 Adam's √(1 − β₂ᵗ) is exactly 1 in f32
+            // and its division is skipped (optim.rs); most steps of a long run (DQN's zoo presets
+            // take 25k–60k updates) are of this kind. The steps are really taken, not faked.
+            let spec = MlpSpec { input: 4, hidden: hidden.clone(), output: 2, activation: Activation::Relu };
+            let m = Mlp::new(spec, &mut mimic::rng::split(0, "init")).unwrap();
+            let mut late = Regressor::new(m, Loss::Mse, OptimizerConfig::adam(), 1e-3).unwrap();
+            while late.optimizer_state().unwrap().step < 17_400 {
+                late.train_step(x, n, &Targets::Values(&y)).unwrap();
+            }
+            g.bench_function(BenchmarkId::new(format!("batch{n}_after_17400_steps"), format!("{hidden:?}")), |bch| {
+                bch.iter(|| late.train_step(x, n, &Targets::Values(&y)).unwrap())
+            });
+        }
         // The same forward + backward through burn's autodiff on the CPU (what every step cost
         // before the fused host pass; the cuda/wgpu path runs this code on the device).
         let m = reg.model().clone();
