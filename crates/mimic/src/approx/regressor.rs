@@ -682,20 +682,7 @@ mod tests {
     fn resident_mlp_training_agrees_with_the_host_passes() {
         let spec = MlpSpec { input: 4, hidden: vec![32, 32], output: 3, activation: Activation::Relu };
         let mlp = Mlp::new(spec, &mut crate::rng::split(0, "resident")).unwrap();
-        for cfg in [
-            OptimizerConfig::adam(),
-            OptimizerConfig::Adam { beta1: 0.9, beta2: 0.999, eps: 1e-8, weight_decay: 1e-2 },
-            OptimizerConfig::adamw(),
-            OptimizerConfig::Sgd {},
-            OptimizerConfig::rmsprop(),
-            OptimizerConfig::RmsProp {
-                alpha: 0.95,
-                eps: 0.01,
-                momentum: 0.9,
-                centered: true,
-                weight_decay: 1e-3,
-            },
-        ] {
+        for cfg in crate::approx::nn::every_kind() {
             resident_agrees_with_host(mlp.clone(), Loss::Huber, cfg, 0.0);
         }
         resident_agrees_with_host(mlp, Loss::Mse, OptimizerConfig::adam(), 1e-3);

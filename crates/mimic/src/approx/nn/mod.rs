@@ -57,6 +57,8 @@ pub(crate) use mlp::to_vec as to_host;
 pub use mlp::{tanh, Activation, ComputeDevice, Mlp, MlpLayout, MlpSpec, MlpWork, MAX_PARAMS};
 pub use nets::{one_hot, ObsEncoder, QNet, QNetwork};
 pub(crate) use optim::DeviceMoments;
+#[cfg(test)]
+pub(crate) use optim::every_kind;
 pub use optim::{clip_grad_norm, grad_norm, Optimizer, OptimizerConfig, OptimizerState};
 
 use burn::tensor::{Device, Tensor, TensorData};

@@ -495,6 +495,20 @@ fn grad_norm_generic(grad: &[f32]) -> f32 {
     (acc.iter().sum::<f64>() + tail).sqrt() as f32
 }
 
+/// One setting of each optimizer and of each branch of its update (L2 decay, decoupled decay,
+/// centered RMSProp with momentum), for tests that must cover every update rule.
+#[cfg(test)]
+pub(crate) fn every_kind() -> [OptimizerConfig; 6] {
+    [
+        OptimizerConfig::Sgd {},
+        OptimizerConfig::adam(),
+        OptimizerConfig::Adam { beta1: 0.8, beta2: 0.99, eps: 1e-6, weight_decay: 1e-2 },
+        OptimizerConfig::adamw(),
+        OptimizerConfig::rmsprop(),
+        OptimizerConfig::RmsProp { alpha: 0.95, eps: 0.01, momentum: 0.9, centered: true, weight_decay: 1e-3 },
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -531,20 +545,7 @@ mod tests {
     fn tensor_step_gives_the_host_steps_bits_on_the_cpu_backend() {
         let dev = burn::tensor::Device::flex();
         let n = 1003;
-        for cfg in [
-            OptimizerConfig::Sgd {},
-            OptimizerConfig::adam(),
-            OptimizerConfig::Adam { beta1: 0.8, beta2: 0.99, eps: 1e-6, weight_decay: 1e-2 },
-            OptimizerConfig::adamw(),
-            OptimizerConfig::rmsprop(),
-            OptimizerConfig::RmsProp {
-                alpha: 0.95,
-                eps: 0.01,
-                momentum: 0.9,
-                centered: true,
-                weight_decay: 1e-3,
-            },
-        ] {
+        for cfg in every_kind() {
             let mut host = Optimizer::new(cfg.clone(), n).unwrap();
             let mut tens = host.clone();
             let mut moments = tens.upload_moments(&dev);
@@ -605,19 +606,7 @@ mod tests {
 
     #[test]
     fn optimizers_minimise_a_quadratic() {
-        for cfg in [
-            OptimizerConfig::Sgd {},
-            OptimizerConfig::adam(),
-            OptimizerConfig::adamw(),
-            OptimizerConfig::rmsprop(),
-            OptimizerConfig::RmsProp {
-                alpha: 0.95,
-                eps: 0.01,
-                momentum: 0.9,
-                centered: true,
-                weight_decay: 0.0,
-            },
-        ] {
+        for cfg in every_kind() {
             let mut opt = Optimizer::new(cfg.clone(), 2).unwrap();
             let mut p = [3.0f32, -2.0];
             for _ in 0..2000 {
