@@ -493,3 +493,17 @@ fn a_device_without_its_cargo_feature_is_a_config_error() {
     let e = Dqn::new(cfg, vec![Chain::new(6)]).err().expect("cuda is not built").to_string();
     assert!(e.contains("device") && e.contains("--features cuda"), "{e}");
 }
+
+/// The same for fitted Q-iteration's network, and a linear Q-function on a device is an error
+/// that says it runs on the CPU only.
+#[cfg(not(feature = "cuda"))]
+#[test]
+fn fqi_on_a_device_this_build_lacks_is_an_error() {
+    let spec = Chain::new(6).spec().clone();
+    let cfg = FqiConfig { device: mimic::approx::nn::ComputeDevice::Cuda, ..FqiConfig::default() };
+    let e = cfg.q_network(&spec, &mut mimic::rng::split(0, "t")).err().expect("cuda is not built").to_string();
+    assert!(e.contains("device") && e.contains("--features cuda"), "{e}");
+    let cfg = FqiConfig { net_arch: None, device: mimic::approx::nn::ComputeDevice::Wgpu, ..FqiConfig::default() };
+    let e = cfg.q_network(&spec, &mut mimic::rng::split(0, "t")).err().expect("linear is CPU only").to_string();
+    assert!(e.contains("device") && e.contains("CPU"), "{e}");
+}

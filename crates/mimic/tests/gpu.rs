@@ -168,3 +168,61 @@ fn dqn_trains_on_the_gpu_where_one_is_present() {
         }
     }
 }
+
+/// Fitted Q-iteration's network with `device` set: three iterations on 2,000 random CartPole
+/// transitions fit resident on the device (each epoch's minibatch steps there, the `max_a Q` over
+/// the batch on the resident parameters) and end at the host run's Q-values to the device's
+/// rounding (2e-3 relative: the gradients differ only in summation order).
+#[test]
+fn fqi_fits_on_the_gpu_where_one_is_present() {
+    #[cfg(not(any(feature = "cuda", feature = "wgpu")))]
+    eprintln!("GPU FQI test skipped: mimic was built without the `cuda` and `wgpu` features");
+    #[cfg(any(feature = "cuda", feature = "wgpu"))]
+    {
+        use mimic::algos::fqi::{collect_transitions, fitted_q_iteration, FqiConfig};
+        use mimic::approx::nn::QNetwork;
+        use mimic::approx::regressor::FitConfig;
+        let device = if cfg!(feature = "cuda") { ComputeDevice::Cuda } else { ComputeDevice::Wgpu };
+        let run = || -> Result<(), String> {
+            let mut env = mimic::envs::make("CartPole-v1").map_err(|e| e.to_string())?;
+            let space = env.spec().action_space.clone();
+            let data = collect_transitions(
+                env.as_mut(),
+                &mut mimic::policy::RandomPolicy::new(space),
+                2000,
+                0,
+                &mut mimic::rng::split(0, "collect"),
+            )
+            .map_err(|e| e.to_string())?;
+            let fit = FitConfig { epochs: 3, batch_size: 256, learning_rate: 1e-3, ..FitConfig::default() };
+            let mut qs = Vec::new();
+            for dev in [ComputeDevice::Flex, device] {
+                let cfg = FqiConfig { iterations: 3, fit: fit.clone(), device: dev, ..FqiConfig::default() };
+                let spec = env.spec().clone();
+                let mut q = cfg.q_network(&spec, &mut mimic::rng::split(0, "init")).map_err(|e| e.to_string())?;
+                fitted_q_iteration(&mut q, &data, &cfg, &mut mimic::rng::split(0, "fit"), |_| {})
+                    .map_err(|e| e.to_string())?;
+                assert_eq!(q.regressor().is_resident(), dev != ComputeDevice::Flex, "θ: residency on {dev:?}");
+                let mut out = Vec::new();
+                q.q_values_batch(&data.obs, data.len(), &mut out).map_err(|e| e.to_string())?;
+                qs.push(out);
+            }
+            for (j, (a, b)) in qs[0].iter().zip(&qs[1]).enumerate() {
+                assert!((a - b).abs() <= 2e-3 * (1.0 + a.abs()), "θ Q[{j}]: CPU {a}, {device:?} {b}");
+            }
+            eprintln!("FQI on {device:?}: 3 iterations resident on the device; Q over the batch = CPU's");
+            Ok(())
+        };
+        match std::panic::catch_unwind(run) {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => eprintln!("GPU FQI test skipped: {device:?} is not usable here: {e}"),
+            Err(p) => {
+                let msg = p.downcast_ref::<String>().cloned().unwrap_or_default();
+                if msg.starts_with('θ') {
+                    std::panic::resume_unwind(p);
+                }
+                eprintln!("GPU FQI test skipped: no usable {device:?} device here ({msg})");
+            }
+        }
+    }
+}

@@ -27,9 +27,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::q_family::{q_network_for, td_target, DqnError};
+use super::q_family::{bad, q_network_for, td_target, DqnError};
 use crate::approx::fitted_q::{ActionLayout, FittedQ, FittedSettings, RegressorKind};
-use crate::approx::nn::{Activation, AnyModel, Loss, Model, OptimizerConfig, QNet, Targets};
+use crate::approx::nn::{Activation, AnyModel, ComputeDevice, Loss, Model, OptimizerConfig, QNet, Targets};
 use crate::approx::regressor::{FitConfig, FitReport};
 use crate::approx::trees::ForestConfig;
 use crate::data::replay::ReplayBatch;
@@ -75,6 +75,10 @@ pub struct FqiConfig {
     /// Bandwidth h of `kernel`, in standard deviations of each input over the batch (default
     /// 0.05: mimic's choice, about the spacing of 50,000 points in two dimensions).
     pub kernel_bandwidth: f32,
+    /// Where the `mlp` Q-network trains and predicts over the batch: `flex` (the CPU's host passes,
+    /// the default), `cuda` or `wgpu` (mimic built with that cargo feature; parameters and
+    /// optimizer state stay on the device between steps: docs/nn.md).
+    pub device: ComputeDevice,
 }
 
 impl Default for FqiConfig {
@@ -94,6 +98,7 @@ impl Default for FqiConfig {
             forest: ForestConfig::random_forest(),
             knn_k: 5,
             kernel_bandwidth: 0.05,
+            device: ComputeDevice::Flex,
         }
     }
 }
@@ -122,7 +127,7 @@ impl FqiConfig {
     }
     /// A fresh Q-network for `spec` as this config describes.
     pub fn q_network(&self, spec: &EnvSpec, rng: &mut Rng) -> Result<QNet<AnyModel>, DqnError> {
-        q_network_for(
+        let mut q = q_network_for(
             "fitted Q-iteration",
             spec,
             self.net_arch.as_deref(),
@@ -131,7 +136,9 @@ impl FqiConfig {
             self.optimizer.clone(),
             self.fit.learning_rate,
             rng,
-        )
+        )?;
+        q.regressor_mut().model_mut().set_device(self.device).map_err(|e| bad("device", e.to_string()))?;
+        Ok(q)
     }
 }
 
@@ -238,7 +245,7 @@ pub fn fitted_q_iteration<M: Model>(
         if iteration == 1 {
             y.copy_from_slice(&data.rewards);
         } else {
-            q.model().predict(&xn, n, &mut qn)?;
+            q.regressor().predict(&xn, n, &mut qn)?;
             for i in 0..n {
                 let m = qn[i * na..(i + 1) * na].iter().cloned().fold(f32::NEG_INFINITY, f32::max);
                 y[i] = td_target(data.rewards[i], cfg.gamma, data.terminated[i], m);
