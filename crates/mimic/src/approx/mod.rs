@@ -191,7 +191,7 @@ pub trait QFunction: Send + fmt::Debug {
     fn q(&mut self, obs: &[f32], a: usize) -> Result<f64, ApproxError>;
     /// `q̂(obs, a)` for every action, into `out` (length `n_actions`).
     fn q_values(&mut self, obs: &[f32], out: &mut [f64]) -> Result<(), ApproxError>;
-    /// `argmax_a q̂(obs, a)`, the lowest index among ties (see [`argmax`]).
+    /// `argmax_a q̂(obs, a)`, the lowest index among ties (see [`argmax`](crate::numeric::argmax)).
     fn greedy(&mut self, obs: &[f32]) -> Result<usize, ApproxError>;
     /// Semi-gradient step towards `target` (S&B eq. 10.1):
     /// `w ← w + α (target − q̂(obs, a, w)) ∇_w q̂(obs, a, w)`, `α = step_size`.

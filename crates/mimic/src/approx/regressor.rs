@@ -14,7 +14,7 @@
 //! `wgpu`) is trained *resident*: at the first step the parameters go to the device as one flat
 //! tensor, with the optimizer's moment buffers; each step then uploads only the batch, runs the
 //! model's [`Model::forward_burn`] with autodiff, clips and applies the optimizer there
-//! ([`Optimizer::step_tensor`]: PyTorch's equations as tensor operations) and copies the updated
+//! (`Optimizer::step_tensor`: PyTorch's equations as tensor operations) and copies the updated
 //! weights back to the host model, so that acting ([`Model::predict_one`]) stays the host loop
 //! with current weights and never touches the device. Changing the model or the optimizer
 //! through [`Regressor::model_mut`] / [`Regressor::optimizer_mut`] first brings the moments back

@@ -639,7 +639,7 @@ impl BatchRegressor for Forest {
         s / self.roots.len() as f32
     }
 
-    /// Tree by tree over blocks of [`BLOCK`] rows (blocks in parallel): the same sums in the same
+    /// Tree by tree over blocks of `BLOCK` rows (blocks in parallel): the same sums in the same
     /// (tree) order as [`BatchRegressor::predict_one`], so both give the same bits.
     fn predict_rows(&self, x: &[f32], n: usize, out: &mut [f32]) -> Result<(), NnError> {
         let d = self.input_dim.max(1);

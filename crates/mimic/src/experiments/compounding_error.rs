@@ -8,7 +8,7 @@
 //! - BC: `M = (R+1)·m` expert episodes of `T` steps, ERM on all `M·T` labels;
 //! - DAgger: round 0 is `m` expert episodes, then `R` rounds of `m` episodes of the current
 //!   policy, labelled by the expert, with ERM on the aggregate after each round
-//!   ([`run_dagger`]); the returned policy is the last one, trained on all `M·T` labels.
+//!   ([`run_dagger`](crate::experiments::dagger_regret::run_dagger)); the returned policy is the last one, trained on all `M·T` labels.
 //!
 //! The cost of each learned policy is computed exactly ([`Tightrope::expected_cost`]), and the
 //! gap `J(π̂) − J(π*)` (with `J(π*)` the optimum by dynamic programming, 0) is fitted on a log-log
@@ -20,7 +20,7 @@
 //! episode is one of its training episodes ([`Purpose::Train`]), each with its own seed. The
 //! horizons take consecutive blocks in grid order; in each, DAgger's run comes first (its
 //! [`RegretDaggerConfig::train_episodes`]: its `R + 1` rounds, and the BC rollouts
-//! [`run_dagger`] records beside them), then BC's `(R+1)·m` expert episodes. Nothing is
+//! [`run_dagger`](crate::experiments::dagger_regret::run_dagger) records beside them), then BC's `(R+1)·m` expert episodes. Nothing is
 //! evaluated on episodes: the costs are exact.
 
 use serde::{Deserialize, Serialize};

@@ -62,7 +62,7 @@ pub struct DqnConfig {
     /// reported numbers use the report episodes, so the best network is never reported on the
     /// episodes it was chosen on.
     pub n_eval_episodes: usize,
-    /// Env steps between [`DqnEvent::Log`] reports (default 1,000).
+    /// Env steps between [`DqnEvent::Log`](crate::algos::dqn::DqnEvent::Log) reports (default 1,000).
     pub log_interval: u64,
     /// Where the online Q-network trains: `flex` (the CPU's host passes, the default: what every
     /// number in docs/ was measured with), `cuda` or `wgpu` (mimic built with that cargo feature;

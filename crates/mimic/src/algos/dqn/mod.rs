@@ -28,9 +28,9 @@
 //! returns it. Reports name which one they evaluate.
 //!
 //! Episode seeds follow [`crate::seeds`]: copy `i` of the training envs is first reset with the
-//! run's training seed `i` ([`Purpose::Train`]); every periodic evaluation runs the selection
-//! episodes `0..n_eval_episodes` ([`Purpose::Select`], the same ones each time, so the best network
-//! is chosen on equal terms); reported numbers ([`Dqn::evaluate`] with [`Purpose::Report`], as
+//! run's training seed `i` ([`Purpose::Train`](crate::seeds::Purpose::Train)); every periodic evaluation runs the selection
+//! episodes `0..n_eval_episodes` ([`Purpose::Select`](crate::seeds::Purpose::Select), the same ones each time, so the best network
+//! is chosen on equal terms); reported numbers ([`Dqn::evaluate`] with [`Purpose::Report`](crate::seeds::Purpose::Report), as
 //! `mimic train dqn` does for both networks) come from the report range, which no evaluation that
 //! chose anything used. All evaluations run [`crate::eval::evaluate_with`], capped at
 //! [`crate::eval::episode_step_cap`].

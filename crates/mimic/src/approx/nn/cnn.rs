@@ -74,7 +74,7 @@ pub struct ConvLayerSpec {
     /// Zero padding on each side (pixels) [0, PyTorch's default].
     #[serde(default)]
     pub padding: usize,
-    /// Max-pool window and stride after the ReLU; 0 or 1: no pooling [0].
+    /// Max-pool window and stride after the ReLU; 0 or 1: no pooling (default 0).
     #[serde(default)]
     pub pool: usize,
 }
@@ -324,7 +324,7 @@ impl CnnLayout {
     }
 
     /// Outputs for one input row (`[image | vector]`), on the host: each convolution by direct
-    /// loops over the NHWC map ([`conv_one`]: no im2col, no matrix-product call, blocks of
+    /// loops over the NHWC map (`conv_one`: no im2col, no matrix-product call, blocks of
     /// output channels held in registers), then the head by [`MlpLayout::forward_one`] (which
     /// reads the joined features where they lie). Thread-local buffers: no allocation once warm.
     /// The batched pass on one row (im2col and `gemm`, as training runs it) took 51.4 µs for

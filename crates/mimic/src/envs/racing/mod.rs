@@ -115,34 +115,34 @@ pub enum ObsKind {
 /// The env's settings, from kwargs (defaults in brackets, the kwarg's name first).
 #[derive(Clone, Debug, PartialEq)]
 pub struct RacingConfig {
-    /// `track`: `oval`, `circuit`, or a path to a racetrack-database CSV [`oval`].
+    /// `track`: `oval`, `circuit`, or a path to a racetrack-database CSV (default `oval`).
     pub track: String,
-    /// `scale`: factor on a CSV track's coordinates and widths [1].
+    /// `scale`: factor on a CSV track's coordinates and widths (default 1).
     pub scale: f64,
-    /// `obs`: `lidar`, `camera` or `state` [`lidar`].
+    /// `obs`: `lidar`, `camera` or `state` (default `lidar`).
     pub obs: ObsKind,
-    /// `actions`: `continuous` or `discrete` [`continuous`].
+    /// `actions`: `continuous` or `discrete` (default `continuous`).
     pub discrete: bool,
     /// `speed`: the target speed (m/s) the MPPI expert drives at [5.0: below the oval's grip limit
     /// √(μ g R) ≈ 6 m/s in its 3.5 m turns, so the expert runs near it].
     pub target_speed: f64,
-    /// `beams`: lidar beams [32].
+    /// `beams`: lidar beams (default 32).
     pub beams: usize,
-    /// `fov`: lidar arc (degrees) [270, as f1tenth's Hokuyo].
+    /// `fov`: lidar arc (degrees) (default 270, as f1tenth's Hokuyo).
     pub fov_deg: f64,
-    /// `range`: lidar range (m) [10].
+    /// `range`: lidar range (m) (default 10).
     pub range: f64,
-    /// `camera`: image side (pixels, 8 to 64) [32, ALVINN's 30×32 rounded].
+    /// `camera`: image side (pixels, 8 to 64) (default 32, ALVINN's 30×32 rounded).
     pub camera: usize,
-    /// `camera_depth`: metres the camera sees ahead (and across) [6].
+    /// `camera_depth`: metres the camera sees ahead (and across) (default 6).
     pub camera_depth: f64,
-    /// `control_hz`: control rate (Hz) [20].
+    /// `control_hz`: control rate (Hz) (default 20).
     pub control_hz: usize,
-    /// `physics_hz`: integration rate (Hz), a multiple of the control rate [100, f1tenth's 0.01 s].
+    /// `physics_hz`: integration rate (Hz), a multiple of the control rate (default 100, f1tenth's 0.01 s).
     pub physics_hz: usize,
-    /// `max_steps`: the time limit (control steps) [60 s at the control rate].
+    /// `max_steps`: the time limit (control steps) (default 60 s at the control rate).
     pub max_steps: usize,
-    /// `obstacles`: cones on the track, 0 to 64 [0] (module docs).
+    /// `obstacles`: cones on the track, 0 to 64 (default 0) (module docs).
     pub obstacles: usize,
     /// `obstacle_radius`: the cones' radius (m) [0.1].
     pub obstacle_radius: f64,
