@@ -363,6 +363,9 @@ impl<M: Model> Regressor<M> {
         let (d_in, d_out) = (self.model.input_dim(), self.model.output_dim());
         crate::approx::nn::check_len("input batch", x.len(), n * d_in)?;
         self.loss.check(targets, n, d_out)?;
+        if n == 0 {
+            return Err(NnError::Config { name: "rows", value: "0".into(), why: "a step needs at least one row" });
+        }
         if self.resident.is_none() {
             let device = self.model.device().burn()?;
             let theta = crate::approx::nn::upload_flat(self.model.params(), &device);
@@ -384,14 +387,11 @@ impl<M: Model> Regressor<M> {
             value: format!("{:?}", model.device()).to_lowercase(),
             why: "this model has no burn pass to train on a device",
         };
-        if n == 0 {
-            return Err(NnError::Config {
-                name: "rows",
-                value: "0".into(),
-                why: "a step needs at least one row",
-            });
-        }
-        let out = model.forward_burn(&leaf, x, n, &ad).ok_or_else(no_pass)?;
+        let Some(out) = model.forward_burn(&leaf, x, n, &ad) else {
+            let e = no_pass();
+            self.resident = None;
+            return Err(e);
+        };
         let (loss, mut g) = crate::approx::nn::burn_grad(&leaf, |_| out, n, d_out, &ad, &mut head)?;
         if self.l2 > 0.0 {
             g = g.add(r.theta.clone().mul_scalar(2.0 * self.l2));
@@ -713,6 +713,7 @@ mod tests {
         reg.train_through_burn(true).unwrap();
         let e = reg.train_step(&[1.0, 2.0], 1, &Targets::Values(&[1.0])).unwrap_err().to_string();
         assert!(e.contains("device") && e.contains("burn pass"), "{e}");
+        assert!(!reg.is_resident());
         let spec = MlpSpec { input: 2, hidden: vec![8], output: 1, activation: Activation::Tanh };
         let mut reg = Regressor::new(
             Mlp::new(spec, &mut crate::rng::split(2, "r")).unwrap(),
