@@ -91,22 +91,28 @@ fn cnn_trains_on_the_gpu_where_one_is_present() {
     #[cfg(any(feature = "cuda", feature = "wgpu"))]
     {
         let device = if cfg!(feature = "cuda") { ComputeDevice::Cuda } else { ComputeDevice::Wgpu };
-        // A machine without a device (or driver) makes the backend panic on its first operation;
-        // that is a skip with the reason, not a failure. An assertion failure is a failure.
-        match std::panic::catch_unwind(|| run_on(device)) {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => eprintln!("GPU test skipped: {device:?} is not usable here: {e}"),
-            Err(p) => {
-                let msg = p
-                    .downcast_ref::<String>()
-                    .cloned()
-                    .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                    .unwrap_or_default();
-                if msg.starts_with("loss") || msg.starts_with('θ') || msg.contains("->") {
-                    std::panic::resume_unwind(p);
-                }
-                eprintln!("GPU test skipped: no usable {device:?} device here ({msg})");
+        run_or_skip("GPU test", device, || run_on(device));
+    }
+}
+
+/// Runs one device check. A machine without a device (or driver) makes the backend panic on its
+/// first operation, or returns an error: that is a skip, printed with the reason. A failed
+/// assertion of this file (its messages start with `θ` or `loss`, or contain `->`) is a failure.
+#[allow(dead_code)]
+fn run_or_skip(what: &str, device: ComputeDevice, check: impl FnOnce() -> Result<(), String> + std::panic::UnwindSafe) {
+    match std::panic::catch_unwind(check) {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => eprintln!("{what} skipped: {device:?} is not usable here: {e}"),
+        Err(p) => {
+            let msg = p
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_default();
+            if msg.starts_with("loss") || msg.starts_with('θ') || msg.contains("->") {
+                std::panic::resume_unwind(p);
             }
+            eprintln!("{what} skipped: no usable {device:?} device here ({msg})");
         }
     }
 }
@@ -155,17 +161,7 @@ fn dqn_trains_on_the_gpu_where_one_is_present() {
             );
             Ok(())
         };
-        match std::panic::catch_unwind(run) {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => eprintln!("GPU DQN test skipped: {device:?} is not usable here: {e}"),
-            Err(p) => {
-                let msg = p.downcast_ref::<String>().cloned().unwrap_or_default();
-                if msg.starts_with('θ') {
-                    std::panic::resume_unwind(p);
-                }
-                eprintln!("GPU DQN test skipped: no usable {device:?} device here ({msg})");
-            }
-        }
+        run_or_skip("GPU DQN test", device, run);
     }
 }
 
@@ -202,7 +198,7 @@ fn fqi_fits_on_the_gpu_where_one_is_present() {
                 let mut q = cfg.q_network(&spec, &mut mimic::rng::split(0, "init")).map_err(|e| e.to_string())?;
                 fitted_q_iteration(&mut q, &data, &cfg, &mut mimic::rng::split(0, "fit"), |_| {})
                     .map_err(|e| e.to_string())?;
-                assert_eq!(q.regressor().is_resident(), dev != ComputeDevice::Flex, "θ: residency on {dev:?}");
+                assert!(q.regressor().is_resident() == (dev != ComputeDevice::Flex), "θ: residency on {dev:?}");
                 let mut out = Vec::new();
                 q.q_values_batch(&data.obs, data.len(), &mut out).map_err(|e| e.to_string())?;
                 qs.push(out);
@@ -213,16 +209,6 @@ fn fqi_fits_on_the_gpu_where_one_is_present() {
             eprintln!("FQI on {device:?}: 3 iterations resident on the device; Q over the batch = CPU's");
             Ok(())
         };
-        match std::panic::catch_unwind(run) {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => eprintln!("GPU FQI test skipped: {device:?} is not usable here: {e}"),
-            Err(p) => {
-                let msg = p.downcast_ref::<String>().cloned().unwrap_or_default();
-                if msg.starts_with('θ') {
-                    std::panic::resume_unwind(p);
-                }
-                eprintln!("GPU FQI test skipped: no usable {device:?} device here ({msg})");
-            }
-        }
+        run_or_skip("GPU FQI test", device, run);
     }
 }
