@@ -7,6 +7,7 @@ mod output;
 mod plot;
 mod progress;
 mod render;
+mod signals;
 
 use clap::error::{ContextKind, ContextValue, ErrorKind};
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
@@ -37,7 +38,8 @@ enum Command {
     Dagger(cmd::imitate::DaggerArgs),
     /// The main job on built-in defaults (see README).
     Demo(cmd::demo::Args),
-    /// Run one of the lecture's experiments (distribution-shift, compounding-error, dagger-regret).
+    /// Run one of the lecture's experiments (distribution-shift, compounding-error, ftrl-regret,
+    /// dagger-regret, car-on-hill, failure-modes, racing).
     Experiment(cmd::experiment::Args),
     /// Train an agent into a run folder (sarsa, q-learning, expected-sarsa).
     Train(cmd::train::Args),

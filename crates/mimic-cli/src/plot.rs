@@ -188,6 +188,26 @@ where
     Ok(())
 }
 
+/// Draw a picture of `size` pixels into an RGB buffer with `draw` and write it to `path` as a
+/// PNG through the `png` crate. (plotters' own file encoder brings in the `image` crate with its
+/// JPEG and BMP codecs, which mimic never writes: docs/build-timings.md.)
+pub fn write_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>) -> Result<()>,
+) -> Result<()> {
+    let mut buf = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    draw(BitMapBackend::with_buffer(&mut buf, size).into_drawing_area())?;
+    let file = std::fs::File::create(path).map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), size.0, size.1);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let mut w = enc.write_header().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    w.write_image_data(&buf).map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    w.finish().map_err(|e| anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}
+
 /// Write `stem.png` and `stem.svg` (each through a temporary name, then renamed).
 pub fn write_plot(stem: &Path, chart: &Chart, series: &[Series]) -> Result<()> {
     register_font();
@@ -196,7 +216,7 @@ pub fn write_plot(stem: &Path, chart: &Chart, series: &[Series]) -> Result<()> {
     let svg = stem.with_extension("svg");
     let tmp_png = stem.with_extension("tmp.png");
     let tmp_svg = stem.with_extension("tmp.svg");
-    draw(BitMapBackend::new(&tmp_png, size).into_drawing_area(), chart, series)?;
+    write_png(&tmp_png, size, |area| draw(area, chart, series))?;
     draw(SVGBackend::new(&tmp_svg, size).into_drawing_area(), chart, series)?;
     std::fs::rename(&tmp_png, &png)?;
     std::fs::rename(&tmp_svg, &svg)?;

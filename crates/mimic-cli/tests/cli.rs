@@ -591,3 +591,103 @@ fn weaving_and_hidden_belong_to_their_experiments() {
     assert!(e.contains("--conv is only for racing"), "{e}");
     assert!(!out.exists());
 }
+
+/// Issue 28 item 13: messages that were wrong or missing.
+#[test]
+fn refusals_say_what_is_wrong_and_leave_nothing_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    // Every experiment is listed in the help (3 of 7 were).
+    for args in [vec!["--help"], vec!["experiment", "--help"]] {
+        let out = mimic(&args);
+        let text = String::from_utf8_lossy(&out.stdout);
+        for name in [
+            "distribution-shift",
+            "compounding-error",
+            "ftrl-regret",
+            "dagger-regret",
+            "car-on-hill",
+            "failure-modes",
+            "racing",
+        ] {
+            assert!(text.contains(name), "mimic {args:?} does not list {name}:\n{text}");
+        }
+    }
+    // `collect --episodes 0` is refused (it wrote an empty dataset and printed NaN).
+    let out = dir.path().join("none.parquet");
+    let e = err_text(&[
+        "collect",
+        "--env",
+        "CartPole-v1",
+        "--expert",
+        "heuristic",
+        "--episodes",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(e.contains("--episodes 0"), "{e}");
+    assert!(!out.exists(), "a refused collect wrote {}", out.display());
+    // Human flags with another expert are refused, not ignored; modes are spelled as typed.
+    let e = err_text(&[
+        "collect",
+        "--env",
+        "CartPole-v1",
+        "--expert",
+        "heuristic",
+        "--pace",
+        "fps",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(e.contains("--pace fps") && e.contains("--expert human"), "{e}");
+    let run = dir.path().join("run");
+    let e = err_text(&[
+        "dagger",
+        "--env",
+        "CartPole-v1",
+        "--expert",
+        "heuristic",
+        "--human-mode",
+        "takeover",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(e.contains("--human-mode takeover") && !e.contains("Takeover"), "{e}");
+    assert!(!run.exists(), "a refused dagger left {}", run.display());
+    let e = err_text(&[
+        "collect",
+        "--env",
+        "CartPole-v1",
+        "--expert",
+        "human",
+        "--human-mode",
+        "takeover",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(e.contains("--human-mode takeover") && e.contains("drive"), "{e}");
+    // A kernel bandwidth below f32's range is named as such, not "not positive".
+    let e = err_text(&[
+        "train",
+        "fqi",
+        "--env",
+        "CartPole-v1",
+        "--approx",
+        "kernel:1e-300",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(e.contains("outside the range of f32"), "{e}");
+    assert!(!run.exists());
+    // A cmd: timeout above a day is refused with the limit (1e20 panicked).
+    let e = err_text(&[
+        "collect",
+        "--env",
+        "CartPole-v1",
+        "--expert",
+        "cmd[timeout=1e20]:cat",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(e.contains("more than a day"), "{e}");
+}

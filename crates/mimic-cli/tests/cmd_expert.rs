@@ -1,8 +1,7 @@
 //! `--expert cmd:PROGRAM`: another program as the expert, end to end through `mimic collect` and
 //! `mimic dagger` (docs/experts.md). The example expert `docs/examples/cartpole_expert.py` drives
 //! both; programs that die, hang, answer garbage or answer an action outside the space are clear
-//! errors that keep the labels gathered before them. Needs `python3` (skips with a message if it
-//! is missing).
+//! errors that keep the labels gathered before them. Needs `python3` (fails, naming it, without).
 
 mod common;
 
@@ -10,13 +9,11 @@ use std::path::{Path, PathBuf};
 
 use common::{mimic, ok_json};
 
-fn python() -> bool {
+/// Panics with the fix when python3 is missing: a test that cannot run is not a pass.
+fn require_python() {
     let ok =
         std::process::Command::new("python3").arg("--version").output().is_ok_and(|o| o.status.success());
-    if !ok {
-        eprintln!("SKIPPED: python3 is not on PATH; the cmd: expert tests need it");
-    }
-    ok
+    assert!(ok, "python3 is not on PATH: the cmd: expert tests run the example expert with it");
 }
 
 fn example() -> PathBuf {
@@ -82,9 +79,7 @@ fn stderr_of(args: &[&str]) -> String {
 /// dataset: every episode reaches the 500-step limit, and the actions are the same.
 #[test]
 fn the_example_expert_collects_the_heuristics_demonstrations() {
-    if !python() {
-        return;
-    }
+    require_python();
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("cmd.parquet"), dir.path().join("heuristic.parquet"));
     let spec = format!("cmd:python3 '{}'", example().display());
@@ -106,9 +101,7 @@ fn the_example_expert_collects_the_heuristics_demonstrations() {
 /// The example expert drives a DAgger run to a learner that balances the pole.
 #[test]
 fn the_example_expert_drives_a_dagger_run() {
-    if !python() {
-        return;
-    }
+    require_python();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("dagger");
     let spec = format!("cmd:python3 '{}'", example().display());
@@ -138,9 +131,7 @@ fn the_example_expert_drives_a_dagger_run() {
 /// Each failure is a clear error naming what happened; the episodes finished before it are written.
 #[test]
 fn failing_programs_are_clear_errors_that_keep_the_finished_episodes() {
-    if !python() {
-        return;
-    }
+    require_python();
     let dir = tempfile::tempdir().unwrap();
     let prog = faulty(dir.path());
     for (mode, opts, want) in [
@@ -181,9 +172,7 @@ fn failing_programs_are_clear_errors_that_keep_the_finished_episodes() {
 /// labels so far, and `--resume` continues the round and ends the run.
 #[test]
 fn a_dagger_run_keeps_the_round_in_progress_when_its_expert_dies() {
-    if !python() {
-        return;
-    }
+    require_python();
     let dir = tempfile::tempdir().unwrap();
     let prog = faulty(dir.path());
     let flag = dir.path().join("fail-now");

@@ -1,8 +1,11 @@
 //! `--expert human` driven headless through tmux: the terminal UI runs in a detached tmux session
 //! (`tmux new-session -d -x 100 -y 30`), keys go in with `tmux send-keys`, the screen comes back
 //! with `tmux capture-pane -p`. Checked: the UI shows the frame and the counters, the written data
-//! holds the actions the keys meant, `q` saves, `--resume` continues (docs/experts.md). Skips with
-//! a message when tmux is not installed or the `tui` feature is off.
+//! holds the actions the keys meant, `q` saves, `--resume` continues, a signal or a closed
+//! terminal keeps the labels (docs/experts.md). Built with the `tui` feature (the default); needs
+//! tmux (`apt-get install tmux`; .ci/run installs it) and fails without it, naming it.
+
+#![cfg(all(unix, feature = "tui"))]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -13,19 +16,13 @@ use mimic::env::{Action, Env};
 /// Generous: the machine may be busy; a UI that never shows the text fails after this.
 const WAIT: Duration = Duration::from_secs(90);
 
-fn tmux_available() -> bool {
-    if !cfg!(feature = "tui") {
-        eprintln!(
-            "SKIPPED: mimic-cli was built without its terminal UI (the default feature `tui`, \
-             off in a --no-default-features build)"
-        );
-        return false;
-    }
+/// Panics with the fix when tmux is missing: a test that cannot run is not a pass.
+fn require_tmux() {
     let ok = Command::new("tmux").arg("-V").output().is_ok_and(|o| o.status.success());
-    if !ok {
-        eprintln!("SKIPPED: tmux is not installed; the terminal UI tests drive it through tmux");
-    }
-    ok
+    assert!(
+        ok,
+        "tmux is not installed: the terminal UI tests drive the UI through it (apt-get install tmux)"
+    );
 }
 
 /// One mimic command in its own tmux server (socket), killed when dropped.
@@ -106,6 +103,29 @@ impl Tmux {
         assert!(Command::new("tmux").args(&args).status().unwrap().success());
     }
 
+    /// The pid of the mimic process in the pane (argv[0] is the binary, `marker` one of its args).
+    fn mimic_pid(&self, marker: &str) -> i32 {
+        let t = Instant::now();
+        loop {
+            for e in std::fs::read_dir("/proc").unwrap().flatten() {
+                let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else { continue };
+                let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else { continue };
+                let args: Vec<String> =
+                    cmd.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+                if args.first().is_some_and(|a| a.ends_with("/mimic")) && args.iter().any(|a| a == marker) {
+                    return pid;
+                }
+            }
+            assert!(t.elapsed() < WAIT, "no mimic process with {marker}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    /// Close the terminal: kill the tmux server, which hangs up the pane (SIGHUP to its processes).
+    fn close_terminal(&self) {
+        let _ = Command::new("tmux").args(["-L", &self.socket, "kill-server"]).status();
+    }
+
     fn exit_code(&self) -> Option<String> {
         std::fs::read_to_string(&self.rc).ok().map(|s| s.trim().to_string()).filter(|s| !s.is_empty())
     }
@@ -163,9 +183,7 @@ fn progress_labels(state: &serde_json::Value) -> Vec<u64> {
 /// a third begun and quit: the file holds the two finished episodes with exactly those actions.
 #[test]
 fn collect_writes_the_episodes_a_person_drove_with_the_keys() {
-    if !tmux_available() {
-        return;
-    }
+    require_tmux();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("me.parquet");
     let (k0, k1) = (steps_to_fall(0, 1), steps_to_fall(1, 0));
@@ -226,9 +244,7 @@ fn collect_writes_the_episodes_a_person_drove_with_the_keys() {
 /// quit again: the round in progress holds all five, in order, and human.json both sessions.
 #[test]
 fn dagger_label_mode_quits_saves_and_resumes() {
-    if !tmux_available() {
-        return;
-    }
+    require_tmux();
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
     let r = run.to_str().unwrap();
@@ -282,9 +298,7 @@ fn dagger_label_mode_quits_saves_and_resumes() {
 /// hands back, the learner takes one: only the person's two states are labelled, one takeover.
 #[test]
 fn dagger_takeover_labels_only_the_states_under_the_persons_control() {
-    if !tmux_available() {
-        return;
-    }
+    require_tmux();
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("hg");
     let tm = Tmux::start(
@@ -326,4 +340,101 @@ fn dagger_takeover_labels_only_the_states_under_the_persons_control() {
     let h = json(&run.join("human.json"));
     assert_eq!(h["takeovers"], 1, "{h}");
     assert_eq!(h["labels"], 2, "{h}");
+}
+
+/// Issue 28 item 3: SIGTERM during `collect --expert human` ends the UI, restores the terminal
+/// (the shell's line after mimic is shown again), writes the finished episode and the session's
+/// human.json; the terminal closing (SIGHUP) during `dagger --expert human` saves the round in
+/// progress with every label given and records them in human.json, so `--resume` counts them.
+#[test]
+fn a_signal_or_a_closed_terminal_keeps_the_persons_labels() {
+    require_tmux();
+    let dir = tempfile::tempdir().unwrap();
+    // SIGTERM during collect.
+    let out = dir.path().join("sig.parquet");
+    let k0 = steps_to_fall(0, 1);
+    let o = out.to_str().unwrap();
+    let args = [
+        "collect",
+        "--env",
+        "CartPole-v1",
+        "--expert",
+        "human",
+        "--pace",
+        "wait",
+        "--episodes",
+        "3",
+        "--seed",
+        "0",
+        "--out",
+        o,
+    ];
+    let tm = Tmux::start(dir.path(), "sigterm", &args);
+    tm.wait_for(&["episode 1", "step 0"]);
+    tm.keys(&vec!["Right"; k0]);
+    tm.wait_for(&["episode 2", &format!("labels: {k0} this session")]);
+    tm.keys(&["Left", "Left"]);
+    tm.wait_for(&[&format!("labels: {} this session", k0 + 2)]);
+    // SAFETY: kill(2) on the pid of the mimic process found in /proc; no memory is involved.
+    assert_eq!(unsafe { libc::kill(tm.mimic_pid(o), libc::SIGTERM) }, 0);
+    let t = Instant::now();
+    while tm.exit_code().is_none() {
+        assert!(t.elapsed() < WAIT, "mimic did not stop after SIGTERM:\n{}", tm.screen());
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert_ne!(tm.exit_code().unwrap(), "0");
+    assert!(tm.stderr().contains("SIGTERM"), "{}", tm.stderr());
+    let ds = mimic::data::read_dataset(&out).unwrap();
+    assert_eq!(ds.total_episodes(), 1, "the finished episode");
+    let h = json(&PathBuf::from(format!("{o}.human.json")));
+    assert_eq!(h["labels"], (k0 + 2) as u64, "{h}");
+    // The terminal is back in cooked mode: the pane's tty has icanon and echo again (raw mode
+    // clears both), read with `stty -F` while the pane's shell sleeps after mimic.
+    let tty = Command::new("tmux")
+        .args(["-L", &tm.socket, "display", "-p", "-t", "t", "#{pane_tty}"])
+        .output()
+        .unwrap();
+    let tty = String::from_utf8_lossy(&tty.stdout).trim().to_string();
+    let st = Command::new("stty").args(["-F", &tty, "-a"]).output().unwrap();
+    let modes: Vec<String> =
+        String::from_utf8_lossy(&st.stdout).split_whitespace().map(str::to_string).collect();
+    assert!(
+        modes.iter().any(|m| m == "icanon") && modes.iter().any(|m| m == "echo"),
+        "raw mode left on after SIGTERM ({tty}): {modes:?}"
+    );
+    drop(tm);
+
+    // The terminal closes during dagger.
+    let run = dir.path().join("run");
+    let r = run.to_str().unwrap();
+    let args = [
+        "dagger",
+        "--env",
+        "CartPole-v1",
+        "--expert",
+        "human",
+        "--rounds",
+        "2",
+        "--set",
+        "min_steps=1000",
+        "--out",
+        r,
+    ];
+    let tm = Tmux::start(dir.path(), "sighup", &args);
+    tm.wait_for(&["Label mode", "round 1", "episode 1"]);
+    tm.keys(&["Right", "Right", "Right", "Right"]);
+    tm.wait_for(&["labels: 4 this session, 4 in all"]);
+    let pid = tm.mimic_pid(r);
+    tm.close_terminal();
+    let t = Instant::now();
+    while std::path::Path::new(&format!("/proc/{pid}")).exists()
+        && !std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default().contains(") Z ")
+    {
+        assert!(t.elapsed() < WAIT, "mimic did not stop after its terminal closed");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let state = json(&run.join("state.json"));
+    assert_eq!(progress_labels(&state), [1, 1, 1, 1], "the round in progress kept every label");
+    let h = json(&run.join("human.json"));
+    assert_eq!(h["labels"], 4, "human.json counts the labels the run holds: {h}");
 }

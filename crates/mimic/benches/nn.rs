@@ -1,21 +1,21 @@
 //! Neural-network speed (issue 11's table; the PyTorch side is `bench/torch_nn.py`, same shapes):
 //! a supervised Adam step (forward, MSE, backward, Adam) on 4-256-256-2 at batch 64 and on
 //! 4-64-64-2 at batch 32, the same step through burn's autodiff (the accelerator path, for
-//! comparison), one DQN gradient step (batch 64, Adam, Huber, clipping, target forward) and
+//! comparison; with `--features gpu`), one DQN gradient step (batch 64, Adam, Huber, clipping, target forward) and
 //! single-observation action selection on a CartPole-sized network (4 inputs, 2 actions).
 //! Results and the machine they came from: `docs/nn.md`.
 //!
 //! `cargo bench -p mimic --bench nn`. Throughput is reported in FLOP (2 per multiply-add; the
 //! gradient step counts the target-network forward, the online forward and backward ≈ 2× forward),
 //! so criterion's "elem/s" is FLOP/s. The first group, `reference_matmul`, is what the same matrix
-//! library (burn-flex's matmul, which calls the `gemm` crate the host passes call) reaches on one
+//! library (the `gemm` crate the host passes call, one thread; burn-flex's matmul calls it too) reaches on one
 //! 1024³ product on this core: issue 11's "matmul rate", measured in the same run as the steps
 //! so that their ratio (docs/nn.md) comes from one run of one machine.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use mimic::approx::nn::{
-    Activation, Cnn, CnnSpec, ComputeDevice, ConvLayerSpec, Loss, Mlp, MlpSpec, Model, ObsEncoder,
-    OptimizerConfig, QNet, QNetwork, Targets,
+    Activation, Cnn, CnnSpec, ConvLayerSpec, Loss, Mlp, MlpSpec, Model, ObsEncoder, OptimizerConfig, QNet,
+    QNetwork, Targets,
 };
 use mimic::approx::regressor::Regressor;
 
@@ -37,15 +37,19 @@ fn bench(c: &mut Criterion) {
 
     let mut g = c.benchmark_group("reference_matmul");
     {
-        use burn::tensor::{Tensor, TensorData};
-        let dev = burn::tensor::Device::flex();
+        // The `gemm` crate itself (what the host passes call, and what burn-flex's matmul calls),
+        // one thread, as the host passes run it.
         let n = 1024;
         let a: Vec<f32> = (0..n * n).map(|i| ((i * 31) % 97) as f32 / 97.0).collect();
-        let ta = Tensor::<2>::from_data(TensorData::new(a.clone(), [n, n]), &dev);
-        let tb = Tensor::<2>::from_data(TensorData::new(a, [n, n]), &dev);
+        let mut out = vec![0.0f32; n * n];
         g.throughput(Throughput::Elements(2 * (n * n * n) as u64));
         g.sample_size(20);
-        g.bench_function("1024x1024x1024", |bch| bch.iter(|| ta.clone().matmul(tb.clone()).into_data()));
+        g.bench_function("1024x1024x1024", |bch| {
+            bch.iter(|| {
+                mimic::approx::nn::square_product(n, &a, &a, &mut out);
+                out[0]
+            })
+        });
     }
     g.finish();
 
@@ -71,20 +75,30 @@ fn bench(c: &mut Criterion) {
             while late.optimizer_state().unwrap().step < 17_400 {
                 late.train_step(x, n, &Targets::Values(&y)).unwrap();
             }
-            g.bench_function(BenchmarkId::new(format!("batch{n}_after_17400_steps"), format!("{hidden:?}")), |bch| {
-                bch.iter(|| late.train_step(x, n, &Targets::Values(&y)).unwrap())
-            });
+            g.bench_function(
+                BenchmarkId::new(format!("batch{n}_after_17400_steps"), format!("{hidden:?}")),
+                |bch| bch.iter(|| late.train_step(x, n, &Targets::Values(&y)).unwrap()),
+            );
         }
         // The same forward + backward through burn's autodiff on the CPU (what every step cost
-        // before the fused host pass; the cuda/wgpu path runs this code on the device).
-        let m = reg.model().clone();
-        let mut grad = vec![0.0; m.params().len()];
-        g.bench_function(BenchmarkId::new(format!("burn_autodiff_batch{n}"), format!("{hidden:?}")), |bch| {
-            bch.iter(|| {
-                let mut head = |o: &[f32], d: &mut [f32]| Loss::Mse.eval(o, n, 2, &Targets::Values(&y), d).0;
-                m.grad_with_burn(ComputeDevice::Flex, x, n, &mut head, &mut grad).unwrap()
-            })
-        });
+        // before the fused host pass; the cuda/wgpu path runs this code on the device). Needs the
+        // `gpu` feature: `cargo bench -p mimic --features gpu --bench nn`.
+        #[cfg(feature = "gpu")]
+        {
+            let m = reg.model().clone();
+            let mut grad = vec![0.0; m.params().len()];
+            g.bench_function(
+                BenchmarkId::new(format!("burn_autodiff_batch{n}"), format!("{hidden:?}")),
+                |bch| {
+                    bch.iter(|| {
+                        let mut head =
+                            |o: &[f32], d: &mut [f32]| Loss::Mse.eval(o, n, 2, &Targets::Values(&y), d).0;
+                        m.grad_with_burn(mimic::approx::nn::ComputeDevice::Flex, x, n, &mut head, &mut grad)
+                            .unwrap()
+                    })
+                },
+            );
+        }
     }
     g.finish();
 

@@ -3,7 +3,7 @@
 //! observation's forward, for issue 11's benchmark CNN (64×64, conv 16/32 3×3 stride 2, FC 128)
 //! and the racing camera learner (32×32 plus 3 speeds, conv 16/32, FC 64).
 //!
-//! `RAYON_NUM_THREADS=1 cargo run --release -p mimic --example cnn_speed`
+//! `RAYON_NUM_THREADS=1 cargo run --release -p mimic --features gpu --example cnn_speed`
 
 use mimic::approx::nn::*;
 use std::time::Instant;

@@ -53,25 +53,23 @@ fn speed() -> Result<(), Box<dyn std::error::Error>> {
     use mimic::approx::regressor::Regressor;
     // The practical peak: one large product through the same library.
     let peak = {
-        use burn::tensor::{Tensor, TensorData};
-        let dev = burn::tensor::Device::flex();
         let n = 1024;
         let a: Vec<f32> = (0..n * n).map(|i| ((i * 31) % 97) as f32 / 97.0).collect();
-        let ta = Tensor::<2>::from_data(TensorData::new(a.clone(), [n, n]), &dev);
-        let tb = Tensor::<2>::from_data(TensorData::new(a, [n, n]), &dev);
-        let _ = ta.clone().matmul(tb.clone()).into_data();
+        let mut c = vec![0.0f32; n * n];
+        mimic::approx::nn::square_product(n, &a, &a, &mut c);
         // The practical peak is the best of 20 products (a VM's neighbours only ever slow one
         // down; a mean of 10 moved by 20% between runs a minute apart).
         let reps = 20;
         let mut per = f64::INFINITY;
         for _ in 0..reps {
             let t0 = Instant::now();
-            let _ = std::hint::black_box(ta.clone().matmul(tb.clone()).into_data());
+            mimic::approx::nn::square_product(n, &a, &a, &mut c);
+            std::hint::black_box(&c);
             per = per.min(t0.elapsed().as_secs_f64());
         }
         let gflops = 2.0 * (n * n * n) as f64 / per / 1e9;
         println!(
-            "reference: 1024×1024×1024 f32 matmul through burn-flex: {:.1} ms, {gflops:.1} GFLOP/s (wall, best of {reps})",
+            "reference: 1024×1024×1024 f32 matmul through gemm (the host passes' call): {:.1} ms, {gflops:.1} GFLOP/s (wall, best of {reps})",
             per * 1e3
         );
         gflops * 1e9

@@ -511,7 +511,7 @@ fn errors_name_the_file() {
 }
 
 /// Write a Parquet file with arbitrary columns and key-value metadata.
-fn write_raw(path: &Path, batch: &arrow::array::RecordBatch, kv: Vec<(String, String)>) {
+fn write_raw(path: &Path, batch: &arrow_array::RecordBatch, kv: Vec<(String, String)>) {
     use parquet::file::metadata::KeyValue;
     let props = parquet::file::properties::WriterProperties::builder()
         .set_key_value_metadata(Some(kv.into_iter().map(|(k, v)| KeyValue::new(k, v)).collect()))
@@ -542,7 +542,7 @@ fn kv_of(path: &Path) -> Vec<(String, String)> {
 
 #[test]
 fn wrong_columns_and_missing_metadata_are_reported() {
-    use arrow::array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch};
+    use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch};
     use std::sync::Arc;
     let tmp = tempfile::tempdir().unwrap();
     let good = tmp.path().join("good.parquet");
@@ -766,17 +766,20 @@ fn directory_layout_is_minari_s() {
             .build()
             .unwrap();
         let batches: Vec<_> = rd.map(|b| b.unwrap()).collect();
-        let b = arrow::compute::concat_batches(&batches[0].schema(), &batches).unwrap();
+        let b = arrow_select::concat::concat_batches(&batches[0].schema(), &batches).unwrap();
         assert_eq!(b.num_rows(), t.len() + 1);
         assert!(b.column_by_name("episode_id").is_none(), "the folder is the partition key");
-        use arrow::array::AsArray;
+        use arrow_array::cast::AsArray;
         let last = t.len();
         assert_eq!(
-            b.column_by_name("actions").unwrap().as_primitive::<arrow::datatypes::Int64Type>().value(last),
+            b.column_by_name("actions").unwrap().as_primitive::<arrow_array::types::Int64Type>().value(last),
             0
         );
         assert_eq!(
-            b.column_by_name("rewards").unwrap().as_primitive::<arrow::datatypes::Float64Type>().value(last),
+            b.column_by_name("rewards")
+                .unwrap()
+                .as_primitive::<arrow_array::types::Float64Type>()
+                .value(last),
             0.0
         );
         assert!(!b.column_by_name("terminations").unwrap().as_boolean().value(last));

@@ -501,9 +501,55 @@ fn a_device_without_its_cargo_feature_is_a_config_error() {
 fn fqi_on_a_device_this_build_lacks_is_an_error() {
     let spec = Chain::new(6).spec().clone();
     let cfg = FqiConfig { device: mimic::approx::nn::ComputeDevice::Cuda, ..FqiConfig::default() };
-    let e = cfg.q_network(&spec, &mut mimic::rng::split(0, "t")).err().expect("cuda is not built").to_string();
+    let e =
+        cfg.q_network(&spec, &mut mimic::rng::split(0, "t")).err().expect("cuda is not built").to_string();
     assert!(e.contains("device") && e.contains("--features cuda"), "{e}");
-    let cfg = FqiConfig { net_arch: None, device: mimic::approx::nn::ComputeDevice::Wgpu, ..FqiConfig::default() };
-    let e = cfg.q_network(&spec, &mut mimic::rng::split(0, "t")).err().expect("linear is CPU only").to_string();
+    let cfg =
+        FqiConfig { net_arch: None, device: mimic::approx::nn::ComputeDevice::Wgpu, ..FqiConfig::default() };
+    let e =
+        cfg.q_network(&spec, &mut mimic::rng::split(0, "t")).err().expect("linear is CPU only").to_string();
     assert!(e.contains("device") && e.contains("CPU"), "{e}");
+}
+
+/// Issue 28 item 8: `exploration_fraction = 0` is a decay over no part of the run: ε is its final
+/// value from step 0 (it was 0/0 = NaN, so ε-greedy never explored), in DQN's schedule and the
+/// shared one online Q calls.
+#[test]
+fn a_zero_exploration_fraction_is_the_final_epsilon_from_the_start() {
+    let cfg = DqnConfig { exploration_fraction: 0.0, exploration_final_eps: 0.05, ..chain_cfg() };
+    cfg.validate().unwrap();
+    for t in [0, 1, 10, cfg.total_timesteps] {
+        assert_eq!(cfg.epsilon(t), 0.05, "t = {t}");
+    }
+    assert_eq!(mimic::algos::q_family::linear_epsilon(1.0, 0.1, 0.0, 0, 100), 0.1);
+    // The decay itself is unchanged: half way through a 0.5 fraction, half way from 1 to 0.1.
+    assert!((mimic::algos::q_family::linear_epsilon(1.0, 0.1, 0.5, 25, 100) - 0.55).abs() < 1e-12);
+}
+
+/// Issue 28 item 8: online Q's config is validated before the env is touched (it never was: a
+/// γ of 1.5 or a NaN step size trained), each error naming the field.
+#[test]
+fn online_q_configs_are_validated_before_the_run() {
+    let base = OnlineQConfig { total_timesteps: 40, net_arch: None, ..OnlineQConfig::default() };
+    for (bad, field) in [
+        (OnlineQConfig { gamma: 1.5, ..base.clone() }, "gamma"),
+        (OnlineQConfig { learning_rate: f32::NAN, ..base.clone() }, "learning_rate"),
+        (OnlineQConfig { learning_rate: 0.0, ..base.clone() }, "learning_rate"),
+        (OnlineQConfig { exploration_fraction: -0.1, ..base.clone() }, "exploration_fraction"),
+        (OnlineQConfig { exploration_initial_eps: 2.0, ..base.clone() }, "exploration_initial_eps"),
+        (OnlineQConfig { total_timesteps: 0, ..base.clone() }, "total_timesteps"),
+        (OnlineQConfig { net_arch: Some(vec![8, 0]), ..base.clone() }, "net_arch"),
+    ] {
+        let mut env = Chain::new(6);
+        let e = online_q_iteration(&mut env, &bad, |_| {})
+            .err()
+            .unwrap_or_else(|| panic!("{field} accepted"))
+            .to_string();
+        assert!(e.contains(field), "{field}: {e}");
+        assert!(env.resets.is_empty(), "{field}: the env was reset before the config was checked");
+        let e = base.with_overrides(&[(field.to_string(), "-7".to_string())]);
+        if field != "net_arch" {
+            assert!(e.is_err(), "{field}=-7 accepted by with_overrides");
+        }
+    }
 }

@@ -1,5 +1,5 @@
 //! Issue 13's claims on the failure envs, each with its seed and threshold (the quick config of
-//! `mimic::experiments::failure_modes`; the full 5-seed sweep behind `MIMIC_SLOW=1`).
+//! `mimic::experiments::failure_modes`; the full sweep is `mimic experiment failure-modes`).
 
 mod support;
 
@@ -117,14 +117,4 @@ fn gated_dagger_asks_for_fewer_labels_than_plain_dagger() {
     // fails it.
     assert!(gated_ret > plain_ret - 0.1, "best-round return gated {gated_ret} vs plain {plain_ret}");
     assert!(gated_bl < 0.6 * plain_bl, "labels to the best round gated {gated_bl} vs plain {plain_bl}");
-}
-
-#[test]
-fn full_sweep_over_five_seeds() {
-    if !support::slow() {
-        return;
-    }
-    let cfg = FailureModesConfig::default();
-    let r = failure_modes::run(&cfg, &mut |_, _| {}).unwrap();
-    eprintln!("{}", serde_json::to_string_pretty(&r.gates).unwrap());
 }

@@ -1,12 +1,15 @@
-//! Issue 11 item 4: the CNN trains on a GPU where one is present and the test says so where not.
+//! Issue 11 item 4: the CNN, DQN and FQI train on a GPU, resident there.
 //!
-//! Built with `--features cuda` (or `wgpu`), the test runs the same small CNN (16×16 image plus a
-//! 2-number vector, conv 8 and 16 filters 3×3 stride 2, one hidden layer of 32) on the device and
-//! on the CPU: the device gradient must equal the CPU's (relative 1e-3: the device sums in its own
-//! order), and 60 Adam steps on the device, with the parameters and moments resident there, must
-//! halve the loss of a learnable target and end where the CPU's host passes end. Without
-//! those features, or on a machine whose driver offers no device, it prints why it skipped and
-//! passes: CPU is the default and what CI runs (no CI machine has a GPU).
+//! Built only with `--features cuda` (or `wgpu`): `cargo test --release -p mimic --features wgpu
+//! --test gpu`. It runs the same small CNN (16×16 image plus a 2-number vector, conv 8 and 16
+//! filters 3×3 stride 2, one hidden layer of 32) on the device and on the CPU: the device gradient
+//! must equal the CPU's (relative 1e-3: the device sums in its own order), and 60 Adam steps on
+//! the device, with the parameters and moments resident there, must halve the loss of a learnable
+//! target and end where the CPU's host passes end. Without those features the file holds no test
+//! (the default build and CI have no GPU path); with them, a machine without a usable device
+//! fails, with the backend's message: asking for the GPU test and getting none is not a pass.
+
+#![cfg(any(feature = "cuda", feature = "wgpu"))]
 
 use mimic::approx::nn::{
     Activation, Cnn, CnnSpec, ComputeDevice, ConvLayerSpec, Loss, Model, OptimizerConfig, Targets,
@@ -81,39 +84,20 @@ fn run_on(device: ComputeDevice) -> Result<(), String> {
 
 #[test]
 fn cnn_trains_on_the_gpu_where_one_is_present() {
-    #[cfg(not(any(feature = "cuda", feature = "wgpu")))]
-    {
-        eprintln!(
-            "GPU test skipped: mimic was built without the `cuda` and `wgpu` features \
-             (cargo test --release -p mimic --features wgpu --test gpu runs it)"
-        );
-    }
     #[cfg(any(feature = "cuda", feature = "wgpu"))]
     {
         let device = if cfg!(feature = "cuda") { ComputeDevice::Cuda } else { ComputeDevice::Wgpu };
-        run_or_skip("GPU test", device, || run_on(device));
+        run_on_device("GPU test", device, || run_on(device));
     }
 }
 
-/// Runs one device check. A machine without a device (or driver) makes the backend panic on its
-/// first operation, or returns an error: that is a skip, printed with the reason. A failed
-/// assertion of this file (its messages start with `θ` or `loss`, or contain `->`) is a failure.
+/// Runs one device check: an error or a panic is a failure, never a skip. This file is built
+/// only with the `cuda` or `wgpu` feature, that is, when the person running it asked for the
+/// device, so a missing device or driver fails with the backend's own message.
 #[allow(dead_code)]
-fn run_or_skip(what: &str, device: ComputeDevice, check: impl FnOnce() -> Result<(), String> + std::panic::UnwindSafe) {
-    match std::panic::catch_unwind(check) {
-        Ok(Ok(())) => {}
-        Ok(Err(e)) => eprintln!("{what} skipped: {device:?} is not usable here: {e}"),
-        Err(p) => {
-            let msg = p
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_default();
-            if msg.starts_with("loss") || msg.starts_with('θ') || msg.contains("->") {
-                std::panic::resume_unwind(p);
-            }
-            eprintln!("{what} skipped: no usable {device:?} device here ({msg})");
-        }
+fn run_on_device(what: &str, device: ComputeDevice, check: impl FnOnce() -> Result<(), String>) {
+    if let Err(e) = check() {
+        panic!("{what} failed on {device:?}: {e}");
     }
 }
 
@@ -123,8 +107,6 @@ fn run_or_skip(what: &str, device: ComputeDevice, check: impl FnOnce() -> Result
 /// were read back from the device. Skips as the CNN test does.
 #[test]
 fn dqn_trains_on_the_gpu_where_one_is_present() {
-    #[cfg(not(any(feature = "cuda", feature = "wgpu")))]
-    eprintln!("GPU DQN test skipped: mimic was built without the `cuda` and `wgpu` features");
     #[cfg(any(feature = "cuda", feature = "wgpu"))]
     {
         use mimic::algos::dqn::{Dqn, DqnConfig};
@@ -161,7 +143,7 @@ fn dqn_trains_on_the_gpu_where_one_is_present() {
             );
             Ok(())
         };
-        run_or_skip("GPU DQN test", device, run);
+        run_on_device("GPU DQN test", device, run);
     }
 }
 
@@ -171,8 +153,6 @@ fn dqn_trains_on_the_gpu_where_one_is_present() {
 /// rounding (2e-3 relative: the gradients differ only in summation order).
 #[test]
 fn fqi_fits_on_the_gpu_where_one_is_present() {
-    #[cfg(not(any(feature = "cuda", feature = "wgpu")))]
-    eprintln!("GPU FQI test skipped: mimic was built without the `cuda` and `wgpu` features");
     #[cfg(any(feature = "cuda", feature = "wgpu"))]
     {
         use mimic::algos::fqi::{collect_transitions, fitted_q_iteration, FqiConfig};
@@ -195,10 +175,14 @@ fn fqi_fits_on_the_gpu_where_one_is_present() {
             for dev in [ComputeDevice::Flex, device] {
                 let cfg = FqiConfig { iterations: 3, fit: fit.clone(), device: dev, ..FqiConfig::default() };
                 let spec = env.spec().clone();
-                let mut q = cfg.q_network(&spec, &mut mimic::rng::split(0, "init")).map_err(|e| e.to_string())?;
+                let mut q =
+                    cfg.q_network(&spec, &mut mimic::rng::split(0, "init")).map_err(|e| e.to_string())?;
                 fitted_q_iteration(&mut q, &data, &cfg, &mut mimic::rng::split(0, "fit"), |_| {})
                     .map_err(|e| e.to_string())?;
-                assert!(q.regressor().is_resident() == (dev != ComputeDevice::Flex), "θ: residency on {dev:?}");
+                assert!(
+                    q.regressor().is_resident() == (dev != ComputeDevice::Flex),
+                    "θ: residency on {dev:?}"
+                );
                 let mut out = Vec::new();
                 q.q_values_batch(&data.obs, data.len(), &mut out).map_err(|e| e.to_string())?;
                 qs.push(out);
@@ -209,6 +193,6 @@ fn fqi_fits_on_the_gpu_where_one_is_present() {
             eprintln!("FQI on {device:?}: 3 iterations resident on the device; Q over the batch = CPU's");
             Ok(())
         };
-        run_or_skip("GPU FQI test", device, run);
+        run_on_device("GPU FQI test", device, run);
     }
 }

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use mimic::approx::nn::{
-    one_hot, Activation, ComputeDevice, LinearModel, Loss, Mlp, MlpSpec, Model, NnError, ObsEncoder, Targets,
+    one_hot, Activation, LinearModel, Loss, Mlp, MlpSpec, Model, NnError, ObsEncoder, Targets,
 };
 use mimic::approx::policy::{Labels, LearnedPolicy, PolicyClass, PolicyInit};
 use mimic::env::{Action, Env, Space};
@@ -152,18 +152,26 @@ fn gradient_check_of_every_layer_and_loss() {
         ] {
             let mut g = vec![0.0; m.params().len()];
             let l = m.loss_grad(&x, n, &t, loss, &mut g).unwrap().loss;
-            let mut gb = vec![0.0; g.len()];
-            let mut head = |o: &[f32], d: &mut [f32]| loss.eval(o, n, 2, &t, d).0;
-            let lb = m.grad_with_burn(ComputeDevice::Flex, &x, n, &mut head, &mut gb).unwrap();
-            assert!((l - lb).abs() < 1e-5, "{act:?} {loss}: {l} vs burn {lb}");
-            for j in 0..g.len() {
-                assert!(
-                    (g[j] - gb[j]).abs() < 1e-5 + 1e-4 * gb[j].abs(),
-                    "{act:?} {loss} θ{j}: {} vs burn {}",
-                    g[j],
-                    gb[j]
-                );
+            // burn's autodiff is the exact reference where the build has it (feature `gpu`);
+            // the finite differences below run in every build.
+            #[cfg(feature = "gpu")]
+            {
+                let mut gb = vec![0.0; g.len()];
+                let mut head = |o: &[f32], d: &mut [f32]| loss.eval(o, n, 2, &t, d).0;
+                let lb = m
+                    .grad_with_burn(mimic::approx::nn::ComputeDevice::Flex, &x, n, &mut head, &mut gb)
+                    .unwrap();
+                assert!((l - lb).abs() < 1e-5, "{act:?} {loss}: {l} vs burn {lb}");
+                for j in 0..g.len() {
+                    assert!(
+                        (g[j] - gb[j]).abs() < 1e-5 + 1e-4 * gb[j].abs(),
+                        "{act:?} {loss} θ{j}: {} vs burn {}",
+                        g[j],
+                        gb[j]
+                    );
+                }
             }
+            let _ = l;
             if act != Activation::Relu {
                 // (ReLU's kinks make finite differences one-sided; burn's exact gradient covers it.)
                 let mut scratch = vec![0.0; g.len()];

@@ -49,7 +49,10 @@ fn in_the_demo_dagger_laps_and_bc_crashes() {
     );
 }
 
+/// The same claim as the demo's at the experiment's default 4 rounds (`--ignored`: it repeats the
+/// claim above at another budget, about a minute and a half).
 #[test]
+#[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn dagger_crashes_less_than_bc_at_equal_labels() {
     // Seeds 0–2 of the experiment's default 4 rounds (one seed's rounds are a lottery: seed 0's
     // DAgger crashes 1.88 times a lap in round 3 where seeds 1 and 2 lap); no expert row.
@@ -129,17 +132,15 @@ fn camera_cnn_dagger_crashes_less_than_bc_at_equal_labels() {
 }
 
 /// docs/racing.md "The camera learner" and the README, over all five seeds (a 4-minute sweep,
-/// `MIMIC_SLOW=1`; the test above runs seeds 0–2 in the README's test command): `mimic experiment
+/// `--ignored`; the test above runs seeds 0–2 in the README's test command): `mimic experiment
 /// racing --env-kwargs track=circuit,obs=camera,speed=6 --seeds 5`. Measured in round 3: DAgger
 /// 0.01, 0.00, 0.00, 0.09, 0.00 crashes per lap (completion 0.98–1.00), BC 0.21, 0.11, 6.14, 0.00,
 /// 3.20 (mean 1.93, completion 0.69). The claims: DAgger laps on every seed in the last round
 /// (each under 0.2 crashes per lap, completion above 0.95) and BC does not (mean above 1 crash per
 /// lap, at least one seed above 1).
 #[test]
+#[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn camera_dagger_laps_on_every_seed_and_bc_does_not() {
-    if !support::slow() {
-        return;
-    }
     let cfg = RacingConfig { expert_row: false, ..RacingConfig::camera() };
     assert_eq!(cfg.seeds, 5);
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
@@ -157,7 +158,7 @@ fn camera_dagger_laps_on_every_seed_and_bc_does_not() {
     assert!(res.seeds.iter().any(|s| s.bc[last].drive.crashes_per_lap > 1.0), "BC laps on every seed");
 }
 
-/// docs/racing.md "More rounds" (a 5-minute sweep, `MIMIC_SLOW=1`): Pan et al.'s protocol with 8
+/// docs/racing.md "More rounds" (a 5-minute sweep, `--ignored`): Pan et al.'s protocol with 8
 /// rounds over seeds 0–4 (`mimic experiment racing --seeds 5 --rounds 8`). Measured: at 1,600
 /// labels DAgger 0.00 ± 0.01 crashes per lap and completion 1.00 (round 1: 3.41 and 0.34), BC 1.16
 /// ± 1.31 and 0.70; from round 5 on DAgger's crashes per lap are at most 0.15 on every seed. The
@@ -165,10 +166,8 @@ fn camera_dagger_laps_on_every_seed_and_bc_does_not() {
 /// lap, completion above 0.85; measured at worst 0.15 and 0.91), BC does not (mean above 0.5
 /// crashes per lap in the last round).
 #[test]
+#[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn more_rounds_help_dagger_and_not_bc() {
-    if !support::slow() {
-        return;
-    }
     let cfg = RacingConfig { rounds: 8, expert_row: false, ..RacingConfig::default() };
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let last = cfg.rounds - 1;
@@ -191,7 +190,7 @@ fn more_rounds_help_dagger_and_not_bc() {
     assert!(bc.crashes_per_lap.0 > 0.5, "BC {:?}", bc.crashes_per_lap);
 }
 
-/// docs/racing.md "A bigger label budget" (an 11-minute sweep, `MIMIC_SLOW=1`): 6 rounds of 1,000
+/// docs/racing.md "A bigger label budget" (an 11-minute sweep, `--ignored`): 6 rounds of 1,000
 /// labels over seeds 0–4 (`mimic experiment racing --seeds 5 --rounds 6 --labels-per-round 1000`).
 /// Measured: from round 3 (4,000 labels) DAgger's mean is at most 0.05 crashes per lap; in round 5
 /// (6,000) it laps on every seed (at most 0.02), while BC laps on seeds 0–3 (at most 0.01) and
@@ -200,10 +199,8 @@ fn more_rounds_help_dagger_and_not_bc() {
 /// under 0.1; BC, with enough of the expert's laps, laps on at least three of the five seeds
 /// (under 0.1) but its mean stays above DAgger's.
 #[test]
+#[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn with_more_labels_dagger_laps_everywhere_and_bc_on_most_seeds() {
-    if !support::slow() {
-        return;
-    }
     let cfg =
         RacingConfig { rounds: 6, labels_per_round: 1000, expert_row: false, ..RacingConfig::default() };
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
@@ -228,7 +225,7 @@ fn with_more_labels_dagger_laps_everywhere_and_bc_on_most_seeds() {
     );
 }
 
-/// docs/racing.md, the small-CNN probe (about 4 minutes, `MIMIC_SLOW=1`): the camera learner
+/// docs/racing.md, the small-CNN probe (about 4 minutes, `--ignored`): the camera learner
 /// with conv 8 4×4 stride 4 and 16 3×3 stride 2 (`--conv 8x4s4,16x3s2`, seeds 0–4, 4 × 200
 /// labels, about 28k multiply-adds an act against the default's 360k: the camera learner that
 /// acts 1,000× faster than the expert). Measured: round 3 BC 0.17 ± 0.38, DAgger 0.39 ± 0.53
@@ -239,10 +236,8 @@ fn with_more_labels_dagger_laps_everywhere_and_bc_on_most_seeds() {
 /// not separate the learners (in an earlier run with other rounding DAgger was ahead, 0.07
 /// against 0.17), so nothing is asserted about which is better.
 #[test]
+#[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn a_much_smaller_camera_cnn_laps_too() {
-    if !support::slow() {
-        return;
-    }
     let mut cfg = RacingConfig { expert_row: false, ..RacingConfig::camera() };
     let c = |channels, kernel, stride| mimic::approx::nn::ConvLayerSpec {
         channels,
@@ -266,17 +261,15 @@ fn a_much_smaller_camera_cnn_laps_too() {
     }
 }
 
-/// docs/racing.md "More rounds", the held-out check (an 8-minute sweep, `MIMIC_SLOW=1`): the
+/// docs/racing.md "More rounds", the held-out check (an 8-minute sweep, `--ignored`): the
 /// demo's 8 rounds on run seeds 10–14, which played no part in choosing the training settings
 /// (`mimic experiment racing --seed 10 --seeds 5 --rounds 8`). Measured: last round DAgger 0.25 ±
 /// 0.47 crashes per lap (per seed 0.00, 1.09, 0.15, 0.00, 0.00), BC 0.67 ± 0.52 (0.63, 0.14, 0.21,
 /// 1.35, 1.03). The claims: DAgger's mean at most half of BC's, DAgger laps (under 0.1 crashes per
 /// lap) on at least three of the five seeds, BC on none.
 #[test]
+#[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn more_rounds_on_held_out_seeds() {
-    if !support::slow() {
-        return;
-    }
     let cfg = RacingConfig { seed: 10, rounds: 8, expert_row: false, ..RacingConfig::default() };
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let last = cfg.rounds - 1;

@@ -1,6 +1,6 @@
 //! Learning results of the classical value-based algorithms, 5 seeds each. The MountainCar
 //! tile-coding claim (S&B §10.1) runs in the README's test command; the Fourier sweep runs only
-//! with `MIMIC_SLOW=1` (the shared `support::slow`). `cargo run --release -p mimic --example
+//! with `cargo test --release -- --ignored` (`#[ignore]`d in the default suite). `cargo run --release -p mimic --example
 //! value_seeds` prints the same numbers as a table (docs/value-based.md).
 
 mod support;
@@ -81,10 +81,8 @@ fn mountain_car_tile_coded_sarsa_over_five_seeds() {
 }
 
 #[test]
+#[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn fourier_q_learning_on_mountain_car_and_cartpole_over_five_seeds() {
-    if !support::slow() {
-        return;
-    }
     // Q-learning with the order-5 Fourier basis (36 features per action) on MountainCar-v0,
     // α = 0.003, ε = 0 (optimistic zero values), γ = 1, 500 episodes. Measured: 133.3 ± 8.4
     // (per seed 129.4, 129.6, 127.4, 150.1, 130.0); bound 175 per seed.

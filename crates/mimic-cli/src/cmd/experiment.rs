@@ -33,7 +33,7 @@ pub enum Name {
     /// When imitation fails: policy heads on a multimodal expert, history on a non-Markovian
     /// one, gated against plain DAgger.
     FailureModes,
-    /// Issue 12: BC vs DAgger on Racing-v0 (lidar MLP, mppi-race expert), crashes per lap per round.
+    /// BC vs DAgger on Racing-v0 (lidar MLP, mppi-race expert), crashes per lap per round.
     Racing,
 }
 

@@ -17,7 +17,7 @@ use mimic::algos::dagger::{BetaSchedule, DaggerConfig, DaggerTrainer, RoundRepor
 use mimic::approx::policy::LearnedPolicy;
 use mimic::env::Simulator;
 use mimic::eval::EvalEpisodes;
-use mimic::experts::{build_expert, Expert, ExpertSpec};
+use mimic::experts::{build_expert, Expert, ExpertSpec, Interruptible};
 use mimic::seeds::{EpisodeSeeds, Purpose};
 use serde::Serialize;
 
@@ -67,15 +67,23 @@ fn expert_for(spec: &str, env: &dyn Simulator) -> Result<Box<dyn Expert>> {
 
 pub fn collect(args: CollectArgs) -> Result<()> {
     crate::output::check_fresh(&args.out, args.force)?;
+    if args.episodes == 0 {
+        bail!("--episodes 0: a dataset needs at least one episode (nothing was written)");
+    }
     let mut env = super::make_env_with(&args.env, &args.env_kwargs)?;
     let spec: ExpertSpec = args.expert.parse()?;
     let is_human = spec == ExpertSpec::Human;
-    let mut boxed = if is_human {
+    if !is_human {
+        args.human.refuse_without_human(&args.expert)?;
+    }
+    // A signal stops the collection at the next label; the finished episodes are written.
+    let stop = crate::signals::install()?;
+    let mut boxed: Option<Box<dyn Expert>> = if is_human {
         args.human.mode(Mode::Drive, &[Mode::Drive], "mimic collect")?;
         crate::human::check(env.spec())?;
         None
     } else {
-        Some(build_expert(&spec, &*env)?)
+        Some(Box::new(Interruptible::new(build_expert(&spec, &*env)?, stop.clone())))
     };
     let name = boxed.as_ref().map_or_else(|| "human".to_string(), |e| e.name());
     // The dataset id takes the expert's kind (`cmd[timeout=5]:…` → `cmd`): ids are letters, digits, _ and -.
@@ -102,7 +110,9 @@ pub fn collect(args: CollectArgs) -> Result<()> {
     }
     let mut human = if is_human {
         let title = format!("mimic collect · {} · episodes {}", args.env, args.episodes);
-        Some(HumanExpert::new(Ui::open(title, env.spec(), Mode::Drive, &args.human)?))
+        let mut h = HumanExpert::new(Ui::open(title, env.spec(), Mode::Drive, &args.human)?);
+        h.watch(&stop);
+        Some(h)
     } else {
         None
     };
@@ -668,6 +678,9 @@ fn resume_dagger(args: &DaggerArgs, env: &dyn Simulator) -> Result<(RunDir, RunI
 }
 
 pub fn dagger(args: DaggerArgs) -> Result<()> {
+    if let Some(e) = args.expert.as_deref().filter(|e| e.trim() != "human") {
+        args.human.refuse_without_human(e)?;
+    }
     let mut env = super::make_env_with(&args.env, &args.env_kwargs)?;
     let (run, info, mut trainer) = if args.resume {
         resume_dagger(&args, &*env)?
@@ -703,17 +716,23 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
         (run, info, t)
     };
     let spec: ExpertSpec = info.expert.as_deref().unwrap_or("heuristic").parse()?;
+    if spec != ExpertSpec::Human {
+        args.human.refuse_without_human(&spec.to_string())?;
+    }
+    // A signal stops the round at the next label; the round in progress is saved for --resume.
+    let stop = crate::signals::install()?;
     let mut driver = if spec == ExpertSpec::Human {
         let mode = args.human.mode(Mode::Label, &[Mode::Label, Mode::Takeover], "mimic dagger")?;
         let title = format!("mimic dagger · {} · {}", args.env, run.root().display());
-        let ui = Ui::open(title, env.spec(), mode, &args.human)?;
+        let mut ui = Ui::open(title, env.spec(), mode, &args.human)?;
+        ui.watch(&stop);
         ui.shared.lock().unwrap_or_else(|p| p.into_inner()).labels_before = trainer.labels_used();
         match mode {
             Mode::Takeover => Driver::Takeover(ui),
             _ => Driver::Label(HumanExpert::new(ui)),
         }
     } else {
-        Driver::Expert(build_expert(&spec, &*env)?)
+        Driver::Expert(Box::new(Interruptible::new(build_expert(&spec, &*env)?, stop.clone())))
     };
     let human = !matches!(driver, Driver::Expert(_));
     let rounds = trainer.config().rounds as u64;
@@ -773,9 +792,13 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
                 // `--resume` continues the round instead of losing what the expert gave.
                 pb.finish_and_clear();
                 let quit = crate::human::is_quit(&e);
-                driver.close(run.root())?;
                 if quit {
-                    trainer.save(run.root())?;
+                    // The trainer's state first (it holds the labels), then the session record:
+                    // a failure to write human.json must not lose the round.
+                    let saved = trainer.save(run.root());
+                    let closed = driver.close(run.root());
+                    saved?;
+                    closed?;
                     let kept = trainer.round_in_progress().map_or(0, |p| p.labels());
                     let msg = format!(
                         "quit in round {i}: saved the run with the {kept} labels of that round so far ({} labels in all); \
@@ -792,7 +815,11 @@ pub fn dagger(args: DaggerArgs) -> Result<()> {
                     println!("{msg}");
                     return Ok(());
                 }
-                return Err(interrupted(&run, &trainer, e));
+                let e = interrupted(&run, &trainer, e);
+                if let Err(ce) = driver.close(run.root()) {
+                    return Err(e.context(format!("and writing human.json failed: {ce:#}")));
+                }
+                return Err(e);
             }
         };
         // Save after every round: a kill loses at most the round in progress.

@@ -286,7 +286,7 @@ pub fn write_track_picture(stem: &Path, res: &RacingResult) -> Result<()> {
     let svg = stem.with_extension("svg");
     let tmp_png = stem.with_extension("tmp.png");
     let tmp_svg = stem.with_extension("tmp.svg");
-    draw(BitMapBackend::new(&tmp_png, size).into_drawing_area(), res)?;
+    crate::plot::write_png(&tmp_png, size, |area| draw(area, res))?;
     draw(SVGBackend::new(&tmp_svg, size).into_drawing_area(), res)?;
     std::fs::rename(&tmp_png, &png)?;
     std::fs::rename(&tmp_svg, &svg)?;

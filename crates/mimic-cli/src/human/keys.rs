@@ -1,7 +1,8 @@
 //! Which key means which action, per environment (docs/experts.md lists them).
 //!
-//! Digits `0`–`9` always pick the discrete action of that index. The arrow keys follow the
-//! env's action meanings:
+//! Hexadecimal digits pick the discrete action of that index: `0`–`9`, then `a`–`f` (or `A`–`F`)
+//! for 10–15 (Racing-v0's `actions=discrete` has 15). The arrow keys follow the env's action
+//! meanings:
 //!
 //! | env | ← | ↓ / space | → | ↑ |
 //! | --- | --- | --- | --- | --- |
@@ -11,8 +12,8 @@
 //! | other `Discrete(3)` (MountainCar, Acrobot, Tightrope) | 0 | 1 (none) | 2 | – |
 //! | `Box` of one number (Pendulum, MountainCarContinuous) | low | 0 (clipped into the bounds) | high | – |
 //!
-//! Other `Discrete(n)` spaces take digits only; a `Box` of more than one number has no key map
-//! (the human expert refuses it with a message).
+//! Other `Discrete(n)` spaces take digits only; a `Discrete(n)` with more than 16 actions is
+//! refused (no key would reach action 16 and up), and so is a `Box` of more than one number.
 
 use anyhow::{bail, Result};
 use crossterm::event::KeyCode;
@@ -34,6 +35,12 @@ impl KeyMap {
         let arrows = match &spec.action_space {
             Space::Discrete(s) => {
                 let n = s.n();
+                if n > 16 {
+                    bail!(
+                        "--expert human: {id} has {n} discrete actions; the keyboard reaches 16 \
+                         (digits 0-9, a-f), so actions 16 and up could never be chosen"
+                    );
+                }
                 if id.starts_with("FrozenLake") || id == "GridWorld-v0" || id == "DistributionShift-v0" {
                     [d(0), d(1), d(2), d(3)]
                 } else if id.starts_with("CliffWalking") {
@@ -68,8 +75,8 @@ impl KeyMap {
             KeyCode::Down | KeyCode::Char(' ') => self.arrows[1].clone(),
             KeyCode::Right => self.arrows[2].clone(),
             KeyCode::Up => self.arrows[3].clone(),
-            KeyCode::Char(c) if c.is_ascii_digit() => match &self.space {
-                Space::Discrete(_) => Some(Action::Discrete(c as usize - '0' as usize)),
+            KeyCode::Char(c) if c.is_ascii_hexdigit() => match &self.space {
+                Space::Discrete(_) => Some(Action::Discrete(c.to_digit(16).expect("a hex digit") as usize)),
                 Space::Box(_) => None,
             },
             _ => None,
@@ -86,7 +93,13 @@ impl KeyMap {
             }
         }
         if let Space::Discrete(s) = &self.space {
-            parts.push(format!("digits 0-{}", s.n().min(10) - 1));
+            let n = s.n();
+            if n > 10 {
+                let last = char::from_digit(n as u32 - 1, 16).expect("n ≤ 16");
+                parts.push(format!("keys 0-9 a-{last}"));
+            } else {
+                parts.push(format!("digits 0-{}", n - 1));
+            }
         }
         parts.join("  ")
     }
@@ -109,6 +122,32 @@ mod tests {
 
     fn map(id: &str) -> KeyMap {
         KeyMap::for_env(mimic::envs::make(id).unwrap().spec()).unwrap()
+    }
+
+    /// Issue 28 item 10: every one of Racing-v0's 15 discrete actions has a key (10-14 were
+    /// unreachable with digits alone), the help says so, and 'q'/'t' stay the UI's keys.
+    #[test]
+    fn every_discrete_racing_action_has_a_key() {
+        let env = mimic::envs::make_with("Racing-v0", &"actions=discrete".parse().unwrap()).unwrap();
+        let m = KeyMap::for_env(env.spec()).unwrap();
+        let n = match &env.spec().action_space {
+            Space::Discrete(s) => s.n(),
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(n, 15);
+        let keys = "0123456789abcde";
+        for (i, c) in keys.chars().enumerate() {
+            assert_eq!(m.action(KeyCode::Char(c)), Some(Action::Discrete(i)), "{c}");
+            assert_eq!(m.action(KeyCode::Char(c.to_ascii_uppercase())), Some(Action::Discrete(i)), "{c}");
+        }
+        assert_eq!(m.action(KeyCode::Char('f')), None, "outside Discrete(15)");
+        assert_eq!(m.action(KeyCode::Char('q')), None);
+        assert_eq!(m.action(KeyCode::Char('t')), None);
+        assert!(m.help().contains("0-9 a-e"), "{}", m.help());
+        // Above 16 actions no key map is possible: refused with a message.
+        let mut spec = env.spec().clone();
+        spec.action_space = Space::discrete(17);
+        assert!(KeyMap::for_env(&spec).unwrap_err().to_string().contains("16"));
     }
 
     #[test]

@@ -75,8 +75,17 @@ pub struct HumanArgs {
     #[arg(long, value_enum)]
     pub pace: Option<Pace>,
     /// With --expert human and --pace fps: steps per second.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = DEFAULT_FPS)]
     pub fps: f64,
+}
+
+/// `--fps`'s default.
+const DEFAULT_FPS: f64 = 10.0;
+
+/// A mode as the command line spells it (`takeover`, not `Takeover`).
+pub fn mode_name(m: Mode) -> String {
+    use clap::ValueEnum as _;
+    m.to_possible_value().map_or_else(|| format!("{m:?}").to_lowercase(), |v| v.get_name().to_string())
 }
 
 impl HumanArgs {
@@ -84,9 +93,27 @@ impl HumanArgs {
     pub fn mode(&self, default: Mode, allowed: &[Mode], command: &str) -> Result<Mode> {
         let m = self.human_mode.unwrap_or(default);
         if !allowed.contains(&m) {
-            bail!("--human-mode {m:?}: {command} takes {allowed:?}");
+            let names: Vec<String> = allowed.iter().map(|a| mode_name(*a)).collect();
+            bail!("--human-mode {}: {command} takes {}", mode_name(m), names.join(" or "));
         }
         Ok(m)
+    }
+    /// The human flags given with another expert are an error (they would be silently ignored).
+    pub fn refuse_without_human(&self, expert: &str) -> Result<()> {
+        let mut given = Vec::new();
+        if let Some(m) = self.human_mode {
+            given.push(format!("--human-mode {}", mode_name(m)));
+        }
+        if let Some(p) = self.pace {
+            given.push(format!("--pace {}", format!("{p:?}").to_lowercase()));
+        }
+        if self.fps != DEFAULT_FPS {
+            given.push(format!("--fps {}", self.fps));
+        }
+        if !given.is_empty() {
+            bail!("{} only apply with --expert human, not with --expert {expert}", given.join(", "));
+        }
+        Ok(())
     }
     #[cfg_attr(not(feature = "tui"), allow(dead_code))]
     fn pace(&self, spec: &EnvSpec, mode: Mode) -> Result<Pace> {
@@ -125,7 +152,22 @@ pub fn check(spec: &EnvSpec) -> Result<()> {
 }
 
 fn terminal() -> Result<()> {
-    if !std::io::stdin().is_terminal() || !std::io::stdout().is_terminal() {
+    let (i, o) = (std::io::stdin().is_terminal(), std::io::stdout().is_terminal());
+    if !i || !o {
+        let which = match (i, o) {
+            (false, false) => "stdin and stdout are",
+            (false, true) => "stdin is",
+            _ => "stdout is",
+        };
+        // Inside tmux (or any terminal) the cause is a redirection, not a missing terminal.
+        let inside =
+            std::env::var_os("TMUX").is_some() || std::env::var_os("TERM").is_some_and(|t| t != "dumb");
+        if inside {
+            bail!(
+                "--expert human needs the terminal on stdin and stdout, but {which} redirected \
+                 (a pipe or a file: drop the `|`, `>` or `<`; --json prints to stdout too)"
+            );
+        }
         bail!("--expert human needs a terminal (stdin and stdout); run it in a terminal, or in tmux");
     }
     Ok(())
@@ -150,11 +192,13 @@ pub struct Session {
 
 /// Whether an error is the person quitting.
 pub fn is_quit(e: &anyhow::Error) -> bool {
+    // Only the person's `q`: a stop by a signal is an interruption (saved, reported as an error).
+    let quit = |e: &ExpertError| matches!(e, ExpertError::Stopped { expert, why } if expert == "human" && why.contains("quit"));
     e.chain().any(|c| {
-        matches!(c.downcast_ref::<ExpertError>(), Some(ExpertError::Stopped { .. }))
+        c.downcast_ref::<ExpertError>().is_some_and(quit)
             || matches!(
                 c.downcast_ref::<mimic::algos::dagger::DaggerError>(),
-                Some(mimic::algos::dagger::DaggerError::Expert(e)) if matches!(**e, ExpertError::Stopped { .. })
+                Some(mimic::algos::dagger::DaggerError::Expert(e)) if quit(e)
             )
     })
 }

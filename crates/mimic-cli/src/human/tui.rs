@@ -66,6 +66,50 @@ enum Input {
     Toggle,
     Advance,
     Quit,
+    /// A signal asked the run to stop (SIGINT from outside, SIGTERM, SIGHUP: the terminal closed).
+    Interrupted(String),
+}
+
+/// How often the key loop looks at the stop request and the terminal's size.
+const KEY_POLL: Duration = Duration::from_millis(100);
+
+/// What the terminal's input (stdin, which [`Ui::open`] checked is the terminal) has.
+enum TtyInput {
+    /// Bytes to read.
+    Ready,
+    /// Nothing within the wait.
+    Quiet,
+    /// The terminal hung up (closed), or stdin is no longer readable.
+    HungUp,
+}
+
+/// Wait up to `wait` for input on stdin with poll(2).
+#[cfg(unix)]
+fn terminal_input(wait: Duration) -> TtyInput {
+    let mut fd = libc::pollfd { fd: 0, events: libc::POLLIN, revents: 0 };
+    let ms = wait.as_millis().min(i32::MAX as u128) as i32;
+    // SAFETY: one valid pollfd on the stack, count 1; poll(2) writes only its `revents`.
+    let n = unsafe { libc::poll(&mut fd, 1, ms) };
+    if n < 0 {
+        // EINTR (a signal arrived): the caller looks at the stop request next.
+        return TtyInput::Quiet;
+    }
+    if fd.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0 {
+        TtyInput::HungUp
+    } else if fd.revents & libc::POLLIN != 0 {
+        TtyInput::Ready
+    } else {
+        TtyInput::Quiet
+    }
+}
+
+#[cfg(not(unix))]
+fn terminal_input(wait: Duration) -> TtyInput {
+    match event::poll(wait) {
+        Ok(true) => TtyInput::Ready,
+        Ok(false) => TtyInput::Quiet,
+        Err(_) => TtyInput::HungUp,
+    }
 }
 
 /// The terminal UI.
@@ -86,6 +130,10 @@ pub struct Ui {
     message: String,
     /// The shared counters.
     pub shared: Arc<Mutex<Shared>>,
+    /// The run's stop request (signals), seen by the key loop within [`KEY_POLL`].
+    stop: mimic::experts::Stop,
+    /// What to draw again after a resize: the last frame and proposal.
+    last_frame: Option<(String, Option<Action>)>,
 }
 
 impl Ui {
@@ -108,7 +156,14 @@ impl Ui {
             human_control: false,
             message: String::new(),
             shared: Arc::new(Mutex::new(Shared::default())),
+            stop: mimic::experts::Stop::new(),
+            last_frame: None,
         })
+    }
+
+    /// Stop waiting for keys once `stop` is requested (the command's signal handlers).
+    pub fn watch(&mut self, stop: &mimic::experts::Stop) {
+        self.stop = stop.clone();
     }
 
     fn shared(&self) -> std::sync::MutexGuard<'_, Shared> {
@@ -137,6 +192,7 @@ impl Ui {
     }
 
     fn draw(&mut self, frame: &str, proposal: Option<&Action>) -> Result<()> {
+        self.last_frame = Some((frame.to_string(), proposal.cloned()));
         let s = self.shared().clone_counts();
         // The return is known where the UI steps the env itself (takeover); an expert sees no
         // rewards.
@@ -214,21 +270,42 @@ impl Ui {
         Ok(())
     }
 
-    /// Read one key (waiting at most `timeout`, forever when `None`).
+    /// Read one key (waiting at most `timeout`, forever when `None`), in slices of [`KEY_POLL`]
+    /// so that a stop request ends the wait; a resize redraws the last frame.
     fn key(&mut self, timeout: Option<Duration>) -> Result<Option<Input>> {
         let deadline = timeout.map(|t| Instant::now() + t);
         loop {
+            if let Some(why) = self.stop.requested() {
+                return Ok(Some(Input::Interrupted(why)));
+            }
             let wait = match deadline {
                 Some(d) => d.saturating_duration_since(Instant::now()),
-                None => Duration::from_secs(3600),
+                None => KEY_POLL,
             };
-            if !event::poll(wait)? {
-                if deadline.is_some() {
+            // Wait on the terminal ourselves: after a hang-up crossterm's poll spins on the
+            // end of input inside one call (it never returns to see the stop request), so it is
+            // only asked once the terminal has input, or for events it has already buffered.
+            let ready = match terminal_input(wait.min(KEY_POLL)) {
+                TtyInput::HungUp => {
+                    return Ok(Some(Input::Interrupted("the terminal closed (its input hung up)".into())))
+                }
+                TtyInput::Ready => true,
+                TtyInput::Quiet => false,
+            };
+            if !event::poll(Duration::ZERO)? {
+                if !ready && deadline.is_some_and(|d| Instant::now() >= d) {
                     return Ok(None);
                 }
                 continue;
             }
-            let Event::Key(k) = event::read()? else { continue };
+            let ev = event::read()?;
+            if let Event::Resize(..) = ev {
+                if let Some((frame, proposal)) = self.last_frame.take() {
+                    self.draw(&frame, proposal.as_ref())?;
+                }
+                continue;
+            }
+            let Event::Key(k) = ev else { continue };
             if k.kind == KeyEventKind::Release {
                 continue;
             }
@@ -265,6 +342,9 @@ impl Ui {
             };
             match self.key(timeout).map_err(ui_err)? {
                 Some(Input::Quit) => return Err(self.quit()),
+                Some(Input::Interrupted(why)) => {
+                    return Err(ExpertError::Stopped { expert: "human".into(), why })
+                }
                 Some(Input::Act(a)) => {
                     self.held = Some(a.clone());
                     if wait_for_key {
@@ -338,6 +418,8 @@ impl Expert for HumanExpert {
         Ok(a)
     }
     fn reset(&mut self) {
+        // A key held at the end of one episode does not drive the next one's first steps.
+        self.ui.held = None;
         let mut s = self.ui.shared();
         s.episode += 1;
         s.step = 0;
@@ -345,6 +427,9 @@ impl Expert for HumanExpert {
     }
     fn name(&self) -> String {
         "human".into()
+    }
+    fn watch(&mut self, stop: &mimic::experts::Stop) {
+        self.ui.watch(stop)
     }
 }
 
@@ -405,6 +490,9 @@ pub fn takeover_round(
                 };
                 match ui.key(timeout)? {
                     Some(Input::Quit) => return Err(ui.quit().into()),
+                    Some(Input::Interrupted(why)) => {
+                        return Err(ExpertError::Stopped { expert: "human".into(), why }.into())
+                    }
                     Some(Input::Toggle) => {
                         ui.human_control = true;
                         ui.held = None;

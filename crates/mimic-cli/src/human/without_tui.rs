@@ -39,6 +39,8 @@ impl Ui {
     }
     /// Nothing to close.
     pub fn close(&mut self) {}
+    /// Nothing to watch.
+    pub fn watch(&mut self, _stop: &mimic::experts::Stop) {}
     /// No session.
     pub fn session(&self) -> Session {
         Session::default()

@@ -324,6 +324,22 @@ pub enum BcError {
     /// The policy could not be built.
     #[error(transparent)]
     Policy(#[from] PolicyError),
+    /// A minibatch's loss or gradient was NaN or infinite (a step size too large, or labels the
+    /// loss cannot take): training stops before that step, so no parameter becomes NaN.
+    #[error(
+        "the loss became {loss} in epoch {epoch} (minibatch {batch}): training diverged; \
+         lower lr (now {lr}) or check the demonstrations"
+    )]
+    NonFinite {
+        /// the epoch (from 1)
+        epoch: usize,
+        /// the minibatch in that epoch (from 1)
+        batch: usize,
+        /// the loss, or the gradient norm where the loss was finite
+        loss: f64,
+        /// the configured step size
+        lr: f64,
+    },
 }
 
 /// Behavior cloning on `demos`: minibatch Adam on the loss of `cfg`, starting from `init`
@@ -470,8 +486,15 @@ pub fn train_weighted(
         train_idx.shuffle(rng);
         let mut sum = 0.0;
         let mut mass = 0.0f64;
-        for batch in train_idx.chunks(cfg.batch_size) {
+        for (b, batch) in train_idx.chunks(cfg.batch_size).enumerate() {
             let l = policy.weighted_loss_grad(obs, labels, batch, weights, cfg.l2 as f32, &mut grad);
+            // The same rule as the regressor's step: a non-finite loss or gradient stops the run
+            // before the step, with the parameters as they were.
+            let g = crate::approx::nn::grad_norm(&grad) as f64;
+            if !l.is_finite() || !g.is_finite() {
+                let loss = if l.is_finite() { g } else { l };
+                return Err(BcError::NonFinite { epoch, batch: b + 1, loss, lr: cfg.lr });
+            }
             let params = policy.params_mut();
             adam.step(cfg.lr as f32, params, &grad);
             sum += l * batch.len() as f64;
@@ -538,5 +561,32 @@ mod tests {
         assert_eq!((c.epochs, c.policy), (3, PolicyClass::Linear));
         assert!(BcConfig { validation_fraction: 1.0, ..BcConfig::default() }.validate().is_err());
         assert!(BcConfig { batch_size: 0, ..BcConfig::default() }.validate().is_err());
+    }
+
+    /// Issue 28 item 8: a diverging run (a step size of 1e30 on an MLP) stops with an error that
+    /// names the epoch and the step size, instead of returning a policy of NaN parameters.
+    #[test]
+    fn a_diverging_loss_is_an_error_not_a_nan_policy() {
+        let space = Space::flat_box(vec![-1.0], vec![1.0]);
+        let actions = Space::flat_box(vec![-4.0], vec![4.0]);
+        let xs: Vec<f32> = (0..64).map(|i| i as f32 / 32.0 - 1.0).collect();
+        let ys: Vec<f32> = xs.iter().map(|x| 3.0 * x).collect();
+        let demos =
+            Demos::from_arrays(&space, &actions, xs, Labels::Continuous { dim: 1, values: ys }).unwrap();
+        let cfg = BcConfig {
+            epochs: 50,
+            lr: 1e30,
+            patience: None,
+            validation_fraction: 0.0,
+            ..BcConfig::default()
+        };
+        let e = train(&cfg, &demos, None, &mut crate::rng::split(0, "bc"), |_| {}).err().expect("diverges");
+        assert!(matches!(e, BcError::NonFinite { .. }), "{e}");
+        let msg = e.to_string();
+        assert!(msg.contains("epoch") && msg.contains("lr"), "{msg}");
+        // A sane step size on the same data trains.
+        let cfg = BcConfig { epochs: 5, ..cfg };
+        let cfg = BcConfig { lr: 1e-3, ..cfg };
+        assert!(train(&cfg, &demos, None, &mut crate::rng::split(0, "bc"), |_| {}).is_ok());
     }
 }

@@ -210,6 +210,12 @@ pub fn transitions_from_dataset(ds: &crate::data::Dataset) -> Result<ReplayBatch
             })
         }
     };
+    if actions.is_empty() {
+        return Err(DqnError::BadValue {
+            key: "dataset".into(),
+            why: "it holds no transitions (fitted Q-iteration needs at least one)".into(),
+        });
+    }
     Ok(ReplayBatch {
         obs: t.obs_flat().to_vec(),
         next_obs: t.next_obs_flat().to_vec(),

@@ -13,7 +13,9 @@
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use super::q_family::{linear_epsilon, q_network_for, td_target, DqnEpisode, DqnError};
+use super::q_family::{
+    check_gamma_and_epsilon, check_positive, linear_epsilon, q_network_for, td_target, DqnEpisode, DqnError,
+};
 use crate::approx::nn::{Activation, AnyModel, Loss, OptimizerConfig, QNet, QNetwork};
 use crate::env::{Action, Env};
 use crate::rng::split;
@@ -70,7 +72,34 @@ impl Default for OnlineQConfig {
 impl OnlineQConfig {
     /// This config with `key=value` overrides applied (unknown keys are errors listing valid ones).
     pub fn with_overrides(&self, overrides: &[(String, String)]) -> Result<Self, DqnError> {
-        Ok(crate::config::apply_overrides(self, overrides)?)
+        let c: Self = crate::config::apply_overrides(self, overrides)?;
+        c.validate()?;
+        Ok(c)
+    }
+    /// Check every rule a value must follow (the run calls it first, so a bad config is refused
+    /// before anything is built): positive steps and step size, γ and the ε schedule in [0, 1],
+    /// hidden widths of at least 1, the optimizer's own rules, a seed of the seed scheme.
+    pub fn validate(&self) -> Result<(), DqnError> {
+        check_positive("total_timesteps", self.total_timesteps as f64)?;
+        check_positive("learning_rate", self.learning_rate as f64)?;
+        check_gamma_and_epsilon(
+            self.gamma as f64,
+            self.exploration_initial_eps,
+            self.exploration_final_eps,
+            self.exploration_fraction,
+        )?;
+        if let Some(arch) = &self.net_arch {
+            if arch.contains(&0) {
+                return Err(crate::algos::q_family::bad(
+                    "net_arch",
+                    format!("{arch:?}: every width must be at least 1"),
+                ));
+            }
+        }
+        self.optimizer.validate()?;
+        crate::seeds::EpisodeSeeds::new(self.seed)
+            .map_err(|e| crate::algos::q_family::bad("seed", e.to_string()))?;
+        Ok(())
     }
 }
 
@@ -80,6 +109,7 @@ pub fn online_q_iteration<E: Env + ?Sized>(
     cfg: &OnlineQConfig,
     mut on_episode: impl FnMut(&DqnEpisode),
 ) -> Result<QNet<AnyModel>, DqnError> {
+    cfg.validate()?;
     let first = crate::seeds::EpisodeSeeds::new(cfg.seed)
         .map_err(|e| crate::algos::q_family::bad("seed", e.to_string()))?
         .first(crate::seeds::Purpose::Train);

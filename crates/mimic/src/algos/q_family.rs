@@ -89,6 +89,36 @@ pub(crate) fn bad(key: &str, why: impl Into<String>) -> DqnError {
     DqnError::BadValue { key: key.into(), why: why.into() }
 }
 
+/// The checks DQN's and online Q's configs share: a positive finite value, the discount in
+/// [0, 1], and the ε schedule (both ends and the decay fraction in [0, 1]).
+pub(crate) fn check_positive(key: &str, v: f64) -> Result<(), DqnError> {
+    if v > 0.0 && v.is_finite() {
+        Ok(())
+    } else {
+        Err(bad(key, format!("{v} must be positive")))
+    }
+}
+
+/// See [`check_positive`].
+pub(crate) fn check_gamma_and_epsilon(
+    gamma: f64,
+    initial: f64,
+    fin: f64,
+    fraction: f64,
+) -> Result<(), DqnError> {
+    for (k, v) in [
+        ("gamma", gamma),
+        ("exploration_fraction", fraction),
+        ("exploration_initial_eps", initial),
+        ("exploration_final_eps", fin),
+    ] {
+        if !(0.0..=1.0).contains(&v) {
+            return Err(bad(k, format!("{v} must be in [0, 1]")));
+        }
+    }
+    Ok(())
+}
+
 /// The errors of [`crate::config::apply_overrides`] (the one implementation of `key=value`
 /// overrides) as DQN, FQI and online-Q config errors.
 impl From<crate::config::ConfigError> for DqnError {
@@ -106,7 +136,9 @@ impl From<crate::config::ConfigError> for DqnError {
 /// SB3's linear schedule: `initial + p·(final − initial)/fraction` with `p = t / T`, then `final`.
 pub fn linear_epsilon(initial: f64, fin: f64, fraction: f64, t: u64, total: u64) -> f64 {
     let p = t as f64 / total.max(1) as f64;
-    if p > fraction {
+    // A decay over no part of the run (`fraction = 0`) is at its final value from step 0 (SB3's
+    // `get_linear_fn` divides by zero there; this used to give NaN, so ε-greedy never explored).
+    if p > fraction || fraction <= 0.0 {
         fin
     } else {
         initial + p * (fin - initial) / fraction

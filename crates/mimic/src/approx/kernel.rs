@@ -88,6 +88,11 @@ impl BatchRegressor for KernelAverager {
         if self.values.is_empty() {
             return 0.0;
         }
+        // A NaN or infinite coordinate: no sample is near, the value is NaN (issue 28 item 8:
+        // it used to index `u32::MAX` and panic).
+        if x.iter().any(|v| !v.is_finite()) {
+            return f32::NAN;
+        }
         let mut q = [0.0f32; 32];
         let q = &mut q[..self.points.d];
         self.points.scaled_query(x, q);
@@ -103,7 +108,11 @@ impl BatchRegressor for KernelAverager {
         } else {
             let mut best = [(f32::INFINITY, u32::MAX); 1];
             self.points.tree.nearest(q, &mut best);
-            self.values[best[0].1 as usize]
+            match best[0].1 {
+                // Every distance overflowed f32: no nearest sample either.
+                u32::MAX => f32::NAN,
+                i => self.values[i as usize],
+            }
         }
     }
     fn predict_rows(&self, x: &[f32], n: usize, out: &mut [f32]) -> Result<(), NnError> {
@@ -115,6 +124,36 @@ impl BatchRegressor for KernelAverager {
 mod tests {
     use super::*;
     use rand::Rng as _;
+
+    /// Issue 28 item 8: NaN, infinite and far-away queries give NaN (or the nearest sample's value
+    /// where the distance is finite), never a panic, in one-row and batched prediction.
+    #[test]
+    fn nan_and_far_queries_do_not_panic() {
+        let mut rng = crate::rng::split(2, "k");
+        let x = [0.0f32, 0.0, 1.0, 1.0, 2.0, 0.5];
+        let y = [1.0f32, 2.0, 3.0];
+        let mut a = KernelAverager::new(0.1).unwrap();
+        a.fit_rows(&x, 3, &y, &mut rng).unwrap();
+        let mut k = crate::approx::knn::Knn::new(2).unwrap();
+        k.fit_rows(&x, 3, &y, &mut rng).unwrap();
+        for q in [[f32::NAN, 0.0], [0.0, f32::INFINITY], [f32::NEG_INFINITY, f32::NAN]] {
+            assert!(a.predict_one(&q).is_nan(), "{q:?}");
+            assert!(k.predict_one(&q).is_nan(), "{q:?}");
+            let mut out = [0.0f32; 1];
+            a.predict_rows(&q, 1, &mut out).unwrap();
+            assert!(out[0].is_nan());
+            k.predict_rows(&q, 1, &mut out).unwrap();
+            assert!(out[0].is_nan());
+        }
+        // Far but finite: the nearest sample (sample 2 at (2, 0.5)).
+        assert_eq!(a.predict_one(&[1e6, 0.5]), 3.0);
+        // So far that squared distances overflow f32: no panic; a target or NaN.
+        for q in [[3e38f32, -3e38], [-3e38, 3e38]] {
+            for v in [a.predict_one(&q), k.predict_one(&q)] {
+                assert!(v.is_nan() || (1.0..=3.0).contains(&v), "{q:?}: {v}");
+            }
+        }
+    }
 
     #[test]
     fn the_averager_is_a_non_expansion_and_keeps_constants() {

@@ -339,6 +339,11 @@ impl BatchRegressor for Knn {
         if self.values.is_empty() {
             return 0.0;
         }
+        // A query with a NaN or infinite coordinate has no nearest neighbours: its value is NaN
+        // (issue 28 item 8: it used to index `u32::MAX` and panic), as a network's would be.
+        if x.iter().any(|v| !v.is_finite()) {
+            return f32::NAN;
+        }
         let mut q = [0.0f32; MAX_D];
         let q = &mut q[..self.points.d];
         self.points.scaled_query(x, q);
@@ -346,6 +351,10 @@ impl BatchRegressor for Knn {
         let k = self.k.min(self.values.len());
         let best = &mut best[..k];
         self.points.tree.nearest(q, best);
+        // A distance that overflows f32 (points about 1e19 apart) finds no neighbour either.
+        if best.iter().any(|&(_, i)| i == u32::MAX) {
+            return f32::NAN;
+        }
         best.iter().map(|&(_, i)| self.values[i as usize]).sum::<f32>() / k as f32
     }
     fn predict_rows(&self, x: &[f32], n: usize, out: &mut [f32]) -> Result<(), NnError> {

@@ -13,12 +13,12 @@
 //! place by the fused host passes. A model whose [`Model::device`] is an accelerator (`cuda`,
 //! `wgpu`) is trained *resident*: at the first step the parameters go to the device as one flat
 //! tensor, with the optimizer's moment buffers; each step then uploads only the batch, runs the
-//! model's [`Model::forward_burn`] with autodiff, clips and applies the optimizer there
+//! model's `Model::forward_burn` with autodiff, clips and applies the optimizer there
 //! (`Optimizer::step_tensor`: PyTorch's equations as tensor operations) and copies the updated
 //! weights back to the host model, so that acting ([`Model::predict_one`]) stays the host loop
 //! with current weights and never touches the device. Changing the model or the optimizer
 //! through [`Regressor::model_mut`] / [`Regressor::optimizer_mut`] first brings the moments back
-//! and ends the residency (the next step uploads again). [`Regressor::train_through_burn`] runs
+//! and ends the residency (the next step uploads again). `Regressor::train_through_burn` runs
 //! the same resident path on the CPU backend (the path's reference in tests).
 //!
 //! [`BatchRegressor`] is the one trait of fitted Q-iteration's supervised step: fit a
@@ -30,9 +30,10 @@
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
+#[cfg(feature = "gpu")]
+use crate::approx::nn::ComputeDevice;
 use crate::approx::nn::{
-    clip_grad_norm, ComputeDevice, Loss, LossValue, Model, NnError, Optimizer, OptimizerConfig,
-    OptimizerState, Targets,
+    clip_grad_norm, Loss, LossValue, Model, NnError, Optimizer, OptimizerConfig, OptimizerState, Targets,
 };
 use crate::rng::Rng;
 
@@ -197,13 +198,15 @@ pub struct Regressor<M> {
     max_grad_norm: Option<f32>,
     l2: f32,
     grad: Vec<f32>,
-    /// Train through burn on the CPU backend too (see [`Regressor::train_through_burn`]).
+    /// Train through burn on the CPU backend too (see `Regressor::train_through_burn`).
+    #[cfg(feature = "gpu")]
     burn_on_cpu: bool,
     /// The parameters and moments on the device, while training is resident there.
     resident: Option<Resident>,
 }
 
 /// Parameters and optimizer moments held on a burn device between steps.
+#[cfg(feature = "gpu")]
 #[derive(Clone)]
 struct Resident {
     device: burn::tensor::Device,
@@ -211,6 +214,12 @@ struct Resident {
     moments: crate::approx::nn::DeviceMoments,
 }
 
+/// Without the `gpu` feature nothing is ever resident on a device: the type has no value.
+#[cfg(not(feature = "gpu"))]
+#[derive(Clone, Debug)]
+enum Resident {}
+
+#[cfg(feature = "gpu")]
 impl std::fmt::Debug for Resident {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "Resident {{ device: {:?}, params: {} }}", self.device, self.theta.dims()[0])
@@ -235,6 +244,7 @@ impl<M: Model> Regressor<M> {
             max_grad_norm: None,
             l2: 0.0,
             grad: vec![0.0; n],
+            #[cfg(feature = "gpu")]
             burn_on_cpu: false,
             resident: None,
         })
@@ -243,6 +253,8 @@ impl<M: Model> Regressor<M> {
     /// device even when the model runs on the CPU (`flex`): the path an accelerator model always
     /// takes (module docs), here on burn's CPU backend, slower than the host passes. What the
     /// resident path's tests run on machines without a GPU. Turning it off ends the residency.
+    /// Needs mimic's `gpu` feature (burn).
+    #[cfg(feature = "gpu")]
     pub fn train_through_burn(&mut self, on: bool) -> Result<(), NnError> {
         if !on {
             self.leave_device()?;
@@ -259,8 +271,13 @@ impl<M: Model> Regressor<M> {
     /// parameters are current after every step) and drop the device copies.
     fn leave_device(&mut self) -> Result<(), NnError> {
         if let Some(r) = self.resident.take() {
-            let st = self.optimizer.state_with(&r.moments)?;
-            self.optimizer.set_state(st)?;
+            #[cfg(feature = "gpu")]
+            {
+                let st = self.optimizer.state_with(&r.moments)?;
+                self.optimizer.set_state(st)?;
+            }
+            #[cfg(not(feature = "gpu"))]
+            match r {}
         }
         Ok(())
     }
@@ -316,7 +333,10 @@ impl<M: Model> Regressor<M> {
     /// training is resident there.
     pub fn optimizer_state(&self) -> Result<OptimizerState, NnError> {
         match &self.resident {
+            #[cfg(feature = "gpu")]
             Some(r) => self.optimizer.state_with(&r.moments),
+            #[cfg(not(feature = "gpu"))]
+            Some(r) => match *r {},
             None => Ok(self.optimizer.state().clone()),
         }
     }
@@ -330,9 +350,13 @@ impl<M: Model> Regressor<M> {
     /// One gradient step on a batch of `n` rows. On a NaN or infinite loss or gradient, returns
     /// [`NnError::NonFinite`] and leaves the parameters and optimizer untouched.
     pub fn train_step(&mut self, x: &[f32], n: usize, targets: &Targets<'_>) -> Result<StepReport, NnError> {
+        #[cfg(feature = "gpu")]
         if self.burn_on_cpu || self.model.device() != ComputeDevice::Flex {
             return self.train_step_resident(x, n, targets);
         }
+        // Without the `gpu` feature a model cannot be given another device (`set_device` refuses).
+        #[cfg(not(feature = "gpu"))]
+        self.model.device().check()?;
         let LossValue { loss, mean_output } =
             self.model.loss_grad(x, n, targets, self.loss, &mut self.grad)?;
         if self.l2 > 0.0 {
@@ -354,6 +378,7 @@ impl<M: Model> Regressor<M> {
     /// [`Regressor::train_step`] with the parameters and moments resident on the model's burn
     /// device (module docs): the same loss head, L2 term, clipping rule and optimizer equations as
     /// the host step, as tensor operations; only the batch goes up and the new weights come back.
+    #[cfg(feature = "gpu")]
     fn train_step_resident(
         &mut self,
         x: &[f32],
@@ -364,7 +389,11 @@ impl<M: Model> Regressor<M> {
         crate::approx::nn::check_len("input batch", x.len(), n * d_in)?;
         self.loss.check(targets, n, d_out)?;
         if n == 0 {
-            return Err(NnError::Config { name: "rows", value: "0".into(), why: "a step needs at least one row" });
+            return Err(NnError::Config {
+                name: "rows",
+                value: "0".into(),
+                why: "a step needs at least one row",
+            });
         }
         if self.resident.is_none() {
             let device = self.model.device().burn()?;
@@ -424,12 +453,17 @@ impl<M: Model> Regressor<M> {
         let Some(r) = self.resident.as_ref().filter(|_| n > 0) else {
             return self.model.predict(x, n, out);
         };
-        crate::approx::nn::check_len("input batch", x.len(), n * self.model.input_dim())?;
-        match self.model.forward_burn(&r.theta, x, n, &r.device) {
-            Some(y) => *out = crate::approx::nn::to_host(y)?,
-            None => self.model.predict(x, n, out)?,
+        #[cfg(not(feature = "gpu"))]
+        match *r {}
+        #[cfg(feature = "gpu")]
+        {
+            crate::approx::nn::check_len("input batch", x.len(), n * self.model.input_dim())?;
+            match self.model.forward_burn(&r.theta, x, n, &r.device) {
+                Some(y) => *out = crate::approx::nn::to_host(y)?,
+                None => self.model.predict(x, n, out)?,
+            }
+            Ok(())
         }
-        Ok(())
     }
 
     /// The loss on a batch, without a step.
@@ -605,130 +639,139 @@ impl Gathered {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::approx::nn::{Activation, Cnn, CnnSpec, ConvLayerSpec, LinearModel, Mlp, MlpSpec};
+    use crate::approx::nn::{Activation, LinearModel, Mlp, MlpSpec};
 
-    /// A DQN-like regression batch: `n` rows of width `d`, one selected output of `k` per row.
-    fn q_batch(n: usize, d: usize, k: usize, salt: usize) -> (Vec<f32>, Vec<usize>, Vec<f32>) {
-        let x = (0..n * d).map(|i| (((i * 7919 + salt * 104_729) % 257) as f32 / 128.0) - 1.0).collect();
-        let a = (0..n).map(|i| (i * 31 + salt) % k).collect();
-        let y = (0..n).map(|i| (((i * 13 + salt * 7) % 29) as f32 / 7.0) - 2.0).collect();
-        (x, a, y)
-    }
+    /// The resident device path against the host passes, on burn's CPU backend (feature `gpu`).
+    #[cfg(feature = "gpu")]
+    mod resident {
+        use super::*;
+        use crate::approx::nn::{Cnn, CnnSpec, ConvLayerSpec};
 
-    fn close(a: &[f32], b: &[f32], tol: f32) -> Result<(), String> {
-        for (j, (u, v)) in a.iter().zip(b).enumerate() {
-            if (u - v).abs() > tol * (1.0 + u.abs()) {
-                return Err(format!("θ{j}: host {u}, resident {v}"));
+        /// A DQN-like regression batch: `n` rows of width `d`, one selected output of `k` per row.
+        fn q_batch(n: usize, d: usize, k: usize, salt: usize) -> (Vec<f32>, Vec<usize>, Vec<f32>) {
+            let x = (0..n * d).map(|i| (((i * 7919 + salt * 104_729) % 257) as f32 / 128.0) - 1.0).collect();
+            let a = (0..n).map(|i| (i * 31 + salt) % k).collect();
+            let y = (0..n).map(|i| (((i * 13 + salt * 7) % 29) as f32 / 7.0) - 2.0).collect();
+            (x, a, y)
+        }
+
+        fn close(a: &[f32], b: &[f32], tol: f32) -> Result<(), String> {
+            for (j, (u, v)) in a.iter().zip(b).enumerate() {
+                if (u - v).abs() > tol * (1.0 + u.abs()) {
+                    return Err(format!("θ{j}: host {u}, resident {v}"));
+                }
             }
+            Ok(())
         }
-        Ok(())
-    }
 
-    /// Two regressors on the same model, one on the host passes and one resident on burn's CPU
-    /// backend, take the same `steps` steps; the parameters, the losses and the optimizer state
-    /// must agree. The gradients differ only in summation order (autodiff against the fused
-    /// host pass), so the trajectories agree to 2e-3 relative after 40 Adam steps (the host pass
-    /// is tested against burn's gradient in `mlp.rs`/`cnn.rs`; here the loop around it is).
-    fn resident_agrees_with_host<M: Model + Clone>(model: M, loss: Loss, cfg: OptimizerConfig, l2: f32) {
-        let (d, k) = (model.input_dim(), model.output_dim());
-        let mut host = Regressor::new(model.clone(), loss, cfg.clone(), 3e-3).unwrap();
-        let mut dev = Regressor::new(model, loss, cfg.clone(), 3e-3).unwrap();
-        dev.train_through_burn(true).unwrap();
-        for r in [&mut host, &mut dev] {
-            r.set_max_grad_norm(Some(1.0)).unwrap();
-            r.l2 = l2;
-        }
-        for step in 0..40 {
-            let (x, a, y) = q_batch(16, d, k, step);
-            let t = Targets::Selected { index: &a, value: &y };
-            let h = host.train_step(&x, 16, &t).unwrap();
-            let g = dev.train_step(&x, 16, &t).unwrap();
-            assert!(dev.is_resident(), "{cfg:?}: the resident path did not keep its copy");
-            assert!(
-                (h.loss - g.loss).abs() <= 2e-3 * (1.0 + h.loss.abs()),
-                "{cfg:?} step {step}: loss {} vs {}",
-                h.loss,
-                g.loss
-            );
-            assert!(
-                (h.grad_norm - g.grad_norm).abs() <= 2e-3 * (1.0 + h.grad_norm),
-                "{cfg:?} step {step}: norm"
-            );
-            if step == 19 {
-                // Reloading the weights ends the residency; the moments come back to the host and
-                // the next step uploads both again.
-                let p = dev.model().params().to_vec();
-                dev.model_mut().params_mut().copy_from_slice(&p);
-                assert!(!dev.is_resident());
+        /// Two regressors on the same model, one on the host passes and one resident on burn's CPU
+        /// backend, take the same `steps` steps; the parameters, the losses and the optimizer state
+        /// must agree. The gradients differ only in summation order (autodiff against the fused
+        /// host pass), so the trajectories agree to 2e-3 relative after 40 Adam steps (the host pass
+        /// is tested against burn's gradient in `mlp.rs`/`cnn.rs`; here the loop around it is).
+        fn resident_agrees_with_host<M: Model + Clone>(model: M, loss: Loss, cfg: OptimizerConfig, l2: f32) {
+            let (d, k) = (model.input_dim(), model.output_dim());
+            let mut host = Regressor::new(model.clone(), loss, cfg.clone(), 3e-3).unwrap();
+            let mut dev = Regressor::new(model, loss, cfg.clone(), 3e-3).unwrap();
+            dev.train_through_burn(true).unwrap();
+            for r in [&mut host, &mut dev] {
+                r.set_max_grad_norm(Some(1.0)).unwrap();
+                r.l2 = l2;
             }
-        }
-        close(host.model().params(), dev.model().params(), 2e-3).unwrap_or_else(|e| panic!("{cfg:?}: {e}"));
-        let (sh, sd) = (host.optimizer_state().unwrap(), dev.optimizer_state().unwrap());
-        assert_eq!(sh.step, sd.step);
-        for (a, b) in [(&sh.m, &sd.m), (&sh.v, &sd.v), (&sh.g, &sd.g)] {
-            assert_eq!(a.len(), b.len(), "{cfg:?}");
-            let scale = a.iter().fold(0.0f32, |s, x| s.max(x.abs())).max(1e-12);
-            for (u, v) in a.iter().zip(b.iter()) {
-                assert!((u - v).abs() <= 5e-3 * scale, "{cfg:?}: moment {u} vs {v} (scale {scale})");
+            for step in 0..40 {
+                let (x, a, y) = q_batch(16, d, k, step);
+                let t = Targets::Selected { index: &a, value: &y };
+                let h = host.train_step(&x, 16, &t).unwrap();
+                let g = dev.train_step(&x, 16, &t).unwrap();
+                assert!(dev.is_resident(), "{cfg:?}: the resident path did not keep its copy");
+                assert!(
+                    (h.loss - g.loss).abs() <= 2e-3 * (1.0 + h.loss.abs()),
+                    "{cfg:?} step {step}: loss {} vs {}",
+                    h.loss,
+                    g.loss
+                );
+                assert!(
+                    (h.grad_norm - g.grad_norm).abs() <= 2e-3 * (1.0 + h.grad_norm),
+                    "{cfg:?} step {step}: norm"
+                );
+                if step == 19 {
+                    // Reloading the weights ends the residency; the moments come back to the host and
+                    // the next step uploads both again.
+                    let p = dev.model().params().to_vec();
+                    dev.model_mut().params_mut().copy_from_slice(&p);
+                    assert!(!dev.is_resident());
+                }
             }
+            close(host.model().params(), dev.model().params(), 2e-3)
+                .unwrap_or_else(|e| panic!("{cfg:?}: {e}"));
+            let (sh, sd) = (host.optimizer_state().unwrap(), dev.optimizer_state().unwrap());
+            assert_eq!(sh.step, sd.step);
+            for (a, b) in [(&sh.m, &sd.m), (&sh.v, &sd.v), (&sh.g, &sd.g)] {
+                assert_eq!(a.len(), b.len(), "{cfg:?}");
+                let scale = a.iter().fold(0.0f32, |s, x| s.max(x.abs())).max(1e-12);
+                for (u, v) in a.iter().zip(b.iter()) {
+                    assert!((u - v).abs() <= 5e-3 * scale, "{cfg:?}: moment {u} vs {v} (scale {scale})");
+                }
+            }
+            // Moving the model off the device path leaves the moments on the host.
+            dev.train_through_burn(false).unwrap();
+            assert!(!dev.is_resident());
+            assert_eq!(dev.optimizer_state().unwrap(), sd);
         }
-        // Moving the model off the device path leaves the moments on the host.
-        dev.train_through_burn(false).unwrap();
-        assert!(!dev.is_resident());
-        assert_eq!(dev.optimizer_state().unwrap(), sd);
-    }
 
-    #[test]
-    fn resident_mlp_training_agrees_with_the_host_passes() {
-        let spec = MlpSpec { input: 4, hidden: vec![32, 32], output: 3, activation: Activation::Relu };
-        let mlp = Mlp::new(spec, &mut crate::rng::split(0, "resident")).unwrap();
-        for cfg in crate::approx::nn::every_kind() {
-            resident_agrees_with_host(mlp.clone(), Loss::Huber, cfg, 0.0);
+        #[test]
+        fn resident_mlp_training_agrees_with_the_host_passes() {
+            let spec = MlpSpec { input: 4, hidden: vec![32, 32], output: 3, activation: Activation::Relu };
+            let mlp = Mlp::new(spec, &mut crate::rng::split(0, "resident")).unwrap();
+            for cfg in crate::approx::nn::every_kind() {
+                resident_agrees_with_host(mlp.clone(), Loss::Huber, cfg, 0.0);
+            }
+            resident_agrees_with_host(mlp, Loss::Mse, OptimizerConfig::adam(), 1e-3);
         }
-        resident_agrees_with_host(mlp, Loss::Mse, OptimizerConfig::adam(), 1e-3);
-    }
 
-    #[test]
-    fn resident_cnn_training_agrees_with_the_host_passes() {
-        let conv = |channels, stride, pool| ConvLayerSpec { channels, kernel: 3, stride, padding: 1, pool };
-        let spec = CnnSpec {
-            image: [2, 9, 9],
-            conv: vec![conv(4, 1, 2), conv(6, 2, 0)],
-            vector: 3,
-            hidden: vec![16],
-            output: 2,
-            activation: Activation::Tanh,
-        };
-        let cnn = Cnn::new(spec, &mut crate::rng::split(1, "resident")).unwrap();
-        resident_agrees_with_host(cnn, Loss::Huber, OptimizerConfig::adam(), 0.0);
-    }
+        #[test]
+        fn resident_cnn_training_agrees_with_the_host_passes() {
+            let conv =
+                |channels, stride, pool| ConvLayerSpec { channels, kernel: 3, stride, padding: 1, pool };
+            let spec = CnnSpec {
+                image: [2, 9, 9],
+                conv: vec![conv(4, 1, 2), conv(6, 2, 0)],
+                vector: 3,
+                hidden: vec![16],
+                output: 2,
+                activation: Activation::Tanh,
+            };
+            let cnn = Cnn::new(spec, &mut crate::rng::split(1, "resident")).unwrap();
+            resident_agrees_with_host(cnn, Loss::Huber, OptimizerConfig::adam(), 0.0);
+        }
 
-    /// A model without a burn pass cannot be trained resident: an error naming the device, not
-    /// a panic; a NaN target stops the step with the parameters unchanged, as on the host.
-    #[test]
-    fn resident_errors_leave_the_parameters_alone() {
-        let mut reg =
-            Regressor::new(LinearModel::zeros(2, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), 0.1)
-                .unwrap();
-        reg.train_through_burn(true).unwrap();
-        let e = reg.train_step(&[1.0, 2.0], 1, &Targets::Values(&[1.0])).unwrap_err().to_string();
-        assert!(e.contains("device") && e.contains("burn pass"), "{e}");
-        assert!(!reg.is_resident());
-        let spec = MlpSpec { input: 2, hidden: vec![8], output: 1, activation: Activation::Tanh };
-        let mut reg = Regressor::new(
-            Mlp::new(spec, &mut crate::rng::split(2, "r")).unwrap(),
-            Loss::Mse,
-            OptimizerConfig::adam(),
-            0.1,
-        )
-        .unwrap();
-        reg.train_through_burn(true).unwrap();
-        reg.train_step(&[1.0, 2.0], 1, &Targets::Values(&[1.0])).unwrap();
-        let before = reg.model().params().to_vec();
-        let e = reg.train_step(&[1.0, 2.0], 1, &Targets::Values(&[f32::NAN])).unwrap_err();
-        assert!(matches!(e, NnError::NonFinite { .. }), "{e}");
-        assert_eq!(reg.model().params(), &before[..]);
-        assert_eq!(reg.optimizer_state().unwrap().step, 1);
+        /// A model without a burn pass cannot be trained resident: an error naming the device, not
+        /// a panic; a NaN target stops the step with the parameters unchanged, as on the host.
+        #[test]
+        fn resident_errors_leave_the_parameters_alone() {
+            let mut reg =
+                Regressor::new(LinearModel::zeros(2, 1).unwrap(), Loss::Mse, OptimizerConfig::adam(), 0.1)
+                    .unwrap();
+            reg.train_through_burn(true).unwrap();
+            let e = reg.train_step(&[1.0, 2.0], 1, &Targets::Values(&[1.0])).unwrap_err().to_string();
+            assert!(e.contains("device") && e.contains("burn pass"), "{e}");
+            assert!(!reg.is_resident());
+            let spec = MlpSpec { input: 2, hidden: vec![8], output: 1, activation: Activation::Tanh };
+            let mut reg = Regressor::new(
+                Mlp::new(spec, &mut crate::rng::split(2, "r")).unwrap(),
+                Loss::Mse,
+                OptimizerConfig::adam(),
+                0.1,
+            )
+            .unwrap();
+            reg.train_through_burn(true).unwrap();
+            reg.train_step(&[1.0, 2.0], 1, &Targets::Values(&[1.0])).unwrap();
+            let before = reg.model().params().to_vec();
+            let e = reg.train_step(&[1.0, 2.0], 1, &Targets::Values(&[f32::NAN])).unwrap_err();
+            assert!(matches!(e, NnError::NonFinite { .. }), "{e}");
+            assert_eq!(reg.model().params(), &before[..]);
+            assert_eq!(reg.optimizer_state().unwrap().step, 1);
+        }
     }
 
     #[test]

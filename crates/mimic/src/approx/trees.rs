@@ -755,6 +755,19 @@ fn spread3(x: u64) -> u64 {
     (x | x << 2) & 0x1249_2492_4924_9249
 }
 
+/// `lo + u·(hi − lo)` in f32 where the span is finite (the bits every fit had before), in f64
+/// where it is not: inputs spanning more than `f32::MAX` (−3e38 and 3e38) made the f32 span
+/// infinite, the threshold infinite, every row go left and the split panic (issue 28 item 8).
+#[inline]
+fn lerp(lo: f32, hi: f32, u: f32) -> f32 {
+    let span = hi - lo;
+    if span.is_finite() {
+        lo + u * span
+    } else {
+        (lo as f64 + u as f64 * (hi as f64 - lo as f64)) as f32
+    }
+}
+
 /// A threshold strictly above `lo` and at most `hi` (for `lo < hi`): rows `x < t` go left, so
 /// both sides are non-empty.
 #[inline]
@@ -762,7 +775,7 @@ fn cut(lo: f32, hi: f32, t: f32) -> f32 {
     if t > lo && t <= hi {
         t
     } else {
-        let m = lo + (hi - lo) * 0.5;
+        let m = lerp(lo, hi, 0.5);
         if m > lo {
             m
         } else {
@@ -925,7 +938,7 @@ fn grow(x: &[f32], y: &[f32], n: usize, d: usize, cfg: &ForestConfig, rng: &mut 
                 Splitter::Random => {
                     // Geurts et al. 2006, Alg. "Pick a random split": t uniform in ]min, max[.
                     let u: f32 = rng.random();
-                    let th = cut(lo[f], hi[f], lo[f] + u * (hi[f] - lo[f]));
+                    let th = cut(lo[f], hi[f], lerp(lo[f], hi[f], u));
                     let (sl, nl) = if m <= SMALL { left_sum_small(c, yn, th) } else { left_sum(c, yn, th) };
                     let (sr, nr) = (sum - sl, m - nl);
                     let score = sl * sl / nl as f64 + sr * sr / nr as f64;
@@ -947,7 +960,7 @@ fn grow(x: &[f32], y: &[f32], n: usize, d: usize, cfg: &ForestConfig, rng: &mut 
                         let score = sl * sl / nl + sr * sr / (m as f64 - nl);
                         if score > best_score {
                             let (a, b) = (pairs[i].0, pairs[i + 1].0);
-                            (best_score, best_f, best_t) = (score, f, cut(a, b, a + (b - a) * 0.5));
+                            (best_score, best_f, best_t) = (score, f, cut(a, b, lerp(a, b, 0.5)));
                         }
                     }
                 }
@@ -999,6 +1012,25 @@ mod tests {
             });
         }
         (x, y)
+    }
+
+    /// Issue 28 item 8: inputs spanning more than `f32::MAX` (−3e38 to 3e38, an f32 span of
+    /// infinity) fit without a panic, for both splitters, and the trees still separate the rows.
+    #[test]
+    fn inputs_spanning_more_than_f32_max_split() {
+        let x = [-3e38f32, -1e38, 1e38, 3e38];
+        let y = [0.0f32, 0.0, 1.0, 1.0];
+        for cfg in
+            [ForestConfig::extra_trees(), ForestConfig { bootstrap: false, ..ForestConfig::random_forest() }]
+        {
+            let mut f = Forest::new(ForestConfig { n_trees: 5, ..cfg.clone() });
+            f.fit_rows(&x, 4, &y, &mut crate::rng::split(3, "wide")).unwrap();
+            let mut out = vec![0.0; 4];
+            f.predict_rows(&x, 4, &mut out).unwrap();
+            assert_eq!(out, y, "{cfg:?}");
+        }
+        assert!(lerp(-3e38, 3e38, 0.5).is_finite() && lerp(-3e38, 3e38, 0.75) > 0.0);
+        assert_eq!(lerp(1.0, 3.0, 0.25).to_bits(), (1.0f32 + 0.25 * 2.0).to_bits());
     }
 
     #[test]

@@ -52,11 +52,12 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
-use arrow::array::{
-    Array, ArrayRef, AsArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Array, Int64Array,
-    RecordBatch,
+use arrow_array::cast::AsArray;
+use arrow_array::types::{Float32Type, Float64Type, Int64Type};
+use arrow_array::{
+    Array, ArrayRef, BooleanArray, FixedSizeListArray, Float32Array, Float64Array, Int64Array, RecordBatch,
 };
-use arrow::datatypes::{DataType, Field, Float32Type, Float64Type, Int64Type, Schema, SchemaRef};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
@@ -830,7 +831,7 @@ fn read_columns(
             match a.as_primitive_opt::<Int64Type>() {
                 Some(v) => c.episode_id.extend_from_slice(v.values()),
                 None => c.episode_id.extend(
-                    a.as_primitive::<arrow::datatypes::Int32Type>().values().iter().map(|&x| x as i64),
+                    a.as_primitive::<arrow_array::types::Int32Type>().values().iter().map(|&x| x as i64),
                 ),
             }
         }

@@ -6,9 +6,18 @@
 //! program's stdin and reads one line back from its stdout:
 //!
 //! ```text
-//! → {"observation": [0.0273, -0.0061, 0.0359, 0.0197], "state": [0.0273, -0.0061, 0.0359, 0.0197]}
-//! ← {"action": 1}
+//! → {"id": 1, "observation": [0.0273, -0.0061, 0.0359, 0.0197], "state": [0.0273, -0.0061, 0.0359, 0.0197]}
+//! ← {"id": 1, "action": 1}
 //! ```
+//!
+//! `id` counts the requests from 1. An answer that carries an `id` must carry the request's: a
+//! program that answers one line too many (or too few) is caught at the first answer out of step,
+//! instead of silently shifting every later label by one state. An answer without `id` is accepted
+//! under protocol 1 (the default, so programs written before ids still work); mimic then still
+//! refuses a line that arrives before it asked anything (the common way to answer twice).
+//! Protocol 2 (`cmd[protocol=2]:…`) requires the `id` in every answer and announces each episode:
+//! `{"reset": {"episode": K}}` (K from 0) before its first state, a line the program does not
+//! answer. docs/experts.md documents both versions.
 //!
 //! `observation` is the learner's flat observation (a `Discrete(n)` observation is one number
 //! holding the index); `state` is the simulator's full state ([`Simulator::state`], the privileged
@@ -19,12 +28,20 @@
 //! other keys are ignored. The action must lie in the space: mimic never clips it.
 //!
 //! Options go in brackets before the colon, comma-separated: `cmd[timeout=SECS,handshake]:PROGRAM`.
-//! - `timeout=SECS` (default [`DEFAULT_TIMEOUT_SECS`] = 10 s): how long to wait for each answer
-//!   (the first includes the program's start-up);
+//! - `timeout=SECS` (default [`DEFAULT_TIMEOUT_SECS`] = 10 s, at most [`MAX_TIMEOUT_SECS`] = a
+//!   day): how long to wait for each answer (the first includes the program's start-up);
 //! - `handshake`: before the first state, send one line describing the env,
-//!   `{"handshake": {"env": "CartPole-v1", "observation_space": …, "action_space": …}}` (spaces as
-//!   mimic serialises them, e.g. `{"type": "discrete", "n": 2}`); the program reads it and does
-//!   not answer it. Without the option no handshake is sent.
+//!   `{"handshake": {"protocol": 1, "env": "CartPole-v1", "observation_space": …, "action_space": …}}`
+//!   (spaces as mimic serialises them, e.g. `{"type": "discrete", "n": 2}`); the program reads it
+//!   and does not answer it. Without the option no handshake is sent;
+//! - `protocol=1|2` (default 1): the version above.
+//!
+//! An answer line is at most [`MAX_LINE_BYTES`] (1 MiB): a program that writes more without a
+//! newline is stopped there (memory stays bounded), and at most a few lines are buffered (the
+//! program blocks on its stdout until mimic reads). The program runs in a process group of its
+//! own, and every kill (timeout, failure, drop) kills the group: a `bash -c "python3 x.py"`
+//! leaves no grandchild behind, and a Ctrl-C at the terminal reaches mimic, which stops
+//! ([`Expert::watch`]), keeps what was gathered and then ends the program.
 //!
 //! Every failure is an [`ExpertError::Command`] that names the command: the program cannot be
 //! started; it exits or closes its stdout (the message gives its exit status and the last lines of
@@ -46,8 +63,23 @@ use crate::rng::Rng;
 /// Seconds to wait for each answer unless `timeout=SECS` says otherwise.
 pub const DEFAULT_TIMEOUT_SECS: f64 = 10.0;
 
+/// The longest `timeout=SECS` accepted: one day. An answer that takes longer is a hung program in
+/// practice, and larger values overflow `Duration` (`1e20` s panicked in `from_secs_f64`).
+pub const MAX_TIMEOUT_SECS: f64 = 86_400.0;
+
 /// Bytes of the program's stderr kept for error messages (the tail).
 const STDERR_TAIL: usize = 2000;
+
+/// The longest answer line read: 1 MiB (a 100,000-number action fits ten times over). A longer
+/// line is an error, and nothing past it is read.
+pub const MAX_LINE_BYTES: usize = 1 << 20;
+
+/// Answer lines buffered between the reader thread and the expert: a program that writes faster
+/// than it is asked blocks on its stdout instead of filling memory.
+const LINE_QUEUE: usize = 4;
+
+/// How often a wait for an answer looks at the stop request ([`Expert::watch`]).
+const STOP_POLL: Duration = Duration::from_millis(50);
 
 /// How to run a `cmd:` expert: the parsed form of `cmd[OPTIONS]:PROGRAM ARGS`.
 #[derive(Clone, Debug, PartialEq)]
@@ -58,6 +90,8 @@ pub struct CommandConfig {
     pub timeout_secs: f64,
     /// Send a first line describing the env. Default false.
     pub handshake: bool,
+    /// The protocol version (module docs): 1 (default) or 2. Default 1.
+    pub protocol: u8,
 }
 
 impl CommandConfig {
@@ -75,18 +109,32 @@ impl CommandConfig {
         } else {
             return Err(ExpertError::Parse(spec.to_string()));
         };
-        let mut cfg =
-            CommandConfig { argv: Vec::new(), timeout_secs: DEFAULT_TIMEOUT_SECS, handshake: false };
+        let mut cfg = CommandConfig {
+            argv: Vec::new(),
+            timeout_secs: DEFAULT_TIMEOUT_SECS,
+            handshake: false,
+            protocol: 1,
+        };
         for o in opts.split(',').map(str::trim).filter(|o| !o.is_empty()) {
             match o.split_once('=') {
                 Some(("timeout", v)) => match v.trim().parse::<f64>() {
-                    Ok(t) if t > 0.0 && t.is_finite() => cfg.timeout_secs = t,
+                    Ok(t) if t > 0.0 && t <= MAX_TIMEOUT_SECS => cfg.timeout_secs = t,
+                    Ok(t) if t > MAX_TIMEOUT_SECS => {
+                        return Err(bad(format!(
+                            "timeout={v} is more than a day ({MAX_TIMEOUT_SECS} s, the most accepted)"
+                        )))
+                    }
                     _ => return Err(bad(format!("timeout is a positive number of seconds, not '{v}'"))),
+                },
+                Some(("protocol", v)) => match v.trim() {
+                    "1" => cfg.protocol = 1,
+                    "2" => cfg.protocol = 2,
+                    _ => return Err(bad(format!("protocol is 1 or 2 (docs/experts.md), not '{v}'"))),
                 },
                 None if o == "handshake" => cfg.handshake = true,
                 _ => {
                     return Err(bad(format!(
-                        "unknown option '{o}': the options are timeout=SECS and handshake"
+                        "unknown option '{o}': the options are timeout=SECS, handshake and protocol=1|2"
                     )))
                 }
             }
@@ -108,6 +156,9 @@ impl std::fmt::Display for CommandConfig {
         }
         if self.handshake {
             opts.push("handshake".to_string());
+        }
+        if self.protocol != 1 {
+            opts.push(format!("protocol={}", self.protocol));
         }
         write!(f, "cmd")?;
         if !opts.is_empty() {
@@ -198,45 +249,111 @@ pub fn split_command(s: &str) -> Result<Vec<String>, String> {
     Ok(words)
 }
 
+/// One item from the reader thread: a line (without its newline) or why reading stopped.
+#[derive(Debug, PartialEq)]
+pub(crate) enum LineEvent {
+    /// A complete line, newline removed (and a `\r` before it).
+    Line(String),
+    /// A line longer than the limit: nothing after it is read.
+    TooLong,
+    /// A line that is not UTF-8: nothing after it is read.
+    NotUtf8,
+    /// Reading the pipe failed.
+    Failed(String),
+}
+
+/// Read `r` as lines of at most `max` bytes, passing each to `emit` until it returns false, the
+/// stream ends, or a line is too long or not UTF-8. Memory is bounded by `max` plus the reader's
+/// buffer, whatever the bytes (tested with arbitrary input). A last line without a newline at the
+/// end of the stream is passed on too.
+pub(crate) fn read_lines(r: impl Read, max: usize, mut emit: impl FnMut(LineEvent) -> bool) {
+    let mut r = BufReader::with_capacity(8192, r);
+    let mut line: Vec<u8> = Vec::new();
+    let finish = |line: &mut Vec<u8>, emit: &mut dyn FnMut(LineEvent) -> bool| -> bool {
+        if line.last() == Some(&b'\r') {
+            line.pop();
+        }
+        let ev = match String::from_utf8(std::mem::take(line)) {
+            Ok(s) => LineEvent::Line(s),
+            Err(_) => {
+                emit(LineEvent::NotUtf8);
+                return false;
+            }
+        };
+        emit(ev)
+    };
+    loop {
+        let buf = match r.fill_buf() {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => {
+                emit(LineEvent::Failed(e.to_string()));
+                return;
+            }
+        };
+        if buf.is_empty() {
+            if !line.is_empty() {
+                finish(&mut line, &mut emit);
+            }
+            return;
+        }
+        let (take, done) = match buf.iter().position(|&b| b == b'\n') {
+            Some(k) => (k, true),
+            None => (buf.len(), false),
+        };
+        if line.len() + take > max {
+            emit(LineEvent::TooLong);
+            return;
+        }
+        line.extend_from_slice(&buf[..take]);
+        r.consume(take + usize::from(done));
+        if done && !finish(&mut line, &mut emit) {
+            return;
+        }
+    }
+}
+
 /// A running program that labels states (see the module docs).
 pub struct CommandExpert {
     cfg: CommandConfig,
     spec: EnvSpec,
     child: Child,
     stdin: Option<ChildStdin>,
-    lines: Receiver<std::io::Result<String>>,
+    lines: Receiver<LineEvent>,
     stderr: Arc<Mutex<Vec<u8>>>,
     stderr_done: Receiver<()>,
     /// The request line, reused.
     buf: String,
     /// Set once the program failed: later labels repeat the error without talking to it.
     failed: Option<ExpertError>,
+    /// The id of the last request (ids count from 1).
+    request: u64,
+    /// Episodes announced so far (protocol 2).
+    episodes: u64,
+    /// The stop request this expert honours while it waits ([`Expert::watch`]).
+    stop: Option<super::Stop>,
 }
 
 impl CommandExpert {
     /// Start the program for an env of `spec` (and send the handshake if asked for).
     pub fn start(cfg: CommandConfig, spec: &EnvSpec) -> Result<Self, ExpertError> {
         let name = cfg.to_string();
-        let mut child = Command::new(&cfg.argv[0])
-            .args(&cfg.argv[1..])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .map_err(|e| ExpertError::Command {
-                command: name.clone(),
-                why: format!("cannot start '{}': {e}", cfg.argv[0]),
-            })?;
+        let mut command = Command::new(&cfg.argv[0]);
+        command.args(&cfg.argv[1..]).stdin(Stdio::piped()).stdout(Stdio::piped()).stderr(Stdio::piped());
+        // A process group of its own: a kill reaches its children too, and a Ctrl-C at the
+        // terminal goes to mimic, which saves what it has before ending the program.
+        #[cfg(unix)]
+        {
+            use std::os::unix::process::CommandExt as _;
+            command.process_group(0);
+        }
+        let mut child = command.spawn().map_err(|e| ExpertError::Command {
+            command: name.clone(),
+            why: format!("cannot start '{}': {e}", cfg.argv[0]),
+        })?;
         let stdout = child.stdout.take().expect("piped stdout");
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let stop = line.is_err();
-                if tx.send(line).is_err() || stop {
-                    break;
-                }
-            }
-        });
+        let (tx, lines) = mpsc::sync_channel(LINE_QUEUE);
+        std::thread::spawn(move || read_lines(stdout, MAX_LINE_BYTES, |ev| tx.send(ev).is_ok()));
         let mut err_pipe = child.stderr.take().expect("piped stderr");
         let stderr = Arc::new(Mutex::new(Vec::new()));
         let (done_tx, stderr_done) = mpsc::channel();
@@ -267,9 +384,13 @@ impl CommandExpert {
             stderr_done,
             buf: String::new(),
             failed: None,
+            request: 0,
+            episodes: 0,
+            stop: None,
         };
         if e.cfg.handshake {
             let hello = serde_json::json!({ "handshake": {
+                "protocol": e.cfg.protocol,
                 "env": spec.id,
                 "observation_space": spec.observation_space,
                 "action_space": spec.action_space,
@@ -280,6 +401,21 @@ impl CommandExpert {
             }
         }
         Ok(e)
+    }
+
+    /// Kill the program and everything in its process group, and reap it.
+    fn kill(&mut self) {
+        #[cfg(unix)]
+        if let Ok(pid) = i32::try_from(self.child.id()) {
+            // SAFETY: kill(2) takes any integers and touches no memory of ours; `-pid` names the
+            // process group the program leads (`process_group(0)` at spawn), so nothing outside
+            // it is signalled. A group that is already gone gives ESRCH, which is fine.
+            unsafe {
+                libc::kill(-pid, libc::SIGKILL);
+            }
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
     }
 
     fn error(&self, why: String) -> ExpertError {
@@ -297,15 +433,16 @@ impl CommandExpert {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-        if status.is_none() {
-            let _ = self.child.kill();
-            status = self.child.wait().ok();
-        }
-        let _ = self.stderr_done.recv_timeout(Duration::from_millis(500));
         let exit = match status {
             Some(s) => format!("it exited with {s}"),
-            None => "its exit status is unknown".to_string(),
+            None => {
+                // Still running with its pipes closed: mimic ends it (its status is then mimic's
+                // own SIGKILL, which says nothing about the program).
+                self.kill();
+                "it was still running, so mimic killed it".to_string()
+            }
         };
+        let _ = self.stderr_done.recv_timeout(Duration::from_millis(500));
         self.error(format!("{what}; {exit}{}", self.stderr_tail()))
     }
 
@@ -341,22 +478,72 @@ impl CommandExpert {
         }
     }
 
-    /// Read one answer line, waiting at most the timeout.
+    /// What a line event that is not a line means, as an error.
+    fn unreadable(&mut self, ev: LineEvent) -> ExpertError {
+        match ev {
+            LineEvent::Line(_) => unreachable!("a line is readable"),
+            LineEvent::TooLong => {
+                self.kill();
+                self.error(format!(
+                    "it wrote a line longer than {MAX_LINE_BYTES} bytes without a newline (an answer is one \
+                     JSON line), so it was stopped"
+                ))
+            }
+            LineEvent::NotUtf8 => {
+                self.kill();
+                self.error("it wrote a line that is not UTF-8 text, so it was stopped".into())
+            }
+            LineEvent::Failed(e) => self.error(format!("cannot read its stdout: {e}")),
+        }
+    }
+
+    /// Read one answer line, waiting at most the timeout (in slices, so that a stop request is
+    /// seen within [`STOP_POLL`]).
     fn receive(&mut self) -> Result<String, ExpertError> {
         let secs = self.cfg.timeout_secs;
-        match self.lines.recv_timeout(Duration::from_secs_f64(secs)) {
-            Ok(Ok(line)) => Ok(line),
-            Ok(Err(e)) => Err(self.error(format!("cannot read its stdout: {e}"))),
-            Err(RecvTimeoutError::Disconnected) => Err(self.died("it closed its stdout without answering")),
-            Err(RecvTimeoutError::Timeout) => {
-                let _ = self.child.kill();
-                let _ = self.child.wait();
-                let _ = self.stderr_done.recv_timeout(Duration::from_millis(200));
+        let deadline = std::time::Instant::now() + Duration::from_secs_f64(secs);
+        loop {
+            if let Some(why) = self.stop.as_ref().and_then(|s| s.requested()) {
+                return Err(ExpertError::Stopped { expert: self.cfg.to_string(), why });
+            }
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            match self.lines.recv_timeout(left.min(STOP_POLL)) {
+                Ok(LineEvent::Line(line)) => return Ok(line),
+                Ok(ev) => return Err(self.unreadable(ev)),
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(self.died("it closed its stdout without answering"))
+                }
+                Err(RecvTimeoutError::Timeout) if left > STOP_POLL => {}
+                Err(RecvTimeoutError::Timeout) => {
+                    self.kill();
+                    let _ = self.stderr_done.recv_timeout(Duration::from_millis(200));
+                    return Err(self.error(format!(
+                        "no answer within {secs} s (the timeout; cmd[timeout=SECS]:… sets it), so mimic \
+                         killed it{}",
+                        self.stderr_tail()
+                    )));
+                }
+            }
+        }
+    }
+
+    /// Before a request: a line that is already there answers nothing mimic asked (a program that
+    /// answered one request twice); taking it as the next answer would shift every later label.
+    fn check_no_stray_line(&mut self) -> Result<(), ExpertError> {
+        match self.lines.try_recv() {
+            Ok(LineEvent::Line(line)) => {
+                let quoted: String = line.chars().take(200).collect();
                 Err(self.error(format!(
-                    "no answer within {secs} s (the timeout; cmd[timeout=SECS]:… sets it), so it was killed{}",
-                    self.stderr_tail()
+                    "it wrote a line that answers no request (after its answer to request {}): {quoted}; one \
+                     line too many would shift every later answer by one state, so mimic stopped (answers \
+                     may carry the request's \"id\", docs/experts.md)",
+                    self.request
                 )))
             }
+            Ok(ev) => Err(self.unreadable(ev)),
+            Err(mpsc::TryRecvError::Empty) => Ok(()),
+            // Gone: the send or the read that follows reports how it ended.
+            Err(mpsc::TryRecvError::Disconnected) => Ok(()),
         }
     }
 
@@ -370,6 +557,23 @@ impl CommandExpert {
         let bad = |why: String| self.error(format!("{why}; it answered: {quoted}"));
         let v: serde_json::Value =
             serde_json::from_str(line).map_err(|e| bad(format!("the answer is not JSON ({e})")))?;
+        match v.get("id").filter(|id| !id.is_null()) {
+            Some(id) if id.as_u64() == Some(self.request) => {}
+            Some(id) => {
+                return Err(bad(format!(
+                    "the answer's id is {id} but mimic's request was {}: its answers are out of step with \
+                     the requests (a line too many or too few)",
+                    self.request
+                )))
+            }
+            None if self.cfg.protocol >= 2 => {
+                return Err(bad(format!(
+                    "protocol 2 answers carry the request's id (expected {{\"id\": {}, \"action\": …}})",
+                    self.request
+                )))
+            }
+            None => {}
+        }
         let a = v.get("action").ok_or_else(|| {
             bad("the answer has no \"action\" key (expected one line like {\"action\": 1})".into())
         })?;
@@ -416,8 +620,13 @@ impl Expert for CommandExpert {
         }
         let r = (|| {
             use std::fmt::Write as _;
+            if let Some(why) = self.stop.as_ref().and_then(|s| s.requested()) {
+                return Err(ExpertError::Stopped { expert: self.cfg.to_string(), why });
+            }
+            self.check_no_stray_line()?;
+            self.request += 1;
             self.buf.clear();
-            self.buf.push_str("{\"observation\":[");
+            let _ = write!(self.buf, "{{\"id\":{},\"observation\":[", self.request);
             for (i, x) in obs.iter().enumerate() {
                 let sep = if i > 0 { "," } else { "" };
                 let _ =
@@ -440,22 +649,40 @@ impl Expert for CommandExpert {
         r
     }
 
+    fn reset(&mut self) {
+        // Protocol 2 announces each episode; protocol 1 programs never see the line.
+        if self.cfg.protocol < 2 || self.failed.is_some() {
+            return;
+        }
+        let r = self.check_no_stray_line().and_then(|_| {
+            self.buf = format!("{{\"reset\":{{\"episode\":{}}}}}", self.episodes);
+            self.send()
+        });
+        self.episodes += 1;
+        if let Err(e) = r {
+            // The next label reports it (reset cannot).
+            self.failed = Some(e);
+        }
+    }
+
     fn name(&self) -> String {
         self.cfg.to_string()
+    }
+
+    fn watch(&mut self, stop: &super::Stop) {
+        self.stop = Some(stop.clone());
     }
 }
 
 impl Drop for CommandExpert {
     fn drop(&mut self) {
-        // Closing stdin lets a well-behaved program end; then make sure it does.
+        // Closing stdin lets a well-behaved program end; then make sure it, and anything it
+        // started, does.
         self.stdin = None;
         if let Ok(None) = self.child.try_wait() {
             std::thread::sleep(Duration::from_millis(20));
-            if let Ok(None) = self.child.try_wait() {
-                let _ = self.child.kill();
-            }
         }
-        let _ = self.child.wait();
+        self.kill();
     }
 }
 
@@ -494,16 +721,25 @@ mod tests {
             ExpertSpec::Command(CommandConfig {
                 argv: vec!["cat".into()],
                 timeout_secs: 0.5,
-                handshake: true
+                handshake: true,
+                protocol: 1,
             })
         );
         assert_eq!(s.to_string(), "cmd[timeout=0.5,handshake]:cat");
+        let s: ExpertSpec = "cmd[protocol=2]:cat".parse().unwrap();
+        assert_eq!(s.to_string(), "cmd[protocol=2]:cat");
+        assert_eq!(s.to_string().parse::<ExpertSpec>().unwrap(), s);
         for bad in [
             "cmd:",
             "cmd:   ",
             "cmd[timeout=0]:cat",
             "cmd[timeout=x]:cat",
+            "cmd[timeout=1e20]:cat",
+            "cmd[timeout=86400.5]:cat",
+            "cmd[timeout=inf]:cat",
+            "cmd[timeout=NaN]:cat",
             "cmd[fast]:cat",
+            "cmd[protocol=3]:cat",
             "cmd[timeout=1:cat",
             "cmd:'x",
         ] {
@@ -598,5 +834,183 @@ mod tests {
         let mut out = expert(r#"cmd:sh -c 'while read l; do echo "{\"action\": [2.5]}"; done'"#, &*env);
         let m = out.label(&*env, &obs, &mut crate::rng::split(0, "t")).unwrap_err().to_string();
         assert!(m.contains("outside the action space") && m.contains("2.5"), "{m}");
+    }
+
+    /// Issue 28 item 1: a program that answers one request twice is stopped at the next label
+    /// (the stray line is already there), instead of every later label being shifted by one
+    /// state; the error says what happened.
+    #[test]
+    fn one_line_too_many_is_caught() {
+        let env = cartpole();
+        let mut e = expert(
+            r#"cmd:sh -c 'while read l; do echo "{\"action\": 0}"; echo "{\"action\": 1}"; done'"#,
+            &*env,
+        );
+        assert_eq!(label(&mut *e, &*env).unwrap(), Action::Discrete(0));
+        // The second line is written right after the first; give the pipe a moment (the id check
+        // below catches a stray line however late it comes).
+        std::thread::sleep(Duration::from_millis(300));
+        let m = label(&mut *e, &*env).unwrap_err().to_string();
+        assert!(m.contains("answers no request") && m.contains("shift"), "{m}");
+    }
+
+    /// Request ids: a program that echoes them is checked against them, so an answer out of step
+    /// is an error whenever it arrives; answers without an id stay fine under protocol 1.
+    #[test]
+    fn answers_out_of_step_with_the_request_ids_are_refused() {
+        let env = cartpole();
+        // Echoes the request's id: accepted.
+        let echo = r#"cmd:sh -c 'while read l; do id=${l#*\"id\":}; id=${id%%,*}; echo "{\"id\": $id, \"action\": 1}"; done'"#;
+        let mut e = expert(echo, &*env);
+        for _ in 0..3 {
+            assert_eq!(label(&mut *e, &*env).unwrap(), Action::Discrete(1));
+        }
+        // One behind (answers id − 1 from the second request on): refused at once.
+        let behind = r#"cmd:sh -c 'n=0; while read l; do n=$((n+1)); k=$((n>1 ? n-1 : 1)); echo "{\"id\": $k, \"action\": 1}"; done'"#;
+        let mut e = expert(behind, &*env);
+        assert_eq!(label(&mut *e, &*env).unwrap(), Action::Discrete(1));
+        let m = label(&mut *e, &*env).unwrap_err().to_string();
+        assert!(m.contains("id is 1") && m.contains("request was 2"), "{m}");
+    }
+
+    /// Protocol 2: each episode is announced before its first state (and not answered), and an
+    /// answer without the request's id is refused.
+    #[test]
+    fn protocol_2_announces_episodes_and_requires_ids() {
+        let env = cartpole();
+        // Answers 1 after a reset line, 0 otherwise; echoes ids.
+        let prog = r#"cmd[protocol=2,handshake]:sh -c 'read h; case "$h" in *"\"protocol\":2"*) ;; *) exit 4;; esac; r=0; while read l; do case "$l" in *reset*) r=1;; *) id=${l#*\"id\":}; id=${id%%,*}; echo "{\"id\": $id, \"action\": $r}"; r=0;; esac; done'"#;
+        let mut e = expert(prog, &*env);
+        e.reset();
+        assert_eq!(label(&mut *e, &*env).unwrap(), Action::Discrete(1));
+        assert_eq!(label(&mut *e, &*env).unwrap(), Action::Discrete(0));
+        e.reset();
+        assert_eq!(label(&mut *e, &*env).unwrap(), Action::Discrete(1));
+        let mut old =
+            expert(r#"cmd[protocol=2]:sh -c 'while read l; do echo "{\"action\": 0}"; done'"#, &*env);
+        old.reset();
+        let m = label(&mut *old, &*env).unwrap_err().to_string();
+        assert!(m.contains("protocol 2") && m.contains("id"), "{m}");
+    }
+
+    /// Issue 28 item 7: output without a newline is cut at the line limit (it grew memory without
+    /// bound: 1.78 GB in 10 s); the program is stopped.
+    #[test]
+    fn a_line_without_end_is_cut_at_the_limit() {
+        let env = cartpole();
+        let mut e =
+            expert(r#"cmd:sh -c 'read l; while :; do printf aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa; done'"#, &*env);
+        let t = std::time::Instant::now();
+        let m = label(&mut *e, &*env).unwrap_err().to_string();
+        assert!(m.contains("longer than") && m.contains("stopped"), "{m}");
+        assert!(t.elapsed() < Duration::from_secs(8), "{:?}", t.elapsed());
+    }
+
+    /// Issue 28 item 6: a timeout kills the program's whole process group, so a grandchild
+    /// (`sh -c "sleep 30 & …"`) does not outlive it.
+    #[test]
+    fn a_timeout_kills_the_grandchildren_too() {
+        let env = cartpole();
+        let dir = tempfile::tempdir().unwrap();
+        let pidfile = dir.path().join("pid");
+        let spec = format!(r#"cmd[timeout=0.5]:sh -c 'sleep 30 & echo $! > {}; wait'"#, pidfile.display());
+        let mut e = expert(&spec, &*env);
+        let m = label(&mut *e, &*env).unwrap_err().to_string();
+        assert!(m.contains("no answer within 0.5 s"), "{m}");
+        let pid: i32 = std::fs::read_to_string(&pidfile).unwrap().trim().parse().unwrap();
+        // Reaped by init once killed; give it a moment.
+        let mut alive = true;
+        for _ in 0..50 {
+            // SAFETY: signal 0 only asks whether the process exists; no memory is involved.
+            alive = unsafe { libc::kill(pid, 0) } == 0
+                && !std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| s.contains(") Z "));
+            if !alive {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        assert!(!alive, "the grandchild {pid} outlived the timeout kill");
+    }
+
+    /// A stop request (the binary's signal handlers) ends a wait for a slow program within a
+    /// moment, as an `ExpertError::Stopped` naming the signal.
+    #[test]
+    fn a_stop_request_ends_the_wait() {
+        let env = cartpole();
+        let stop = crate::experts::Stop::new();
+        let mut e =
+            crate::experts::Interruptible::new(expert("cmd[timeout=60]:sleep 30", &*env), stop.clone());
+        let s2 = stop.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(200));
+            s2.request(15);
+        });
+        let t = std::time::Instant::now();
+        let err = label(&mut e, &*env).unwrap_err();
+        assert!(matches!(err, ExpertError::Stopped { .. }), "{err}");
+        assert!(err.to_string().contains("SIGTERM"), "{err}");
+        assert!(t.elapsed() < Duration::from_secs(5), "{:?}", t.elapsed());
+    }
+
+    proptest::proptest! {
+        /// Issue 28: arbitrary bytes on the program's stdout never panic the reader, every line it
+        /// passes on is within the limit, and it reads nothing past an over-long line; the
+        /// answer parser never panics on any line either.
+        #[test]
+        fn the_reader_is_bounded_on_arbitrary_bytes(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..4096), max in 1usize..300) {
+            let mut events = Vec::new();
+            read_lines(&bytes[..], max, |ev| { events.push(ev); true });
+            let mut consumed = 0usize;
+            for ev in &events {
+                match ev {
+                    LineEvent::Line(l) => {
+                        proptest::prop_assert!(l.len() <= max);
+                        consumed += l.len() + 1;
+                    }
+                    LineEvent::TooLong | LineEvent::NotUtf8 => {
+                        proptest::prop_assert!(std::ptr::eq(ev, events.last().unwrap()), "nothing after a stop");
+                    }
+                    LineEvent::Failed(_) => proptest::prop_assert!(false, "reading a slice cannot fail"),
+                }
+            }
+            proptest::prop_assert!(consumed <= bytes.len() + 1);
+            thread_local! {
+                static CAT: CommandExpert = CommandExpert::start(
+                    CommandConfig::parse("cmd:cat", ":cat").unwrap(),
+                    crate::envs::make("CartPole-v1").unwrap().spec(),
+                ).unwrap();
+            }
+            CAT.with(|e| {
+                for ev in events {
+                    if let LineEvent::Line(l) = ev {
+                        let _ = e.parse_answer(l.trim());
+                    }
+                }
+            });
+        }
+    }
+
+    /// The reader's lines: `\n` and `\r\n` endings, a last line without one, an empty line.
+    #[test]
+    fn the_reader_splits_lines() {
+        let mut got = Vec::new();
+        read_lines(&b"{\"action\": 1}\r\n\nlast"[..], 100, |ev| {
+            got.push(ev);
+            true
+        });
+        assert_eq!(
+            got,
+            [
+                LineEvent::Line("{\"action\": 1}".into()),
+                LineEvent::Line(String::new()),
+                LineEvent::Line("last".into())
+            ]
+        );
+        let mut got = Vec::new();
+        read_lines(&b"abcdef\nxyz"[..], 4, |ev| {
+            got.push(ev);
+            true
+        });
+        assert_eq!(got, [LineEvent::TooLong]);
     }
 }

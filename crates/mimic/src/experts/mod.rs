@@ -38,6 +38,8 @@ pub mod search;
 
 use std::path::PathBuf;
 use std::str::FromStr;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -67,6 +69,82 @@ pub trait Expert: Send {
     fn stats(&self) -> Option<LabelStats> {
         None
     }
+    /// Honour `stop` while waiting: an expert that waits on something outside mimic (a program,
+    /// a person) fails a label with [`ExpertError::Stopped`] within a moment of the request, so
+    /// the caller keeps what was gathered. Default: nothing (labels that do not wait finish, and
+    /// [`Interruptible`] checks before each one).
+    fn watch(&mut self, stop: &Stop) {
+        let _ = stop;
+    }
+}
+
+/// A request to stop, shared between whoever asks (the binary's signal handlers: SIGINT, SIGTERM,
+/// SIGHUP) and the experts and loops that honour it. Cloning shares the request. It holds the
+/// signal's number (0: none), so messages can say what stopped the run.
+#[derive(Clone, Debug, Default)]
+pub struct Stop(Arc<AtomicUsize>);
+
+impl Stop {
+    /// No request yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Ask to stop; `signal` is the number of the signal that asked (any non-zero number).
+    pub fn request(&self, signal: usize) {
+        self.0.store(signal.max(1), Ordering::SeqCst);
+    }
+    /// Why a stop was asked for (`"interrupted by SIGTERM"`), or `None`.
+    pub fn requested(&self) -> Option<String> {
+        match self.0.load(Ordering::SeqCst) {
+            0 => None,
+            2 => Some("interrupted by SIGINT (Ctrl-C)".into()),
+            15 => Some("interrupted by SIGTERM".into()),
+            1 => Some("interrupted by SIGHUP (the terminal closed)".into()),
+            n => Some(format!("interrupted by signal {n}")),
+        }
+    }
+    /// The shared number itself, for a signal handler to store into (`signal-hook`'s
+    /// `flag::register_usize`).
+    pub fn cell(&self) -> &Arc<AtomicUsize> {
+        &self.0
+    }
+}
+
+/// An expert that stops once a [`Stop`] is requested: each label first checks it (and the inner
+/// expert is told to [`watch`](Expert::watch) it while it waits).
+pub struct Interruptible<E> {
+    inner: E,
+    stop: Stop,
+}
+
+impl<E: Expert> Interruptible<E> {
+    /// `inner`, stopping on `stop`.
+    pub fn new(mut inner: E, stop: Stop) -> Self {
+        inner.watch(&stop);
+        Self { inner, stop }
+    }
+}
+
+impl<E: Expert> Expert for Interruptible<E> {
+    fn label(&mut self, sim: &dyn Simulator, obs: &[f32], rng: &mut Rng) -> Result<Action, ExpertError> {
+        if let Some(why) = self.stop.requested() {
+            return Err(ExpertError::Stopped { expert: self.inner.name(), why });
+        }
+        self.inner.label(sim, obs, rng)
+    }
+    fn reset(&mut self) {
+        self.inner.reset()
+    }
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+    fn stats(&self) -> Option<LabelStats> {
+        self.inner.stats()
+    }
+    fn watch(&mut self, stop: &Stop) {
+        self.stop = stop.clone();
+        self.inner.watch(stop)
+    }
 }
 
 impl<E: Expert + ?Sized> Expert for Box<E> {
@@ -81,6 +159,9 @@ impl<E: Expert + ?Sized> Expert for Box<E> {
     }
     fn stats(&self) -> Option<LabelStats> {
         (**self).stats()
+    }
+    fn watch(&mut self, stop: &Stop) {
+        (**self).watch(stop)
     }
 }
 
@@ -133,6 +214,9 @@ impl<E: Expert> Expert for Timed<E> {
     }
     fn stats(&self) -> Option<LabelStats> {
         Some(self.stats)
+    }
+    fn watch(&mut self, stop: &Stop) {
+        self.inner.watch(stop)
     }
 }
 

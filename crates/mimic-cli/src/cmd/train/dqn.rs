@@ -617,10 +617,22 @@ fn apply_approx(cfg: &mut FqiConfig, a: &str) -> Result<()> {
                 })?
         }
         (RegressorKind::Kernel, Some(p)) => {
-            cfg.kernel_bandwidth =
-                p.parse().ok().filter(|h: &f32| *h > 0.0 && h.is_finite()).ok_or_else(|| {
-                    anyhow::anyhow!("--approx {a}: the bandwidth H must be a positive number, got '{p}'")
-                })?
+            let h: f64 = p.parse().map_err(|_| {
+                anyhow::anyhow!("--approx {a}: the bandwidth H must be a positive number, got '{p}'")
+            })?;
+            // Parsed in f64 first, so that a positive number outside f32's range is named as
+            // such (1e-300 became 0 in f32 and was refused as "not positive").
+            if !(h > 0.0 && h.is_finite()) {
+                bail!("--approx {a}: the bandwidth H must be a positive number, got '{p}'");
+            }
+            if h < f32::MIN_POSITIVE as f64 || h > f32::MAX as f64 {
+                bail!(
+                    "--approx {a}: the bandwidth {p} is outside the range of f32, {:e} to {:e} (the kernel computes in f32)",
+                    f32::MIN_POSITIVE,
+                    f32::MAX
+                );
+            }
+            cfg.kernel_bandwidth = h as f32;
         }
         (_, Some(p)) => bail!("--approx {a}: {name} takes no parameter (':{p}'); valid: {forms}"),
     }
@@ -653,9 +665,9 @@ pub fn online_q(args: Args) -> Result<()> {
         cfg.total_timesteps = s;
     }
     let cfg = cfg.with_overrides(&pairs(&args.sets)?)?;
-    // A run of zero steps on a scratch env checks the config and builds the network (limits
+    // A run of one step on a scratch env checks the config and builds the network (limits
     // included) before the run folder is touched.
-    let check = OnlineQConfig { total_timesteps: 0, ..cfg.clone() };
+    let check = OnlineQConfig { total_timesteps: 1, ..cfg.clone() };
     online_q_iteration(&mut *super::super::make_env(&args.env)?, &check, |_| {})?;
     let run = RunDir::create(&args.out, args.force)?;
     let info = RunInfo::new("online-q", &args.env, args.seed);

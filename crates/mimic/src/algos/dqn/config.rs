@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::algos::q_family::{bad, linear_epsilon, DqnError};
+use crate::algos::q_family::{bad, check_gamma_and_epsilon, check_positive, linear_epsilon, DqnError};
 use crate::approx::nn::{Activation, ComputeDevice, Loss, OptimizerConfig};
 use crate::seeds::{EpisodeSeeds, Purpose};
 
@@ -226,13 +226,7 @@ impl DqnConfig {
     }
     /// Check every rule a value must follow.
     pub fn validate(&self) -> Result<(), DqnError> {
-        let pos = |k: &str, v: f64| {
-            if v > 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(bad(k, format!("{v} must be positive")))
-            }
-        };
+        let pos = check_positive;
         pos("learning_rate", self.learning_rate as f64)?;
         pos("buffer_size", self.buffer_size as f64)?;
         pos("batch_size", self.batch_size as f64)?;
@@ -248,29 +242,18 @@ impl DqnConfig {
         if !(self.tau > 0.0 && self.tau <= 1.0) {
             return Err(bad("tau", format!("{} must be in (0, 1]", self.tau)));
         }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return Err(bad("gamma", format!("{} must be in [0, 1]", self.gamma)));
-        }
         if self.gradient_steps < -1 {
             return Err(bad(
                 "gradient_steps",
                 format!("{} must be >= 0, or -1 for as many as env steps", self.gradient_steps),
             ));
         }
-        if !(0.0..=1.0).contains(&self.exploration_fraction) {
-            return Err(bad(
-                "exploration_fraction",
-                format!("{} must be in [0, 1]", self.exploration_fraction),
-            ));
-        }
-        for (k, v) in [
-            ("exploration_initial_eps", self.exploration_initial_eps),
-            ("exploration_final_eps", self.exploration_final_eps),
-        ] {
-            if !(0.0..=1.0).contains(&v) {
-                return Err(bad(k, format!("{v} must be in [0, 1]")));
-            }
-        }
+        check_gamma_and_epsilon(
+            self.gamma as f64,
+            self.exploration_initial_eps,
+            self.exploration_final_eps,
+            self.exploration_fraction,
+        )?;
         if let Some(m) = self.max_grad_norm {
             pos("max_grad_norm", m as f64)?;
         }
@@ -278,7 +261,7 @@ impl DqnConfig {
             return Err(bad("net_arch", format!("{:?}: every width must be at least 1", self.net_arch)));
         }
         self.optimizer.validate()?;
-        self.device.burn().map_err(|e| bad("device", e.to_string()))?;
+        self.device.check().map_err(|e| bad("device", e.to_string()))?;
         Ok(())
     }
 

@@ -29,7 +29,7 @@
 //!   benchmark CNN took 61 ms through burn's `conv2d` and autodiff against PyTorch's 24 ms on
 //!   the same core (docs/nn.md has the table);
 //! - on `cuda`/`wgpu` (cargo features) the same passes run on burn (`conv2d`, `max_pool2d`,
-//!   matrix products, autodiff): [`CnnLayout::grad_with_burn`], which on `flex` is the reference
+//!   matrix products, autodiff): `CnnLayout::grad_with_burn`, which on `flex` is the reference
 //!   the host gradient is tested against;
 //! - one observation ([`CnnLayout::forward_one`], what acting costs) is a direct convolution
 //!   over the image (no im2col, no matrix-product call; blocks of output channels in registers)
@@ -43,13 +43,18 @@
 
 use std::cell::RefCell;
 
+#[cfg(feature = "gpu")]
 use burn::tensor::module::{conv2d, max_pool2d};
+#[cfg(feature = "gpu")]
 use burn::tensor::ops::{ConvOptions, MaxPoolOptions};
+#[cfg(feature = "gpu")]
 use burn::tensor::{activation, Tensor, TensorData};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use super::mlp::{axpy, human_bytes, matmul, orthogonal, to_vec};
+#[cfg(feature = "gpu")]
+use super::mlp::to_vec;
+use super::mlp::{axpy, human_bytes, matmul, orthogonal, relu};
 use super::{
     check_len, Activation, ComputeDevice, MlpLayout, MlpSpec, Model, ModelSpec, NnError, MAX_PARAMS,
 };
@@ -450,7 +455,8 @@ impl CnnLayout {
     /// (this layout's order; on `dev`, with autodiff when `dev` is an autodiff device): each
     /// layer's weight and bias are slices of `theta` reshaped on the device (`conv2d`, ReLU,
     /// `max_pool2d`, flatten, the vector branch joined by `cat`, then the head's
-    /// [`MlpLayout::forward_burn`]). Only the batch `x` is uploaded.
+    /// `MlpLayout::forward_burn`). Only the batch `x` is uploaded.
+    #[cfg(feature = "gpu")]
     pub fn forward_burn(
         &self,
         theta: &Tensor<1>,
@@ -520,11 +526,18 @@ impl CnnLayout {
             });
             return Ok(());
         }
-        self.burn_forward(device, params, x, n, out)
+        #[cfg(feature = "gpu")]
+        {
+            self.burn_forward(device, params, x, n, out)
+        }
+        // Without the `gpu` feature no model holds another device (`set_device` refuses it).
+        #[cfg(not(feature = "gpu"))]
+        device.check()
     }
 
     /// [`forward_batch`](Self::forward_batch) on burn (the accelerator path; on `flex` the
     /// reference the host pass is tested against).
+    #[cfg(feature = "gpu")]
     pub fn forward_batch_burn(
         &self,
         device: ComputeDevice,
@@ -542,6 +555,7 @@ impl CnnLayout {
     }
 
     /// The burn forward pass on checked inputs (`n ≥ 1`).
+    #[cfg(feature = "gpu")]
     fn burn_forward(
         &self,
         device: ComputeDevice,
@@ -570,7 +584,10 @@ impl CnnLayout {
     ) -> Result<f32, NnError> {
         self.check_pass(params, x, n, Some(grad))?;
         if device != ComputeDevice::Flex {
+            #[cfg(feature = "gpu")]
             return self.grad_with_burn(device, params, x, n, head, grad);
+            #[cfg(not(feature = "gpu"))]
+            return device.check().map(|_| 0.0);
         }
         let d_out = self.output_dim();
         // The buffers are taken out of the thread's slot for the pass (and put back after), so a
@@ -595,6 +612,7 @@ impl CnnLayout {
     /// [`grad_with`](Self::grad_with) on burn with autodiff (`conv2d`, `max_pool2d`, matrix
     /// products): the `cuda`/`wgpu` path, and on `flex` the reference the host gradient is
     /// tested against.
+    #[cfg(feature = "gpu")]
     pub fn grad_with_burn(
         &self,
         device: ComputeDevice,
@@ -772,10 +790,10 @@ fn conv_one<const AVX: bool>(g: &ConvGeom, params: &[f32], wp: &[f32], input: &[
                     }
                 }
                 let o0 = (y * wc + x) * co_n + c0;
-                out[o0..o0 + nb].iter_mut().zip(&acc0).for_each(|(o, a)| *o = a.max(0.0));
+                out[o0..o0 + nb].iter_mut().zip(&acc0).for_each(|(o, a)| *o = relu(*a));
                 if two {
                     let o1 = o0 + co_n;
-                    out[o1..o1 + nb].iter_mut().zip(&acc1).for_each(|(o, a)| *o = a.max(0.0));
+                    out[o1..o1 + nb].iter_mut().zip(&acc1).for_each(|(o, a)| *o = relu(*a));
                 }
             }
         }
@@ -999,11 +1017,11 @@ impl CnnLayout {
                     for (q, &a) in cr.iter().enumerate() {
                         axpy(a, &wp[q * g.c_out..(q + 1) * g.c_out], zr);
                     }
-                    zr.iter_mut().for_each(|z| *z = z.max(0.0));
+                    zr.iter_mut().for_each(|z| *z = relu(*z));
                 }
             } else {
                 matmul(rows, g.c_out, kk, out, true, cols, false, wp, false);
-                out.iter_mut().for_each(|z| *z = z.max(0.0));
+                out.iter_mut().for_each(|z| *z = relu(*z));
             }
             if g.pool > 1 {
                 let (p, relu) = (g.pool, &w.relu[l]);
@@ -1226,7 +1244,7 @@ fn conv_layer_host(g: &ConvGeom, params: &[f32], input: &[f32], out: &mut Vec<f3
                 }
             }
         }
-        dst.iter_mut().for_each(|z| *z = z.max(0.0));
+        dst.iter_mut().for_each(|z| *z = relu(*z));
     }
     if g.pool > 1 {
         let p = g.pool;
@@ -1277,7 +1295,7 @@ impl Cnn {
     }
     /// Run batched passes on `device` (checked now).
     pub fn set_device(&mut self, device: ComputeDevice) -> Result<(), NnError> {
-        device.burn()?;
+        device.check()?;
         self.device = device;
         Ok(())
     }
@@ -1320,6 +1338,7 @@ impl Model for Cnn {
     fn device(&self) -> ComputeDevice {
         self.device
     }
+    #[cfg(feature = "gpu")]
     fn forward_burn(
         &self,
         theta: &Tensor<1>,
@@ -1369,21 +1388,38 @@ mod tests {
         assert!(CnnLayout::new(s).is_err());
     }
 
+    /// The batched pass, the one-image pass and the direct convolution loops agree; with the
+    /// `gpu` feature, burn's `conv2d`/`max_pool2d` pass is the reference they all meet, without
+    /// it the direct loops are.
     #[test]
     fn host_forward_matches_burn() {
         let rng = &mut crate::rng::split(3, "cnn-test");
         let m = Cnn::new(spec(), rng).unwrap();
         let n = 5;
         let x = input(n, m.input_dim(), rng);
-        let (mut burn_out, mut host_out) = (Vec::new(), Vec::new());
-        m.layout.forward_batch_burn(ComputeDevice::Flex, &m.params, &x, n, &mut burn_out).unwrap();
+        let mut host_out = Vec::new();
+        #[cfg(feature = "gpu")]
+        let reference = {
+            let mut burn_out = Vec::new();
+            m.layout.forward_batch_burn(ComputeDevice::Flex, &m.params, &x, n, &mut burn_out).unwrap();
+            burn_out
+        };
+        #[cfg(not(feature = "gpu"))]
+        let reference: Vec<f32> = x
+            .chunks_exact(m.input_dim())
+            .flat_map(|row| {
+                let mut o = vec![0.0; 3];
+                m.layout.forward_one_direct(&m.params, row, &mut o);
+                o
+            })
+            .collect();
         m.predict(&x, n, &mut host_out).unwrap();
         let (mut one, mut direct) = (vec![0.0; 3], vec![0.0; 3]);
         for r in 0..n {
             let row = &x[r * m.input_dim()..(r + 1) * m.input_dim()];
             m.predict_one(row, &mut one);
             m.layout.forward_one_direct(&m.params, row, &mut direct);
-            for (k, b) in burn_out[r * 3..(r + 1) * 3].iter().enumerate() {
+            for (k, b) in reference[r * 3..(r + 1) * 3].iter().enumerate() {
                 let (a, c, e) = (one[k], host_out[r * 3 + k], direct[k]);
                 assert!(
                     (a - b).abs() < 1e-5 && (c - b).abs() < 1e-5 && (e - b).abs() < 1e-5,
@@ -1520,6 +1556,7 @@ mod tests {
 
     /// The host gradient equals burn's autodiff gradient, parameter by parameter.
     #[test]
+    #[cfg(feature = "gpu")]
     fn host_gradient_matches_burn() {
         let rng = &mut crate::rng::split(6, "cnn-burn");
         let mut s = spec();
@@ -1598,7 +1635,7 @@ mod tests {
                 m.params_mut()[j] = p0;
                 let fd = (lp - lm) / (2.0 * eps as f64);
                 let g = grad[j] as f64;
-                assert!((fd - g).abs() < 2e-3 + 2e-2 * g.abs(), "{name}[{}]: burn {g} fd {fd}", j - off);
+                assert!((fd - g).abs() < 2e-3 + 2e-2 * g.abs(), "{name}[{}]: host {g} fd {fd}", j - off);
                 checked += 1;
             }
         }

@@ -186,6 +186,7 @@ impl Model for AnyModel {
     fn device(&self) -> super::ComputeDevice {
         self.inner().device()
     }
+    #[cfg(feature = "gpu")]
     fn forward_burn(
         &self,
         theta: &burn::tensor::Tensor<1>,

@@ -27,11 +27,12 @@
 //!   burn-flex's own matmul calls) for `hW`, `hᵀδ` and `δWᵀ`. Before the `gemm` path, batches
 //!   above 300k FLOPs went to burn, whose products beat the loops there (docs/nn.md).
 //! - On `cuda`/`wgpu` (cargo features of those names) the batched passes run on burn with
-//!   autodiff. [`Mlp::grad_with_burn`] runs the same burn pass on the CPU; the tests check that the
+//!   autodiff. `Mlp::grad_with_burn` runs the same burn pass on the CPU; the tests check that the
 //!   fused host gradient agrees with it and with finite differences for every activation.
 //! - A single observation ([`Model::predict_one`]) is always the host loop: a few µs, no
 //!   framework call.
 
+#[cfg(feature = "gpu")]
 use burn::tensor::{activation, Tensor, TensorData};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
@@ -53,11 +54,24 @@ pub enum Activation {
     Identity,
 }
 
+/// `max(x, 0)` that keeps NaN: `f32::max` returns the other operand when one is NaN, so
+/// `NaN.max(0.0)` is `0.0` and a NaN observation would come out of a ReLU network as a finite,
+/// silent output. `x <= 0` is false for NaN, so NaN passes through; every other input gives
+/// `f32::max`'s bits (−0 included: `+0`). Branch-free (a compare and a blend), so it vectorises.
+#[inline(always)]
+pub(crate) fn relu(x: f32) -> f32 {
+    if x <= 0.0 {
+        0.0
+    } else {
+        x
+    }
+}
+
 impl Activation {
     #[inline(always)]
     pub(crate) fn host(self, x: f32) -> f32 {
         match self {
-            Activation::Relu => x.max(0.0),
+            Activation::Relu => relu(x),
             Activation::Tanh => tanh(x),
             Activation::Identity => x,
         }
@@ -77,6 +91,7 @@ impl Activation {
             Activation::Identity => 1.0,
         }
     }
+    #[cfg(feature = "gpu")]
     pub(crate) fn tensor(self, x: Tensor<2>) -> Tensor<2> {
         match self {
             Activation::Relu => activation::relu(x),
@@ -135,7 +150,26 @@ pub enum ComputeDevice {
 }
 
 impl ComputeDevice {
+    /// `Ok` when this build can run batched passes on the device: `flex` always, `cuda`/`wgpu`
+    /// only with mimic's cargo features of those names (which bring in burn, feature `gpu`);
+    /// otherwise an error naming the missing feature.
+    pub fn check(self) -> Result<(), NnError> {
+        #[cfg(feature = "gpu")]
+        {
+            self.burn().map(|_| ())
+        }
+        #[cfg(not(feature = "gpu"))]
+        match self {
+            ComputeDevice::Flex => Ok(()),
+            other => Err(NnError::Config {
+                name: "device",
+                value: format!("{other:?}").to_lowercase(),
+                why: "this build of mimic lacks that cargo feature (build with --features cuda or wgpu); flex is always available",
+            }),
+        }
+    }
     /// The burn device, or an error naming the missing cargo feature.
+    #[cfg(feature = "gpu")]
     pub fn burn(self) -> Result<burn::tensor::Device, NnError> {
         match self {
             ComputeDevice::Flex => Ok(burn::tensor::Device::flex()),
@@ -308,6 +342,7 @@ impl MlpLayout {
     /// autodiff when `theta` is on an autodiff device): this layout's parameters are
     /// `theta[offset..offset + n_params]`, sliced into each layer's `[d_in, d_out]` weight and
     /// `[1, d_out]` bias views on the device (no copy through the host).
+    #[cfg(feature = "gpu")]
     pub fn forward_burn(&self, theta: &Tensor<1>, offset: usize, x: Tensor<2>) -> Tensor<2> {
         let last = self.layers.len() - 1;
         let mut h = x;
@@ -850,6 +885,13 @@ pub(crate) fn axpy(alpha: f32, x: &[f32], y: &mut [f32]) {
     }
 }
 
+/// `c = a · b` for row-major `n × n` matrices through the same `gemm` call as the host passes
+/// (one thread): the "matmul rate" that benchmarks compare a training step with. Panics if a
+/// buffer is shorter than `n × n`.
+pub fn square_product(n: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
+    matmul(n, n, n, c, false, a, false, b, false);
+}
+
 /// `C (m×n) = C + A·B` (`accumulate`) or `A·B` on row-major buffers through the `gemm` crate,
 /// one thread (the same bits every run). `a_t`/`b_t` read `A`/`B` transposed from row-major storage of `Aᵀ`/`Bᵀ`.
 #[allow(clippy::too_many_arguments)]
@@ -864,7 +906,16 @@ pub(crate) fn matmul(
     b: &[f32],
     b_t: bool,
 ) {
-    debug_assert!(c.len() >= m * n && a.len() >= m * k && b.len() >= k * n);
+    // Checked in every build (not a debug assertion): the unsafe call below trusts these bounds.
+    // The products cannot overflow unnoticed: checked_mul, then the comparison.
+    let fits = |len: usize, r: usize, c: usize| r.checked_mul(c).is_some_and(|rc| len >= rc);
+    assert!(
+        fits(c.len(), m, n) && fits(a.len(), m, k) && fits(b.len(), k, n),
+        "matmul: buffers too short for {m}x{k} times {k}x{n} (c {}, a {}, b {})",
+        c.len(),
+        a.len(),
+        b.len()
+    );
     if m == 0 || n == 0 {
         return;
     }
@@ -877,8 +928,8 @@ pub(crate) fn matmul(
     // Element (i, j) of A sits at i·rs + j·cs.
     let (a_rs, a_cs) = if a_t { (1, m as isize) } else { (k as isize, 1) };
     let (b_rs, b_cs) = if b_t { (1, k as isize) } else { (n as isize, 1) };
-    // SAFETY: the slices hold at least m×n, m×k and k×n elements (checked above in debug, and by
-    // construction of every caller), and the strides address exactly those row-major layouts.
+    // SAFETY: the slices hold at least m×n, m×k and k×n elements (asserted above, in every build),
+    // and the strides address exactly those row-major layouts.
     unsafe {
         gemm::gemm(
             m,
@@ -990,13 +1041,14 @@ impl Mlp {
     }
     /// Run batched passes on `device` (checked now).
     pub fn set_device(&mut self, device: ComputeDevice) -> Result<(), NnError> {
-        device.burn()?;
+        device.check()?;
         self.device = device;
         Ok(())
     }
 
     /// [`Model::grad_with`] on burn with autodiff, on `device` (parameters uploaded for this one
     /// pass; the reference the fused host gradient is tested against).
+    #[cfg(feature = "gpu")]
     pub fn grad_with_burn(
         &self,
         device: ComputeDevice,
@@ -1015,6 +1067,7 @@ impl Mlp {
         Ok(l)
     }
 
+    #[cfg(feature = "gpu")]
     fn burn_pass(&self, theta: &Tensor<1>, x: &[f32], n: usize, dev: &burn::tensor::Device) -> Tensor<2> {
         let xt = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [n, self.layout.spec.input]), dev);
         self.layout.forward_burn(theta, 0, xt)
@@ -1022,6 +1075,7 @@ impl Mlp {
 }
 
 /// A burn tensor's values, read back to the host (any rank).
+#[cfg(feature = "gpu")]
 pub(crate) fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, NnError> {
     t.into_data()
         .try_into_vec::<f32>()
@@ -1057,10 +1111,16 @@ impl Model for Mlp {
             out.extend_from_slice(y);
             return Ok(());
         }
-        let dev = self.device.burn()?;
-        let theta = super::upload_flat(&self.params, &dev);
-        *out = to_vec(self.burn_pass(&theta, x, n, &dev))?;
-        Ok(())
+        #[cfg(feature = "gpu")]
+        {
+            let dev = self.device.burn()?;
+            let theta = super::upload_flat(&self.params, &dev);
+            *out = to_vec(self.burn_pass(&theta, x, n, &dev))?;
+            Ok(())
+        }
+        // Without the `gpu` feature `set_device` refuses every device but `flex`: the same error.
+        #[cfg(not(feature = "gpu"))]
+        self.device.check()
     }
     fn predict_one(&self, x: &[f32], out: &mut [f32]) {
         self.layout.forward_one(&self.params, x, out)
@@ -1072,6 +1132,7 @@ impl Model for Mlp {
         head: &mut dyn FnMut(&[f32], &mut [f32]) -> f32,
         grad: &mut [f32],
     ) -> Result<f32, NnError> {
+        #[cfg(feature = "gpu")]
         if self.device != ComputeDevice::Flex {
             return self.grad_with_burn(self.device, x, n, head, grad);
         }
@@ -1084,6 +1145,7 @@ impl Model for Mlp {
     fn device(&self) -> ComputeDevice {
         self.device
     }
+    #[cfg(feature = "gpu")]
     fn forward_burn(
         &self,
         theta: &Tensor<1>,
@@ -1181,6 +1243,27 @@ mod tests {
         Mlp::new(spec, &mut crate::rng::split(1, "init")).unwrap()
     }
 
+    /// Issue 28 item 12: a NaN in the input comes out as NaN from every activation, in the batched
+    /// pass and the one-observation pass (it used to come out of ReLU as a finite number, since
+    /// `NaN.max(0.0)` is `0.0`); and `relu` gives `f32::max`'s bits on every other input.
+    #[test]
+    fn nan_inputs_give_nan_outputs_for_every_activation() {
+        for x in [-3.5f32, -0.0, 0.0, 1e-40, 2.25, f32::INFINITY, f32::NEG_INFINITY] {
+            assert_eq!(relu(x).to_bits(), x.max(0.0).to_bits(), "{x}");
+        }
+        assert!(relu(f32::NAN).is_nan());
+        for act in [Activation::Relu, Activation::Tanh, Activation::Identity] {
+            let m = net(act);
+            let x = [0.3, f32::NAN, -1.0];
+            let mut one = [0.0f32; 2];
+            m.predict_one(&x, &mut one);
+            assert!(one.iter().all(|v| v.is_nan()), "{act:?} one: {one:?}");
+            let mut out = Vec::new();
+            m.predict(&x, 1, &mut out).unwrap();
+            assert!(out.iter().all(|v| v.is_nan()), "{act:?} batch: {out:?}");
+        }
+    }
+
     #[test]
     fn rational_tanh_is_within_its_error_bound() {
         let mut worst: f64 = 0.0;
@@ -1215,10 +1298,84 @@ mod tests {
         }
     }
 
+    /// The `gemm` path without burn: on the same 4-64-80-3 net at 37 rows as
+    /// [`gemm_path_matches_burn`], the outputs equal a plain triple loop in f64 (to f32 rounding)
+    /// and the gradient equals central finite differences of that f64 loop (tanh and identity:
+    /// smooth, so the differences are two-sided). The f64 loop is a reference written apart from
+    /// every pass under test (no shared code but the parameter layout).
+    #[test]
+    fn gemm_path_matches_a_plain_loop_and_finite_differences() {
+        fn reference(l: &MlpLayout, p: &[f64], x: &[f32], n: usize, act: Activation) -> Vec<f64> {
+            let mut h: Vec<f64> = x.iter().map(|&v| v as f64).collect();
+            let last = l.layers.len() - 1;
+            for (k, layer) in l.layers.iter().enumerate() {
+                let mut o = vec![0.0f64; n * layer.d_out];
+                for r in 0..n {
+                    for j in 0..layer.d_out {
+                        let mut a = p[layer.b + j];
+                        for i in 0..layer.d_in {
+                            a += h[r * layer.d_in + i] * p[layer.w + i * layer.d_out + j];
+                        }
+                        o[r * layer.d_out + j] = if k == last {
+                            a
+                        } else {
+                            match act {
+                                Activation::Tanh => a.tanh(),
+                                Activation::Identity => a,
+                                Activation::Relu => a.max(0.0),
+                            }
+                        };
+                    }
+                }
+                h = o;
+            }
+            h
+        }
+        for act in [Activation::Tanh, Activation::Identity] {
+            let spec = MlpSpec { input: 4, hidden: vec![64, 80], output: 3, activation: act };
+            let mut m = Mlp::new(spec, &mut crate::rng::split(2, "gemm")).unwrap();
+            m.params_mut().iter_mut().enumerate().for_each(|(i, p)| *p += (i as f32 * 0.37).sin() * 0.05);
+            let n = 37;
+            assert!(use_gemm(&m.layout.layers[1], n) && !use_gemm(&m.layout.layers[0], n));
+            let x: Vec<f32> = (0..n * 4).map(|i| (i as f32 * 0.41).cos() * 2.0).collect();
+            let p64: Vec<f64> = m.params.iter().map(|&v| v as f64).collect();
+            let want = reference(&m.layout, &p64, &x, n, act);
+            let mut work = MlpWork::default();
+            let got = m.layout.forward_batch(&m.params, &x, n, &mut work).unwrap().to_vec();
+            for (k, (a, b)) in got.iter().zip(&want).enumerate() {
+                assert!((*a as f64 - b).abs() < 1e-4 * (1.0 + b.abs()), "{act:?} out {k}: {a} vs {b}");
+            }
+            // L = Σ out · c with fixed weights c: ∂L/∂out = c.
+            let c: Vec<f32> = (0..n * 3).map(|i| (i as f32 * 0.23).sin()).collect();
+            let mut head = |_o: &[f32], d: &mut [f32]| {
+                d.copy_from_slice(&c);
+                0.0
+            };
+            let mut g = vec![0.0; m.params.len()];
+            m.layout.grad_with(&m.params, &x, n, &mut head, &mut g, &mut work).unwrap();
+            let lossf = |p: &[f64]| {
+                reference(&m.layout, p, &x, n, act).iter().zip(&c).map(|(o, c)| o * *c as f64).sum::<f64>()
+            };
+            // Every 7th parameter (about 1,000 of 7,000) keeps the test under a second.
+            for j in (0..p64.len()).step_by(7) {
+                let (mut a, mut b) = (p64.clone(), p64.clone());
+                a[j] += 1e-5;
+                b[j] -= 1e-5;
+                let fd = (lossf(&a) - lossf(&b)) / 2e-5;
+                assert!(
+                    (fd - g[j] as f64).abs() < 1e-3 + 1e-3 * fd.abs(),
+                    "{act:?} param {j}: fd {fd} vs {}",
+                    g[j]
+                );
+            }
+        }
+    }
+
     /// Layers of 4,096 weights and more at 16 rows and more run their products through `gemm`
     /// ([`use_gemm`]): outputs and gradient against burn's autodiff, per activation, on a
     /// 4-64-80-3 net (64×80 and the 4×64 / 80×3 loop layers mixed) at 37 rows.
     #[test]
+    #[cfg(feature = "gpu")]
     fn gemm_path_matches_burn() {
         for act in [Activation::Relu, Activation::Tanh] {
             let spec = MlpSpec { input: 4, hidden: vec![64, 80], output: 3, activation: act };
@@ -1254,13 +1411,17 @@ mod tests {
             let t = Targets::Values(&y);
             let mut g_host = vec![0.0; m.params().len()];
             let l_host = m.loss_grad(&x, n, &t, Loss::Huber, &mut g_host).unwrap().loss;
-            let mut g_burn = vec![0.0; m.params().len()];
-            let mut head = |o: &[f32], d: &mut [f32]| Loss::Huber.eval(o, n, 2, &t, d).0;
-            let l_burn = m.grad_with_burn(ComputeDevice::Flex, &x, n, &mut head, &mut g_burn).unwrap();
-            assert!((l_host - l_burn).abs() < 1e-5, "{act:?}: loss {l_host} vs {l_burn}");
-            for (j, (a, b)) in g_host.iter().zip(&g_burn).enumerate() {
-                assert!((a - b).abs() < 1e-5 + 1e-4 * b.abs(), "{act:?} param {j}: host {a} vs burn {b}");
+            #[cfg(feature = "gpu")]
+            {
+                let mut g_burn = vec![0.0; m.params().len()];
+                let mut head = |o: &[f32], d: &mut [f32]| Loss::Huber.eval(o, n, 2, &t, d).0;
+                let l_burn = m.grad_with_burn(ComputeDevice::Flex, &x, n, &mut head, &mut g_burn).unwrap();
+                assert!((l_host - l_burn).abs() < 1e-5, "{act:?}: loss {l_host} vs {l_burn}");
+                for (j, (a, b)) in g_host.iter().zip(&g_burn).enumerate() {
+                    assert!((a - b).abs() < 1e-5 + 1e-4 * b.abs(), "{act:?} param {j}: host {a} vs burn {b}");
+                }
             }
+            let _ = l_host;
             let mut scratch = vec![0.0; g_host.len()];
             let mut g = vec![0.0; g_host.len()];
             m.loss_grad(&x, n, &t, Loss::Mse, &mut g).unwrap();

@@ -53,14 +53,19 @@ pub use gru::{Gru, GruWork};
 pub use io::{load_net, load_net_bytes, net_to_bytes, save_net, AnyModel, LoadedNet, NetHeader, NetKind};
 pub use linear::LinearModel;
 pub use loss::{cross_entropy_row, gaussian_log_density, gaussian_nll_row, log_softmax_at, Loss, Targets};
+#[cfg(feature = "gpu")]
 pub(crate) use mlp::to_vec as to_host;
-pub use mlp::{tanh, Activation, ComputeDevice, Mlp, MlpLayout, MlpSpec, MlpWork, MAX_PARAMS};
+pub use mlp::{
+    square_product, tanh, Activation, ComputeDevice, Mlp, MlpLayout, MlpSpec, MlpWork, MAX_PARAMS,
+};
 pub use nets::{one_hot, ObsEncoder, QNet, QNetwork};
-pub(crate) use optim::DeviceMoments;
-#[cfg(test)]
+#[cfg(all(test, feature = "gpu"))]
 pub(crate) use optim::every_kind;
+#[cfg(feature = "gpu")]
+pub(crate) use optim::DeviceMoments;
 pub use optim::{clip_grad_norm, grad_norm, Optimizer, OptimizerConfig, OptimizerState};
 
+#[cfg(feature = "gpu")]
 use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
@@ -205,6 +210,7 @@ pub trait Model: Send {
     /// (the layout of [`Model::params`], on `dev`, which may be an autodiff device): the one burn
     /// pass of the model, which the device path trains through and the host gradient is tested
     /// against. `None` for a model without one (it then trains on the host only).
+    #[cfg(feature = "gpu")]
     fn forward_burn(&self, theta: &Tensor<1>, x: &[f32], n: usize, dev: &Device) -> Option<Tensor<2>> {
         let _ = (theta, x, n, dev);
         None
@@ -212,6 +218,7 @@ pub trait Model: Send {
 }
 
 /// `params` as one flat tensor on `dev` (an autodiff device gives a leaf that keeps its gradient).
+#[cfg(feature = "gpu")]
 pub(crate) fn upload_flat(params: &[f32], dev: &Device) -> Tensor<1> {
     let t = Tensor::<1>::from_data(TensorData::new(params.to_vec(), [params.len()]), dev);
     if dev.is_autodiff() {
@@ -227,6 +234,7 @@ pub(crate) fn upload_flat(params: &[f32], dev: &Device) -> Tensor<1> {
 /// vector-Jacobian product of `Σ out ⊙ ∂L/∂out`. `theta` is a gradient-keeping leaf on the
 /// autodiff device `dev`; returns the loss and `∂L/∂θ` (flat, on `dev`'s inner device). A
 /// non-finite loss is [`NnError::NonFinite`].
+#[cfg(feature = "gpu")]
 pub(crate) fn burn_grad(
     theta: &Tensor<1>,
     forward: impl FnOnce(&Tensor<1>) -> Tensor<2>,

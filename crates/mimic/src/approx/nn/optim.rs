@@ -8,7 +8,7 @@
 //!   `θ ← θ − lr · g / (√v + ε)` (centered: `√(v − ḡ²)`; with momentum `b ← μb + g/(√v+ε)`,
 //!   `θ ← θ − lr·b`).
 //!
-//! [`Optimizer::step_tensor`] is the same update as burn tensor operations on the device where
+//! `Optimizer::step_tensor` is the same update as burn tensor operations on the device where
 //! the parameters live (the resident device path of [`crate::approx::regressor::Regressor`]):
 //! the same equations in the same operation order, so on the CPU backend it gives the host
 //! update's bits (tested).
@@ -16,6 +16,7 @@
 //! [`clip_grad_norm`] rescales a gradient to a maximal global L2 norm, as
 //! `torch.nn.utils.clip_grad_norm_` (SB3's `max_grad_norm`).
 
+#[cfg(feature = "gpu")]
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
@@ -274,6 +275,7 @@ impl Optimizer {
 
 /// An optimizer's moment buffers as device tensors (the resident device path); `None` where the
 /// host state's buffer is empty (plain RMSProp has no momentum buffer, SGD none at all).
+#[cfg(feature = "gpu")]
 #[derive(Clone)]
 pub(crate) struct DeviceMoments {
     m: Option<Tensor<1>>,
@@ -281,6 +283,7 @@ pub(crate) struct DeviceMoments {
     g: Option<Tensor<1>>,
 }
 
+#[cfg(feature = "gpu")]
 impl Optimizer {
     /// The host moment buffers uploaded to `dev`.
     pub(crate) fn upload_moments(&self, dev: &Device) -> DeviceMoments {
@@ -505,7 +508,13 @@ pub(crate) fn every_kind() -> [OptimizerConfig; 6] {
         OptimizerConfig::Adam { beta1: 0.8, beta2: 0.99, eps: 1e-6, weight_decay: 1e-2 },
         OptimizerConfig::adamw(),
         OptimizerConfig::rmsprop(),
-        OptimizerConfig::RmsProp { alpha: 0.95, eps: 0.01, momentum: 0.9, centered: true, weight_decay: 1e-3 },
+        OptimizerConfig::RmsProp {
+            alpha: 0.95,
+            eps: 0.01,
+            momentum: 0.9,
+            centered: true,
+            weight_decay: 1e-3,
+        },
     ]
 }
 
@@ -542,6 +551,7 @@ mod tests {
     /// The tensor form of every optimizer (the resident device path) on burn's CPU backend gives
     /// the host update's bits: the same IEEE operations in the same order, element by element.
     #[test]
+    #[cfg(feature = "gpu")]
     fn tensor_step_gives_the_host_steps_bits_on_the_cpu_backend() {
         let dev = burn::tensor::Device::flex();
         let n = 1003;
@@ -568,8 +578,11 @@ mod tests {
     #[test]
     fn skipping_the_division_by_one_changes_no_bit() {
         let n = 2003;
-        let g: Vec<f32> = (0..n).map(|i| ((i * 37 % 101) as f32 - 50.0) * 10f32.powi((i % 9) as i32 - 6)).collect();
-        let v0: Vec<f32> = (0..n).map(|i| if i % 7 == 0 { 0.0 } else { ((i * 13 % 97) as f32) * 10f32.powi((i % 11) as i32 - 40) }).collect();
+        let g: Vec<f32> =
+            (0..n).map(|i| ((i * 37 % 101) as f32 - 50.0) * 10f32.powi((i % 9) as i32 - 6)).collect();
+        let v0: Vec<f32> = (0..n)
+            .map(|i| if i % 7 == 0 { 0.0 } else { ((i * 13 % 97) as f32) * 10f32.powi((i % 11) as i32 - 40) })
+            .collect();
         for decay in [Decay::None, Decay::L2(1e-2), Decay::Decoupled(0.999)] {
             let k = AdamStep { beta1: 0.9, beta2: 0.999, eps: 1e-8, bc2_sqrt: 1.0, step_size: 1e-3, decay };
             let (mut p1, mut m1, mut v1) = (vec![0.5f32; n], vec![0.1f32; n], v0.clone());
