@@ -357,32 +357,34 @@ impl CnnLayout {
         packed: &mut Packed,
     ) {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { self.features_one_avx2(params, x, a, b, packed) };
+        if let Some(avx2) = Avx2::detect() {
+            // SAFETY: the CPU supports AVX2 (an `Avx2` exists only where it does).
+            unsafe { self.features_one_avx2(avx2, params, x, a, b, packed) };
             return;
         }
-        self.features_one_generic::<false>(params, x, a, b, packed)
+        self.features_one_generic(Baseline, params, x, a, b, packed)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn features_one_avx2(
         &self,
+        avx2: Avx2,
         params: &[f32],
         x: &[f32],
         a: &mut Vec<f32>,
         b: &mut Vec<f32>,
         packed: &mut Packed,
     ) {
-        self.features_one_generic::<true>(params, x, a, b, packed)
+        self.features_one_generic(avx2, params, x, a, b, packed)
     }
 
-    /// `AVX`: the caller runs with AVX2 enabled (the kernels then use its intrinsics; the same
-    /// multiplies and adds lane by lane as the baseline loops).
+    /// `lanes`: [`Baseline`], or an [`Avx2`] (proof that the CPU has AVX2; the kernels then use
+    /// its intrinsics, the same multiplies and adds lane by lane as the baseline loops).
     #[inline(always)]
-    fn features_one_generic<const AVX: bool>(
+    fn features_one_generic<L: Lanes>(
         &self,
+        lanes: L,
         params: &[f32],
         x: &[f32],
         a: &mut Vec<f32>,
@@ -397,7 +399,7 @@ impl CnnLayout {
         let mut layers = self.convs.iter();
         if c == 1 {
             if let Some(g) = layers.next() {
-                conv_one::<AVX>(g, params, wps.next().expect("a layer"), &x[..n_img], a);
+                conv_one(lanes, g, params, wps.next().expect("a layer"), &x[..n_img], a);
             } else {
                 a.clear();
                 a.extend_from_slice(&x[..n_img]);
@@ -411,12 +413,12 @@ impl CnnLayout {
                 }
             }
             match layers.next() {
-                Some(g) => conv_one::<AVX>(g, params, wps.next().expect("a layer"), b, a),
+                Some(g) => conv_one(lanes, g, params, wps.next().expect("a layer"), b, a),
                 None => std::mem::swap(a, b),
             }
         }
         for g in layers {
-            conv_one::<AVX>(g, params, wps.next().expect("a layer"), a, b);
+            conv_one(lanes, g, params, wps.next().expect("a layer"), a, b);
             std::mem::swap(a, b);
         }
         // Flatten in CHW order (nn.Flatten on NCHW) and join the vector.
@@ -736,7 +738,7 @@ fn pack_conv(g: &ConvGeom, params: &[f32], wp: &mut Vec<f32>) {
 /// AVX2 and baseline builds give the same bits. Zero padding: taps outside the image are
 /// skipped.
 #[inline(always)]
-fn conv_one<const AVX: bool>(g: &ConvGeom, params: &[f32], wp: &[f32], input: &[f32], out: &mut Vec<f32>) {
+fn conv_one<L: Lanes>(lanes: L, g: &ConvGeom, params: &[f32], wp: &[f32], input: &[f32], out: &mut Vec<f32>) {
     let (k, ci_n, co_n) = (g.k, g.c_in, g.c_out);
     let cp = co_n.div_ceil(CONV_BLOCK) * CONV_BLOCK;
     let mut bias = [0.0f32; CONV_BLOCK];
@@ -765,8 +767,8 @@ fn conv_one<const AVX: bool>(g: &ConvGeom, params: &[f32], wp: &[f32], input: &[
                         (x0 + k <= g.w_in).then(|| &irow[x0 * ci_n..(x0 + k) * ci_n])
                     };
                     match (span(x), if two { span(x + 1) } else { None }) {
-                        (Some(a0), Some(a1)) => taps2::<AVX>(a0, a1, w, cp, &mut acc0, &mut acc1),
-                        (Some(a0), None) if !two => taps1::<AVX>(a0, w, cp, &mut acc0),
+                        (Some(a0), Some(a1)) => taps2(lanes, a0, a1, w, cp, &mut acc0, &mut acc1),
+                        (Some(a0), None) if !two => taps1(lanes, a0, w, cp, &mut acc0),
                         _ => {
                             // A window over the zero padding: the taps inside the image, one by one.
                             for (xi, acc) in
@@ -778,7 +780,8 @@ fn conv_one<const AVX: bool>(g: &ConvGeom, params: &[f32], wp: &[f32], input: &[
                                     else {
                                         continue;
                                     };
-                                    taps1::<AVX>(
+                                    taps1(
+                                        lanes,
                                         &irow[ix * ci_n..(ix + 1) * ci_n],
                                         &w[v * ci_n * cp..],
                                         cp,
@@ -820,10 +823,11 @@ fn conv_one<const AVX: bool>(g: &ConvGeom, params: &[f32], wp: &[f32], input: &[
 
 /// `acc0 += Σ_i a0[i] · w[i]` and `acc1 += Σ_i a1[i] · w[i]` in order of `i`, `w[i]` the
 /// block's weight row `i` (rows `stride` apart): a multiply then an add per lane, as AVX2
-/// intrinsics when `AVX` (the caller has AVX2 enabled) and plain loops otherwise, the same
+/// intrinsics for an [`Avx2`] (the caller has AVX2 enabled) and plain loops otherwise, the same
 /// IEEE operations either way.
 #[inline(always)]
-fn taps2<const AVX: bool>(
+fn taps2<L: Lanes>(
+    _lanes: L,
     a0: &[f32],
     a1: &[f32],
     w: &[f32],
@@ -833,10 +837,11 @@ fn taps2<const AVX: bool>(
 ) {
     assert!(a1.len() == a0.len() && w.len() >= (a0.len().max(1) - 1) * stride + CONV_BLOCK);
     #[cfg(target_arch = "x86_64")]
-    if AVX {
+    if L::AVX2 {
         use std::arch::x86_64::*;
-        // SAFETY: AVX is only true in callers compiled with AVX2 enabled on a CPU that has it;
-        // every load is inside `w` (asserted above) and the stores are into the arrays.
+        // SAFETY: `L::AVX2` holds only for `Avx2`, a value of which exists only on a CPU with
+        // AVX2 (`Avx2::detect`; `Lanes` is sealed in this module); every load is inside `w`
+        // (asserted above) and the stores are into the arrays.
         unsafe {
             let (mut p0, mut p1) = (_mm256_loadu_ps(acc0.as_ptr()), _mm256_loadu_ps(acc0.as_ptr().add(8)));
             let (mut q0, mut q1) = (_mm256_loadu_ps(acc1.as_ptr()), _mm256_loadu_ps(acc1.as_ptr().add(8)));
@@ -868,10 +873,10 @@ fn taps2<const AVX: bool>(
 
 /// [`taps2`] for one pixel.
 #[inline(always)]
-fn taps1<const AVX: bool>(a: &[f32], w: &[f32], stride: usize, acc: &mut [f32; CONV_BLOCK]) {
+fn taps1<L: Lanes>(_lanes: L, a: &[f32], w: &[f32], stride: usize, acc: &mut [f32; CONV_BLOCK]) {
     assert!(w.len() >= (a.len().max(1) - 1) * stride + CONV_BLOCK);
     #[cfg(target_arch = "x86_64")]
-    if AVX {
+    if L::AVX2 {
         use std::arch::x86_64::*;
         // SAFETY: as in `taps2`.
         unsafe {
@@ -894,6 +899,48 @@ fn taps1<const AVX: bool>(a: &[f32], w: &[f32], stride: usize, acc: &mut [f32; C
             acc[j] += x * row[j];
         }
     }
+}
+
+/// Proof that the CPU runs AVX2: only [`Avx2::detect`] makes one, after asking the CPU.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Avx2 {
+    _checked: (),
+}
+
+impl Avx2 {
+    /// `Some` where the CPU has AVX2.
+    #[inline]
+    pub(crate) fn detect() -> Option<Self> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Some(Self { _checked: () });
+        }
+        None
+    }
+}
+
+/// The baseline x86-64 (or any CPU): plain loops.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Baseline;
+
+mod sealed {
+    pub trait Sealed {}
+    impl Sealed for super::Avx2 {}
+    impl Sealed for super::Baseline {}
+}
+
+/// Which kernels a pass may use: [`Baseline`] or [`Avx2`] (sealed: no other type can claim AVX2).
+pub(crate) trait Lanes: Copy + sealed::Sealed {
+    /// Whether the kernels use AVX2 intrinsics.
+    const AVX2: bool;
+}
+
+impl Lanes for Avx2 {
+    const AVX2: bool = true;
+}
+
+impl Lanes for Baseline {
+    const AVX2: bool = false;
 }
 
 /// Output channels per register block of [`conv_one`] (two 8-wide AVX2 registers a pixel, four
@@ -1479,7 +1526,14 @@ mod tests {
                 let (mut a, mut bb, mut wp) = (Vec::new(), Vec::new(), Packed::default());
                 m.layout.features_one(&m.params, row, &mut a, &mut bb, &mut wp);
                 let mut base = (Vec::new(), Vec::new(), Packed::default());
-                m.layout.features_one_generic::<false>(&m.params, row, &mut base.0, &mut base.1, &mut base.2);
+                m.layout.features_one_generic(
+                    Baseline,
+                    &m.params,
+                    row,
+                    &mut base.0,
+                    &mut base.1,
+                    &mut base.2,
+                );
                 assert_eq!(a, base.0, "{image:?}: AVX2 and baseline features differ");
             }
         }
