@@ -195,8 +195,26 @@ fn a_dagger_run_keeps_the_round_in_progress_when_its_expert_dies() {
     assert_eq!(kept.len(), 300 * 4, "the round in progress holds its 300 labelled states");
     // The program works again: the run resumes in round 2 and finishes.
     std::fs::remove_file(&flag).unwrap();
-    let mut resumed = args.to_vec();
-    resumed.push("--resume");
+    // Issue 28 item 13: the same program with a longer timeout and other spacing is the same
+    // expert (a resume could not raise the timeout before).
+    let longer = format!("cmd[timeout=30]:python3   '{prog}' die 1300 '{}'", flag.display());
+    let resumed = [
+        "dagger",
+        "--env",
+        "CartPole-v1",
+        "--expert",
+        &longer,
+        "--rounds",
+        "3",
+        "--out",
+        o,
+        "--json",
+        "--resume",
+    ];
+    let other = format!("cmd:python3 '{prog}' die 1301 '{}'", flag.display());
+    let refused =
+        ["dagger", "--env", "CartPole-v1", "--expert", &other, "--rounds", "3", "--out", o, "--resume"];
+    assert!(stderr_of(&refused).contains("keeps its expert"), "another program is another expert");
     let v = ok_json(&resumed);
     assert_eq!(v["rounds"], 3, "{v}");
     let state: serde_json::Value =

@@ -638,9 +638,20 @@ fn resume_dagger(args: &DaggerArgs, env: &dyn Simulator) -> Result<(RunDir, RunI
     }
     let recorded = info.expert.clone().unwrap_or_else(|| "heuristic".into());
     if let Some(e) = &args.expert {
-        if *e != recorded {
+        // The same expert, written differently (spacing, quoting) or with another `cmd:` timeout
+        // (a program that needs longer on this machine), is the same expert: the resumed session
+        // uses the timeout given now.
+        let same_program = match (e.parse::<ExpertSpec>(), recorded.parse::<ExpertSpec>()) {
+            (Ok(ExpertSpec::Command(a)), Ok(ExpertSpec::Command(b))) => {
+                a.argv == b.argv && a.handshake == b.handshake && a.protocol == b.protocol
+            }
+            (Ok(a), Ok(b)) => a == b,
+            _ => false,
+        };
+        if !same_program {
             bail!("--expert {e}: the run in {dir} was labelled by {recorded}; a resumed run keeps its expert (start a new run for another)");
         }
+        info.expert = Some(e.clone());
     }
     if args.demos.is_some() {
         bail!(

@@ -1440,26 +1440,43 @@ mod tests {
     }
 
     #[test]
+    /// The AVX2 build of the host passes gives the baseline build's bits. Issue 28 item 11: the
+    /// 3-5-4-2 net alone is too narrow for the wide AVX2 loops, so the nets also include layers of
+    /// 24, 17 and 40 units (full 8-lane chunks and remainders, under the 16 rows and 4,096 weights
+    /// where `gemm` takes over, and the narrow output layer's row blocks) and a batch of 13 rows
+    /// (three blocks of four and one left over), for every activation.
     fn host_passes_are_the_same_with_and_without_avx2() {
-        let m = net(Activation::Tanh);
-        let n = 7;
-        let x: Vec<f32> = (0..n * 3).map(|i| (i as f32 * 0.71).cos() * 1.5).collect();
-        let (mut w1, mut w2) = (MlpWork::default(), MlpWork::default());
-        let a = m.layout.forward_batch(&m.params, &x, n, &mut w1).unwrap().to_vec();
-        m.layout.forward_batch_generic(&m.params, &x, n, &mut w2);
-        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&a), bits(&w2.acts[3]));
-        let mut g1 = vec![0.0; m.params.len()];
-        let mut g2 = vec![0.0; m.params.len()];
-        let mut head = |o: &[f32], d: &mut [f32]| {
-            d.copy_from_slice(o);
-            1.0
+        let wide = |act| {
+            let spec = MlpSpec { input: 6, hidden: vec![24, 17, 40], output: 3, activation: act };
+            Mlp::new(spec, &mut crate::rng::split(4, "wide")).unwrap()
         };
-        m.layout.grad_with(&m.params, &x, n, &mut head, &mut g1, &mut w1).unwrap();
-        m.layout.forward_batch_generic(&m.params, &x, n, &mut w2);
-        w2.delta = w2.acts[3].clone();
-        m.layout.backward_generic(&m.params, n, &mut g2, &mut w2);
-        assert_eq!(bits(&g1), bits(&g2));
+        for (m, n) in [
+            (net(Activation::Tanh), 7),
+            (wide(Activation::Tanh), 13),
+            (wide(Activation::Relu), 13),
+            (wide(Activation::Identity), 5),
+        ] {
+            let d_in = m.layout.spec.input;
+            let last = m.layout.layers.len();
+            assert!(m.layout.layers.iter().all(|l| !use_gemm(l, n)), "these passes must be the loops");
+            let x: Vec<f32> = (0..n * d_in).map(|i| (i as f32 * 0.71).cos() * 1.5).collect();
+            let (mut w1, mut w2) = (MlpWork::default(), MlpWork::default());
+            let a = m.layout.forward_batch(&m.params, &x, n, &mut w1).unwrap().to_vec();
+            m.layout.forward_batch_generic(&m.params, &x, n, &mut w2);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a), bits(&w2.acts[last]));
+            let mut g1 = vec![0.0; m.params.len()];
+            let mut g2 = vec![0.0; m.params.len()];
+            let mut head = |o: &[f32], d: &mut [f32]| {
+                d.copy_from_slice(o);
+                1.0
+            };
+            m.layout.grad_with(&m.params, &x, n, &mut head, &mut g1, &mut w1).unwrap();
+            m.layout.forward_batch_generic(&m.params, &x, n, &mut w2);
+            w2.delta = w2.acts[last].clone();
+            m.layout.backward_generic(&m.params, n, &mut g2, &mut w2);
+            assert_eq!(bits(&g1), bits(&g2));
+        }
     }
 
     #[test]
