@@ -438,3 +438,42 @@ fn a_signal_or_a_closed_terminal_keeps_the_persons_labels() {
     let h = json(&run.join("human.json"));
     assert_eq!(h["labels"], 4, "human.json counts the labels the run holds: {h}");
 }
+
+/// Issue 28 item 4: on `q` the trainer's state is saved before `human.json` is written, so a
+/// `human.json` that cannot be written (here a folder of that name) costs the session record but
+/// not the labels: state.json holds them and the error names human.json.
+#[test]
+fn a_human_json_that_cannot_be_written_does_not_lose_the_round() {
+    require_tmux();
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("run");
+    let r = run.to_str().unwrap();
+    let args = [
+        "dagger",
+        "--env",
+        "CartPole-v1",
+        "--expert",
+        "human",
+        "--rounds",
+        "2",
+        "--set",
+        "min_steps=1000",
+        "--out",
+        r,
+    ];
+    let tm = Tmux::start(dir.path(), "nojson", &args);
+    tm.wait_for(&["Label mode", "round 1", "episode 1"]);
+    std::fs::create_dir(run.join("human.json")).unwrap();
+    tm.keys(&["Right", "Right"]);
+    tm.wait_for(&["labels: 2 this session"]);
+    tm.keys(&["q"]);
+    let t = Instant::now();
+    while tm.exit_code().is_none() {
+        assert!(t.elapsed() < WAIT, "mimic did not exit after q:\n{}", tm.screen());
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert_ne!(tm.exit_code().unwrap(), "0", "a session record that could not be written is an error");
+    assert!(tm.stderr().contains("human.json"), "{}", tm.stderr());
+    let state = json(&run.join("state.json"));
+    assert_eq!(progress_labels(&state), [1, 1], "the round in progress was saved first");
+}

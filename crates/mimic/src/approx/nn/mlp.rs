@@ -1298,6 +1298,18 @@ mod tests {
         }
     }
 
+    /// The net and batch of the two `gemm` path tests: 4-64-80-3 (the 64×80 layer through `gemm`,
+    /// the 4×64 and 80×3 ones through the loops) at 37 rows, parameters nudged off the init.
+    fn gemm_case(act: Activation) -> (Mlp, usize, Vec<f32>) {
+        let spec = MlpSpec { input: 4, hidden: vec![64, 80], output: 3, activation: act };
+        let mut m = Mlp::new(spec, &mut crate::rng::split(2, "gemm")).unwrap();
+        m.params_mut().iter_mut().enumerate().for_each(|(i, p)| *p += (i as f32 * 0.37).sin() * 0.05);
+        let n = 37;
+        assert!(use_gemm(&m.layout.layers[1], n) && !use_gemm(&m.layout.layers[0], n));
+        let x: Vec<f32> = (0..n * 4).map(|i| (i as f32 * 0.41).cos() * 2.0).collect();
+        (m, n, x)
+    }
+
     /// The `gemm` path without burn: on the same 4-64-80-3 net at 37 rows as
     /// [`gemm_path_matches_burn`], the outputs equal a plain triple loop in f64 (to f32 rounding)
     /// and the gradient equals central finite differences of that f64 loop (tanh and identity:
@@ -1332,12 +1344,7 @@ mod tests {
             h
         }
         for act in [Activation::Tanh, Activation::Identity] {
-            let spec = MlpSpec { input: 4, hidden: vec![64, 80], output: 3, activation: act };
-            let mut m = Mlp::new(spec, &mut crate::rng::split(2, "gemm")).unwrap();
-            m.params_mut().iter_mut().enumerate().for_each(|(i, p)| *p += (i as f32 * 0.37).sin() * 0.05);
-            let n = 37;
-            assert!(use_gemm(&m.layout.layers[1], n) && !use_gemm(&m.layout.layers[0], n));
-            let x: Vec<f32> = (0..n * 4).map(|i| (i as f32 * 0.41).cos() * 2.0).collect();
+            let (m, n, x) = gemm_case(act);
             let p64: Vec<f64> = m.params.iter().map(|&v| v as f64).collect();
             let want = reference(&m.layout, &p64, &x, n, act);
             let mut work = MlpWork::default();
@@ -1378,12 +1385,7 @@ mod tests {
     #[cfg(feature = "gpu")]
     fn gemm_path_matches_burn() {
         for act in [Activation::Relu, Activation::Tanh] {
-            let spec = MlpSpec { input: 4, hidden: vec![64, 80], output: 3, activation: act };
-            let mut m = Mlp::new(spec, &mut crate::rng::split(2, "gemm")).unwrap();
-            m.params_mut().iter_mut().enumerate().for_each(|(i, p)| *p += (i as f32 * 0.37).sin() * 0.05);
-            let n = 37;
-            assert!(use_gemm(&m.layout.layers[1], n) && !use_gemm(&m.layout.layers[0], n));
-            let x: Vec<f32> = (0..n * 4).map(|i| (i as f32 * 0.41).cos() * 2.0).collect();
+            let (m, n, x) = gemm_case(act);
             let y: Vec<f32> = (0..n * 3).map(|i| (i as f32 * 0.23).sin()).collect();
             let t = Targets::Values(&y);
             let mut work = MlpWork::default();
@@ -1477,6 +1479,17 @@ mod tests {
             m.layout.backward_generic(&m.params, n, &mut g2, &mut w2);
             assert_eq!(bits(&g1), bits(&g2));
         }
+    }
+
+    /// Issue 28 item 9: the bounds the unsafe `gemm` call trusts are checked in every build (a
+    /// `debug_assert!` before, which CI's release builds never ran): short buffers panic with
+    /// the shapes instead of reading past their end.
+    #[test]
+    #[should_panic(expected = "matmul: buffers too short for 4x3 times 3x5")]
+    fn matmul_refuses_short_buffers_in_release_too() {
+        let (a, b) = (vec![1.0f32; 12], vec![1.0f32; 14]);
+        let mut c = vec![0.0f32; 20];
+        matmul(4, 5, 3, &mut c, false, &a, false, &b, false);
     }
 
     #[test]
