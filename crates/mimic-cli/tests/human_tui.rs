@@ -134,6 +134,18 @@ impl Tmux {
         std::fs::read_to_string(&self.err).unwrap_or_default()
     }
 
+    /// Wait for mimic to exit (after `what`) and return its status.
+    fn wait_exit(&self, what: &str) -> String {
+        let t = Instant::now();
+        loop {
+            if let Some(code) = self.exit_code() {
+                return code;
+            }
+            assert!(t.elapsed() < WAIT, "mimic did not exit after {what}:\n{}", self.screen());
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
     /// Wait for mimic to exit; its status must be 0.
     fn wait_exit_ok(&self) {
         let t = Instant::now();
@@ -377,12 +389,7 @@ fn a_signal_or_a_closed_terminal_keeps_the_persons_labels() {
     tm.wait_for(&[&format!("labels: {} this session", k0 + 2)]);
     // SAFETY: kill(2) on the pid of the mimic process found in /proc; no memory is involved.
     assert_eq!(unsafe { libc::kill(tm.mimic_pid(o), libc::SIGTERM) }, 0);
-    let t = Instant::now();
-    while tm.exit_code().is_none() {
-        assert!(t.elapsed() < WAIT, "mimic did not stop after SIGTERM:\n{}", tm.screen());
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    assert_ne!(tm.exit_code().unwrap(), "0");
+    assert_ne!(tm.wait_exit("SIGTERM"), "0");
     assert!(tm.stderr().contains("SIGTERM"), "{}", tm.stderr());
     let ds = mimic::data::read_dataset(&out).unwrap();
     assert_eq!(ds.total_episodes(), 1, "the finished episode");
@@ -467,12 +474,7 @@ fn a_human_json_that_cannot_be_written_does_not_lose_the_round() {
     tm.keys(&["Right", "Right"]);
     tm.wait_for(&["labels: 2 this session"]);
     tm.keys(&["q"]);
-    let t = Instant::now();
-    while tm.exit_code().is_none() {
-        assert!(t.elapsed() < WAIT, "mimic did not exit after q:\n{}", tm.screen());
-        std::thread::sleep(Duration::from_millis(100));
-    }
-    assert_ne!(tm.exit_code().unwrap(), "0", "a session record that could not be written is an error");
+    assert_ne!(tm.wait_exit("q"), "0", "a session record that could not be written is an error");
     assert!(tm.stderr().contains("human.json"), "{}", tm.stderr());
     let state = json(&run.join("state.json"));
     assert_eq!(progress_labels(&state), [1, 1], "the round in progress was saved first");
