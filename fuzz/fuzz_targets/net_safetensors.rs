@@ -3,5 +3,5 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let _ = mimic::approx::nn::load_net_bytes(data);
+    let _ = mimic::nn::load_net_bytes(data);
 });

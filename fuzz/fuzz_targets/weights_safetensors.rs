@@ -4,5 +4,5 @@ use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
     let env = mimic::envs::make("FrozenLake-v1").unwrap();
-    let _ = mimic::approx::weights::load_weights_bytes(data, "weights.safetensors", env.spec());
+    let _ = mimic::value::weights::load_weights_bytes(data, "weights.safetensors", env.spec());
 });

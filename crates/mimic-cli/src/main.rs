@@ -83,7 +83,7 @@ fn exit_with(e: clap::Error) -> ! {
 
 fn main() {
     // Training allocates and frees large tensors every step: keep freed memory (glibc).
-    mimic::approx::nn::keep_freed_memory();
+    mimic::nn::keep_freed_memory();
     let cli = parse();
     let result = match cli.command {
         Command::Envs(a) => cmd::envs::run(a),

@@ -13,11 +13,11 @@
 //! so that their ratio (docs/nn.md) comes from one run of one machine.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use mimic::approx::nn::{
+use mimic::nn::{
     Activation, Cnn, CnnSpec, ConvLayerSpec, Loss, Mlp, MlpSpec, Model, ObsEncoder, OptimizerConfig, QNet,
     QNetwork, Targets,
 };
-use mimic::approx::regressor::Regressor;
+use mimic::nn::Regressor;
 
 fn net(hidden: Vec<usize>) -> QNet<Mlp> {
     let spec = MlpSpec { input: 4, hidden, output: 2, activation: Activation::Relu };
@@ -29,7 +29,7 @@ fn net(hidden: Vec<usize>) -> QNet<Mlp> {
 
 fn bench(c: &mut Criterion) {
     // As the `mimic` binary does at start-up (see `keep_freed_memory`): measure what users run.
-    mimic::approx::nn::keep_freed_memory();
+    mimic::nn::keep_freed_memory();
     let b = 64;
     let obs: Vec<f32> = (0..b * 4).map(|i| ((i * 7919) % 200) as f32 / 100.0 - 1.0).collect();
     let actions: Vec<usize> = (0..b).map(|i| i % 2).collect();
@@ -46,7 +46,7 @@ fn bench(c: &mut Criterion) {
         g.sample_size(20);
         g.bench_function("1024x1024x1024", |bch| {
             bch.iter(|| {
-                mimic::approx::nn::square_product(n, &a, &a, &mut out);
+                mimic::nn::square_product(n, &a, &a, &mut out);
                 out[0]
             })
         });
@@ -93,7 +93,7 @@ fn bench(c: &mut Criterion) {
                     bch.iter(|| {
                         let mut head =
                             |o: &[f32], d: &mut [f32]| Loss::Mse.eval(o, n, 2, &Targets::Values(&y), d).0;
-                        m.grad_with_burn(mimic::approx::nn::ComputeDevice::Flex, x, n, &mut head, &mut grad)
+                        m.grad_with_burn(mimic::nn::ComputeDevice::Flex, x, n, &mut head, &mut grad)
                             .unwrap()
                     })
                 },

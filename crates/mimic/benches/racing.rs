@@ -77,8 +77,8 @@ fn mppi(c: &mut Criterion) {
 }
 
 fn policy_act(c: &mut Criterion) {
-    use mimic::approx::nn::ConvLayerSpec;
-    use mimic::approx::policy::{LearnedPolicy, Loss, PolicyClass};
+    use mimic::nn::ConvLayerSpec;
+    use mimic::policy::{LearnedPolicy, Loss, PolicyClass};
     let mut g = c.benchmark_group("racing_policy");
     // The small camera CNN of docs/racing.md's probe (`--conv 8x4s4,16x3s2`).
     let small = PolicyClass::Cnn {

@@ -8,7 +8,7 @@
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use mimic::algos::common::{ControlConfig, ValueEpisode};
 use mimic::algos::{q_learning, sarsa};
-use mimic::approx::{build_q, TabularQ};
+use mimic::value::{build_q, TabularQ};
 use mimic::envs::make;
 
 fn ignore(_: &ValueEpisode) {}

@@ -5,7 +5,7 @@
 //!
 //! `RAYON_NUM_THREADS=1 cargo run --release -p mimic --features gpu --example cnn_speed`
 
-use mimic::approx::nn::*;
+use mimic::nn::*;
 use std::time::Instant;
 
 fn main() {

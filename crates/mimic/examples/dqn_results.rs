@@ -47,23 +47,23 @@ fn cpu_seconds() -> Option<f64> {
 }
 
 fn speed() -> Result<(), Box<dyn std::error::Error>> {
-    use mimic::approx::nn::{
+    use mimic::nn::{
         Activation, Loss, Mlp, MlpSpec, Model, ObsEncoder, OptimizerConfig, QNet, QNetwork,
     };
-    use mimic::approx::regressor::Regressor;
+    use mimic::nn::Regressor;
     // The practical peak: one large product through the same library.
     let peak = {
         let n = 1024;
         let a: Vec<f32> = (0..n * n).map(|i| ((i * 31) % 97) as f32 / 97.0).collect();
         let mut c = vec![0.0f32; n * n];
-        mimic::approx::nn::square_product(n, &a, &a, &mut c);
+        mimic::nn::square_product(n, &a, &a, &mut c);
         // The practical peak is the best of 20 products (a VM's neighbours only ever slow one
         // down; a mean of 10 moved by 20% between runs a minute apart).
         let reps = 20;
         let mut per = f64::INFINITY;
         for _ in 0..reps {
             let t0 = Instant::now();
-            mimic::approx::nn::square_product(n, &a, &a, &mut c);
+            mimic::nn::square_product(n, &a, &a, &mut c);
             std::hint::black_box(&c);
             per = per.min(t0.elapsed().as_secs_f64());
         }
@@ -137,7 +137,7 @@ fn speed() -> Result<(), Box<dyn std::error::Error>> {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    mimic::approx::nn::keep_freed_memory();
+    mimic::nn::keep_freed_memory();
     let args: Vec<String> = std::env::args().skip(1).collect();
     let mut envs = Vec::new();
     let mut seeds: Vec<u64> = (0..5).collect();

@@ -11,7 +11,7 @@
 //! ```sh
 //! PROBE_SEEDS=10 PROBE_WARM=false cargo run --release -p mimic --example racing_probe
 //! ```
-use mimic::approx::policy::PolicyClass;
+use mimic::policy::PolicyClass;
 use mimic::experiments::racing::{run_seed, RacingConfig};
 
 fn var<T: std::str::FromStr>(k: &str, d: T) -> T {

@@ -7,7 +7,7 @@
 
 use mimic::algos::common::{ControlConfig, ValueEpisode};
 use mimic::algos::sarsa;
-use mimic::approx::build_q;
+use mimic::value::build_q;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);

@@ -23,9 +23,9 @@ use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use mimic::approx::knn::KdTree;
-use mimic::approx::regressor::BatchRegressor;
-use mimic::approx::trees::{Forest, ForestConfig};
+use mimic::value::knn::KdTree;
+use mimic::value::regressor::BatchRegressor;
+use mimic::value::trees::{Forest, ForestConfig};
 use mimic::envs::car_on_hill::GAMMA;
 use mimic::experiments::car_on_hill::random_batch;
 

@@ -17,7 +17,7 @@
 
 use mimic::algos::common::{ControlConfig, TrainLog, ValueEpisode};
 use mimic::algos::{q_learning, sarsa};
-use mimic::approx::{build_q, BoundsSpec, FeatureSpec};
+use mimic::value::{build_q, BoundsSpec, FeatureSpec};
 use mimic::schedule::ScheduleConfig;
 
 struct Setting {

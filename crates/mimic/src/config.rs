@@ -297,7 +297,7 @@ mod tests {
         budget: Option<usize>,
         #[serde(skip_serializing_if = "Option::is_none", default)]
         note: Option<String>,
-        optimizer: crate::approx::nn::OptimizerConfig,
+        optimizer: crate::nn::OptimizerConfig,
     }
 
     fn cfg() -> Cfg {
@@ -307,7 +307,7 @@ mod tests {
             inner: Inner { epochs: 3, lr: 0.1 },
             budget: None,
             note: None,
-            optimizer: crate::approx::nn::OptimizerConfig::adam(),
+            optimizer: crate::nn::OptimizerConfig::adam(),
         }
     }
 
@@ -334,9 +334,9 @@ mod tests {
         assert_eq!((c.budget, c.inner.lr, c.name.as_str()), (None, 1e-3, "x y"));
         // A bare name selects a tagged variant with its defaults; an inline table sets fields.
         let c = apply_overrides(&c, &[("optimizer", "rmsprop")]).unwrap();
-        assert_eq!(c.optimizer, crate::approx::nn::OptimizerConfig::rmsprop());
+        assert_eq!(c.optimizer, crate::nn::OptimizerConfig::rmsprop());
         let c = apply_overrides(&c, &[("optimizer", "{ type = \"adamw\" }")]).unwrap();
-        assert_eq!(c.optimizer, crate::approx::nn::OptimizerConfig::adamw());
+        assert_eq!(c.optimizer, crate::nn::OptimizerConfig::adamw());
         assert_eq!(apply_values(&c, &[("inner.epochs", serde_json::json!(2))]).unwrap().inner.epochs, 2);
     }
 

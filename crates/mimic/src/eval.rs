@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::data::{Trajectory, TrajectoryBuilder, TrajectoryError};
 use crate::env::{Action, Env, EnvError, Step};
-use crate::policy::Policy;
+use crate::env::Policy;
 use crate::rng::Rng;
 
 /// How many steps an episode may take when a learned or saved policy acts: the env's time limit,
@@ -403,7 +403,7 @@ pub fn evaluate_policy_observed(
 /// Greedy (ε = 0) evaluation of a Q-network: `a = argmax_a Q(o, a)` (first maximum on ties).
 pub fn evaluate_q_network(
     env: &mut dyn Env,
-    q: &dyn crate::approx::nn::QNetwork,
+    q: &dyn crate::nn::QNetwork,
     episodes: EvalEpisodes,
 ) -> Result<Evaluation, EvalError> {
     // Greedy actions draw nothing; the generator is never used.
@@ -470,7 +470,7 @@ impl ReturnStats {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::RandomPolicy;
+    use crate::env::RandomPolicy;
 
     #[test]
     fn the_observer_sees_the_reset_and_every_step_of_the_same_episode() {
@@ -521,7 +521,7 @@ mod tests {
     /// and stays. Before the cap this evaluation never returned (issue 10 §2.1).
     #[test]
     fn greedy_evaluation_of_a_looping_q_network_on_cliffwalking_ends_at_the_cap() {
-        use crate::approx::nn::{Activation, Loss, OptimizerConfig};
+        use crate::nn::{Activation, Loss, OptimizerConfig};
         use crate::seeds::{EpisodeSeeds, Purpose};
         let mut env = crate::envs::make("CliffWalking-v0").unwrap();
         assert_eq!(env.spec().max_episode_steps, None, "the test needs an env without a time limit");

@@ -9,7 +9,6 @@
 #![warn(missing_docs)]
 
 pub mod algos;
-pub mod approx;
 pub mod config;
 pub mod data;
 pub mod env;
@@ -19,8 +18,9 @@ pub mod experiments;
 pub mod experts;
 pub mod numeric;
 pub mod online;
+pub mod nn;
 pub mod policy;
 pub mod rng;
 pub mod schedule;
 pub mod seeds;
-pub mod tensor_io;
+pub mod value;

@@ -1,6 +1,6 @@
 //! Known-answer tests for approximators, feature maps and schedules.
 
-use mimic::approx::{
+use mimic::value::{
     build_features, build_q, build_v, ApproxError, BoundsSpec, FeatureBuf, FeatureSpec, FeatureVec, Features,
     Fourier, LinearQ, OneHot, Polynomial, QFunction, Rbf, Scaling, TabularQ, TileCoding, ValueFunction,
 };
@@ -232,7 +232,7 @@ fn tabular_update_moves_by_alpha_times_error() {
     // untouched entries
     assert_eq!(q.q(&obs, 0).unwrap(), 1.5);
     assert_eq!(q.q(&[1.0], 1).unwrap(), 1.5);
-    let mut v = mimic::approx::TabularV::new(3, 0.0).unwrap();
+    let mut v = mimic::value::TabularV::new(3, 0.0).unwrap();
     assert_eq!(v.update(&[1.0], 2.0, 0.5).unwrap(), 2.0);
     assert_eq!(v.value(&[1.0]).unwrap(), 1.0);
 }

@@ -11,8 +11,8 @@
 use mimic::algos::dqn::{td_target, Dqn, DqnConfig, DqnError, DqnEvent};
 use mimic::algos::fqi::{collect_transitions, fitted_q_iteration, FqiConfig};
 use mimic::algos::online_q::{online_q_iteration, OnlineQConfig};
-use mimic::approx::nn::{load_net, Loss, OptimizerConfig, QNetwork};
-use mimic::approx::regressor::FitConfig;
+use mimic::nn::{load_net, Loss, OptimizerConfig, QNetwork};
+use mimic::nn::FitConfig;
 use mimic::env::{Action, Env, EnvError, EnvSpec, Simulator, Snapshot, Space, Step};
 use mimic::policy::RandomPolicy;
 
@@ -284,7 +284,7 @@ fn run_mlp(seed: u64, steps: u64) -> (Vec<f32>, Vec<f32>, Vec<(u64, f64)>) {
         }
     })
     .unwrap();
-    use mimic::approx::nn::Model;
+    use mimic::nn::Model;
     (dqn.q_network().model().params().to_vec(), dqn.target_model().params().to_vec(), eps)
 }
 
@@ -336,7 +336,7 @@ fn resume_equals_uninterrupted() {
                 }
             })
             .unwrap();
-        use mimic::approx::nn::Model;
+        use mimic::nn::Model;
         assert_eq!(second.q_network().model().params(), &full.0[..]);
         assert_eq!(second.target_model().params(), &full.1[..]);
         assert_eq!(eps, full.2);
@@ -354,7 +354,7 @@ fn saved_network_is_self_describing_and_loads() {
     loaded.check_env(dqn.env_spec()).unwrap();
     assert_eq!(loaded.header.env_id.as_deref(), Some("Chain-v0"));
     assert_eq!(loaded.header.algorithm.as_deref(), Some("dqn"));
-    use mimic::approx::nn::Model;
+    use mimic::nn::Model;
     assert_eq!(loaded.model.params(), dqn.q_network().model().params());
     std::fs::write(&path, b"not a network").unwrap();
     let e = load_net(&path).unwrap_err().to_string();
@@ -479,7 +479,7 @@ fn best_network_is_the_best_evaluation_and_survives_resume() {
         assert_eq!(again.mean_return, best.mean_return);
         let (resumed, _) = run(Some(733));
         assert_eq!(resumed.best_eval(), full.best_eval());
-        use mimic::approx::nn::Model;
+        use mimic::nn::Model;
         assert_eq!(resumed.best_model().unwrap().params(), full.best_model().unwrap().params());
     });
 }
@@ -489,7 +489,7 @@ fn best_network_is_the_best_evaluation_and_survives_resume() {
 #[cfg(not(feature = "cuda"))]
 #[test]
 fn a_device_without_its_cargo_feature_is_a_config_error() {
-    let cfg = DqnConfig { device: mimic::approx::nn::ComputeDevice::Cuda, ..chain_cfg() };
+    let cfg = DqnConfig { device: mimic::nn::ComputeDevice::Cuda, ..chain_cfg() };
     let e = Dqn::new(cfg, vec![Chain::new(6)]).err().expect("cuda is not built").to_string();
     assert!(e.contains("device") && e.contains("--features cuda"), "{e}");
 }
@@ -500,12 +500,12 @@ fn a_device_without_its_cargo_feature_is_a_config_error() {
 #[test]
 fn fqi_on_a_device_this_build_lacks_is_an_error() {
     let spec = Chain::new(6).spec().clone();
-    let cfg = FqiConfig { device: mimic::approx::nn::ComputeDevice::Cuda, ..FqiConfig::default() };
+    let cfg = FqiConfig { device: mimic::nn::ComputeDevice::Cuda, ..FqiConfig::default() };
     let e =
         cfg.q_network(&spec, &mut mimic::rng::split(0, "t")).err().expect("cuda is not built").to_string();
     assert!(e.contains("device") && e.contains("--features cuda"), "{e}");
     let cfg =
-        FqiConfig { net_arch: None, device: mimic::approx::nn::ComputeDevice::Wgpu, ..FqiConfig::default() };
+        FqiConfig { net_arch: None, device: mimic::nn::ComputeDevice::Wgpu, ..FqiConfig::default() };
     let e =
         cfg.q_network(&spec, &mut mimic::rng::split(0, "t")).err().expect("linear is CPU only").to_string();
     assert!(e.contains("device") && e.contains("CPU"), "{e}");

@@ -11,10 +11,10 @@
 
 #![cfg(any(feature = "cuda", feature = "wgpu"))]
 
-use mimic::approx::nn::{
+use mimic::nn::{
     Activation, Cnn, CnnSpec, ComputeDevice, ConvLayerSpec, Loss, Model, OptimizerConfig, Targets,
 };
-use mimic::approx::regressor::Regressor;
+use mimic::nn::Regressor;
 
 fn spec() -> CnnSpec {
     let conv = |channels| ConvLayerSpec { channels, kernel: 3, stride: 2, padding: 0, pool: 0 };
@@ -156,8 +156,8 @@ fn fqi_fits_on_the_gpu_where_one_is_present() {
     #[cfg(any(feature = "cuda", feature = "wgpu"))]
     {
         use mimic::algos::fqi::{collect_transitions, fitted_q_iteration, FqiConfig};
-        use mimic::approx::nn::QNetwork;
-        use mimic::approx::regressor::FitConfig;
+        use mimic::nn::QNetwork;
+        use mimic::nn::FitConfig;
         let device = if cfg!(feature = "cuda") { ComputeDevice::Cuda } else { ComputeDevice::Wgpu };
         let run = || -> Result<(), String> {
             let mut env = mimic::envs::make("CartPole-v1").map_err(|e| e.to_string())?;

@@ -8,7 +8,7 @@ use mimic::algos::bc::{self, BcConfig, BcError, Demos};
 use mimic::algos::dagger::{
     self, collect_demos, BetaSchedule, DaggerConfig, DaggerError, DaggerTrainer, RoundReport,
 };
-use mimic::approx::policy::{Labels, LearnedPolicy, Loss, PolicyClass};
+use mimic::policy::{Labels, LearnedPolicy, Loss, PolicyClass};
 use mimic::env::{Action, Space};
 use mimic::envs::make;
 use mimic::experts::{build_expert, Expert, ExpertError, ExpertSpec};

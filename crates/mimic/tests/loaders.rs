@@ -14,10 +14,10 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 
 use mimic::algos::dqn::{Dqn, DqnConfig};
-use mimic::approx::nn::{load_net, save_net, Loss, NetHeader, NetKind, ObsEncoder, OptimizerConfig};
-use mimic::approx::policy::{LearnedPolicy, PolicyClass};
-use mimic::approx::weights::{load_weights, weights_bytes};
-use mimic::approx::{build_q, FeatureSpec};
+use mimic::nn::{load_net, save_net, Loss, NetHeader, NetKind, ObsEncoder, OptimizerConfig};
+use mimic::policy::{LearnedPolicy, PolicyClass};
+use mimic::value::weights::{load_weights, weights_bytes};
+use mimic::value::{build_q, FeatureSpec};
 use mimic::data::{read_dataset, write_dataset, Dataset, DatasetMeta};
 use mimic::env::Env;
 use mimic::eval::rollouts;
@@ -154,7 +154,7 @@ fn cartpole_policy() -> LearnedPolicy {
     let s = env.spec();
     let mut p = LearnedPolicy::new(
         PolicyClass::Mlp { hidden: vec![4] },
-        mimic::approx::policy::Loss::CrossEntropy,
+        mimic::policy::Loss::CrossEntropy,
         &s.observation_space,
         &s.action_space,
         &mut split(0, "init"),
@@ -193,13 +193,13 @@ fn policy_files() {
 fn network_and_weights_files() {
     let dir = tempfile::tempdir().unwrap();
     let env = mimic::envs::make("CartPole-v1").unwrap();
-    let spec = mimic::approx::nn::ModelSpec::Mlp(mimic::approx::nn::MlpSpec {
+    let spec = mimic::nn::ModelSpec::Mlp(mimic::nn::MlpSpec {
         input: 4,
         hidden: vec![8],
         output: 2,
-        activation: mimic::approx::nn::Activation::Relu,
+        activation: mimic::nn::Activation::Relu,
     });
-    let model = mimic::approx::nn::AnyModel::new(&spec, &mut split(0, "init")).unwrap();
+    let model = mimic::nn::AnyModel::new(&spec, &mut split(0, "init")).unwrap();
     let header =
         NetHeader::new(NetKind::QNetwork, spec, ObsEncoder::Identity { dim: 4 }).with_env(env.spec());
     let net = dir.path().join("model.safetensors");

@@ -4,10 +4,10 @@
 
 use std::path::{Path, PathBuf};
 
-use mimic::approx::nn::{
+use mimic::nn::{
     one_hot, Activation, LinearModel, Loss, Mlp, MlpSpec, Model, NnError, ObsEncoder, Targets,
 };
-use mimic::approx::policy::{Labels, LearnedPolicy, PolicyClass, PolicyInit};
+use mimic::policy::{Labels, LearnedPolicy, PolicyClass, PolicyInit};
 use mimic::env::{Action, Env, Space};
 use mimic::experts::PolicyExpert;
 
@@ -159,7 +159,7 @@ fn gradient_check_of_every_layer_and_loss() {
                 let mut gb = vec![0.0; g.len()];
                 let mut head = |o: &[f32], d: &mut [f32]| loss.eval(o, n, 2, &t, d).0;
                 let lb = m
-                    .grad_with_burn(mimic::approx::nn::ComputeDevice::Flex, &x, n, &mut head, &mut gb)
+                    .grad_with_burn(mimic::nn::ComputeDevice::Flex, &x, n, &mut head, &mut gb)
                     .unwrap();
                 assert!((l - lb).abs() < 1e-5, "{act:?} {loss}: {l} vs burn {lb}");
                 for j in 0..g.len() {
@@ -263,7 +263,7 @@ fn run_folders_from_before_the_shared_stack_still_load_and_act_the_same() {
 /// `tests/fixtures/torch/gru_torch.py` (its docstring gives the formula and the command).
 #[test]
 fn gru_matches_pytorch() {
-    use mimic::approx::nn::{Gru, GruWork};
+    use mimic::nn::{Gru, GruWork};
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/torch/gru.json");
     let g: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     let sizes: Vec<usize> =

@@ -105,7 +105,7 @@ fn dagger_crashes_less_than_bc_at_equal_labels() {
 #[test]
 fn camera_cnn_dagger_crashes_less_than_bc_at_equal_labels() {
     let cfg = RacingConfig { seeds: 3, expert_row: false, ..RacingConfig::camera() };
-    assert!(matches!(cfg.bc.policy, mimic::approx::policy::PolicyClass::Cnn { .. }));
+    assert!(matches!(cfg.bc.policy, mimic::policy::PolicyClass::Cnn { .. }));
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let last = cfg.rounds - 1;
     let (bc, dg) = (res.row("bc", last).unwrap(), res.row("dagger", last).unwrap());
@@ -239,14 +239,14 @@ fn with_more_labels_dagger_laps_everywhere_and_bc_on_most_seeds() {
 #[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn a_much_smaller_camera_cnn_laps_too() {
     let mut cfg = RacingConfig { expert_row: false, ..RacingConfig::camera() };
-    let c = |channels, kernel, stride| mimic::approx::nn::ConvLayerSpec {
+    let c = |channels, kernel, stride| mimic::nn::ConvLayerSpec {
         channels,
         kernel,
         stride,
         padding: 0,
         pool: 0,
     };
-    let mimic::approx::policy::PolicyClass::Cnn { conv, .. } = &mut cfg.bc.policy else {
+    let mimic::policy::PolicyClass::Cnn { conv, .. } = &mut cfg.bc.policy else {
         panic!("camera CNN")
     };
     *conv = vec![c(8, 4, 4), c(16, 3, 2)];

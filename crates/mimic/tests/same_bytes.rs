@@ -9,9 +9,9 @@
 
 use mimic::algos::bc::{self, BcConfig, Demos};
 use mimic::algos::dqn::{Dqn, DqnConfig};
-use mimic::approx::nn::{Loss, OptimizerConfig};
-use mimic::approx::weights::weights_bytes;
-use mimic::approx::{build_q, FeatureSpec};
+use mimic::nn::{Loss, OptimizerConfig};
+use mimic::value::weights::weights_bytes;
+use mimic::value::{build_q, FeatureSpec};
 use mimic::env::{Action, Env};
 use mimic::rng::split;
 

@@ -10,7 +10,7 @@ use mimic::algos::lstd::{LstdAccumulator, LstdConfig};
 use mimic::algos::mc::McConfig;
 use mimic::algos::td::TdConfig;
 use mimic::algos::{expected_sarsa, lstd, mc, q_learning, sarsa, td, AlgoError};
-use mimic::approx::{
+use mimic::value::{
     build_q, FeatureBuf, FeatureVec, Features, LinearV, OneHot, QFunction, TabularQ, TabularV, ValueFunction,
 };
 use mimic::env::{Action, Env, EnvError, EnvSpec, Space, Step, TimeLimit};

@@ -8,7 +8,7 @@ use mimic::algos::lstd::LstdConfig;
 use mimic::algos::mc::McConfig;
 use mimic::algos::td::TdConfig;
 use mimic::algos::{expected_sarsa, lstd, mc, q_learning, sarsa, td};
-use mimic::approx::{OneHot, QFunction, TabularQ, TabularV};
+use mimic::value::{OneHot, QFunction, TabularQ, TabularV};
 use mimic::env::dp;
 use mimic::env::{Space, TimeLimit};
 use mimic::envs::toytext::{CliffWalking, FrozenLake};
@@ -174,7 +174,7 @@ fn semi_gradient_sarsa_with_tiles_on_mountain_car() {
     // Gymnasium's MountainCar-v0 with its 200-step time limit (truncation bootstraps). Seed 15.
     let mut env = mimic::envs::make("MountainCar-v0").unwrap();
     let space = env.spec().observation_space.clone();
-    let mut q = mimic::approx::build_q(&"tiles:8x8x8".parse().unwrap(), &space, 3, None).unwrap();
+    let mut q = mimic::value::build_q(&"tiles:8x8x8".parse().unwrap(), &space, 3, None).unwrap();
     let cfg = ControlConfig { episodes: 300, ..ControlConfig::mountain_car_tiles() };
     let log = sarsa::train(&cfg, &mut env, &mut *q, &mut rng(15), ignore).unwrap();
     let first = log.returns[..10].iter().sum::<f64>() / 10.0;

@@ -7,7 +7,7 @@ mod support;
 
 use mimic::algos::common::{ControlConfig, TrainLog, ValueEpisode};
 use mimic::algos::{q_learning, sarsa};
-use mimic::approx::{build_q, BoundsSpec, FeatureSpec};
+use mimic::value::{build_q, BoundsSpec, FeatureSpec};
 use mimic::schedule::ScheduleConfig;
 
 /// Train with the generators `mimic train` uses (reset seed = seed, exploration

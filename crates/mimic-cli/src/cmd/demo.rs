@@ -18,7 +18,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Result};
 use mimic::algos::bc::{self, BcConfig, Demos};
 use mimic::algos::dagger::{self, BetaSchedule, DaggerConfig, DaggerTrainer};
-use mimic::approx::policy::{LearnedPolicy, PolicyClass};
+use mimic::policy::{LearnedPolicy, PolicyClass};
 use mimic::env::Simulator;
 use mimic::eval::EvalEpisodes;
 use mimic::experts::{build_expert, Expert, ExpertSpec};

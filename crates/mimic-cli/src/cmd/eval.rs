@@ -111,7 +111,7 @@ struct Report {
 fn policy_file(dir: &Path, algo: &str, model: &str) -> Result<Option<PathBuf>> {
     let (file, what) = match algo {
         a if Method::from_name(a).is_some() => {
-            (mimic::approx::weights::WEIGHTS_FILE, "its learned Q function")
+            (mimic::value::weights::WEIGHTS_FILE, "its learned Q function")
         }
         "dqn" | "fqi" | "online-q" if model == "best" => {
             let p = dir.join("best.safetensors");
@@ -125,8 +125,8 @@ fn policy_file(dir: &Path, algo: &str, model: &str) -> Result<Option<PathBuf>> {
             return Ok(Some(p));
         }
         // FQI with trees, k-NN or a kernel saves a fitted Q-function instead of a network.
-        "fqi" if dir.join(mimic::approx::fitted_q::FITTED_Q_FILE).is_file() => {
-            (mimic::approx::fitted_q::FITTED_Q_FILE, "its fitted Q-function")
+        "fqi" if dir.join(mimic::value::fitted_q::FITTED_Q_FILE).is_file() => {
+            (mimic::value::fitted_q::FITTED_Q_FILE, "its fitted Q-function")
         }
         "dqn" | "fqi" | "online-q" => (mimic::experts::saved::Q_NETWORK_FILE, "its Q-network"),
         "bc" | "dagger" => (mimic::experts::saved::POLICY_FILE, "its policy"),

@@ -168,7 +168,7 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 /// One `--conv` layer, `CHANNELSxKERNELsSTRIDE` (e.g. `16x3s2`), no padding or pooling.
-fn parse_conv_layer(text: &str) -> Result<mimic::approx::nn::ConvLayerSpec> {
+fn parse_conv_layer(text: &str) -> Result<mimic::nn::ConvLayerSpec> {
     let bad = || {
         anyhow::anyhow!(
             "--conv layer {text:?}: expected CHANNELSxKERNELsSTRIDE with each at least 1, e.g. 16x3s2"
@@ -177,7 +177,7 @@ fn parse_conv_layer(text: &str) -> Result<mimic::approx::nn::ConvLayerSpec> {
     let (c, rest) = text.trim().split_once('x').ok_or_else(bad)?;
     let (k, st) = rest.split_once('s').ok_or_else(bad)?;
     let num = |v: &str| v.parse::<usize>().ok().filter(|&n| n >= 1).ok_or_else(bad);
-    Ok(mimic::approx::nn::ConvLayerSpec {
+    Ok(mimic::nn::ConvLayerSpec {
         channels: num(c)?,
         kernel: num(k)?,
         stride: num(st)?,
@@ -201,16 +201,16 @@ fn racing_config(args: &Args) -> Result<mimic::experiments::racing::RacingConfig
         cfg = cfg.with_env_kwargs(k)?;
     }
     if let Some(layers) = &args.conv {
-        let mimic::approx::policy::PolicyClass::Cnn { conv, .. } = &mut cfg.bc.policy else {
+        let mimic::policy::PolicyClass::Cnn { conv, .. } = &mut cfg.bc.policy else {
             bail!("--conv sets the camera CNN's layers: give --env-kwargs with obs=camera");
         };
         *conv = layers.iter().map(|l| parse_conv_layer(l)).collect::<Result<_>>()?;
     }
     if let Some(h) = &args.hidden {
-        if matches!(cfg.bc.policy, mimic::approx::policy::PolicyClass::Cnn { .. }) {
+        if matches!(cfg.bc.policy, mimic::policy::PolicyClass::Cnn { .. }) {
             bail!("--hidden sets an MLP learner; obs=camera uses the camera CNN");
         }
-        cfg.bc.policy = mimic::approx::policy::PolicyClass::Mlp { hidden: h.clone() };
+        cfg.bc.policy = mimic::policy::PolicyClass::Mlp { hidden: h.clone() };
     }
     Ok(cfg)
 }
@@ -242,7 +242,7 @@ fn racing_cmd(cfg: mimic::experiments::racing::RacingConfig, args: &Args, dir: &
 const PAPER_EXTRA_TREES: f64 = 0.295;
 
 fn car_on_hill_cmd(args: &Args, dir: &RunDir) -> Result<()> {
-    use mimic::approx::fitted_q::RegressorKind;
+    use mimic::value::fitted_q::RegressorKind;
     use mimic::experiments::car_on_hill::{self, CarOnHillConfig};
     let mut cfg = CarOnHillConfig::default();
     if std::env::var("MIMIC_CAR_ON_HILL_QUICK").is_ok_and(|v| v == "1") {
@@ -884,15 +884,15 @@ fn dagger_regret_trainer_cmd(args: &Args, dir: &RunDir, env: String) -> Result<(
     }
     let dc = &cfg.dagger;
     let class = match &dc.bc.policy {
-        mimic::approx::policy::PolicyClass::Linear => "linear".to_string(),
+        mimic::policy::PolicyClass::Linear => "linear".to_string(),
         other => format!("{other:?}"),
     };
     let loss = match r.loss {
-        mimic::approx::policy::Loss::CrossEntropy => "cross-entropy, nats",
-        mimic::approx::policy::Loss::Mse => "squared error",
-        mimic::approx::policy::Loss::GaussianNll => "Gaussian NLL, nats",
-        mimic::approx::policy::Loss::GaussianMixture { .. } => "Gaussian-mixture NLL, nats",
-        mimic::approx::policy::Loss::Huber => "Huber",
+        mimic::policy::Loss::CrossEntropy => "cross-entropy, nats",
+        mimic::policy::Loss::Mse => "squared error",
+        mimic::policy::Loss::GaussianNll => "Gaussian NLL, nats",
+        mimic::policy::Loss::GaussianMixture { .. } => "Gaussian-mixture NLL, nats",
+        mimic::policy::Loss::Huber => "Huber",
     };
     let mut md = String::new();
     writeln!(md, "# DAgger as online learning: average regret per round on {}\n", cfg.env)?;

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use mimic::algos::bc::{self, BcConfig, Demos};
 use mimic::algos::dagger::{BetaSchedule, DaggerConfig, DaggerTrainer, RoundReport};
-use mimic::approx::policy::LearnedPolicy;
+use mimic::policy::LearnedPolicy;
 use mimic::env::Simulator;
 use mimic::eval::EvalEpisodes;
 use mimic::experts::{build_expert, Expert, ExpertSpec, Interruptible};

@@ -9,7 +9,7 @@ use mimic::algos::lstd::LstdConfig;
 use mimic::algos::mc::McConfig;
 use mimic::algos::td::TdConfig;
 use mimic::algos::{lstd, mc, td};
-use mimic::approx::{build_features, build_v, BoundsSpec, FeatureSpec, LinearV, TabularV, ValueFunction};
+use mimic::value::{build_features, build_v, BoundsSpec, FeatureSpec, LinearV, TabularV, ValueFunction};
 use mimic::env::dp::{policy_evaluation, value_iteration, DpConfig};
 use mimic::env::tabular::TabularMdp;
 use mimic::env::Action;

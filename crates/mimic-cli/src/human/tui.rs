@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 use mimic::algos::dagger::{DaggerTrainer, RoundReport};
-use mimic::approx::policy::LearnedPolicy;
+use mimic::policy::LearnedPolicy;
 use mimic::env::{Action, EnvSpec, Simulator};
 use mimic::experts::{Expert, ExpertError};
 use mimic::policy::Policy;

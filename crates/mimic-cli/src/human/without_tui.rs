@@ -5,7 +5,7 @@ use std::sync::{Arc, Mutex};
 
 use anyhow::{bail, Result};
 use mimic::algos::dagger::{DaggerTrainer, RoundReport};
-use mimic::approx::policy::LearnedPolicy;
+use mimic::policy::LearnedPolicy;
 use mimic::env::{Action, EnvSpec, Simulator};
 use mimic::experts::{Expert, ExpertError};
 use mimic::rng::Rng;

@@ -25,8 +25,8 @@
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
-use crate::approx::nn::{Optimizer, OptimizerConfig};
-use crate::approx::policy::{Labels, LearnedPolicy, Loss, PolicyClass, PolicyError, PolicyInit};
+use crate::nn::{Optimizer, OptimizerConfig};
+use crate::policy::{Labels, LearnedPolicy, Loss, PolicyClass, PolicyError, PolicyInit};
 use crate::env::{Action, EnvSpec, Space};
 use crate::rng::Rng;
 
@@ -349,7 +349,7 @@ pub enum BcError {
 ///
 /// ```
 /// use mimic::algos::bc::{train, BcConfig, Demos};
-/// use mimic::approx::policy::Labels;
+/// use mimic::policy::Labels;
 /// use mimic::env::Space;
 /// // The expert plays action 1 exactly when x > 0.
 /// let xs: Vec<f32> = (0..200).map(|i| i as f32 / 100.0 - 1.0 + 0.005).collect();
@@ -382,7 +382,7 @@ pub fn train(
 ///
 /// ```
 /// use mimic::algos::bc::{train_weighted, BcConfig, Demos};
-/// use mimic::approx::policy::Labels;
+/// use mimic::policy::Labels;
 /// use mimic::env::Space;
 /// // Two contradicting pairs at the same observation: the heavier label wins.
 /// let space = Space::flat_box(vec![-1.0], vec![1.0]);
@@ -473,7 +473,7 @@ pub fn train_weighted(
         policy.fit_features(demos.obs());
     }
 
-    // The shared optimizer (`approx::nn`): PyTorch's Adam with its default constants.
+    // The shared optimizer (`nn`): PyTorch's Adam with its default constants.
     let mut adam = Optimizer::new(OptimizerConfig::adam(), policy.params().len())
         .expect("Adam's default constants are valid");
     let mut grad = vec![0.0f32; policy.params().len()];
@@ -490,7 +490,7 @@ pub fn train_weighted(
             let l = policy.weighted_loss_grad(obs, labels, batch, weights, cfg.l2 as f32, &mut grad);
             // The same rule as the regressor's step: a non-finite loss or gradient stops the run
             // before the step, with the parameters as they were.
-            let g = crate::approx::nn::grad_norm(&grad) as f64;
+            let g = crate::nn::grad_norm(&grad) as f64;
             if !l.is_finite() || !g.is_finite() {
                 let loss = if l.is_finite() { g } else { l };
                 return Err(BcError::NonFinite { epoch, batch: b + 1, loss, lr: cfg.lr });

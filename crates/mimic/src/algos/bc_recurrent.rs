@@ -6,7 +6,7 @@
 //! Two fixes: give the learner a window of past observations (a frame stack,
 //! [`crate::envs::failure::FrameStack`], with plain [`crate::algos::bc`]), or a memory, a
 //! recurrent policy `a_t = f(h_t)`, `h_t = GRU(o_t, h_{t−1})`, `h_0 = 0`
-//! ([`crate::approx::recurrent::GruPolicy`]), as recurrent BC baselines do (e.g. robomimic's
+//! ([`crate::policy::recurrent::GruPolicy`]), as recurrent BC baselines do (e.g. robomimic's
 //! BC-RNN, Mandlekar et al. 2021). The loss is the per-step BC loss averaged over every step of the
 //! minibatch's episodes,
 //!
@@ -17,13 +17,13 @@
 //! with ℓ the mean squared error for `Box` actions (averaged over coordinates, as PyTorch's
 //! `mse_loss`) and cross-entropy for `Discrete` ones; its gradient flows back through every step of
 //! each episode (no truncation). Minibatches of whole episodes, drawn without replacement per
-//! epoch, and Adam (PyTorch's update, [`crate::approx::nn::Optimizer`]). Observations are
+//! epoch, and Adam (PyTorch's update, [`crate::nn::Optimizer`]). Observations are
 //! standardised by the training data's per-coordinate mean and standard deviation.
 
 use crate::algos::bc::{BcError, Demos};
-use crate::approx::nn::{Gru, GruWork, Loss, Optimizer, OptimizerConfig, Targets};
-use crate::approx::policy::Labels;
-use crate::approx::recurrent::GruPolicy;
+use crate::nn::{Gru, GruWork, Loss, Optimizer, OptimizerConfig, Targets};
+use crate::policy::Labels;
+use crate::policy::recurrent::GruPolicy;
 use crate::env::Space;
 use crate::rng::Rng;
 use rand::seq::SliceRandom;
@@ -92,7 +92,7 @@ pub struct RecurrentBcReport {
 /// ```
 /// use mimic::algos::bc::Demos;
 /// use mimic::algos::bc_recurrent::{train, RecurrentBcConfig};
-/// use mimic::approx::policy::Labels;
+/// use mimic::policy::Labels;
 /// use mimic::env::{Action, Space};
 /// use mimic::policy::Policy;
 /// // The label is the first observation's sign, repeated: no Markovian policy of the current
@@ -197,7 +197,7 @@ pub fn train(
                     .map_err(|e| BcError::Demos(e.to_string()))?;
             }
             if let Some(m) = cfg.max_grad_norm {
-                crate::approx::nn::clip_grad_norm(&mut grad, m);
+                crate::nn::clip_grad_norm(&mut grad, m);
             }
             opt.step(cfg.lr as f32, &mut params, &grad);
         }

@@ -9,7 +9,7 @@
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
-use crate::approx::{ApproxError, QFunction};
+use crate::value::{ApproxError, QFunction};
 use crate::env::{Env, EnvError, Space};
 use crate::rng::Rng;
 use crate::schedule::{Schedule, ScheduleConfig, ScheduleError};

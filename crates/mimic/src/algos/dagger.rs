@@ -57,11 +57,11 @@ use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
 use super::bc::{self, BcConfig, BcError, BcReport, Demos};
-use crate::approx::policy::{LearnedPolicy, PolicyClass};
+use crate::policy::{LearnedPolicy, PolicyClass};
 use crate::env::{Action, EnvError, EnvSpec, Simulator};
 use crate::eval::{EvalEpisodes, Evaluation};
 use crate::experts::{Expert, ExpertError};
-use crate::policy::Policy;
+use crate::env::Policy;
 use crate::rng::{split, Rng};
 use crate::seeds::{EpisodeSeeds, Purpose, SeedError};
 

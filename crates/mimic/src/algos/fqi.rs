@@ -13,28 +13,28 @@
 //!
 //! Two families of regressors fit Q ([`FqiConfig::regressor`]):
 //! - `mlp` ([`fitted_q_iteration`]): the shared supervised
-//!   [`Regressor`](crate::approx::regressor::Regressor) on a Q-network with one output per action,
+//!   [`Regressor`](crate::nn::Regressor) on a Q-network with one output per action,
 //!   with `Targets::Selected` (only output `a_i` of row `i` is fit), continuing from the previous
 //!   iteration's parameters. With one-hot states and a linear model each iteration is an exact
 //!   Bellman backup over the (s, a) pairs in the data, so FQI reproduces value iteration's Q* on a
 //!   deterministic tabular problem.
 //! - `extra-trees`, `forest`, `knn`, `kernel` ([`fitted_q_iteration_fitted`]): a
-//!   [`FittedQ`] of [`BatchRegressor`](crate::approx::regressor::BatchRegressor)s refit from
+//!   [`FittedQ`] of [`BatchRegressor`](crate::value::regressor::BatchRegressor)s refit from
 //!   scratch on each iteration's targets, as Ernst et al. (2005) do (trees on `(s, a)`,
-//!   distance-based models one per action; see [`crate::approx::fitted_q`]). The rows and the
+//!   distance-based models one per action; see [`crate::value::fitted_q`]). The rows and the
 //!   `(s', a')` rows whose maximum forms the targets are built once; each iteration is one batched
 //!   prediction and one fit.
 
 use serde::{Deserialize, Serialize};
 
 use super::q_family::{bad, q_network_for, td_target, DqnError};
-use crate::approx::fitted_q::{ActionLayout, FittedQ, FittedSettings, RegressorKind};
-use crate::approx::nn::{Activation, AnyModel, ComputeDevice, Loss, Model, OptimizerConfig, QNet, Targets};
-use crate::approx::regressor::{FitConfig, FitReport};
-use crate::approx::trees::ForestConfig;
+use crate::value::fitted_q::{ActionLayout, FittedQ, FittedSettings, RegressorKind};
+use crate::nn::{Activation, AnyModel, ComputeDevice, Loss, Model, OptimizerConfig, QNet, Targets};
+use crate::nn::{FitConfig, FitReport};
+use crate::value::trees::ForestConfig;
 use crate::data::replay::ReplayBatch;
 use crate::env::{Env, EnvSpec};
-use crate::policy::Policy;
+use crate::env::Policy;
 use crate::rng::Rng;
 
 fn d_fit() -> FitConfig {
@@ -292,7 +292,7 @@ pub fn fitted_q_iteration_fitted(
     rng: &mut Rng,
     mut on_iteration: impl FnMut(&FqiIteration, &FittedQ),
 ) -> Result<Vec<FqiIteration>, DqnError> {
-    use crate::approx::nn::QNetwork;
+    use crate::nn::QNetwork;
     let n = data.len();
     let (d, na) = (q.obs_dim(), q.n_actions());
     if n == 0 {
@@ -434,7 +434,7 @@ mod tests {
 
     #[test]
     fn fitted_regressors_reach_q_star_on_a_deterministic_chain() {
-        use crate::approx::nn::QNetwork;
+        use crate::nn::QNetwork;
         let data = chain();
         let spec = spec();
         for regressor in

@@ -37,11 +37,11 @@ use serde::{Deserialize, Serialize};
 
 use super::bc::{self, BcConfig, Demos};
 use super::dagger::DaggerError;
-use crate::approx::policy::{Labels, LearnedPolicy, Loss, PolicyClass};
+use crate::policy::{Labels, LearnedPolicy, Loss, PolicyClass};
 use crate::env::{Action, ActionVec, EnvSpec, Simulator, Space};
 use crate::eval::{EvalEpisodes, Evaluation};
 use crate::experts::Expert;
-use crate::policy::Policy;
+use crate::env::Policy;
 use crate::rng::{split, Rng};
 use crate::seeds::{EpisodeSeeds, Purpose};
 

@@ -22,9 +22,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::algos::common::{check_gamma, train_seed, train_seeds, TrainLog, ValueEpisode};
 use crate::algos::AlgoError;
-use crate::approx::{FeatureBuf, FeatureVec, Features};
+use crate::value::{FeatureBuf, FeatureVec, Features};
 use crate::env::Env;
-use crate::policy::Policy;
+use crate::env::Policy;
 use crate::rng::Rng;
 
 /// The running sums `A` and `b` of LSTD(0) over transitions.
@@ -166,7 +166,7 @@ impl Default for LstdConfig {
 }
 
 /// Run `policy` on `env` for `cfg.episodes` episodes, accumulate LSTD(0)'s sums over `features`
-/// and solve: the weights `w` of `v̂(s) = wᵀφ(s)` (e.g. for a [`LinearV`](crate::approx::LinearV)).
+/// and solve: the weights `w` of `v̂(s) = wᵀφ(s)` (e.g. for a [`LinearV`](crate::value::LinearV)).
 pub fn predict(
     cfg: &LstdConfig,
     env: &mut dyn Env,

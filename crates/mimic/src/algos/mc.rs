@@ -23,9 +23,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::algos::common::{check_gamma, train_seed, train_seeds, Clock, TrainLog, ValueEpisode};
 use crate::algos::AlgoError;
-use crate::approx::{discrete_index, ValueFunction};
+use crate::value::{discrete_index, ValueFunction};
 use crate::env::Env;
-use crate::policy::Policy;
+use crate::env::Policy;
 use crate::rng::Rng;
 use crate::schedule::{Schedule, ScheduleConfig};
 

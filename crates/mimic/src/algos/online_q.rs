@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use super::q_family::{
     check_gamma_and_epsilon, check_positive, linear_epsilon, q_network_for, td_target, DqnEpisode, DqnError,
 };
-use crate::approx::nn::{Activation, AnyModel, Loss, OptimizerConfig, QNet, QNetwork};
+use crate::nn::{Activation, AnyModel, Loss, OptimizerConfig, QNet, QNetwork};
 use crate::env::{Action, Env};
 use crate::rng::split;
 
@@ -152,7 +152,7 @@ pub fn online_q_iteration<E: Env + ?Sized>(
         );
         // φ ← φ − α ∇_φ (Q_φ(s, a) − y)²
         q.train_step(&obs, 1, &[a], &[y]).map_err(|e| match e {
-            e @ crate::approx::nn::NnError::NonFinite { .. } => {
+            e @ crate::nn::NnError::NonFinite { .. } => {
                 DqnError::NonFinite { timestep: t, update: t, source: e }
             }
             e => DqnError::Nn(e),

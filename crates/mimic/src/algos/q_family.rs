@@ -5,10 +5,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::approx::nn::{
+use crate::nn::{
     Activation, AnyModel, Loss, MlpSpec, ModelSpec, NnError, ObsEncoder, OptimizerConfig, QNet,
 };
-use crate::approx::regressor::Regressor;
+use crate::nn::Regressor;
 use crate::env::{EnvError, EnvSpec, Space};
 use crate::rng::Rng;
 
@@ -121,6 +121,12 @@ pub(crate) fn check_gamma_and_epsilon(
 
 /// The errors of [`crate::config::apply_overrides`] (the one implementation of `key=value`
 /// overrides) as DQN, FQI and online-Q config errors.
+impl From<crate::data::replay::ReplayError> for DqnError {
+    fn from(e: crate::data::replay::ReplayError) -> Self {
+        DqnError::Nn(e.into())
+    }
+}
+
 impl From<crate::config::ConfigError> for DqnError {
     fn from(e: crate::config::ConfigError) -> Self {
         use crate::config::ConfigError;
@@ -179,8 +185,8 @@ pub fn td_target(reward: f32, gamma: f32, terminated: bool, next_value: f32) -> 
     }
 }
 
-/// A Q-network for an env: an [`Mlp`](crate::approx::nn::Mlp) with hidden widths `net_arch`, or
-/// with `net_arch = None` a [`LinearModel`](crate::approx::nn::LinearModel) starting at zero; the
+/// A Q-network for an env: an [`Mlp`](crate::nn::Mlp) with hidden widths `net_arch`, or
+/// with `net_arch = None` a [`LinearModel`](crate::nn::LinearModel) starting at zero; the
 /// observation encoder follows the observation space. Errors if the action space is not discrete.
 #[allow(clippy::too_many_arguments)]
 pub fn q_network_for(

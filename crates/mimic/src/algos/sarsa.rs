@@ -12,7 +12,7 @@ use crate::algos::common::{
     discrete_actions, epsilon_greedy, rates, train_seed, train_seeds, ControlConfig, TrainLog, ValueEpisode,
 };
 use crate::algos::AlgoError;
-use crate::approx::QFunction;
+use crate::value::QFunction;
 use crate::env::{Action, Env};
 use crate::rng::Rng;
 

@@ -13,9 +13,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::algos::common::{check_gamma, train_seed, train_seeds, Clock, TrainLog, ValueEpisode};
 use crate::algos::AlgoError;
-use crate::approx::ValueFunction;
+use crate::value::ValueFunction;
 use crate::env::Env;
-use crate::policy::Policy;
+use crate::env::Policy;
 use crate::rng::Rng;
 use crate::schedule::{Schedule, ScheduleConfig};
 

@@ -14,6 +14,7 @@ pub mod collect;
 pub mod dataset;
 pub mod parquet;
 pub mod replay;
+pub mod tensor_io;
 pub mod trajectory;
 
 pub use collect::{collect_episodes, CollectError, Collection};

@@ -165,10 +165,10 @@ pub fn write_dataset(path: impl AsRef<Path>, dataset: &Dataset, overwrite: bool)
 /// Never panics on a corrupted file: what can be checked is checked first (magic bytes, schema,
 /// row counts), and a panic inside the Parquet decoder (seen on bit-flipped pages) is caught at
 /// this boundary and returned as [`DataError::Corrupt`] naming the file
-/// ([`guard_load`](crate::tensor_io::guard_load)).
+/// ([`guard_load`](crate::data::tensor_io::guard_load)).
 pub fn read_dataset(path: impl AsRef<Path>) -> Result<Dataset, DataError> {
     let path = path.as_ref();
-    crate::tensor_io::guard_load(
+    crate::data::tensor_io::guard_load(
         || read_dataset_unguarded(path),
         |why| DataError::Corrupt { path: path.to_path_buf(), why },
     )?
@@ -1046,7 +1046,7 @@ fn read_directory(path: &Path) -> Result<Dataset, DataError> {
         let mut c: Option<Columns> = None;
         for f in &files {
             // Guarded per file, so that a decoder panic names the episode's file.
-            let part = crate::tensor_io::guard_load(
+            let part = crate::data::tensor_io::guard_load(
                 || read_columns(f, &meta, open_parquet(f)?, false),
                 |why| DataError::Corrupt { path: f.clone(), why },
             )??;

@@ -11,9 +11,48 @@
 
 use rand::Rng as _;
 
-use crate::approx::nn::NnError;
 use crate::rng::Rng;
-use crate::tensor_io::{TensorReader, TensorWriter};
+use crate::data::tensor_io::{TensorReader, TensorWriter};
+
+/// Why a replay buffer could not be built, filled, sampled or read back. The messages are those
+/// of the network stack's errors (`ReplayError` converts each variant to its own).
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// An observation of the wrong length.
+    #[error("shape mismatch in {what}: got {got}, expected {expected}")]
+    Shape {
+        /// which buffer
+        what: &'static str,
+        /// its length
+        got: usize,
+        /// the length it should have
+        expected: usize,
+    },
+    /// A bad setting (capacity 0) or use (sampling an empty buffer).
+    #[error("invalid {name} = {value}: {why}")]
+    Config {
+        /// the setting
+        name: &'static str,
+        /// its value
+        value: String,
+        /// the rule it breaks
+        why: &'static str,
+    },
+    /// A checkpoint's replay section that cannot be read.
+    #[error("{0}")]
+    File(String),
+    /// The checkpoint file itself.
+    #[error(transparent)]
+    Tensor(#[from] crate::data::tensor_io::TensorIoError),
+}
+
+fn check_len(what: &'static str, got: usize, expected: usize) -> Result<(), ReplayError> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(ReplayError::Shape { what, got, expected })
+    }
+}
 
 /// A ring buffer of discrete-action transitions (see the module docs).
 #[derive(Clone, Debug, PartialEq)]
@@ -60,9 +99,9 @@ impl ReplayBatch {
 
 impl ReplayBuffer {
     /// An empty buffer for `capacity ≥ 1` transitions of `obs_dim`-wide observations.
-    pub fn new(capacity: usize, obs_dim: usize) -> Result<Self, NnError> {
+    pub fn new(capacity: usize, obs_dim: usize) -> Result<Self, ReplayError> {
         if capacity == 0 {
-            return Err(NnError::Config {
+            return Err(ReplayError::Config {
                 name: "buffer_size",
                 value: "0".into(),
                 why: "must be at least 1",
@@ -108,9 +147,9 @@ impl ReplayBuffer {
         next_obs: &[f32],
         terminated: bool,
         truncated: bool,
-    ) -> Result<(), NnError> {
-        crate::approx::nn::check_len("replay observation", obs.len(), self.obs_dim)?;
-        crate::approx::nn::check_len("replay next observation", next_obs.len(), self.obs_dim)?;
+    ) -> Result<(), ReplayError> {
+        check_len("replay observation", obs.len(), self.obs_dim)?;
+        check_len("replay next observation", next_obs.len(), self.obs_dim)?;
         let d = self.obs_dim;
         if self.len < self.capacity {
             self.obs.extend_from_slice(obs);
@@ -134,9 +173,9 @@ impl ReplayBuffer {
     }
 
     /// Draw `batch_size` transitions uniformly with replacement into `batch`.
-    pub fn sample(&self, batch_size: usize, rng: &mut Rng, batch: &mut ReplayBatch) -> Result<(), NnError> {
+    pub fn sample(&self, batch_size: usize, rng: &mut Rng, batch: &mut ReplayBatch) -> Result<(), ReplayError> {
         if self.len == 0 {
-            return Err(NnError::Config {
+            return Err(ReplayError::Config {
                 name: "replay buffer",
                 value: "empty".into(),
                 why: "cannot sample before any transition is stored",
@@ -183,10 +222,10 @@ impl ReplayBuffer {
     /// Read a buffer saved by `write`, checked against the env it is for: every stored action
     /// must be below `n_actions` (a corrupted or foreign checkpoint is an error, not an index out
     /// of range later in training).
-    pub(crate) fn read(r: &TensorReader<'_>, prefix: &str, n_actions: usize) -> Result<Self, NnError> {
+    pub(crate) fn read(r: &TensorReader<'_>, prefix: &str, n_actions: usize) -> Result<Self, ReplayError> {
         let ring = r.u32(&format!("{prefix}ring"))?;
         if ring.len() != 4 {
-            return Err(NnError::File("replay buffer header is corrupted".into()));
+            return Err(ReplayError::File("replay buffer header is corrupted".into()));
         }
         let (capacity, obs_dim, pos, len) =
             (ring[0] as usize, ring[1] as usize, ring[2] as usize, ring[3] as usize);
@@ -197,12 +236,12 @@ impl ReplayBuffer {
         b.rewards = r.f32(&format!("{prefix}rewards"), &[len])?;
         let flags = r.u8(&format!("{prefix}flags"))?;
         if b.actions.len() != len || flags.len() != len || len > capacity || pos >= capacity.max(1) {
-            return Err(NnError::File(
+            return Err(ReplayError::File(
                 "replay buffer arrays disagree with its header (corrupted checkpoint)".into(),
             ));
         }
         if let Some((i, &a)) = b.actions.iter().enumerate().find(|(_, &a)| a as usize >= n_actions) {
-            return Err(NnError::File(format!(
+            return Err(ReplayError::File(format!(
                 "replay buffer row {i} has action {a}, but the env has {n_actions} actions (corrupted checkpoint, or one made on another env)"
             )));
         }
@@ -282,7 +321,7 @@ mod tests {
             }
             let r = std::panic::catch_unwind(|| {
                 TensorReader::parse(&m)
-                    .map_err(NnError::from)
+                    .map_err(ReplayError::from)
                     .and_then(|r| ReplayBuffer::read(&r, "replay.", 3))
             });
             match r {

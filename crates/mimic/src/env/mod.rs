@@ -20,12 +20,14 @@
 
 pub mod check;
 pub mod dp;
+pub mod policy;
 pub mod seeding;
 mod space;
 pub mod tabular;
 mod time_limit;
 pub mod vector;
 
+pub use policy::{Policy, RandomPolicy};
 pub use space::{BoxSpace, Discrete, Space, SpaceError};
 pub use time_limit::TimeLimit;
 

@@ -173,6 +173,6 @@ pub fn specs() -> Vec<EnvSpec> {
 }
 
 /// The scripted controller ("heuristic" policy) for an env id, if it has one.
-pub fn heuristic(id: &str) -> Option<Box<dyn crate::policy::Policy>> {
+pub fn heuristic(id: &str) -> Option<Box<dyn crate::env::Policy>> {
     classic::heuristic(id)
 }

@@ -21,8 +21,8 @@ use serde::{Deserialize, Serialize};
 
 use super::ExperimentError;
 use crate::algos::fqi::{fitted_q_iteration, fitted_q_iteration_fitted, FqiConfig};
-use crate::approx::fitted_q::RegressorKind;
-use crate::approx::nn::QNetwork;
+use crate::value::fitted_q::RegressorKind;
+use crate::nn::QNetwork;
 use crate::data::replay::ReplayBatch;
 use crate::envs::car_on_hill::{dynamics, FORCES, GAMMA, ID};
 use crate::rng::Rng;

@@ -22,7 +22,7 @@
 //! policy in hindsight is exact.
 //!
 //! [`run_trainer`] runs the same experiment through the main DAgger trainer
-//! ([`crate::algos::dagger::DaggerTrainer`], a [`LearnedPolicy`](crate::approx::policy::LearnedPolicy)
+//! ([`crate::algos::dagger::DaggerTrainer`], a [`LearnedPolicy`](crate::policy::LearnedPolicy)
 //! trained by behavior cloning) with an expert of [`crate::experts`], on any env (CartPole-v1
 //! with its heuristic controller by default). The losses are then BC's surrogate (cross-entropy for
 //! discrete actions) and the 0-1 disagreement, and the best policy in hindsight is approximated by
@@ -457,7 +457,7 @@ pub struct TrainerRegretResult {
     /// The configuration.
     pub config: TrainerRegretConfig,
     /// The surrogate loss of the `ℓ_i` columns (BC's, for the env's action space).
-    pub loss: crate::approx::policy::Loss,
+    pub loss: crate::policy::Loss,
     /// One run per seed.
     pub runs: Vec<TrainerRegretRun>,
 }
@@ -468,7 +468,7 @@ pub struct TrainerRegretResult {
 fn rollout_labelled(
     env: &mut dyn Simulator,
     expert: &mut dyn crate::experts::Expert,
-    policy: &mut crate::approx::policy::LearnedPolicy,
+    policy: &mut crate::policy::LearnedPolicy,
     min_episodes: usize,
     min_steps: usize,
     seeds: &mut SeedCursor,

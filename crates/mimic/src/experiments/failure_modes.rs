@@ -5,7 +5,7 @@
 //! 1. **Heads on a multimodal expert** ([`run_heads`]). On `Obstacle2D-v0` (the expert passes the
 //!    obstacle left or right, 50/50) BC with three heads on the same demonstrations: Gaussian/MSE
 //!    (today's continuous BC: the mean of the two sides, i.e. straight into the obstacle), a
-//!    Gaussian mixture of `obstacle_mixture_k` components (NLL; acting by the component mean of highest mixture density, [`crate::approx::mixture::mode`]) and a
+//!    Gaussian mixture of `obstacle_mixture_k` components (NLL; acting by the component mean of highest mixture density, [`crate::policy::mixture::mode`]) and a
 //!    categorical head over a grid of `grid` steering values ([`Discretized`]; labels snapped to
 //!    the nearest grid point). Measured on report episodes: collision rate, goal rate, return and
 //!    the share of passes on the left (the expert's is 0.5). On `MultiRoute-v0` the same heads,
@@ -42,11 +42,11 @@ use crate::algos::bc::{self, BcConfig, Demos};
 use crate::algos::bc_recurrent::{self, RecurrentBcConfig};
 use crate::algos::dagger::{collect_demos, BetaSchedule, DaggerConfig, DaggerTrainer};
 use crate::algos::gated_dagger::{GatedConfig, GatedDagger};
-use crate::approx::policy::{Labels, LearnedPolicy, Loss};
+use crate::policy::{Labels, LearnedPolicy, Loss};
 use crate::env::{Action, Env, EnvError, EnvSpec, Simulator, Snapshot, Step};
 use crate::envs::failure::{self, cue, multi_route, obstacle, ActionGrid, Discretized, FrameStack};
 use crate::experts::{Expert, ExpertError};
-use crate::policy::Policy;
+use crate::env::Policy;
 use crate::rng::{split, Rng};
 use crate::seeds::{EpisodeSeeds, Purpose};
 
@@ -107,7 +107,7 @@ pub struct FailureModesConfig {
     /// Components of the mixture head on `MultiRoute-v0` (three routes). Default 3.
     pub mixture_k: usize,
     /// Components of the mixture head on `Obstacle2D-v0` (two sides). Default 2 (one per side;
-    /// with the bounded σ of [`crate::approx::mixture`] K = 3 passes as well).
+    /// with the bounded σ of [`crate::policy::mixture`] K = 3 passes as well).
     pub obstacle_mixture_k: usize,
     /// Grid values per action coordinate of the categorical head. Default 5 ({−1, −½, 0, ½, 1}).
     pub grid: usize,
@@ -179,7 +179,7 @@ pub struct WeavingRun {
 impl Default for FailureModesConfig {
     fn default() -> Self {
         let bc = BcConfig {
-            policy: crate::approx::policy::PolicyClass::Mlp { hidden: vec![64, 64] },
+            policy: crate::policy::PolicyClass::Mlp { hidden: vec![64, 64] },
             epochs: 200,
             lr: 3e-3,
             batch_size: 64,

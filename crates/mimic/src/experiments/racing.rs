@@ -22,7 +22,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::algos::bc::{self, BcConfig, Demos};
-use crate::approx::policy::{LearnedPolicy, PolicyClass};
+use crate::policy::{LearnedPolicy, PolicyClass};
 use crate::env::{Action, Simulator};
 use crate::envs::racing::{racing_env, RaceInfo};
 use crate::envs::EnvKwargs;

@@ -7,7 +7,7 @@
 
 use super::{unfit, Expert, ExpertError};
 use crate::env::{Action, EnvSpec, Simulator};
-use crate::policy::Policy;
+use crate::env::Policy;
 use crate::rng::Rng;
 
 /// A policy used as an expert.

@@ -4,18 +4,18 @@
 //! - `policy.json`: a [`LearnedPolicy`] as written by [`LearnedPolicy::to_json`] (what BC and
 //!   DAgger runs save; see [`crate::algos::dagger::DaggerTrainer::save`]). The expert acts with the
 //!   policy's mode (argmax or mean) on the observation.
-//! - `model.safetensors`: a Q-network written by [`crate::approx::nn::save_net`] with a
+//! - `model.safetensors`: a Q-network written by [`crate::nn::save_net`] with a
 //!   [`NetKind::QNetwork`] header (what DQN, FQI and online-Q runs save). The expert acts greedily,
 //!   `a* = argmax_a Q(s, a)` (first maximum on ties, as `torch.argmax`), through the header's
 //!   [`ObsEncoder`] and the cheap single-observation path [`Model::predict_one`].
 //! - `weights.safetensors`: a tabular or linear Q function written by
-//!   [`crate::approx::weights::weights_bytes`] (what `mimic train sarsa|q-learning|expected-sarsa`
+//!   [`crate::value::weights::weights_bytes`] (what `mimic train sarsa|q-learning|expected-sarsa`
 //!   saves). The expert acts greedily, `a* = argmax_a q̂(s, a)` (lowest index on ties, as
 //!   [`QFunction::greedy`]).
 //!
 //! - `fitted_q.safetensors`: a non-parametric Q-function (extra-trees, forest, k-NN, kernel
 //!   averager) written by [`FittedQ::to_bytes`] (what `mimic train fqi --approx extra-trees|...`
-//!   saves; the format is in [`crate::approx::fitted_q`]). The expert acts greedily,
+//!   saves; the format is in [`crate::value::fitted_q`]). The expert acts greedily,
 //!   `a* = argmax_a Q̂(s, a)` (first maximum on ties).
 //!
 //! The path may also name one of these files itself (a `.safetensors` file is told apart by its
@@ -31,14 +31,14 @@
 use std::path::{Path, PathBuf};
 
 use super::{Expert, ExpertError};
-use crate::approx::fitted_q::{FittedQ, FITTED_Q_FILE};
-use crate::approx::nn::{load_net_bytes, AnyModel, LoadedNet, Model, NetKind, ObsEncoder};
-use crate::approx::policy::LearnedPolicy;
-use crate::approx::weights::{is_weights_file, load_weights_bytes, SavedQ};
-use crate::approx::{FeatureSpec, QFunction};
+use crate::value::fitted_q::{FittedQ, FITTED_Q_FILE};
+use crate::nn::{load_net_bytes, AnyModel, LoadedNet, Model, NetKind, ObsEncoder};
+use crate::policy::LearnedPolicy;
+use crate::value::weights::{is_weights_file, load_weights_bytes, SavedQ};
+use crate::value::{FeatureSpec, QFunction};
 use crate::env::{Action, EnvSpec, Simulator, Space};
 use crate::numeric::argmax;
-use crate::policy::Policy;
+use crate::env::Policy;
 use crate::rng::Rng;
 
 /// File name of the policy in a BC or DAgger run folder.
@@ -46,7 +46,7 @@ pub const POLICY_FILE: &str = "policy.json";
 /// File name of the Q-network in a DQN, FQI or online-Q run folder.
 pub const Q_NETWORK_FILE: &str = "model.safetensors";
 /// File name of the weights of a tabular or linear value run (SARSA, Q-learning, Expected Sarsa).
-pub const VALUE_WEIGHTS_FILE: &str = crate::approx::weights::WEIGHTS_FILE;
+pub const VALUE_WEIGHTS_FILE: &str = crate::value::weights::WEIGHTS_FILE;
 
 /// How the saved expert acts.
 enum Acting {
@@ -102,7 +102,7 @@ impl PolicyExpert {
             let bytes = std::fs::read(&file).map_err(|e| err(e.to_string()))?;
             if FittedQ::is_fitted_q_file(&bytes) {
                 let (q, algorithm) = FittedQ::from_bytes(&bytes, spec).map_err(err)?;
-                let values = vec![0.0; crate::approx::nn::QNetwork::n_actions(&q)];
+                let values = vec![0.0; crate::nn::QNetwork::n_actions(&q)];
                 Ok(Self {
                     acting: Acting::Fitted { q: Box::new(q), algorithm, values },
                     path: PathBuf::new(),
@@ -110,7 +110,7 @@ impl PolicyExpert {
             } else if is_weights_file(&bytes) {
                 let saved =
                     load_weights_bytes(&bytes, &file.display().to_string(), spec).map_err(|e| match e {
-                        crate::approx::weights::WeightsError::Invalid { why, .. } => err(why),
+                        crate::value::weights::WeightsError::Invalid { why, .. } => err(why),
                         other => err(other.to_string()),
                     })?;
                 Ok(Self::value(saved))
@@ -132,7 +132,7 @@ impl PolicyExpert {
     }
 
     /// Act greedily in a tabular or linear Q function read by
-    /// [`crate::approx::weights::load_weights`] (which checked it against the env).
+    /// [`crate::value::weights::load_weights`] (which checked it against the env).
     pub fn value(saved: SavedQ) -> Self {
         let SavedQ { q, approx, algo, .. } = saved;
         Self { acting: Acting::Value { q, approx, algorithm: algo }, path: PathBuf::new() }
@@ -234,7 +234,7 @@ impl PolicyExpert {
                 Action::Discrete(argmax(q))
             }
             Acting::Fitted { q, values, .. } => {
-                crate::approx::nn::QNetwork::q_values(&**q, obs, values);
+                crate::nn::QNetwork::q_values(&**q, obs, values);
                 Action::Discrete(argmax(values))
             }
             // a* = argmax_a q̂(s, a)
@@ -309,9 +309,9 @@ impl Policy for PolicyExpert {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::approx::nn::{save_net, Activation, MlpSpec, ModelSpec, NetHeader};
-    use crate::approx::weights::weights_bytes;
-    use crate::approx::TabularQ;
+    use crate::nn::{save_net, Activation, MlpSpec, ModelSpec, NetHeader};
+    use crate::value::weights::weights_bytes;
+    use crate::value::TabularQ;
     use crate::env::Env;
 
     /// A random [4 → 16 → 2] Q-network for CartPole-v1, saved as a DQN run's model.

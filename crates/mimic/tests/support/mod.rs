@@ -18,7 +18,7 @@ pub fn evaluate(
 #[allow(dead_code)]
 pub fn greedy(
     env: &mut dyn mimic::env::Env,
-    q: &mut dyn mimic::approx::QFunction,
+    q: &mut dyn mimic::value::QFunction,
     seed: u64,
 ) -> (f64, usize, mimic::eval::EpisodeEnd) {
     use mimic::eval::{evaluate_with, EvalEpisodes, EvalError};

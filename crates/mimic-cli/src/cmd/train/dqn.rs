@@ -24,8 +24,8 @@ use anyhow::{bail, Context, Result};
 use mimic::algos::dqn::{evaluate_greedy, Dqn, DqnConfig, DqnEvent};
 use mimic::algos::fqi::{self, FqiConfig};
 use mimic::algos::online_q::{online_q_iteration, OnlineQConfig};
-use mimic::approx::fitted_q::{RegressorKind, FITTED_Q_FILE};
-use mimic::approx::nn::{save_net, QNet};
+use mimic::value::fitted_q::{RegressorKind, FITTED_Q_FILE};
+use mimic::nn::{save_net, QNet};
 use mimic::env::Simulator;
 use mimic::eval::EvalEpisodes;
 use mimic::seeds::{EpisodeSeeds, Purpose};
@@ -546,7 +546,7 @@ pub fn fqi(args: Args) -> Result<()> {
         pb.set_position(it.iteration as u64);
         pb.set_message(format!("max |Δy| {:.4}", it.max_target_change));
     };
-    let eval = |q: &dyn mimic::approx::nn::QNetwork, env: &mut dyn mimic::env::Env| {
+    let eval = |q: &dyn mimic::nn::QNetwork, env: &mut dyn mimic::env::Env| {
         (args.eval_episodes > 0).then(|| evaluate_greedy(q, env, report, 0)).transpose()
     };
     let (iters, ev) = if let Some(q) = mlp_q.as_mut() {
@@ -639,13 +639,13 @@ fn apply_approx(cfg: &mut FqiConfig, a: &str) -> Result<()> {
     Ok(())
 }
 
-fn save_q<M: mimic::approx::nn::Model>(
+fn save_q<M: mimic::nn::Model>(
     q: &QNet<M>,
     run: &RunDir,
     spec: &mimic::env::EnvSpec,
     algo: &str,
 ) -> Result<()> {
-    use mimic::approx::nn::{NetHeader, NetKind};
+    use mimic::nn::{NetHeader, NetKind};
     let mut header = NetHeader::new(NetKind::QNetwork, q.model().spec(), q.encoder().clone()).with_env(spec);
     header.algorithm = Some(algo.into());
     save_net(&run.path("model.safetensors"), &header, q.model())?;

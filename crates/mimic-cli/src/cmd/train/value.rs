@@ -5,7 +5,7 @@
 //! `mimic::algos::common::ControlConfig`), `metrics.csv` (per episode: episode, return, length,
 //! terminated, ε, α), `weights.safetensors` (the approximator's parameters as one f64 tensor `q`,
 //! with the approximator spec, bounds, number of actions, observation space and env in the
-//! metadata, checked on load; the format is `mimic::approx::weights`, which `mimic eval` and
+//! metadata, checked on load; the format is `mimic::value::weights`, which `mimic eval` and
 //! `policy:RUN` load) and `curve.png`/`curve.svg` (the learning curve). At the end the
 //! greedy policy is run once, on the run's first report episode (`mimic::seeds`: reset seed
 //! `2·10¹⁸ + seed·10⁶`, the episode `mimic eval --episodes 1` runs by default), through the
@@ -18,8 +18,8 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use mimic::algos::common::{ControlConfig, TrainLog, ValueEpisode};
 use mimic::algos::{expected_sarsa, q_learning, sarsa};
-use mimic::approx::weights::weights_bytes;
-use mimic::approx::{build_q, BoundsSpec, FeatureSpec, QFunction};
+use mimic::value::weights::weights_bytes;
+use mimic::value::{build_q, BoundsSpec, FeatureSpec, QFunction};
 use mimic::env::tabular::{GridLayout, TabularMdp};
 use mimic::env::{Action, Env, EnvSpec, Space};
 use serde::Serialize;
@@ -30,7 +30,7 @@ use crate::plot::{write_plot, Chart, Scale, Series};
 /// The presets `--preset` names.
 const PRESETS: &str = "default, cliff-walking, mountain-car-tiles";
 
-pub use mimic::approx::weights::WEIGHTS_FILE;
+pub use mimic::value::weights::WEIGHTS_FILE;
 
 /// Which TD control algorithm.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -167,9 +167,9 @@ fn auto_preset(env: &str, spec: &FeatureSpec) -> &'static str {
 }
 
 /// A library approximator error, with the flag that fixes a bounds problem.
-pub fn with_flag(e: mimic::approx::ApproxError) -> anyhow::Error {
+pub fn with_flag(e: mimic::value::ApproxError) -> anyhow::Error {
     match e {
-        mimic::approx::ApproxError::Bounds(_) => anyhow::anyhow!("{e}; pass the bounds with --bounds"),
+        mimic::value::ApproxError::Bounds(_) => anyhow::anyhow!("{e}; pass the bounds with --bounds"),
         e => e.into(),
     }
 }

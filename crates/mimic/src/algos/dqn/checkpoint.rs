@@ -8,11 +8,11 @@ use serde::{Deserialize, Serialize};
 
 use super::{Dqn, DqnConfig, DqnState};
 use crate::algos::q_family::DqnError;
-use crate::approx::nn::io::{get_model, put_model};
-use crate::approx::nn::{Model, NetHeader, NetKind, NnError, OptimizerState};
+use crate::nn::io::{get_model, put_model};
+use crate::nn::{Model, NetHeader, NetKind, NnError, OptimizerState};
 use crate::data::replay::ReplayBuffer;
 use crate::env::{Action, Env, EnvError, EnvSpec, Simulator, Snapshot, Step};
-use crate::tensor_io::{write_atomic, TensorReader, TensorWriter};
+use crate::data::tensor_io::{write_atomic, TensorReader, TensorWriter};
 
 /// An env wrapper that lets a resumed run continue from snapshots inside a [`VecEnv`]: its first
 /// `reset` restores the snapshot (and observation) instead of resetting, and if the copy had just
@@ -72,7 +72,7 @@ impl<E: Simulator> Dqn<E> {
     }
     /// Save the online Q-network as a self-describing safetensors file.
     pub fn save_network(&self, path: &Path) -> Result<(), DqnError> {
-        Ok(crate::approx::nn::save_net(path, &self.net_header(), self.q.model())?)
+        Ok(crate::nn::save_net(path, &self.net_header(), self.q.model())?)
     }
 
     /// Everything needed to resume, as safetensors bytes.

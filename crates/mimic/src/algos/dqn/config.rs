@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::algos::q_family::{bad, check_gamma_and_epsilon, check_positive, linear_epsilon, DqnError};
-use crate::approx::nn::{Activation, ComputeDevice, Loss, OptimizerConfig};
+use crate::nn::{Activation, ComputeDevice, Loss, OptimizerConfig};
 use crate::seeds::{EpisodeSeeds, Purpose};
 
 /// DQN settings. Names and defaults are SB3's (`stable_baselines3.DQN`) unless said otherwise.

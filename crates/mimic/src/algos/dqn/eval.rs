@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{Dqn, DqnEvent};
 use crate::algos::q_family::{bad, DqnError};
-use crate::approx::nn::{AnyModel, Model, QNet, QNetwork};
+use crate::nn::{AnyModel, Model, QNet, QNetwork};
 use crate::env::{Env, Simulator};
 use crate::eval::EvalEpisodes;
 use crate::seeds::Purpose;
@@ -74,7 +74,7 @@ impl<E: Simulator> Dqn<E> {
     pub fn save_best_network(&self, path: &Path) -> Result<bool, DqnError> {
         match self.best_model() {
             Some(m) => {
-                crate::approx::nn::save_net(path, &self.net_header(), &m)?;
+                crate::nn::save_net(path, &self.net_header(), &m)?;
                 Ok(true)
             }
             None => Ok(false),

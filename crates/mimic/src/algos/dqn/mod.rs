@@ -51,7 +51,7 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use crate::approx::nn::{AnyModel, QNet};
+use crate::nn::{AnyModel, QNet};
 use crate::data::replay::{ReplayBatch, ReplayBuffer};
 use crate::env::vector::VecEnv;
 use crate::env::{Action, Env, EnvSpec, Simulator};

@@ -9,7 +9,7 @@
 //! each on the registered, time-limited envs).
 
 use crate::env::Action;
-use crate::policy::Policy;
+use crate::env::Policy;
 use crate::rng::Rng;
 
 /// CartPole-v1: linear state feedback, push right when `x + 1.5ẋ + 18θ + 3θ̇ > 0`.

@@ -74,7 +74,7 @@ pub(super) const ENTRIES: &[Registered] = &[
 /// assert!(mimic::envs::classic::heuristic("CartPole-v1").is_some());
 /// assert!(mimic::envs::classic::heuristic("Nope-v0").is_none());
 /// ```
-pub fn heuristic(id: &str) -> Option<Box<dyn crate::policy::Policy>> {
+pub fn heuristic(id: &str) -> Option<Box<dyn crate::env::Policy>> {
     use heuristics::*;
     Some(match id {
         cartpole::ID => Box::new(CartPoleHeuristic),
