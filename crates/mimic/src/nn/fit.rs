@@ -33,7 +33,6 @@ use crate::nn::{
 };
 use crate::rng::Rng;
 
-
 /// How [`Regressor::fit`] runs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

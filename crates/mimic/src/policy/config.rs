@@ -3,10 +3,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::nn::Loss;
-use crate::nn::ConvLayerSpec;
-use crate::env::{Action, Space};
 use super::PolicyHead;
+use crate::env::{Action, Space};
+use crate::nn::ConvLayerSpec;
+use crate::nn::Loss;
 
 /// The `layout_version` this mimic writes (see the module docs).
 pub const POLICY_LAYOUT_VERSION: u32 = 1;

@@ -5,12 +5,12 @@ use rand::Rng as _;
 use rand_distr::{Distribution, StandardNormal};
 use smallvec::SmallVec;
 
+use super::*;
+use crate::env::{Action, ActionVec, Space};
 use crate::nn::Loss;
 use crate::nn::{cross_entropy_row, gaussian_log_density, gaussian_nll_row, log_softmax_at};
-use crate::env::{Action, ActionVec, Space};
 use crate::numeric::argmax;
 use crate::rng::Rng;
-use super::*;
 
 /// How a policy turns the model's raw outputs into an action distribution, a loss and actions
 /// (see the module docs: a head is its width, its loss and gradient on the raw outputs, and

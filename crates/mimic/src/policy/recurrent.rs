@@ -8,10 +8,10 @@
 //! expert). Trained by [`crate::algos::bc_recurrent`]. Acting allocates nothing: the hidden state
 //! and the buffers live in the policy.
 
+use crate::env::Policy;
+use crate::env::{Action, Space};
 use crate::nn::Gru;
 use crate::policy::PolicyHead;
-use crate::env::{Action, Space};
-use crate::env::Policy;
 use crate::rng::Rng;
 
 /// A GRU policy (module docs).

@@ -98,7 +98,8 @@ impl CnnLayout {
         let d_out = self.output_dim();
         let dev = device.burn()?.autodiff();
         let theta = crate::nn::upload_flat(params, &dev);
-        let (l, g) = crate::nn::burn_grad(&theta, |t| self.forward_burn(t, x, n, &dev), n, d_out, &dev, head)?;
+        let (l, g) =
+            crate::nn::burn_grad(&theta, |t| self.forward_burn(t, x, n, &dev), n, d_out, &dev, head)?;
         grad.copy_from_slice(&to_vec(g)?);
         Ok(l)
     }

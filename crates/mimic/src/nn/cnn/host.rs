@@ -128,7 +128,13 @@ impl CnnLayout {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn host_backward_avx2(&self, params: &[f32], n: usize, grad: &mut [f32], w: &mut HostWork) {
+    pub(super) unsafe fn host_backward_avx2(
+        &self,
+        params: &[f32],
+        n: usize,
+        grad: &mut [f32],
+        w: &mut HostWork,
+    ) {
         self.host_backward_generic(params, n, grad, w)
     }
 

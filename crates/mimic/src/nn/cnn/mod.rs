@@ -64,9 +64,9 @@ use super::{
     check_len, Activation, ComputeDevice, MlpLayout, MlpSpec, Model, ModelSpec, NnError, MAX_PARAMS,
 };
 use crate::rng::Rng;
-use host::HOST_WORK;
 #[cfg(test)]
 use host::conv_layer_host;
+use host::HOST_WORK;
 
 fn one() -> usize {
     1
@@ -247,7 +247,6 @@ impl CnnSpec {
     }
 }
 
-
 /// The layout of a CNN and its passes (see the module docs). It owns no parameters: every pass
 /// takes the flat parameter slice (length [`n_params`](Self::n_params)).
 #[derive(Clone, Debug, PartialEq)]
@@ -414,9 +413,7 @@ impl CnnLayout {
     }
 }
 
-
-impl CnnLayout {
-}
+impl CnnLayout {}
 
 /// A CNN with its parameters: a [`Model`] (Q-networks on image observations, file headers).
 #[derive(Clone, Debug)]

@@ -91,7 +91,14 @@ pub(super) fn pack_conv(g: &ConvGeom, params: &[f32], wp: &mut Vec<f32>) {
 /// AVX2 and baseline builds give the same bits. Zero padding: taps outside the image are
 /// skipped.
 #[inline(always)]
-pub(super) fn conv_one<L: Lanes>(lanes: L, g: &ConvGeom, params: &[f32], wp: &[f32], input: &[f32], out: &mut Vec<f32>) {
+pub(super) fn conv_one<L: Lanes>(
+    lanes: L,
+    g: &ConvGeom,
+    params: &[f32],
+    wp: &[f32],
+    input: &[f32],
+    out: &mut Vec<f32>,
+) {
     let (k, ci_n, co_n) = (g.k, g.c_in, g.c_out);
     let cp = co_n.div_ceil(CONV_BLOCK) * CONV_BLOCK;
     let mut bias = [0.0f32; CONV_BLOCK];

@@ -1,7 +1,6 @@
 //! The MLP on burn (feature `gpu`): the `cuda`/`wgpu` training path and, on burn's CPU backend,
 //! the reference the fused host gradient is tested against.
 
-
 use super::*;
 
 /// A burn tensor's values, read back to the host (any rank).
@@ -57,7 +56,13 @@ impl Mlp {
     }
 
     #[cfg(feature = "gpu")]
-    pub(super) fn burn_pass(&self, theta: &Tensor<1>, x: &[f32], n: usize, dev: &burn::tensor::Device) -> Tensor<2> {
+    pub(super) fn burn_pass(
+        &self,
+        theta: &Tensor<1>,
+        x: &[f32],
+        n: usize,
+        dev: &burn::tensor::Device,
+    ) -> Tensor<2> {
         let xt = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [n, self.layout.spec.input]), dev);
         self.layout.forward_burn(theta, 0, xt)
     }

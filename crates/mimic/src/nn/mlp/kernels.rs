@@ -4,7 +4,6 @@
 //! IEEE operations in the same order, so the same bits as the baseline loops); larger ones call
 //! the `gemm` crate's blocked matrix product for `hW`, `hᵀδ` and `δWᵀ`.
 
-
 use super::*;
 
 /// `y = x W + b` for the rows of `x` (`d_in` wide), four rows per pass over `W` (each weight row
@@ -438,7 +437,13 @@ impl MlpLayout {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn backward_avx2(&self, params: &[f32], n: usize, grad: &mut [f32], work: &mut MlpWork) {
+    pub(super) unsafe fn backward_avx2(
+        &self,
+        params: &[f32],
+        n: usize,
+        grad: &mut [f32],
+        work: &mut MlpWork,
+    ) {
         self.backward_generic(params, n, grad, work)
     }
 

@@ -40,8 +40,8 @@ mod kernels;
 use burn::tensor::{activation, Tensor, TensorData};
 #[cfg(feature = "gpu")]
 pub(crate) use burn_pass::to_vec;
-pub(crate) use kernels::{axpy, matmul};
 pub use kernels::square_product;
+pub(crate) use kernels::{axpy, matmul};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use smallvec::SmallVec;

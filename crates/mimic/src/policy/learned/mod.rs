@@ -48,14 +48,12 @@ mod storage;
 use serde::{Deserialize, Serialize};
 use smallvec::SmallVec;
 
-use crate::nn::Loss;
-use crate::nn::{
-    one_hot, Activation, CnnLayout, CnnSpec, ComputeDevice, MlpLayout, MlpSpec, MlpWork,
-};
-use crate::env::{Action, Space};
-use crate::env::Policy;
-use crate::rng::Rng;
 use super::*;
+use crate::env::Policy;
+use crate::env::{Action, Space};
+use crate::nn::Loss;
+use crate::nn::{one_hot, Activation, CnnLayout, CnnSpec, ComputeDevice, MlpLayout, MlpSpec, MlpWork};
+use crate::rng::Rng;
 use standardize::Features;
 use storage::PolicyRepr;
 pub use storage::SAFETENSORS_KEY;
@@ -201,7 +199,6 @@ struct Scratch {
     x: Vec<f32>,
     work: MlpWork,
 }
-
 
 impl LearnedPolicy {
     /// A freshly initialised policy with the default [`PolicyInit`] (SB3's actor init); see
@@ -565,7 +562,6 @@ impl LearnedPolicy {
         }
         total / b.max(1) as f64
     }
-
 }
 
 impl Policy for LearnedPolicy {
@@ -720,8 +716,7 @@ mod tests {
         );
         assert!(mean[side * side] > 1.0, "the vector coordinate is standardised");
         let mut opt =
-            crate::nn::Optimizer::new(crate::nn::OptimizerConfig::adam(), p.params().len())
-                .unwrap();
+            crate::nn::Optimizer::new(crate::nn::OptimizerConfig::adam(), p.params().len()).unwrap();
         let mut g = vec![0.0; p.params().len()];
         for step in 0..300 {
             let idx: Vec<usize> = (0..32).map(|k| (step * 32 + k) % 256).collect();

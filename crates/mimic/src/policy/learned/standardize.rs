@@ -4,10 +4,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::nn::Loss;
-use crate::nn::one_hot;
-use crate::env::Space;
 use super::*;
+use crate::env::Space;
+use crate::nn::one_hot;
+use crate::nn::Loss;
 
 /// How observations become network inputs.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -42,7 +42,6 @@ impl Features {
 }
 
 impl LearnedPolicy {
-
     /// Set the standardisation of `Box` observations from data (`obs` flat, row-major):
     /// per coordinate mean and `1 / max(std, 1e-6)`. No effect for one-hot features.
     /// A CNN's image coordinates keep mean 0 and scale 1 (pixels are fed raw).

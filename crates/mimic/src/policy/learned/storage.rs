@@ -3,9 +3,9 @@
 
 use serde::Deserialize;
 
-use crate::nn::Loss;
-use crate::env::Space;
 use super::*;
+use crate::env::Space;
+use crate::nn::Loss;
 
 /// What a policy file holds; [`LearnedPolicy`] is read through it (old layouts are converted and
 /// every invariant is checked: see [`LearnedPolicy::from_json`]).
