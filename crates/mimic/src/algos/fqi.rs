@@ -253,7 +253,7 @@ pub fn fitted_q_iteration<M: Model>(
         } else {
             q.regressor().predict(&xn, n, &mut qn)?;
             for i in 0..n {
-                let m = qn[i * na..(i + 1) * na].iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+                let m = super::q_family::max_q(&qn[i * na..(i + 1) * na]);
                 y[i] = td_target(data.rewards[i], cfg.gamma, data.terminated[i], m);
             }
         }
@@ -342,7 +342,7 @@ pub fn fitted_q_iteration_fitted(
         if iteration > 1 {
             q.predict_prepared(&next_rows, n, &mut qn, &mut scratch)?;
             for i in 0..n {
-                let m = qn[i * na..(i + 1) * na].iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+                let m = super::q_family::max_q(&qn[i * na..(i + 1) * na]);
                 y[i] = td_target(data.rewards[i], cfg.gamma, data.terminated[i], m);
             }
         }

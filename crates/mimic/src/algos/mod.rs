@@ -1,5 +1,5 @@
-//! Algorithms, one file each. They take a config and explicit generators, and never name a
-//! concrete environment.
+//! Algorithms, one file (or one folder) each: prediction, control, BC, DAgger, FQI, DQN. Floor 8:
+//! imports `experts`, `eval` and below, and never names a concrete environment.
 
 pub mod bc;
 pub mod bc_recurrent;

@@ -148,7 +148,7 @@ pub fn online_q_iteration<E: Env + ?Sized>(
             s.reward as f32,
             cfg.gamma,
             s.terminated,
-            qn.iter().cloned().fold(f32::NEG_INFINITY, f32::max),
+            super::q_family::max_q(&qn),
         );
         // φ ← φ − α ∇_φ (Q_φ(s, a) − y)²
         q.train_step(&obs, 1, &[a], &[y]).map_err(|e| match e {

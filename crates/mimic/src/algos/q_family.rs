@@ -185,6 +185,20 @@ pub fn td_target(reward: f32, gamma: f32, terminated: bool, next_value: f32) -> 
     }
 }
 
+/// `max_a Q(s', a)` over one row of action values: the one greedy backup of the DQN family (DQN's
+/// target, fitted Q-iteration's `y = r + γ max_a Q̂_{N−1}(s', a)`, online Q-learning). A fold of
+/// `f32::max` from −∞, as `torch.max`/`np.max` on finite rows; a NaN value is skipped (the loss
+/// check of each trainer stops on non-finite targets or losses).
+///
+/// ```
+/// use mimic::algos::dqn::max_q;
+/// assert_eq!(max_q(&[1.0, 3.0, -2.0]), 3.0);
+/// ```
+#[inline]
+pub fn max_q(row: &[f32]) -> f32 {
+    row.iter().copied().fold(f32::NEG_INFINITY, f32::max)
+}
+
 /// A Q-network for an env: an [`Mlp`](crate::nn::Mlp) with hidden widths `net_arch`, or
 /// with `net_arch = None` a [`LinearModel`](crate::nn::LinearModel) starting at zero; the
 /// observation encoder follows the observation space. Errors if the action space is not discrete.

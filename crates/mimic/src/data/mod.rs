@@ -1,4 +1,5 @@
-//! Trajectories, datasets and their Parquet (Minari) storage.
+//! Trajectories, datasets and their Parquet (Minari) storage, the replay buffer and the
+//! safetensors files under everything that saves tensors. Floor 2: imports only `env` and `rng`.
 //!
 //! - [`Trajectory`]: one episode, `T + 1` observations, `T` actions and rewards, and the two end
 //!   flags kept apart (`terminated` stops bootstrapping, `truncated` does not);

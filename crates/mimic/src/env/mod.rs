@@ -1,4 +1,6 @@
-//! The environment API, with Gymnasium's contract.
+//! The environment API, with Gymnasium's contract: `Env`, `Simulator`, spaces, `TimeLimit`,
+//! vector envs, the `Policy` trait, tabular models and their exact solvers. Floor 1: imports only
+//! `numeric` and `rng`.
 //!
 //! An [`Env`] is a Markov decision process one steps through: [`Env::reset`] with an optional seed
 //! writes the first observation, [`Env::step`] applies an action and returns the reward and the two

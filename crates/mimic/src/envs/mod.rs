@@ -1,4 +1,5 @@
-//! Built-in environments and the registry that makes them by id.
+//! Built-in environments and the registry that makes them by id. Floor 5: imports only `env`
+//! (and `rng`); never a learner.
 //!
 //! Classic control (exact to Gymnasium 1.x, seeds included): `CartPole-v1`, `MountainCar-v0`,
 //! `MountainCarContinuous-v0`, `Acrobot-v1`, `Pendulum-v1`. Tabular MDPs with their full model

@@ -1,4 +1,5 @@
 //! The lecture's claims as experiments: pure data in, pure data out (the CLI prints and plots).
+//! The top floor: may import anything below.
 //!
 //! - [`distribution_shift`]: the three-state MDP where behavior cloning's supervised error `ε`
 //!   becomes a value gap `εγ/(1−γ)²`, exact and by Monte-Carlo;

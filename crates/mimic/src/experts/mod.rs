@@ -1,4 +1,5 @@
-//! Experts that label the states a learner visits.
+//! Experts that label the states a learner visits (heuristics, exact optimum, search, MPC, saved
+//! runs, any program). Floor 6: imports `envs`, `policy`, `value`, `nn` and below.
 //!
 //! Interactive imitation learning assumes "we can query the expert π* at any time and any state
 //! during training" (lecture: Interactive Imitation Learning). An [`Expert`] answers that query:

@@ -1,4 +1,5 @@
-//! Online learning: Follow-the-Regularized-Leader, online gradient descent, regret.
+//! Online learning: Follow-the-Regularized-Leader, online gradient descent, regret. Imports only
+//! `rng`; the DAgger-regret experiment builds on it.
 //!
 //! This module is the theory behind "DAgger is Follow-the-Regularized-Leader" (Ross, Gordon &
 //! Bagnell, AISTATS 2011): DAgger aggregates all data seen so far and refits, which is exactly FTRL

@@ -1,4 +1,6 @@
-//! Function approximators for value-based RL: tabular and linear in features.
+//! Value functions for value-based RL: tabular and linear in features, the feature maps, and the
+//! fitted-Q regressors (trees, k-NN, kernel, a network through `nn`). Floor 4: imports `nn`,
+//! `data`, `env`; never `policy` or anything that trains.
 //!
 //! A [`ValueFunction`] estimates `v̂(s, w) ≈ v_π(s)` and a [`QFunction`] estimates
 //! `q̂(s, a, w) ≈ q_π(s, a)`. Both learn by the *semi-gradient* update of Sutton & Barto (2018),

@@ -62,7 +62,7 @@ mod config;
 mod eval;
 mod train;
 
-pub use crate::algos::q_family::{linear_epsilon, q_network_for, td_target, DqnEpisode, DqnError};
+pub use crate::algos::q_family::{linear_epsilon, max_q, q_network_for, td_target, DqnEpisode, DqnError};
 pub use config::{DqnConfig, DQN_PRESETS};
 pub use eval::{evaluate_greedy, BestEval, EvalStats};
 pub use train::{DqnEvent, LogStats};

@@ -334,7 +334,7 @@ impl<E: Simulator> Dqn<E> {
             let next = if self.cfg.double_dqn {
                 row[crate::numeric::argmax(&self.next_q_online[k * na..(k + 1) * na])]
             } else {
-                row.iter().cloned().fold(f32::NEG_INFINITY, f32::max)
+                crate::algos::q_family::max_q(row)
             };
             self.y.push(td_target(self.batch.rewards[k], self.cfg.gamma, self.batch.terminated[k], next));
         }
