@@ -25,9 +25,9 @@
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
-use crate::nn::{Optimizer, OptimizerConfig};
-use crate::policy::{Labels, LearnedPolicy, Loss, PolicyClass, PolicyError, PolicyInit};
 use crate::env::{Action, EnvSpec, Space};
+use crate::nn::{non_finite, run_epochs, EpochPlan, Minibatches, Optimizer, OptimizerConfig, Shuffle};
+use crate::policy::{Labels, LearnedPolicy, Loss, PolicyClass, PolicyError, PolicyInit};
 use crate::rng::Rng;
 
 /// State-action pairs `(s, a*)` labelled by an expert, with the spaces they belong to.
@@ -402,7 +402,7 @@ pub fn train_weighted(
     weights: Option<&[f64]>,
     init: Option<LearnedPolicy>,
     rng: &mut Rng,
-    mut on_epoch: impl FnMut(&EpochReport),
+    on_epoch: impl FnMut(&EpochReport),
 ) -> Result<(LearnedPolicy, BcReport), BcError> {
     cfg.validate()?;
     if demos.is_empty() {
@@ -474,67 +474,88 @@ pub fn train_weighted(
     }
 
     // The shared optimizer (`nn`): PyTorch's Adam with its default constants.
-    let mut adam = Optimizer::new(OptimizerConfig::adam(), policy.params().len())
+    let adam = Optimizer::new(OptimizerConfig::adam(), policy.params().len())
         .expect("Adam's default constants are valid");
-    let mut grad = vec![0.0f32; policy.params().len()];
-    let mut best: Option<(f64, usize, Vec<f32>)> = None;
-    let mut report =
+    let grad = vec![0.0f32; policy.params().len()];
+    let report =
         BcReport { epochs: Vec::new(), best_epoch: 0, stopped_early: false, n_train: train_idx.len(), n_val };
-    let (obs, labels) = (demos.obs(), demos.labels());
-    for epoch in 1..=cfg.epochs {
-        // One pass of minibatch Adam over a fresh permutation: θ ← Adam(θ, ∇[mean ℓ + λ‖θ‖²]).
-        train_idx.shuffle(rng);
-        let mut sum = 0.0;
-        let mut mass = 0.0f64;
-        for (b, batch) in train_idx.chunks(cfg.batch_size).enumerate() {
-            let l = policy.weighted_loss_grad(obs, labels, batch, weights, cfg.l2 as f32, &mut grad);
-            // The same rule as the regressor's step: a non-finite loss or gradient stops the run
-            // before the step, with the parameters as they were.
-            let g = crate::nn::grad_norm(&grad) as f64;
-            if !l.is_finite() || !g.is_finite() {
-                let loss = if l.is_finite() { g } else { l };
-                return Err(BcError::NonFinite { epoch, batch: b + 1, loss, lr: cfg.lr });
-            }
-            let params = policy.params_mut();
-            adam.step(cfg.lr as f32, params, &grad);
-            sum += l * batch.len() as f64;
-            mass += match weights {
-                None => batch.len() as f64,
-                Some(w) => batch.iter().map(|&i| w[i] as f64).sum(),
-            };
+    // The crate's one minibatch loop (`nn::run_epochs`): a fresh permutation each epoch,
+    // early stopping on the held-out loss, θ of the best epoch kept.
+    let plan = EpochPlan {
+        epochs: cfg.epochs,
+        batch_size: cfg.batch_size,
+        patience: cfg.patience,
+        shuffle: Shuffle::EveryEpoch,
+    };
+    let mut t = BcEpochs { cfg, policy, demos, weights, val_idx, adam, grad, report, on_epoch };
+    let run = run_epochs(&mut t, &plan, &mut train_idx, rng)?;
+    let BcEpochs { policy, mut report, .. } = t;
+    report.stopped_early = run.stopped_early;
+    report.best_epoch = run.best_epoch.unwrap_or(report.epochs.len());
+    Ok((policy, report))
+}
+
+/// Behavior cloning's epochs as a [`Minibatches`] trainer of [`run_epochs`].
+struct BcEpochs<'a, F: FnMut(&EpochReport)> {
+    cfg: &'a BcConfig,
+    policy: LearnedPolicy,
+    demos: &'a Demos,
+    weights: Option<&'a [f32]>,
+    val_idx: Vec<usize>,
+    adam: Optimizer,
+    grad: Vec<f32>,
+    report: BcReport,
+    on_epoch: F,
+}
+
+impl<F: FnMut(&EpochReport)> Minibatches for BcEpochs<'_, F> {
+    type Error = BcError;
+    /// θ ← Adam(θ, ∇[mean ℓ + λ‖θ‖²]) on one minibatch.
+    fn step(&mut self, epoch: usize, batch: usize, rows: &[usize]) -> Result<(f64, f64), BcError> {
+        let (obs, labels) = (self.demos.obs(), self.demos.labels());
+        let l = self.policy.weighted_loss_grad(
+            obs,
+            labels,
+            rows,
+            self.weights,
+            self.cfg.l2 as f32,
+            &mut self.grad,
+        );
+        // The crate's NaN rule (`nn::non_finite`): nothing is applied on a non-finite loss or
+        // gradient, and the run stops naming it.
+        if let Some(loss) = non_finite(l, crate::nn::grad_norm(&self.grad) as f64) {
+            return Err(BcError::NonFinite { epoch, batch, loss, lr: self.cfg.lr });
         }
-        let train_loss = if mass > 0.0 { sum / mass } else { 0.0 };
-        let tol = cfg.disagreement_tol;
-        let train_disagreement = policy.weighted_disagreement(obs, labels, Some(&train_idx), weights, tol);
-        let (val_loss, val_disagreement) = if n_val > 0 {
-            (
-                Some(policy.weighted_mean_loss(obs, labels, Some(&val_idx), weights)),
-                Some(policy.weighted_disagreement(obs, labels, Some(&val_idx), weights, tol)),
-            )
-        } else {
+        self.adam.step(self.cfg.lr as f32, self.policy.params_mut(), &self.grad);
+        let mass = match self.weights {
+            None => rows.len() as f64,
+            Some(w) => rows.iter().map(|&i| w[i] as f64).sum(),
+        };
+        Ok((l * rows.len() as f64, mass))
+    }
+    fn end_epoch(&mut self, epoch: usize, train_loss: f64, rows: &[usize]) -> Result<Option<f64>, BcError> {
+        let (obs, labels, w, tol) =
+            (self.demos.obs(), self.demos.labels(), self.weights, self.cfg.disagreement_tol);
+        let train_disagreement = self.policy.weighted_disagreement(obs, labels, Some(rows), w, tol);
+        let (val_loss, val_disagreement) = if self.val_idx.is_empty() {
             (None, None)
+        } else {
+            (
+                Some(self.policy.weighted_mean_loss(obs, labels, Some(&self.val_idx), w)),
+                Some(self.policy.weighted_disagreement(obs, labels, Some(&self.val_idx), w, tol)),
+            )
         };
         let rep = EpochReport { epoch, train_loss, val_loss, train_disagreement, val_disagreement };
-        on_epoch(&rep);
-        report.epochs.push(rep);
-        // Early stopping on the held-out loss: keep θ of the best epoch.
-        if let Some(v) = val_loss {
-            if best.as_ref().is_none_or(|(b, _, _)| v < *b) {
-                best = Some((v, epoch, policy.params().to_vec()));
-            } else if let (Some(p), Some((_, be, _))) = (cfg.patience, &best) {
-                if epoch - be >= p {
-                    report.stopped_early = epoch < cfg.epochs;
-                    break;
-                }
-            }
-        }
+        (self.on_epoch)(&rep);
+        self.report.epochs.push(rep);
+        Ok(val_loss)
     }
-    report.best_epoch = report.epochs.len();
-    if let Some((_, be, params)) = best {
-        report.best_epoch = be;
-        policy.params_mut().copy_from_slice(&params);
+    fn params(&self) -> &[f32] {
+        self.policy.params()
     }
-    Ok((policy, report))
+    fn params_mut(&mut self) -> &mut [f32] {
+        self.policy.params_mut()
+    }
 }
 
 #[cfg(test)]

@@ -21,12 +21,14 @@
 //! standardised by the training data's per-coordinate mean and standard deviation.
 
 use crate::algos::bc::{BcError, Demos};
-use crate::nn::{Gru, GruWork, Loss, Optimizer, OptimizerConfig, Targets};
-use crate::policy::Labels;
-use crate::policy::recurrent::GruPolicy;
 use crate::env::Space;
+use crate::nn::{
+    non_finite, run_epochs, EpochPlan, Gru, GruWork, Loss, Minibatches, Optimizer, OptimizerConfig, Shuffle,
+    Targets,
+};
+use crate::policy::recurrent::GruPolicy;
+use crate::policy::Labels;
 use crate::rng::Rng;
-use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 /// Settings of recurrent BC.
@@ -161,54 +163,123 @@ pub fn train(
         .collect();
 
     let net = Gru::new(d, cfg.hidden, d_out).map_err(|e| BcError::Config(e.to_string()))?;
-    let mut params = net.init(rng);
-    let mut opt =
+    let params = net.init(rng);
+    let opt =
         Optimizer::new(OptimizerConfig::adam(), params.len()).map_err(|e| BcError::Config(e.to_string()))?;
-    let mut grad = vec![0.0f32; params.len()];
-    let mut work = GruWork::default();
-    let (mut out, mut dout) = (Vec::new(), Vec::new());
     let mut order: Vec<usize> = (0..episodes.len()).filter(|&i| !episodes[i].is_empty()).collect();
-    let mut epoch_loss = Vec::with_capacity(cfg.epochs);
-    for _ in 0..cfg.epochs {
-        order.shuffle(rng);
-        let (mut sum, mut n) = (0.0f64, 0usize);
-        for batch in order.chunks(cfg.batch_episodes) {
-            grad.fill(0.0);
-            let total: usize = batch.iter().map(|&i| episodes[i].len()).sum();
-            for &i in batch {
-                let t = episodes[i].len();
-                out.resize(t * d_out, 0.0);
-                dout.resize(t * d_out, 0.0);
-                net.forward_sequence(&params, &xs[i], &mut out, &mut work)
-                    .map_err(|e| BcError::Demos(e.to_string()))?;
-                let targets = match episodes[i].labels() {
-                    Labels::Continuous { values, .. } => Targets::Values(values),
-                    Labels::Discrete(c) => Targets::Classes(c),
-                };
-                loss.check(&targets, t, d_out).map_err(|e| BcError::Demos(e.to_string()))?;
-                // Loss::eval averages over this episode's steps; weight it by T_e / Σ T_e so that the
-                // minibatch loss is the mean over all its steps (module docs).
-                let (l, _) = loss.eval(&out, t, d_out, &targets, &mut dout);
-                let w = t as f32 / total as f32;
-                dout.iter_mut().for_each(|g| *g *= w);
-                sum += l as f64 * t as f64;
-                n += t;
-                net.backward_sequence(&params, &xs[i], &dout, &mut work, &mut grad)
-                    .map_err(|e| BcError::Demos(e.to_string()))?;
-            }
-            if let Some(m) = cfg.max_grad_norm {
-                crate::nn::clip_grad_norm(&mut grad, m);
-            }
-            opt.step(cfg.lr as f32, &mut params, &grad);
-        }
-        let mean_loss = sum / n.max(1) as f64;
-        if !mean_loss.is_finite() {
-            return Err(BcError::Demos(format!("the loss became {mean_loss} (non-finite)")));
-        }
-        epoch_loss.push(mean_loss);
-    }
+    let mut t = RecurrentEpochs {
+        cfg,
+        net: &net,
+        episodes,
+        xs: &xs,
+        loss,
+        d_out,
+        params,
+        opt,
+        grad: Vec::new(),
+        work: GruWork::default(),
+        out: Vec::new(),
+        dout: Vec::new(),
+        epoch_loss: Vec::with_capacity(cfg.epochs),
+        epoch_sum: 0.0,
+        epoch_steps: 0,
+    };
+    t.grad.resize(t.params.len(), 0.0);
+    // The crate's one minibatch loop (`nn::run_epochs`) over whole episodes, a fresh permutation
+    // each epoch, no held-out split.
+    let plan = EpochPlan {
+        epochs: cfg.epochs,
+        batch_size: cfg.batch_episodes,
+        patience: None,
+        shuffle: Shuffle::EveryEpoch,
+    };
+    run_epochs(&mut t, &plan, &mut order, rng)?;
+    let RecurrentEpochs { params, epoch_loss, .. } = t;
     let policy = GruPolicy::new(net, params, mean, inv_std, act_space).map_err(BcError::Demos)?;
     Ok((policy, RecurrentBcReport { epoch_loss, episodes: order.len(), steps }))
+}
+
+/// Recurrent BC's epochs as a [`Minibatches`] trainer of [`run_epochs`]: a batch is a set of
+/// episodes, each run forward and back through time.
+struct RecurrentEpochs<'a> {
+    cfg: &'a RecurrentBcConfig,
+    net: &'a Gru,
+    episodes: &'a [Demos],
+    xs: &'a [Vec<f32>],
+    loss: Loss,
+    d_out: usize,
+    params: Vec<f32>,
+    opt: Optimizer,
+    grad: Vec<f32>,
+    work: GruWork,
+    out: Vec<f32>,
+    dout: Vec<f32>,
+    epoch_loss: Vec<f64>,
+    /// The epoch's loss summed episode by episode, and its steps (the epoch's mean loss in the
+    /// summation order of the episodes).
+    epoch_sum: f64,
+    epoch_steps: usize,
+}
+
+impl Minibatches for RecurrentEpochs<'_> {
+    type Error = BcError;
+    fn step(&mut self, _epoch: usize, _batch: usize, batch: &[usize]) -> Result<(f64, f64), BcError> {
+        let (episodes, d_out) = (self.episodes, self.d_out);
+        self.grad.fill(0.0);
+        let total: usize = batch.iter().map(|&i| episodes[i].len()).sum();
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for &i in batch {
+            let t = episodes[i].len();
+            self.out.resize(t * d_out, 0.0);
+            self.dout.resize(t * d_out, 0.0);
+            self.net
+                .forward_sequence(&self.params, &self.xs[i], &mut self.out, &mut self.work)
+                .map_err(|e| BcError::Demos(e.to_string()))?;
+            let targets = match episodes[i].labels() {
+                Labels::Continuous { values, .. } => Targets::Values(values),
+                Labels::Discrete(c) => Targets::Classes(c),
+            };
+            self.loss.check(&targets, t, d_out).map_err(|e| BcError::Demos(e.to_string()))?;
+            // Loss::eval averages over this episode's steps; weight it by T_e / Σ T_e so that the
+            // minibatch loss is the mean over all its steps (module docs).
+            let (l, _) = self.loss.eval(&self.out, t, d_out, &targets, &mut self.dout);
+            let w = t as f32 / total as f32;
+            self.dout.iter_mut().for_each(|g| *g *= w);
+            sum += l as f64 * t as f64;
+            n += t;
+            self.epoch_sum += l as f64 * t as f64;
+            self.epoch_steps += t;
+            self.net
+                .backward_sequence(&self.params, &self.xs[i], &self.dout, &mut self.work, &mut self.grad)
+                .map_err(|e| BcError::Demos(e.to_string()))?;
+        }
+        let norm = match self.cfg.max_grad_norm {
+            Some(m) => crate::nn::clip_grad_norm(&mut self.grad, m),
+            None => crate::nn::grad_norm(&self.grad),
+        };
+        // The crate's NaN rule (`nn::non_finite`): no step on a non-finite loss or gradient.
+        if let Some(v) = non_finite(sum, norm as f64) {
+            return Err(BcError::Demos(format!("the loss became {v} (non-finite)")));
+        }
+        self.opt.step(self.cfg.lr as f32, &mut self.params, &self.grad);
+        Ok((sum, n as f64))
+    }
+    fn end_epoch(
+        &mut self,
+        _epoch: usize,
+        _train_loss: f64,
+        _rows: &[usize],
+    ) -> Result<Option<f64>, BcError> {
+        self.epoch_loss.push(self.epoch_sum / self.epoch_steps.max(1) as f64);
+        (self.epoch_sum, self.epoch_steps) = (0.0, 0);
+        Ok(None)
+    }
+    fn params(&self) -> &[f32] {
+        &self.params
+    }
+    fn params_mut(&mut self) -> &mut [f32] {
+        &mut self.params
+    }
 }
 
 #[cfg(test)]

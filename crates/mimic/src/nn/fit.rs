@@ -45,10 +45,12 @@ pub struct FitConfig {
     pub learning_rate: f32,
     /// L2 weight λ on `‖θ‖²` (default 0; imitation's `l2_weight`).
     pub l2: f32,
-    /// Fraction of rows held out for validation, in `[0, 1)` (default 0: none).
+    /// Fraction of rows held out for validation, in `[0, 1)` (default 0: none). With a held-out
+    /// split the fit ends with the parameters of the epoch of lowest held-out loss ([`run_epochs`],
+    /// the rule behavior cloning follows too).
     pub validation_fraction: f64,
-    /// Stop after this many epochs without a better validation loss and restore the best
-    /// parameters (default none: run every epoch). Needs `validation_fraction > 0`.
+    /// Stop after this many epochs without a better validation loss (default none: run every
+    /// epoch). Needs `validation_fraction > 0`.
     pub patience: Option<usize>,
     /// Shuffle rows each epoch with the caller's generator (default true).
     pub shuffle: bool,
@@ -84,7 +86,7 @@ pub struct EpochReport {
 pub struct FitReport {
     /// Every epoch run.
     pub epochs: Vec<EpochReport>,
-    /// True when early stopping ended the fit (best parameters restored).
+    /// True when early stopping ended the fit before its last epoch.
     pub stopped_early: bool,
     /// Gradient steps taken.
     pub gradient_steps: usize,
@@ -281,8 +283,8 @@ impl<M: Model> Regressor<M> {
             Some(m) => clip_grad_norm(&mut self.grad, m),
             None => crate::nn::grad_norm(&self.grad),
         };
-        if !grad_norm.is_finite() {
-            return Err(NnError::NonFinite { loss: grad_norm });
+        if let Some(v) = non_finite(loss as f64, grad_norm as f64) {
+            return Err(NnError::NonFinite { loss: v as f32 });
         }
         self.optimizer.step(self.learning_rate, self.model.params_mut(), &self.grad);
         Ok(StepReport { loss, mean_output, grad_norm })
@@ -343,8 +345,8 @@ impl<M: Model> Regressor<M> {
         let grad_norm = g.clone().mul(g.clone()).sum().sqrt().try_into_scalar::<f32>().map_err(|e| {
             NnError::File(format!("reading the gradient norm back from the device failed: {e:?}"))
         })?;
-        if !grad_norm.is_finite() {
-            return Err(NnError::NonFinite { loss: grad_norm });
+        if let Some(v) = non_finite(loss as f64, grad_norm as f64) {
+            return Err(NnError::NonFinite { loss: v as f32 });
         }
         if let Some(m) = self.max_grad_norm {
             let coef = m / (grad_norm + 1e-6);
@@ -419,44 +421,191 @@ impl<M: Model> Regressor<M> {
         if n_val > 0 {
             val.gather(x, targets, &val_rows, d_in);
         }
-        let mut batch = Gathered::new(targets, d_in, cfg.batch_size);
-        let mut report = FitReport { epochs: Vec::new(), stopped_early: false, gradient_steps: 0 };
-        let mut best: Option<(f32, Vec<f32>)> = None;
-        let mut since_best = 0;
-        for epoch in 1..=cfg.epochs {
-            if cfg.shuffle && epoch > 1 {
-                train_rows.shuffle(rng);
-            }
-            let (mut sum, mut count) = (0.0f64, 0usize);
-            for rows in train_rows.chunks(cfg.batch_size) {
-                batch.gather(x, targets, rows, d_in);
-                let s = self.train_step(&batch.x, rows.len(), &batch.targets())?;
-                sum += s.loss as f64 * rows.len() as f64;
-                count += rows.len();
-                report.gradient_steps += 1;
-            }
-            let validation_loss =
-                if n_val > 0 { Some(self.evaluate(&val.x, n_val, &val.targets())?) } else { None };
-            let e = EpochReport { epoch, train_loss: (sum / count as f64) as f32, validation_loss };
-            on_epoch(&e);
-            report.epochs.push(e);
-            if let (Some(v), Some(patience)) = (validation_loss, cfg.patience) {
-                if best.as_ref().is_none_or(|(b, _)| v < *b) {
-                    best = Some((v, self.model.params().to_vec()));
-                    since_best = 0;
-                } else {
-                    since_best += 1;
-                    if since_best >= patience {
-                        report.stopped_early = true;
-                        break;
-                    }
+        let plan = EpochPlan {
+            epochs: cfg.epochs,
+            batch_size: cfg.batch_size,
+            patience: cfg.patience,
+            shuffle: if cfg.shuffle { Shuffle::AfterFirst } else { Shuffle::Never },
+        };
+        let mut t = RegressorEpochs {
+            reg: self,
+            x,
+            targets,
+            d_in,
+            batch: Gathered::new(targets, d_in, cfg.batch_size),
+            val,
+            n_val,
+            report: FitReport { epochs: Vec::new(), stopped_early: false, gradient_steps: 0 },
+            on_epoch: &mut on_epoch,
+        };
+        let run = run_epochs(&mut t, &plan, &mut train_rows, rng)?;
+        let mut report = t.report;
+        report.stopped_early = run.stopped_early;
+        Ok(report)
+    }
+}
+
+/// How the rows are reordered between epochs of [`run_epochs`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Shuffle {
+    /// A fresh permutation before every epoch, the first included (behavior cloning).
+    EveryEpoch,
+    /// Before every epoch but the first (the caller shuffled once when it split off the
+    /// validation rows: [`Regressor::fit`]).
+    AfterFirst,
+    /// Never: the rows' order is the data's.
+    Never,
+}
+
+/// The epochs of a minibatch fit: how many, rows per step, early stopping, reordering.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EpochPlan {
+    /// Passes over the training rows.
+    pub epochs: usize,
+    /// Rows (or episodes) per gradient step.
+    pub batch_size: usize,
+    /// Stop after this many epochs without a better held-out loss.
+    pub patience: Option<usize>,
+    /// The reordering between epochs.
+    pub shuffle: Shuffle,
+}
+
+/// One trainer inside [`run_epochs`]: behavior cloning, recurrent BC and [`Regressor::fit`] each
+/// implement it on their own model, loss and optimizer.
+pub trait Minibatches {
+    /// The trainer's error.
+    type Error;
+    /// One gradient step on the training rows `rows` (batch `batch` of epoch `epoch`, both from
+    /// 1). Returns the batch's loss summed over its rows and the rows' weight (their count, or
+    /// their importance weights), so that the epoch's training loss is `Σ loss / Σ weight`. The
+    /// step must follow [`non_finite`]: nothing is applied when the loss or the gradient is not
+    /// finite, and the error names the value.
+    fn step(&mut self, epoch: usize, batch: usize, rows: &[usize]) -> Result<(f64, f64), Self::Error>;
+    /// After epoch `epoch`, with its training loss and the training rows in the epoch's order:
+    /// report it, and return the held-out loss (`None` without a validation split).
+    fn end_epoch(
+        &mut self,
+        epoch: usize,
+        train_loss: f64,
+        rows: &[usize],
+    ) -> Result<Option<f64>, Self::Error>;
+    /// The parameters θ (early stopping keeps a copy of the best epoch's).
+    fn params(&self) -> &[f32];
+    /// The parameters, to restore the best epoch's.
+    fn params_mut(&mut self) -> &mut [f32];
+}
+
+/// What [`run_epochs`] did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EpochsRun {
+    /// Epochs run.
+    pub epochs: usize,
+    /// The epoch whose parameters the trainer ends with, when a held-out loss chose it.
+    pub best_epoch: Option<usize>,
+    /// Early stopping ended the fit before its last epoch.
+    pub stopped_early: bool,
+}
+
+/// The one minibatch loop of the crate (behavior cloning, recurrent BC and [`Regressor::fit`]):
+///
+/// ```text
+/// for epoch = 1..E: reorder the rows; for each batch B: θ ← step(θ, B)
+///     v_epoch = held-out loss; keep θ* of the best v; stop after `patience` epochs without a better v
+/// end with θ* when a held-out loss was measured (else the last θ)
+/// ```
+///
+/// The NaN rule is [`non_finite`]'s, applied by each step before it changes anything.
+pub fn run_epochs<M: Minibatches>(
+    m: &mut M,
+    plan: &EpochPlan,
+    rows: &mut [usize],
+    rng: &mut Rng,
+) -> Result<EpochsRun, M::Error> {
+    let mut best: Option<(f64, usize, Vec<f32>)> = None;
+    let mut run = EpochsRun { epochs: 0, best_epoch: None, stopped_early: false };
+    for epoch in 1..=plan.epochs {
+        match plan.shuffle {
+            Shuffle::EveryEpoch => rows.shuffle(rng),
+            Shuffle::AfterFirst if epoch > 1 => rows.shuffle(rng),
+            _ => {}
+        }
+        let (mut sum, mut mass) = (0.0f64, 0.0f64);
+        for (b, batch) in rows.chunks(plan.batch_size).enumerate() {
+            let (l, w) = m.step(epoch, b + 1, batch)?;
+            sum += l;
+            mass += w;
+        }
+        run.epochs = epoch;
+        let train_loss = if mass > 0.0 { sum / mass } else { 0.0 };
+        // Early stopping on the held-out loss: keep θ of the best epoch.
+        if let Some(v) = m.end_epoch(epoch, train_loss, rows)? {
+            if best.as_ref().is_none_or(|(b, _, _)| v < *b) {
+                best = Some((v, epoch, m.params().to_vec()));
+            } else if let (Some(p), Some((_, be, _))) = (plan.patience, &best) {
+                if epoch - be >= p {
+                    run.stopped_early = epoch < plan.epochs;
+                    break;
                 }
             }
         }
-        if let Some((_, p)) = best.filter(|_| report.stopped_early) {
-            self.model_mut().params_mut().copy_from_slice(&p);
-        }
-        Ok(report)
+    }
+    if let Some((_, be, params)) = best {
+        run.best_epoch = Some(be);
+        m.params_mut().copy_from_slice(&params);
+    }
+    Ok(run)
+}
+
+/// The NaN rule of every gradient step in the crate: a step is applied only when its loss and
+/// its gradient's norm are finite. Returns the value to report when not (the loss if it is the
+/// non-finite one, else the norm); the trainer then stops with its parameters as they were.
+pub fn non_finite(loss: f64, grad_norm: f64) -> Option<f64> {
+    if !loss.is_finite() {
+        Some(loss)
+    } else if !grad_norm.is_finite() {
+        Some(grad_norm)
+    } else {
+        None
+    }
+}
+
+/// [`Regressor::fit`] as a [`Minibatches`] trainer.
+struct RegressorEpochs<'a, 'b, M: Model, F: FnMut(&EpochReport)> {
+    reg: &'a mut Regressor<M>,
+    x: &'a [f32],
+    targets: &'a Targets<'b>,
+    d_in: usize,
+    batch: Gathered,
+    val: Gathered,
+    n_val: usize,
+    report: FitReport,
+    on_epoch: F,
+}
+
+impl<M: Model, F: FnMut(&EpochReport)> Minibatches for RegressorEpochs<'_, '_, M, F> {
+    type Error = NnError;
+    fn step(&mut self, _epoch: usize, _batch: usize, rows: &[usize]) -> Result<(f64, f64), NnError> {
+        self.batch.gather(self.x, self.targets, rows, self.d_in);
+        let s = self.reg.train_step(&self.batch.x, rows.len(), &self.batch.targets())?;
+        self.report.gradient_steps += 1;
+        Ok((s.loss as f64 * rows.len() as f64, rows.len() as f64))
+    }
+    fn end_epoch(&mut self, epoch: usize, train_loss: f64, _rows: &[usize]) -> Result<Option<f64>, NnError> {
+        let validation_loss = if self.n_val > 0 {
+            Some(self.reg.evaluate(&self.val.x, self.n_val, &self.val.targets())?)
+        } else {
+            None
+        };
+        let e = EpochReport { epoch, train_loss: train_loss as f32, validation_loss };
+        (self.on_epoch)(&e);
+        self.report.epochs.push(e);
+        Ok(validation_loss.map(f64::from))
+    }
+    fn params(&self) -> &[f32] {
+        self.reg.model().params()
+    }
+    fn params_mut(&mut self) -> &mut [f32] {
+        self.reg.model_mut().params_mut()
     }
 }
 
@@ -552,6 +701,67 @@ impl Gathered {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A trainer whose parameter is the epoch number and whose held-out losses are given.
+    struct Scripted {
+        theta: Vec<f32>,
+        val: Vec<Option<f64>>,
+        steps: Vec<(usize, usize, Vec<usize>)>,
+    }
+
+    impl Minibatches for Scripted {
+        type Error = String;
+        fn step(&mut self, epoch: usize, batch: usize, rows: &[usize]) -> Result<(f64, f64), String> {
+            self.theta[0] = epoch as f32;
+            self.steps.push((epoch, batch, rows.to_vec()));
+            Ok((rows.len() as f64 * 2.0, rows.len() as f64))
+        }
+        fn end_epoch(&mut self, epoch: usize, train_loss: f64, _rows: &[usize]) -> Result<Option<f64>, String> {
+            assert_eq!(train_loss, 2.0);
+            Ok(self.val[epoch - 1])
+        }
+        fn params(&self) -> &[f32] {
+            &self.theta
+        }
+        fn params_mut(&mut self) -> &mut [f32] {
+            &mut self.theta
+        }
+    }
+
+    #[test]
+    fn run_epochs_keeps_the_best_epoch_and_stops_after_patience() {
+        // Held-out losses 5, 3, 4, 4, 1: with patience 2 the loop stops after epoch 4 (two
+        // epochs without beating epoch 2's 3) and ends with epoch 2's parameters.
+        let val = [5.0, 3.0, 4.0, 4.0, 1.0].map(Some).to_vec();
+        let mut t = Scripted { theta: vec![0.0], val, steps: Vec::new() };
+        let plan = EpochPlan { epochs: 5, batch_size: 2, patience: Some(2), shuffle: Shuffle::Never };
+        let mut rows = vec![0, 1, 2, 3, 4];
+        let run = run_epochs(&mut t, &plan, &mut rows, &mut crate::rng::split(0, "t")).unwrap();
+        assert_eq!(run, EpochsRun { epochs: 4, best_epoch: Some(2), stopped_early: true });
+        assert_eq!(t.theta, vec![2.0]);
+        // Batches of 2, 2 and 1 rows in the data's order, numbered from 1.
+        assert_eq!(t.steps[..3], [(1, 1, vec![0, 1]), (1, 2, vec![2, 3]), (1, 3, vec![4])]);
+        // Without a held-out loss the last parameters stay and every epoch runs.
+        let mut t = Scripted { theta: vec![0.0], val: vec![None; 5], steps: Vec::new() };
+        let run = run_epochs(&mut t, &plan, &mut rows, &mut crate::rng::split(0, "t")).unwrap();
+        assert_eq!(run, EpochsRun { epochs: 5, best_epoch: None, stopped_early: false });
+        assert_eq!(t.theta, vec![5.0]);
+        // Patience reached on the last epoch is not an early stop, and the best epoch is kept.
+        let val = [2.0, 3.0, 3.0].map(Some).to_vec();
+        let mut t = Scripted { theta: vec![0.0], val, steps: Vec::new() };
+        let plan = EpochPlan { epochs: 3, batch_size: 5, patience: Some(2), shuffle: Shuffle::EveryEpoch };
+        let run = run_epochs(&mut t, &plan, &mut rows, &mut crate::rng::split(0, "t")).unwrap();
+        assert_eq!(run, EpochsRun { epochs: 3, best_epoch: Some(1), stopped_early: false });
+        assert_eq!(t.theta, vec![1.0]);
+    }
+
+    #[test]
+    fn the_nan_rule_names_the_loss_before_the_norm() {
+        assert_eq!(non_finite(1.0, 2.0), None);
+        assert!(non_finite(f64::NAN, 2.0).unwrap().is_nan());
+        assert_eq!(non_finite(f64::INFINITY, f64::NAN), Some(f64::INFINITY));
+        assert_eq!(non_finite(1.0, f64::NEG_INFINITY), Some(f64::NEG_INFINITY));
+    }
     use crate::nn::{Activation, LinearModel, Mlp, MlpSpec};
 
     /// The resident device path against the host passes, on burn's CPU backend (feature `gpu`).

@@ -51,7 +51,10 @@ mod nets;
 mod optim;
 
 pub use alloc::keep_freed_memory;
-pub use fit::{EpochReport, FitConfig, FitReport, Regressor, StepReport};
+pub use fit::{
+    non_finite, run_epochs, EpochPlan, EpochReport, EpochsRun, FitConfig, FitReport, Minibatches, Regressor, Shuffle,
+    StepReport,
+};
 pub use cnn::{Cnn, CnnLayout, CnnSpec, ConvLayerSpec};
 pub use gru::{Gru, GruWork};
 pub use io::{load_net, load_net_bytes, net_to_bytes, save_net, AnyModel, LoadedNet, NetHeader, NetKind};
