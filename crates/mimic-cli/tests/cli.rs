@@ -690,4 +690,12 @@ fn refusals_say_what_is_wrong_and_leave_nothing_behind() {
         out.to_str().unwrap(),
     ]);
     assert!(e.contains("more than a day"), "{e}");
+    // A racing learner too large for the stack, or `scale=` on a built-in track, is refused
+    // before the run folder exists (issue 28 item 13, issue 26).
+    let e = err_text(&["experiment", "racing", "--hidden", "100000000", "--out", run.to_str().unwrap()]);
+    assert!(e.contains("at most 50,000,000 parameters"), "{e}");
+    assert!(!run.exists(), "a refused racing experiment left {}", run.display());
+    let e = err_text(&["experiment", "racing", "--env-kwargs", "scale=1e300", "--out", run.to_str().unwrap()]);
+    assert!(e.contains("scale applies to a .csv track"), "{e}");
+    assert!(!run.exists());
 }

@@ -3,7 +3,8 @@
 //!
 //! `Corridor` is a user's `impl Env + Simulator`: a point on `[-1, 1]` that moves left, stays or
 //! moves right by 0.1 each step (actions 0, 1, 2), starts at a seeded position in `[-0.5, 0.5]`,
-//! pays −0.1 a step and +1 on reaching the right end (terminated). `TimeLimit` cuts an episode
+//! is paid its progress (the change of position) each step and +1 on reaching the right end
+//! (terminated). `TimeLimit` cuts an episode
 //! at 50 steps (truncated). Its expert reads the true state through the `Simulator` (the
 //! privileged-expert pattern) and always moves right.
 //!
@@ -17,15 +18,15 @@
 use mimic::algos::bc::{self, BcConfig};
 use mimic::algos::dagger::{collect_demos, DaggerConfig, DaggerTrainer};
 use mimic::algos::dqn::{Dqn, DqnConfig};
-use mimic::algos::fqi::{collect_transitions, fitted_q_iteration, FqiConfig};
+use mimic::algos::fqi::{collect_transitions, fitted_q_iteration_fitted, FqiConfig};
 use mimic::env::{
-    check_action, Action, Env, EnvError, EnvSpec, Policy, RandomPolicy, Simulator, Snapshot, Space, Step,
-    TimeLimit,
+    check_action, Action, Env, EnvError, EnvSpec, Policy, Simulator, Snapshot, Space, Step, TimeLimit,
 };
-use mimic::eval::{evaluate, evaluate_q_network, EvalEpisodes};
+use mimic::eval::{evaluate, evaluate_q_network, EpisodeEnd, EvalEpisodes, Evaluation};
 use mimic::experts::{Expert, ExpertError};
 use mimic::rng::Rng;
 use mimic::seeds::{EpisodeSeeds, Purpose};
+use mimic::value::fitted_q::RegressorKind;
 use rand::Rng as _;
 
 /// The user's environment (see the module docs).
@@ -66,10 +67,13 @@ impl Env for Corridor {
     fn step(&mut self, action: &Action, obs: &mut [f32]) -> Result<Step, EnvError> {
         check_action(&self.spec, action)?;
         let a = action.as_discrete().expect("checked: a Discrete(3) action");
-        self.state[0] = (self.state[0] + 0.1 * (a as f64 - 1.0)).clamp(-1.0, 1.0);
+        let before = self.state[0];
+        self.state[0] = (before + 0.1 * (a as f64 - 1.0)).clamp(-1.0, 1.0);
         obs[0] = self.state[0] as f32;
         let terminated = self.state[0] >= 1.0 - 1e-9;
-        Ok(Step { reward: if terminated { 1.0 } else { -0.1 }, terminated, truncated: false })
+        // Progress along the corridor, plus 1 at its end.
+        let reward = self.state[0] - before + if terminated { 1.0 } else { 0.0 };
+        Ok(Step { reward, terminated, truncated: false })
     }
 }
 
@@ -108,14 +112,33 @@ impl Expert for GoRight {
     }
 }
 
+/// A behaviour policy for offline data: right with probability 1/2, stay or left with 1/4 each.
+pub struct Drift;
+
+impl Policy for Drift {
+    fn act(&mut self, _obs: &[f32], rng: &mut Rng) -> Action {
+        Action::Discrete(match rng.random_range(0..4) {
+            0 => 0,
+            1 => 1,
+            _ => 2,
+        })
+    }
+    fn name(&self) -> String {
+        "drift".into()
+    }
+}
+
 /// Each learner's mean return on 20 report episodes, and the fraction of those episodes that
 /// reached the end: `(name, mean return, reached)`.
 pub fn run(seed: u64) -> Vec<(&'static str, f64, f64)> {
     let seeds = EpisodeSeeds::new(seed).expect("a small run seed");
     let report = EvalEpisodes::of(&seeds, Purpose::Report, 20).expect("20 report episodes");
-    let summary = |ret: Vec<f64>| {
-        let mean = ret.iter().sum::<f64>() / ret.len() as f64;
-        (mean, ret.iter().filter(|&&r| r > 0.0).count() as f64 / ret.len() as f64)
+    // Mean return, and the fraction of episodes that reached the end (terminated, not cut by
+    // the time limit).
+    let summary = |ev: Evaluation| {
+        let n = ev.episodes.len() as f64;
+        let mean = ev.returns().iter().sum::<f64>() / n;
+        (mean, ev.episodes.iter().filter(|e| e.end == EpisodeEnd::Terminated).count() as f64 / n)
     };
     let mut env = Corridor::make();
     let mut out = Vec::new();
@@ -125,7 +148,7 @@ pub fn run(seed: u64) -> Vec<(&'static str, f64, f64)> {
     let (demos, _) = collect_demos(&mut env, &mut GoRight, 5, seed, None, rng).expect("expert demos");
     let (mut bc_policy, _) = bc::train(&BcConfig::linear(), &demos, None, rng, |_| {}).expect("BC");
     let ev = evaluate(&mut env, &mut bc_policy, report, rng).expect("evaluation");
-    let (m, r) = summary(ev.returns());
+    let (m, r) = summary(ev);
     out.push(("bc", m, r));
 
     // DAgger: 4 rounds with the default β schedule (linear decay from β₁ = 1), the expert
@@ -136,12 +159,14 @@ pub fn run(seed: u64) -> Vec<(&'static str, f64, f64)> {
     while dagger.run_round(&mut env, &mut GoRight).expect("a DAgger round").is_some() {}
     let mut pi = dagger.policy().clone();
     let ev = evaluate(&mut env, &mut pi, report, rng).expect("evaluation");
-    let (m, r) = summary(ev.returns());
+    let (m, r) = summary(ev);
     out.push(("dagger", m, r));
 
-    // DQN with SB3's semantics on the user's env (a small MLP, 20k steps).
+    // DQN with SB3's semantics on the user's env: a [32] MLP, 50k steps, Adam at 1e-3 (chosen on
+    // the tuning seeds 10-14, where every learner reached the end on all 20 report episodes).
     let cfg = DqnConfig {
-        total_timesteps: 20_000,
+        total_timesteps: 50_000,
+        learning_rate: 1e-3,
         learning_starts: 1_000,
         exploration_fraction: 0.3,
         target_update_interval: 500,
@@ -153,18 +178,20 @@ pub fn run(seed: u64) -> Vec<(&'static str, f64, f64)> {
     let mut dqn = Dqn::new(cfg, vec![Corridor::make()]).expect("DQN");
     dqn.train(|_| {}).expect("DQN training");
     let ev = evaluate_q_network(&mut env, dqn.q_network(), report).expect("evaluation");
-    let (m, r) = summary(ev.returns());
+    let (m, r) = summary(ev);
     out.push(("dqn", m, r));
 
-    // Fitted Q-iteration on 5,000 random transitions.
+    // Fitted Q-iteration with extra-trees (Ernst et al. 2005's regressor: FqiConfig's defaults,
+    // 50 iterations), offline, on 10,000 transitions of a behaviour policy that drifts right
+    // (a uniformly random one rarely gets near the end of the corridor, so its data say nothing
+    // about it).
     let rng = &mut mimic::rng::split(seed, "custom-env/fqi");
-    let mut random = RandomPolicy::new(Space::discrete(3));
-    let data = collect_transitions(&mut env, &mut random as &mut dyn Policy, 5_000, seed, rng).expect("data");
-    let cfg = FqiConfig { iterations: 30, net_arch: Some(vec![32]), ..FqiConfig::default() };
-    let mut q = cfg.q_network(&env.spec().clone(), rng).expect("a Q-network");
-    fitted_q_iteration(&mut q, &data, &cfg, rng, |_| {}).expect("FQI");
+    let data = collect_transitions(&mut env, &mut Drift, 10_000, seed, rng).expect("data");
+    let cfg = FqiConfig { seed, regressor: RegressorKind::ExtraTrees, ..FqiConfig::default() };
+    let mut q = cfg.fitted_q(env.spec()).expect("a fitted Q-function");
+    fitted_q_iteration_fitted(&mut q, &data, &cfg, rng, |_, _| {}).expect("FQI");
     let ev = evaluate_q_network(&mut env, &q, report).expect("evaluation");
-    let (m, r) = summary(ev.returns());
+    let (m, r) = summary(ev);
     out.push(("fqi", m, r));
     out
 }
@@ -172,6 +199,9 @@ pub fn run(seed: u64) -> Vec<(&'static str, f64, f64)> {
 #[allow(dead_code)] // the test includes this file and calls `run`
 fn main() {
     for (name, mean, reached) in run(0) {
-        println!("{name:>6}: mean return {mean:7.3}, reached the end in {:.0}% of 20 report episodes", 100.0 * reached);
+        println!(
+            "{name:>6}: mean return {mean:7.3}, reached the end in {:.0}% of 20 report episodes",
+            100.0 * reached
+        );
     }
 }

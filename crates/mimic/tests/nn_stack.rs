@@ -293,3 +293,46 @@ fn gru_matches_pytorch() {
         assert!((a as f64 - b).abs() < 1e-4 * (1.0 + b.abs()), "gradient {i}: mimic {a}, PyTorch {b}");
     }
 }
+
+/// The optimizers' steps equal PyTorch's own `torch.optim.{SGD, Adam, AdamW, RMSprop}` (float32
+/// on both sides) for each configuration of the stack's `every_kind` list, over 12 steps.
+/// Golden numbers: `tests/fixtures/torch/optim_torch.py` (its docstring gives the formulas).
+#[test]
+fn optimizers_match_pytorch() {
+    use mimic::nn::{Optimizer, OptimizerConfig};
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/torch/optim.json");
+    let f: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let (n, steps, lr) =
+        (f["n"].as_u64().unwrap() as usize, f["steps"].as_u64().unwrap() as usize, f["lr"].as_f64().unwrap());
+    let cases = [
+        ("sgd", OptimizerConfig::Sgd {}),
+        ("adam", OptimizerConfig::adam()),
+        (
+            "adam_b0.8_0.99_eps1e-6_wd1e-2",
+            OptimizerConfig::Adam { beta1: 0.8, beta2: 0.99, eps: 1e-6, weight_decay: 1e-2 },
+        ),
+        ("adamw", OptimizerConfig::adamw()),
+        ("rmsprop", OptimizerConfig::rmsprop()),
+        (
+            "rmsprop_a0.95_eps0.01_m0.9_centered_wd1e-3",
+            OptimizerConfig::RmsProp { alpha: 0.95, eps: 0.01, momentum: 0.9, centered: true, weight_decay: 1e-3 },
+        ),
+    ];
+    for (name, cfg) in cases {
+        let trace = f["cases"][name].as_array().unwrap_or_else(|| panic!("{name} in optim.json"));
+        assert_eq!(trace.len(), steps);
+        let mut opt = Optimizer::new(cfg, n).unwrap();
+        let mut p: Vec<f32> = (0..n).map(|i| (0.5 * (0.7 * i as f64 + 0.3).sin()) as f32).collect();
+        for (t, want) in trace.iter().enumerate() {
+            let g: Vec<f32> =
+                (0..n).map(|i| ((0.9 * i as f64 + 1.7 * t as f64).cos() * (1.0 + 0.1 * t as f64)) as f32).collect();
+            opt.step(lr as f32, &mut p, &g);
+            // Threshold fixed before the first comparison: parameters are of order 1 and f32's
+            // epsilon is 1.2e-7; 12 steps of a few roundings each stay well inside 2e-6.
+            for (i, (&a, b)) in p.iter().zip(want.as_array().unwrap()).enumerate() {
+                let b = b.as_f64().unwrap();
+                assert!((a as f64 - b).abs() <= 2e-6, "{name} step {} p[{i}]: mimic {a}, PyTorch {b}", t + 1);
+            }
+        }
+    }
+}

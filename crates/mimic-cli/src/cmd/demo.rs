@@ -36,7 +36,8 @@ pub struct Args {
     /// heuristic expert, e.g. `CartPole-v1`.
     #[arg(long, default_value = "Racing-v0")]
     env: String,
-    /// Env kwargs `key=value,...` (Racing-v0: see `docs/racing.md`); recorded in `run.toml`.
+    /// Env kwargs `key=value,...` (Racing-v0: on top of the demo's `track=circuit,obs=lidar,speed=6`;
+    /// see `docs/racing.md`); recorded in `run.toml`.
     #[arg(long = "env-kwargs", default_value = "")]
     env_kwargs: String,
     /// Expert spec (see `mimic dagger --help`).
@@ -308,7 +309,9 @@ fn racing_demo(args: Args) -> Result<()> {
     let mut cfg = RacingConfig { seed: args.seed, ..RacingConfig::demo() };
     cfg.seeds = args.seeds.unwrap_or(cfg.seeds);
     if !args.env_kwargs.is_empty() {
-        cfg.env_kwargs = args.env_kwargs.clone();
+        // On top of the demo's own kwargs: `--env-kwargs obs=state` keeps its track and speed.
+        let base: mimic::envs::EnvKwargs = cfg.env_kwargs.parse()?;
+        cfg.env_kwargs = base.merged(&args.env_kwargs.parse()?).to_string();
     }
     cfg.rounds = args.rounds.unwrap_or(cfg.rounds);
     cfg.labels_per_round = args.labels_per_round.unwrap_or(cfg.labels_per_round);

@@ -60,6 +60,25 @@ impl EnvKwargs {
     pub fn iter(&self) -> impl Iterator<Item = (&str, &str)> {
         self.pairs.iter().map(|(k, v)| (k.as_str(), v.as_str()))
     }
+    /// These kwargs with `over`'s on top: a key of `over` replaces the value of the same key in
+    /// place, new keys are appended in `over`'s order.
+    ///
+    /// ```
+    /// use mimic::envs::EnvKwargs;
+    /// let base: EnvKwargs = "track=circuit,obs=lidar,speed=6".parse().unwrap();
+    /// let kw = base.merged(&"obs=state,beams=8".parse().unwrap());
+    /// assert_eq!(kw.to_string(), "track=circuit,obs=state,speed=6,beams=8");
+    /// ```
+    pub fn merged(&self, over: &EnvKwargs) -> EnvKwargs {
+        let mut pairs = self.pairs.clone();
+        for (k, v) in &over.pairs {
+            match pairs.iter_mut().find(|(p, _)| p == k) {
+                Some(slot) => slot.1 = v.clone(),
+                None => pairs.push((k.clone(), v.clone())),
+            }
+        }
+        EnvKwargs { pairs }
+    }
     /// An error naming the first key not in `valid` and listing the valid ones.
     pub fn check_keys(&self, env: &str, valid: &[&str]) -> Result<(), EnvError> {
         match self.pairs.iter().find(|(k, _)| !valid.contains(&k.as_str())) {

@@ -143,14 +143,16 @@ impl RacingConfig {
     /// not the learner of the lecture's example), unless `bc.policy` is already a CNN; the lidar
     /// and state observations keep `bc.policy`.
     pub fn with_env_kwargs(mut self, kwargs: &str) -> Result<Self, ExperimentError> {
-        let kw: EnvKwargs = kwargs.parse()?;
+        // Merged with the config's own kwargs: `obs=state` keeps the default track and speed.
+        let base: EnvKwargs = self.env_kwargs.parse()?;
+        let kw = base.merged(&kwargs.parse()?);
         let env_cfg = crate::envs::racing::RacingConfig::from_kwargs(&kw)?;
         if env_cfg.obs == crate::envs::racing::ObsKind::Camera
             && !matches!(self.bc.policy, PolicyClass::Cnn { .. })
         {
             self.bc.policy = PolicyClass::camera_cnn(env_cfg.camera);
         }
-        self.env_kwargs = kwargs.to_string();
+        self.env_kwargs = kw.to_string();
         Ok(self)
     }
 
@@ -177,7 +179,22 @@ impl RacingConfig {
         if self.eval_laps == 0 || self.disagreement_every == 0 || self.expert_samples == 0 {
             return bad("eval_laps, disagreement_every and expert_samples must be at least 1".into());
         }
-        self.bc.validate().map_err(|e| ExperimentError::Config(format!("bc: {e}")))
+        self.bc.validate().map_err(|e| ExperimentError::Config(format!("bc: {e}")))?;
+        // The env the kwargs make and a learner of the configured class on its spaces: a bad kwarg
+        // or a network too large is refused here, before any run folder or expert exists.
+        let kw: EnvKwargs = self.env_kwargs.parse()?;
+        let env = env_for(&kw)?;
+        let spec = env.spec();
+        crate::policy::LearnedPolicy::new_with_init(
+            self.bc.policy.clone(),
+            self.bc.loss_for(&spec.action_space),
+            &spec.observation_space,
+            &spec.action_space,
+            self.bc.init,
+            &mut split(0, "racing/validate"),
+        )
+        .map_err(|e| ExperimentError::Config(format!("bc.policy: {e}")))?;
+        Ok(())
     }
 }
 
@@ -719,4 +736,25 @@ pub fn run(
         r.push([x - nx * p.w_right, y - ny * p.w_right]);
     }
     Ok(RacingResult { config: cfg.clone(), seeds, summary, track: [c, l, r], track_length: track.length() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn env_kwargs_merge_with_the_defaults_and_bad_learners_are_refused_up_front() {
+        // `obs=state` changes the observation only: the default track and speed stay (issue 26).
+        let cfg = RacingConfig::default().with_env_kwargs("obs=state").unwrap();
+        assert_eq!(cfg.env_kwargs, "track=circuit,obs=state,speed=6");
+        assert_eq!(RacingConfig::camera().env_kwargs, "track=circuit,obs=camera,speed=6");
+        cfg.validate().unwrap();
+        // A learner too large for the stack is a config error before anything runs.
+        let mut big = RacingConfig::default();
+        big.bc.policy = PolicyClass::Mlp { hidden: vec![100_000_000] };
+        let e = big.validate().unwrap_err().to_string();
+        assert!(e.contains("bc.policy") && e.contains("at most 50,000,000 parameters"), "{e}");
+        let bad = RacingConfig { env_kwargs: "track=circuit,scale=2".into(), ..RacingConfig::default() };
+        assert!(bad.validate().unwrap_err().to_string().contains("scale applies to a .csv track"));
+    }
 }

@@ -597,9 +597,10 @@ mod tests {
         assert!((17_000..18_000).contains(&first), "{first}");
     }
 
-    /// Golden numbers: `torch.optim.Adam([p], lr=0.1)` on p = [1.0, -2.0] with gradients
-    /// [0.5, -1.0] then [0.2, 0.3]. Adam's first step moves each coordinate by lr·sign(g) (up to ε):
-    /// p₁ = [0.9, -1.9]; second step computed by hand from the equations in the module docs.
+    /// Adam's equations on two steps of p = [1.0, -2.0] with gradients [0.5, -1.0] then
+    /// [0.2, 0.3]: the first step moves each coordinate by lr·sign(g) (up to ε), p₁ = [0.9, -1.9];
+    /// the second is the module docs' equations in f64. PyTorch's own numbers for every optimizer
+    /// are `tests/nn_stack.rs::optimizers_match_pytorch`.
     #[test]
     fn adam_matches_the_equations() {
         let mut opt = Optimizer::new(OptimizerConfig::adam(), 2).unwrap();

@@ -92,7 +92,8 @@ pub struct Args {
     /// DAgger rounds N for dagger-regret (default: 20 tabular, 10 through the main trainer).
     #[arg(long)]
     rounds: Option<usize>,
-    /// Racing-v0 kwargs for `racing` (default: the experiment's, `track=circuit,obs=lidar,speed=6`).
+    /// Racing-v0 kwargs for `racing`, on top of the experiment's `track=circuit,obs=lidar,speed=6`
+    /// (`obs=state` keeps the track and speed).
     #[arg(long = "env-kwargs")]
     env_kwargs: Option<String>,
     /// racing: the learner's hidden layers for a lidar or state observation, e.g. `64,64`

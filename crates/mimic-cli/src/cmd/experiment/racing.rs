@@ -44,6 +44,8 @@ pub(super) fn racing_config(args: &Args) -> Result<mimic::experiments::racing::R
         }
         cfg.bc.policy = mimic::policy::PolicyClass::Mlp { hidden: h.clone() };
     }
+    // Everything (kwargs, the learner's size) is checked before the run folder exists.
+    cfg.validate()?;
     Ok(cfg)
 }
 

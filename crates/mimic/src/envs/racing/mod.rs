@@ -361,6 +361,12 @@ impl Racing {
     pub fn new(kw: &EnvKwargs) -> Result<Self, EnvError> {
         let cfg = RacingConfig::from_kwargs(kw)?;
         let track = match builtin(&cfg.track) {
+            Some(_) if kw.get("scale").is_some() => {
+                return Err(EnvError::Make(format!(
+                    "{ID}: kwarg scale applies to a .csv track; the built-in track {:?} has a fixed size",
+                    cfg.track
+                )))
+            }
             Some(t) => t,
             None if cfg.track.ends_with(".csv") => Arc::new(
                 Track::from_csv(Path::new(&cfg.track), cfg.scale)
@@ -924,6 +930,11 @@ mod tests {
         assert!(e.contains("multiple of control_hz = 20"), "{e}");
         let e = Racing::new(&"track=/no/such.csv".parse().unwrap()).unwrap_err().to_string();
         assert!(e.contains("/no/such.csv: cannot read"), "{e}");
+        // `scale` shrinks a CSV track; on a built-in track it is refused, not ignored (issue 26).
+        for kw in ["scale=2", "track=circuit,scale=1e300", "track=oval,scale=1"] {
+            let e = Racing::new(&kw.parse().unwrap()).unwrap_err().to_string();
+            assert!(e.contains("scale applies to a .csv track"), "{kw}: {e}");
+        }
         let env = Racing::new(&"obs=camera,camera=64,actions=discrete".parse().unwrap()).unwrap();
         assert_eq!(env.spec().observation_space.flat_dim(), 64 * 64 + 3);
         assert_eq!(env.spec().action_space, Space::discrete(15));
