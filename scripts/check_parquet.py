@@ -2,11 +2,13 @@
 """Check a dataset that mimic wrote, reading it with pyarrow alone (pandas and Minari if installed).
 
 Usage: python3 scripts/check_parquet.py PATH [PATH ...]
-       python3 scripts/check_parquet.py --make-minari-fixture DIR
+       python3 scripts/check_parquet.py --make-minari-fixture DIR [parquet|arrow|hdf5]
 
-The second form writes, with Minari itself (needs `minari` and `pillow`), the reference dataset
-that mimic's tests read: 2 CartPole-v1 episodes (max_episode_steps=5, reset seeds 0 and 1, action
-i % 2 at step i) in Minari's parquet format, as DIR/data/... (the fixture in crates/mimic/tests/fixtures).
+The second form writes, with Minari itself (needs `minari` and `pillow`, and `h5py` for hdf5), the
+reference dataset that mimic's tests read: 2 CartPole-v1 episodes (max_episode_steps=5, reset
+seeds 0 and 1, action i % 2 at step i) in one of Minari's formats (default parquet), as
+DIR/data/... (the fixtures minari-0.5.4-cartpole and minari-0.5.4-cartpole-arrow in
+crates/mimic/tests/fixtures).
 
 PATH is either a single `.parquet` file (all episodes, `episode_id` column, Minari metadata under
 the Parquet key-value key `minari_metadata`) or a Minari dataset directory
@@ -186,7 +188,7 @@ def check_directory(path):
           f"{md.total_steps} steps, spaces {md.observation_space} / {md.action_space}; episodes match")
 
 
-def make_minari_fixture(out):
+def make_minari_fixture(out, data_format="parquet"):
     import gymnasium as gym
     import minari
     from minari.data_collector.episode_buffer import EpisodeBuffer
@@ -210,16 +212,16 @@ def make_minari_fixture(out):
                                      rewards=rews, terminations=terms, truncations=truncs, infos={}))
     storage = minari.dataset.minari_storage.MinariStorage.new(
         out / "data", observation_space=env.observation_space, action_space=env.action_space,
-        env_spec=env.spec, data_format="parquet")
+        env_spec=env.spec, data_format=data_format)
     storage.update_episodes(buffers)
     storage.update_metadata({"dataset_id": "cartpole/fixture-v0", "algorithm_name": "alternate",
                              "author": {"check_parquet.py"}, "minari_version": minari.__version__})
-    print(f"wrote {out}/data with minari {minari.__version__}")
+    print(f"wrote {out}/data ({data_format}) with minari {minari.__version__}")
 
 
 def main(paths):
-    if len(paths) == 2 and paths[0] == "--make-minari-fixture":
-        return make_minari_fixture(paths[1])
+    if len(paths) in (2, 3) and paths[0] == "--make-minari-fixture":
+        return make_minari_fixture(*paths[1:])
     if not paths:
         raise SystemExit(__doc__)
     for p in map(pathlib.Path, paths):

@@ -199,3 +199,54 @@ def test_minari_recovers_a_mimic_env_with_its_kwargs(tmp_path):
     assert isinstance(env.unwrapped, mimic.MimicEnv) and env.unwrapped.env_kwargs == "beams=8,max_steps=20"
     assert env.observation_space.shape == mimic.make("Racing-v0", beams=8).observation_space.shape
     assert env.spec.max_episode_steps == 20
+
+
+@pytest.mark.parametrize("data_format", ["hdf5", "arrow", "parquet"])
+def test_datasets_minari_s_data_collector_writes_in_each_format_train_mimic_bc(tmp_path, monkeypatch, data_format):
+    # Minari 0.5.4's DataCollector writes "hdf5" by default (its published datasets' format) or
+    # "arrow"/"parquet"; mimic used to refuse the first two. mimic.read_dataset reads each (hdf5
+    # through h5py), the episodes are Minari's own, and `mimic bc --demos` trains on them (after
+    # `python -m mimic.minari_convert` for hdf5, which the Rust binary does not read).
+    minari = _need("minari")
+    if data_format == "hdf5":
+        _need("h5py")
+    import subprocess
+    import sys
+    from minari import DataCollector
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    env = DataCollector(gymnasium.make("CartPole-v1"), data_format=data_format)
+    for k in range(3):
+        obs, _ = env.reset(seed=20 + k)
+        done = False
+        while not done:
+            obs, _, term, trunc, _ = env.step(_balance(obs))
+            done = term or trunc
+    ds = env.create_dataset(dataset_id=f"cartpole/mimic-{data_format}-v0", algorithm_name="balance")
+    root = tmp_path / "minari" / "cartpole" / f"mimic-{data_format}-v0"
+    meta = __import__("json").loads((root / "data" / "metadata.json").read_text())
+    assert meta["data_format"] == data_format
+
+    data = mimic.read_dataset(str(root))
+    assert data["metadata"]["env_id"] == "CartPole-v1"
+    theirs = list(ds.iterate_episodes())
+    assert len(data["episodes"]) == len(theirs) == 3
+    for mine, ref in zip(data["episodes"], theirs):
+        np.testing.assert_array_equal(mine["observations"], ref.observations)
+        np.testing.assert_array_equal(mine["actions"], ref.actions)
+        np.testing.assert_array_equal(mine["rewards"], ref.rewards)
+        np.testing.assert_array_equal(mine["terminations"], ref.terminations)
+        np.testing.assert_array_equal(mine["truncations"], ref.truncations)
+
+    demos = root
+    if data_format == "hdf5":
+        demos = tmp_path / "demos.parquet"
+        r = subprocess.run([sys.executable, "-m", "mimic.minari_convert", str(root), str(demos)],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        assert mimic.read_dataset(str(demos))["episodes"][0]["rewards"].sum() == theirs[0].rewards.sum()
+    mimic_bin = os.environ.get("MIMIC_BIN", "mimic")
+    r = subprocess.run([mimic_bin, "bc", "--env", "CartPole-v1", "--demos", str(demos), "--out",
+                        str(tmp_path / "bc"), "--json"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "bc" / "policy.safetensors").is_file()

@@ -958,6 +958,45 @@ fn reads_a_dataset_written_by_minari() {
     round_trip(&ds, tmp.path());
 }
 
+/// `tests/fixtures/minari-0.5.4-cartpole-arrow` is the same two episodes written by Minari 0.5.4
+/// in its `data_format: "arrow"` (Arrow IPC files: `python3 scripts/check_parquet.py
+/// --make-minari-fixture crates/mimic/tests/fixtures/minari-0.5.4-cartpole-arrow arrow`): mimic
+/// reads the same episodes from it as from the Parquet one.
+#[test]
+fn reads_minari_s_arrow_format_as_its_parquet_format() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
+    let parquet = read_dataset(fixtures.join("minari-0.5.4-cartpole")).unwrap_or_else(|e| panic!("{e}"));
+    let arrow = read_dataset(fixtures.join("minari-0.5.4-cartpole-arrow")).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(arrow.trajectories(), parquet.trajectories());
+    assert_eq!(arrow.meta().observation_space, parquet.meta().observation_space);
+    assert_eq!((arrow.total_episodes(), arrow.total_steps()), (2, 10));
+    // An episode file that is not Arrow IPC is named.
+    let tmp = tempfile::tempdir().unwrap();
+    copy_dir(&fixtures.join("minari-0.5.4-cartpole-arrow"), tmp.path());
+    std::fs::write(tmp.path().join("data/1/part-0.arrow"), b"PAR1 not arrow").unwrap();
+    let e = read_dataset(tmp.path()).unwrap_err().to_string();
+    assert!(e.contains("data/1/part-0.arrow") && e.contains("not an Arrow IPC file"), "{e}");
+    // Minari's hdf5 format is refused with what to do instead.
+    let meta = tmp.path().join("data/metadata.json");
+    let text = std::fs::read_to_string(&meta).unwrap().replace("\"arrow\"", "\"hdf5\"");
+    std::fs::write(&meta, text).unwrap();
+    let e = read_dataset(tmp.path()).unwrap_err().to_string();
+    assert!(e.contains("hdf5") && e.contains("mimic.read_dataset"), "{e}");
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let dest = to.join(entry.file_name());
+        if entry.path().is_dir() {
+            std::fs::create_dir_all(&dest).unwrap();
+            copy_dir(&entry.path(), &dest);
+        } else {
+            std::fs::copy(entry.path(), dest).unwrap();
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Terminated and truncated together (issue 10 §2.3), and collections that keep their episodes
 

@@ -309,16 +309,18 @@ fn racing_demo(args: Args) -> Result<()> {
     let mut cfg = RacingConfig { seed: args.seed, ..RacingConfig::demo() };
     cfg.seeds = args.seeds.unwrap_or(cfg.seeds);
     if !args.env_kwargs.is_empty() {
-        // On top of the demo's own kwargs: `--env-kwargs obs=state` keeps its track and speed.
+        // Checked alone first (errors name --env-kwargs), then on top of the demo's own kwargs:
+        // `--env-kwargs obs=state` keeps its track and speed.
+        super::make_env_with(&args.env, &args.env_kwargs)?;
         let base: mimic::envs::EnvKwargs = cfg.env_kwargs.parse()?;
         cfg.env_kwargs = base.merged(&args.env_kwargs.parse()?).to_string();
     }
     cfg.rounds = args.rounds.unwrap_or(cfg.rounds);
     cfg.labels_per_round = args.labels_per_round.unwrap_or(cfg.labels_per_round);
     cfg.eval_episodes = args.episodes.unwrap_or(cfg.eval_episodes);
-    cfg.validate()?;
-    // The env and kwargs are checked before the run folder is touched.
+    // The env and kwargs, then the rest, are checked before the run folder is touched.
     super::make_env_with(&args.env, &cfg.env_kwargs)?;
+    cfg.validate()?;
     let run = RunDir::create(&out, args.force)?;
     let mut info = RunInfo::new("demo", &args.env, args.seed).with_env_kwargs(&cfg.env_kwargs);
     info.expert = Some("mppi-race".into());

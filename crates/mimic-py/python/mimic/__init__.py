@@ -242,13 +242,17 @@ _register()
 
 
 def read_dataset(path: str) -> dict:
-    """Read a Minari-layout Parquet dataset (one ``.parquet`` file or a dataset folder).
+    """Read a Minari dataset: one ``.parquet`` file or a dataset folder in any of Minari's formats
+    (``"parquet"`` and ``"arrow"`` by mimic's reader, ``"hdf5"`` through h5py:
+    :mod:`mimic.minari_convert`).
 
     Returns ``{"metadata": {...}, "episodes": [{"observations": (T+1, d) float32,
     "actions": (T,) int64 or (T, k) float32, "rewards": (T,) float64, "terminations": (T,) bool,
     "truncations": (T,) bool, "seed": int or None}, ...]}``.
     """
-    return _core.read_dataset(str(path))
+    from . import minari_convert
+
+    return minari_convert.read(path)
 
 
 def write_dataset(path: str, env_id: str, episodes, dataset_id: str = "mimic/python-v0", algorithm_name: Optional[str] = None, overwrite: bool = False, env_kwargs: Optional[dict] = None) -> int:

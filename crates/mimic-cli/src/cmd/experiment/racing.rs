@@ -29,7 +29,9 @@ pub(super) fn racing_config(args: &Args) -> Result<mimic::experiments::racing::R
         cfg.labels_per_round = l;
     }
     if let Some(k) = &args.env_kwargs {
-        // obs=camera brings the camera CNN (RacingConfig::with_env_kwargs).
+        // Checked alone first (errors name --env-kwargs); obs=camera brings the camera CNN
+        // (RacingConfig::with_env_kwargs, which merges them with the experiment's own).
+        crate::cmd::make_env_with("Racing-v0", k)?;
         cfg = cfg.with_env_kwargs(k)?;
     }
     if let Some(layers) = &args.conv {

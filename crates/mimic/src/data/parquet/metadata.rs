@@ -258,7 +258,27 @@ pub(super) fn episode_metadata(id: usize, t: &Trajectory) -> Value {
 }
 
 /// What the metadata says: the dataset's [`DatasetMeta`] and the totals to check the data against.
+/// How a dataset folder stores its steps (Minari's `data_format`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum StepFormat {
+    /// `data/<id>/part-0.parquet`.
+    Parquet,
+    /// `data/<id>/part-0.arrow` (Arrow IPC files).
+    Arrow,
+}
+
+impl StepFormat {
+    /// The episode files' extension.
+    pub(super) fn extension(self) -> &'static str {
+        match self {
+            StepFormat::Parquet => "parquet",
+            StepFormat::Arrow => "arrow",
+        }
+    }
+}
+
 pub(super) struct ParsedMeta {
+    pub(super) format: StepFormat,
     pub(super) meta: DatasetMeta,
     pub(super) total_episodes: usize,
     pub(super) total_steps: usize,
@@ -276,14 +296,24 @@ pub(super) fn parse_minari_metadata(path: &Path, text: &str) -> Result<ParsedMet
             .map(|n| n as usize)
             .ok_or_else(|| meta_err(path, format!("missing non-negative integer `{k}`")))
     };
-    if let Some(f) = obj.get("data_format") {
-        if f.as_str() != Some("parquet") {
+    let format = match obj.get("data_format").map(|f| (f, f.as_str())) {
+        None | Some((_, Some("parquet"))) => StepFormat::Parquet,
+        Some((_, Some("arrow"))) => StepFormat::Arrow,
+        Some((_, Some("hdf5"))) => {
             return Err(meta_err(
                 path,
-                format!("data_format {f} is not supported (mimic reads Minari's \"parquet\" format)"),
-            ));
+                "data_format \"hdf5\" is read through the Python package (`mimic.read_dataset`, with \
+                 h5py; no HDF5 crate builds without the C library): read it there, or convert it with \
+                 `python -m mimic.minari_convert PATH OUT`",
+            ))
         }
-    }
+        Some((f, _)) => {
+            return Err(meta_err(
+                path,
+                format!("data_format {f} is not one of Minari's \"parquet\", \"arrow\" or \"hdf5\""),
+            ))
+        }
+    };
     let dataset_id = string("dataset_id")?.to_string();
     let space = |k: &str| -> Result<Space, DataError> {
         space_from_minari(string(k)?).map_err(|e| meta_err(path, format!("`{k}`: {e}")))
@@ -322,6 +352,7 @@ pub(super) fn parse_minari_metadata(path: &Path, text: &str) -> Result<ParsedMet
         _ => None,
     };
     Ok(ParsedMeta {
+        format,
         meta: DatasetMeta {
             dataset_id,
             env_id,

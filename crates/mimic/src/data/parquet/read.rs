@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float32Type, Float64Type, Int64Type};
-use arrow_array::{Array, ArrayRef};
+use arrow_array::{Array, ArrayRef, RecordBatch};
 use arrow_schema::{DataType, Schema};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use serde_json::Value;
@@ -87,13 +87,13 @@ pub(super) fn check_space_column(
     }
 }
 
-pub(super) fn read_columns(
+pub(super) fn read_columns<E: std::fmt::Display>(
     path: &Path,
     meta: &DatasetMeta,
-    builder: ParquetRecordBatchReaderBuilder<fs::File>,
+    schema: &Schema,
+    batches: impl Iterator<Item = Result<RecordBatch, E>>,
     with_episode_id: bool,
 ) -> Result<Columns, DataError> {
-    let schema = builder.schema().clone();
     if with_episode_id {
         let f =
             schema.field_with_name("episode_id").map_err(|_| schema_err(path, "episode_id", "missing"))?;
@@ -119,7 +119,6 @@ pub(super) fn read_columns(
     }
     let corrupt =
         |e: &dyn std::fmt::Display| DataError::Corrupt { path: path.to_path_buf(), why: e.to_string() };
-    let reader = builder.build().map_err(|e| corrupt(&e))?;
     let mut c = Columns {
         episode_id: Vec::new(),
         obs: Vec::new(),
@@ -128,7 +127,7 @@ pub(super) fn read_columns(
         terminations: Vec::new(),
         truncations: Vec::new(),
     };
-    for batch in reader {
+    for batch in batches {
         let batch = batch.map_err(|e| corrupt(&e))?;
         let col = |name: &str| -> Result<&ArrayRef, DataError> {
             let a = batch.column_by_name(name).ok_or_else(|| schema_err(path, name, "missing"))?;
@@ -234,6 +233,36 @@ pub(super) fn episode_from_rows(
         .map_err(|e| content_err(path, format!("episode {id}: {e}")))
 }
 
+/// One episode file of a dataset folder, in the folder's format: Parquet, or Arrow IPC (Minari's
+/// `data_format: "arrow"`, pyarrow's `write_dataset(format="arrow")`: the IPC file format).
+fn read_episode_file(path: &Path, meta: &DatasetMeta, format: StepFormat) -> Result<Columns, DataError> {
+    let corrupt =
+        |e: &dyn std::fmt::Display| DataError::Corrupt { path: path.to_path_buf(), why: e.to_string() };
+    match format {
+        StepFormat::Parquet => {
+            let builder = open_parquet(path)?;
+            let schema = builder.schema().clone();
+            let reader = builder.build().map_err(|e| corrupt(&e))?;
+            read_columns(path, meta, &schema, reader, false)
+        }
+        StepFormat::Arrow => {
+            let mut head = [0u8; 6];
+            let mut f = fs::File::open(path).map_err(|e| io_err(path, e))?;
+            let got = f.read(&mut head).map_err(|e| io_err(path, e))?;
+            if got < 6 || &head != b"ARROW1" {
+                return Err(corrupt(&format!(
+                    "not an Arrow IPC file (starts with {:?}, expected \"ARROW1\")",
+                    String::from_utf8_lossy(&head[..got])
+                )));
+            }
+            f.seek(SeekFrom::Start(0)).map_err(|e| io_err(path, e))?;
+            let reader = arrow_ipc::reader::FileReader::try_new(f, None).map_err(|e| corrupt(&e))?;
+            let schema = reader.schema();
+            read_columns(path, meta, &schema, reader, false)
+        }
+    }
+}
+
 pub(super) fn open_parquet(path: &Path) -> Result<ParquetRecordBatchReaderBuilder<fs::File>, DataError> {
     check_magic(path)?;
     let file = fs::File::open(path).map_err(|e| io_err(path, e))?;
@@ -288,7 +317,10 @@ pub(super) fn read_single_file(path: &Path) -> Result<Dataset, DataError> {
         },
     };
     let meta = parsed.meta.clone();
-    let c = read_columns(path, &meta, builder, true)?;
+    let schema = builder.schema().clone();
+    let reader =
+        builder.build().map_err(|e| DataError::Corrupt { path: path.to_path_buf(), why: e.to_string() })?;
+    let c = read_columns(path, &meta, &schema, reader, true)?;
     let mut trajectories = Vec::new();
     let mut start = 0;
     while start < c.episode_id.len() {
@@ -353,17 +385,19 @@ pub(super) fn read_directory(path: &Path) -> Result<Dataset, DataError> {
         let mut files: Vec<PathBuf> = fs::read_dir(&dir)
             .map_err(|e| io_err(&dir, e))?
             .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| x == "parquet"))
+            .filter(|p| p.extension().is_some_and(|x| x == parsed.format.extension()))
             .collect();
         files.sort();
         if files.is_empty() {
-            return Err(DataError::NotFound { path: dir.join("part-0.parquet") });
+            return Err(DataError::NotFound {
+                path: dir.join(format!("part-0.{}", parsed.format.extension())),
+            });
         }
         let mut c: Option<Columns> = None;
         for f in &files {
             // Guarded per file, so that a decoder panic names the episode's file.
             let part = crate::data::tensor_io::guard_load(
-                || read_columns(f, &meta, open_parquet(f)?, false),
+                || read_episode_file(f, &meta, parsed.format),
                 |why| DataError::Corrupt { path: f.clone(), why },
             )??;
             c = Some(match c {
