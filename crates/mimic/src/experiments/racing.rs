@@ -700,22 +700,16 @@ fn summarise(learner: &str, round: usize, labels: usize, rows: &[&DriveStats]) -
 /// The comparison over `cfg.seeds` seeds. `on_round(seed, bc, dagger)` after each round.
 pub fn run(
     cfg: &RacingConfig,
-    on_round: impl FnMut(u64, &RoundStats, &RoundStats) + Send,
+    mut on_round: impl FnMut(u64, &RoundStats, &RoundStats),
 ) -> Result<RacingResult, ExperimentError> {
-    use rayon::prelude::*;
     cfg.validate()?;
-    // The seeds are independent runs: each draws only from its own seed's generators, and the
-    // expert's labels do not depend on the thread count (`RacingMppiExpert`), so they run in
-    // parallel and give the serial loop's results, in seed order. `on_round` sees the rounds
-    // as they finish (interleaved across seeds).
-    let on_round = std::sync::Mutex::new(on_round);
-    let seeds = (0..cfg.seeds)
-        .into_par_iter()
-        .map(|k| {
-            let seed = cfg.seed + k as u64;
-            run_seed(cfg, seed, |_, b, d| (on_round.lock().expect("a progress callback panicked"))(seed, b, d))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    // Seeds one after the other: the expert's MPPI already spreads each label over the cores
+    // (running the seeds in parallel as well took the demo from 113-120 s to 121 s on 2 cores).
+    let mut seeds = Vec::new();
+    for k in 0..cfg.seeds {
+        let seed = cfg.seed + k as u64;
+        seeds.push(run_seed(cfg, seed, |_, b, d| on_round(seed, b, d))?);
+    }
     let mut summary = Vec::new();
     for (name, pick) in [("bc", 0), ("dagger", 1)] {
         for round in 0..cfg.rounds {
@@ -764,34 +758,5 @@ mod tests {
         assert!(e.contains("bc.policy") && e.contains("at most 50,000,000 parameters"), "{e}");
         let bad = RacingConfig { env_kwargs: "track=circuit,scale=2".into(), ..RacingConfig::default() };
         assert!(bad.validate().unwrap_err().to_string().contains("scale applies to a .csv track"));
-    }
-
-    #[test]
-    fn seeds_in_parallel_give_the_serial_results_in_seed_order() {
-        // A tiny config (2 seeds, 2 rounds of 30 labels, 100 expert samples, 1 report episode):
-        // `run` runs the seeds in parallel; each must equal its own `run_seed`, in seed order.
-        let cfg = RacingConfig {
-            seeds: 2,
-            seed: 5,
-            rounds: 2,
-            labels_per_round: 30,
-            eval_episodes: 1,
-            eval_laps: 1,
-            expert_samples: 100,
-            expert_episodes: 1,
-            bc: BcConfig { epochs: 5, ..RacingConfig::default().bc },
-            ..RacingConfig::default()
-        };
-        let mut seen = Vec::new();
-        let res = run(&cfg, |seed, _, _| seen.push(seed)).unwrap();
-        seen.sort_unstable();
-        assert_eq!(seen, [5, 5, 6, 6], "one progress call per seed and round");
-        for (k, got) in res.seeds.iter().enumerate() {
-            let mut want = run_seed(&cfg, 5 + k as u64, |_, _, _| {}).unwrap();
-            // Wall time per label is the one thing that differs between runs.
-            want.expert_secs_per_label = got.expert_secs_per_label;
-            // Compared as printed: a lap time of NaN (no lap) is not equal to itself.
-            assert_eq!(format!("{got:?}"), format!("{want:?}"), "seed {}", 5 + k);
-        }
     }
 }
