@@ -699,3 +699,36 @@ fn refusals_say_what_is_wrong_and_leave_nothing_behind() {
     assert!(e.contains("scale applies to a .csv track"), "{e}");
     assert!(!run.exists());
 }
+
+/// `--expert human` with stdout redirected: inside tmux (or any terminal) the message names the
+/// redirection, not "run it in tmux" (issue 28 item 13); with no terminal at all it says to run
+/// it in one. The test's own pipes are the redirection. An overflowing `--seed` is named.
+#[test]
+fn human_expert_messages_fit_where_the_user_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d.parquet");
+    let args = ["collect", "--env", "CartPole-v1", "--expert", "human", "--episodes", "1", "--out"];
+    let run = |envs: &[(&str, &str)], clear: &[&str]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_mimic"));
+        c.args(args).arg(&out);
+        for k in clear {
+            c.env_remove(k);
+        }
+        for (k, v) in envs {
+            c.env(k, v);
+        }
+        let o = c.output().unwrap();
+        assert!(!o.status.success());
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let inside = run(&[("TMUX", "/tmp/tmux-0/default,1,0"), ("TERM", "screen")], &[]);
+    assert!(inside.contains("redirected") && !inside.contains("in tmux"), "{inside}");
+    let nowhere = run(&[("TERM", "dumb")], &["TMUX"]);
+    assert!(nowhere.contains("needs a terminal") && nowhere.contains("tmux"), "{nowhere}");
+    assert!(!out.exists());
+    let e = err_text(&["rollout", "--env", "CartPole-v1", "--seed", "99999999999999999999999"]);
+    assert!(e.contains("--seed") && e.contains("too large"), "{e}");
+    let e = err_text(&["dagger", "--env", "CartPole-v1", "--expert", "heuristic", "--seed", "18446744073709551615",
+        "--out", dir.path().join("r").to_str().unwrap()]);
+    assert!(e.contains("run seed 18446744073709551615 is too large") && e.contains("10^12"), "{e}");
+}
