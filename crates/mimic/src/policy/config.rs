@@ -64,7 +64,7 @@ impl PolicyClass {
     }
 }
 
-/// How a fresh policy's network is initialised ([`LearnedPolicy::new_with_init`]; BC's and
+/// How a fresh policy's network is initialised ([`LearnedPolicy::new_with_init`](crate::policy::LearnedPolicy::new_with_init); BC's and
 /// DAgger's `BcConfig::init`).
 ///
 /// Why it matters: the policy's output at initialisation is the prior a finite-data fit is pulled
@@ -78,9 +78,9 @@ impl PolicyClass {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum PolicyInit {
-    /// PyTorch's `nn.Linear` default for every layer ([`MlpLayout::init`], the Q-networks' init).
+    /// PyTorch's `nn.Linear` default for every layer ([`MlpLayout::init`](crate::nn::MlpLayout::init), the Q-networks' init).
     Torch,
-    /// Orthogonal weights, zero biases ([`MlpLayout::init_orthogonal`]): `hidden_gain` on the
+    /// Orthogonal weights, zero biases ([`MlpLayout::init_orthogonal`](crate::nn::MlpLayout::init_orthogonal)): `hidden_gain` on the
     /// hidden layers, `output_gain` on the output layer.
     Orthogonal {
         /// Gain of the hidden layers (SB3: √2).
