@@ -479,3 +479,42 @@ fn a_human_json_that_cannot_be_written_does_not_lose_the_round() {
     let state = json(&run.join("state.json"));
     assert_eq!(progress_labels(&state), [1, 1], "the round in progress was saved first");
 }
+
+/// A terminal resized while the UI waits for a key is redrawn at the new size (issue 28 item 13:
+/// the wait pacing did not redraw). The bordered panes span the window: after the resize the
+/// first line ends with its corner at column 60; a screen that was not redrawn is the old
+/// 100-column one clipped, whose first 60 columns hold no corner.
+#[test]
+fn a_resized_terminal_is_redrawn_while_the_ui_waits() {
+    require_tmux();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("me.parquet");
+    let tm = Tmux::start(
+        dir.path(),
+        "resize",
+        &[
+            "collect", "--env", "CartPole-v1", "--expert", "human", "--pace", "wait", "--episodes", "1",
+            "--out", out.to_str().unwrap(),
+        ],
+    );
+    let before = tm.wait_for(&["episode 1", "step 0", "keys:"]);
+    let first = |s: &str| s.lines().next().unwrap_or("").trim_end().to_string();
+    assert_eq!(first(&before).chars().count(), 100, "drawn at 100 columns:\n{before}");
+    let st = Command::new("tmux")
+        .args(["-L", &tm.socket, "resize-window", "-t", "t", "-x", "60", "-y", "24"])
+        .status()
+        .unwrap();
+    assert!(st.success(), "tmux resize-window failed");
+    let t = Instant::now();
+    loop {
+        let s = tm.screen();
+        let line = first(&s);
+        if line.chars().count() == 60 && line.ends_with('┐') && s.contains("step 0") {
+            break;
+        }
+        assert!(t.elapsed() < WAIT, "not redrawn at 60 columns after the resize:\n{s}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    tm.keys(&["q"]);
+    tm.wait_exit_ok();
+}
