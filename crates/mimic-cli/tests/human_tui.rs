@@ -518,3 +518,31 @@ fn a_resized_terminal_is_redrawn_while_the_ui_waits() {
     tm.keys(&["q"]);
     tm.wait_exit_ok();
 }
+
+/// In fps pacing the last action key is held, but not across an episode's end (issue 28 item
+/// 13): one press of → drives episode 1 until the pole falls; episode 2 then waits at step 0 for
+/// a key, with no held action shown, instead of being driven by the old key.
+#[test]
+fn a_held_key_does_not_drive_the_next_episode() {
+    require_tmux();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("me.parquet");
+    let tm = Tmux::start(
+        dir.path(),
+        "held",
+        &[
+            "collect", "--env", "CartPole-v1", "--expert", "human", "--pace", "fps", "--fps", "50",
+            "--episodes", "2", "--seed", "0", "--out", out.to_str().unwrap(),
+        ],
+    );
+    tm.wait_for(&["episode 1", "step 0", "keys:"]);
+    tm.keys(&["Right"]);
+    let k0 = steps_to_fall(0, 1);
+    tm.wait_for(&["episode 2", "step 0", &format!("labels: {k0} this session")]);
+    // 25 frames at 50 fps: a held key would have taken steps by now.
+    std::thread::sleep(Duration::from_millis(500));
+    let s = tm.screen();
+    assert!(s.contains("episode 2") && s.contains("step 0") && !s.contains("held action"), "{s}");
+    tm.keys(&["q"]);
+    tm.wait_exit_ok();
+}
