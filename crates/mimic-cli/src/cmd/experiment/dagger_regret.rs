@@ -114,17 +114,15 @@ pub(super) fn dagger_regret_cmd(args: &Args, dir: &RunDir) -> Result<()> {
         pm(hind, 4)
     )?;
     writeln!(md, "![average regret](avg_regret.png)\n\n![online loss](online_loss.png)")?;
-    write_plot(
+    regret_plot(
         &dir.path("avg_regret"),
         &Chart::linear(
             &format!("Average regret per round on {}", cfg.env),
             "round n",
             "average regret R_n / n (0-1 loss)",
         ),
-        &[
-            Series::with_band("DAgger (mean ± std)", dg, dg_band),
-            Series::with_band("BC, never updated (mean ± std)", bcp, bc_band),
-        ],
+        (dg, dg_band),
+        (bcp, bc_band),
     )?;
     write_plot(
         &dir.path("online_loss"),
@@ -346,29 +344,25 @@ pub(super) fn dagger_regret_trainer_cmd(args: &Args, dir: &RunDir, env: String) 
         md,
         "![average regret](avg_regret.png)\n\n![average 0-1 regret](avg_regret_01.png)\n\n![online loss](online_loss.png)"
     )?;
-    write_plot(
+    regret_plot(
         &dir.path("avg_regret"),
         &Chart::linear(
             &format!("Average regret per round on {} (main DAgger trainer)", cfg.env),
             "round n",
             &format!("average regret R_n / n ({loss})"),
         ),
-        &[
-            Series::with_band("DAgger (mean ± std)", dg, dg_band),
-            Series::with_band("BC, never updated (mean ± std)", bcp, bc_band),
-        ],
+        (dg, dg_band),
+        (bcp, bc_band),
     )?;
-    write_plot(
+    regret_plot(
         &dir.path("avg_regret_01"),
         &Chart::linear(
             &format!("Average 0-1 regret per round on {} (main DAgger trainer)", cfg.env),
             "round n",
             "average regret R_n / n (0-1 disagreement)",
         ),
-        &[
-            Series::with_band("DAgger (mean ± std)", dg01, dg01_band),
-            Series::with_band("BC, never updated (mean ± std)", bc01, bc01_band),
-        ],
+        (dg01, dg01_band),
+        (bc01, bc01_band),
     )?;
     write_plot(
         &dir.path("online_loss"),
@@ -401,4 +395,22 @@ pub(super) fn dagger_regret_trainer_cmd(args: &Args, dir: &RunDir, env: String) 
         "out": dir.root(),
     });
     finish(args, dir, md, csv, summary)
+}
+
+/// The average-regret plot of both dagger-regret variants: DAgger against BC never updated, each
+/// a mean line with its ±std band over seeds.
+fn regret_plot(
+    stem: &std::path::Path,
+    chart: &Chart,
+    dagger: (Vec<(f64, f64)>, Vec<f64>),
+    bc: (Vec<(f64, f64)>, Vec<f64>),
+) -> Result<()> {
+    write_plot(
+        stem,
+        chart,
+        &[
+            Series::with_band("DAgger (mean ± std)", dagger.0, dagger.1),
+            Series::with_band("BC, never updated (mean ± std)", bc.0, bc.1),
+        ],
+    )
 }
