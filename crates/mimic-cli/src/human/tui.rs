@@ -134,6 +134,8 @@ pub struct Ui {
     stop: mimic::experts::Stop,
     /// What to draw again after a resize: the last frame and proposal.
     last_frame: Option<(String, Option<Action>)>,
+    /// The terminal's size (columns, rows) at the last draw.
+    drawn_size: Option<(u16, u16)>,
 }
 
 impl Ui {
@@ -143,6 +145,10 @@ impl Ui {
         let pace = args.pace(spec, mode)?;
         terminal()?;
         let term = ratatui::try_init().context("cannot open the terminal UI")?;
+        // Create crossterm's event source now: it installs the SIGWINCH handler that turns a
+        // resize into an event, and a resize before it exists is lost (the signal's default
+        // action is to ignore it).
+        event::poll(Duration::ZERO).context("cannot read the terminal's events")?;
         Ok(Self {
             term: Some(term),
             title,
@@ -158,6 +164,7 @@ impl Ui {
             shared: Arc::new(Mutex::new(Shared::default())),
             stop: mimic::experts::Stop::new(),
             last_frame: None,
+            drawn_size: None,
         })
     }
 
@@ -193,6 +200,7 @@ impl Ui {
 
     fn draw(&mut self, frame: &str, proposal: Option<&Action>) -> Result<()> {
         self.last_frame = Some((frame.to_string(), proposal.cloned()));
+        self.drawn_size = crossterm::terminal::size().ok();
         let s = self.shared().clone_counts();
         // The return is known where the UI steps the env itself (takeover); an expert sees no
         // rewards.
@@ -270,6 +278,14 @@ impl Ui {
         Ok(())
     }
 
+    /// Draw the last frame again (after a resize).
+    fn redraw(&mut self) -> Result<()> {
+        if let Some((frame, proposal)) = self.last_frame.take() {
+            self.draw(&frame, proposal.as_ref())?;
+        }
+        Ok(())
+    }
+
     /// Read one key (waiting at most `timeout`, forever when `None`), in slices of [`KEY_POLL`]
     /// so that a stop request ends the wait; a resize redraws the last frame.
     fn key(&mut self, timeout: Option<Duration>) -> Result<Option<Input>> {
@@ -292,6 +308,11 @@ impl Ui {
                 TtyInput::Ready => true,
                 TtyInput::Quiet => false,
             };
+            // A size that differs from the last draw's is redrawn even without its Resize event
+            // (one that arrived while the UI was drawing, say).
+            if self.term.is_some() && crossterm::terminal::size().ok() != self.drawn_size {
+                self.redraw()?;
+            }
             if !event::poll(Duration::ZERO)? {
                 if !ready && deadline.is_some_and(|d| Instant::now() >= d) {
                     return Ok(None);
@@ -300,9 +321,7 @@ impl Ui {
             }
             let ev = event::read()?;
             if let Event::Resize(..) = ev {
-                if let Some((frame, proposal)) = self.last_frame.take() {
-                    self.draw(&frame, proposal.as_ref())?;
-                }
+                self.redraw()?;
                 continue;
             }
             let Event::Key(k) = ev else { continue };
