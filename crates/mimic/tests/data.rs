@@ -510,19 +510,51 @@ fn errors_name_the_file() {
     assert!(matches!(e, DataError::Metadata { .. }) && names_file(&e, &empty_dir), "{e}");
 }
 
-/// Write a Parquet file with arbitrary columns and key-value metadata.
-fn write_raw(path: &Path, batch: &arrow_array::RecordBatch, kv: Vec<(String, String)>) {
+/// A column of equal values for [`write_raw`].
+#[derive(Clone, Copy)]
+enum Raw {
+    I64(i64),
+    F64(f64),
+    Bool(bool),
+}
+
+/// Write a Parquet file of `n` rows with arbitrary (required, flat) columns and key-value
+/// metadata, with Parquet's own column writers.
+fn write_raw(path: &Path, n: usize, cols: &[(&str, Raw)], kv: Vec<(String, String)>) {
+    use parquet::column::writer::ColumnWriter as C;
     use parquet::file::metadata::KeyValue;
+    use std::sync::Arc;
+    let fields: String = cols
+        .iter()
+        .map(|(name, r)| {
+            let t = match r {
+                Raw::I64(_) => "int64",
+                Raw::F64(_) => "double",
+                Raw::Bool(_) => "boolean",
+            };
+            format!("required {t} {name}; ")
+        })
+        .collect();
+    let schema = parquet::schema::parser::parse_message_type(&format!("message m {{ {fields}}}")).unwrap();
     let props = parquet::file::properties::WriterProperties::builder()
         .set_key_value_metadata(Some(kv.into_iter().map(|(k, v)| KeyValue::new(k, v)).collect()))
         .build();
-    let mut w = parquet::arrow::ArrowWriter::try_new(
-        std::fs::File::create(path).unwrap(),
-        batch.schema(),
-        Some(props),
-    )
-    .unwrap();
-    w.write(batch).unwrap();
+    let file = std::fs::File::create(path).unwrap();
+    let mut w =
+        parquet::file::writer::SerializedFileWriter::new(file, Arc::new(schema), Arc::new(props)).unwrap();
+    let mut rg = w.next_row_group().unwrap();
+    for (_, r) in cols {
+        let mut c = rg.next_column().unwrap().unwrap();
+        match (c.untyped(), *r) {
+            (C::Int64ColumnWriter(w), Raw::I64(v)) => w.write_batch(&vec![v; n], None, None),
+            (C::DoubleColumnWriter(w), Raw::F64(v)) => w.write_batch(&vec![v; n], None, None),
+            (C::BoolColumnWriter(w), Raw::Bool(v)) => w.write_batch(&vec![v; n], None, None),
+            _ => unreachable!(),
+        }
+        .unwrap();
+        c.close().unwrap();
+    }
+    rg.close().unwrap();
     w.close().unwrap();
 }
 
@@ -542,8 +574,6 @@ fn kv_of(path: &Path) -> Vec<(String, String)> {
 
 #[test]
 fn wrong_columns_and_missing_metadata_are_reported() {
-    use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch};
-    use std::sync::Arc;
     let tmp = tempfile::tempdir().unwrap();
     let good = tmp.path().join("good.parquet");
     write_dataset(&good, &chain_dataset(1, 6), false).unwrap();
@@ -551,22 +581,22 @@ fn wrong_columns_and_missing_metadata_are_reported() {
     assert!(kv.iter().any(|(k, _)| k == "minari_metadata") && kv.iter().any(|(k, _)| k == "mimic_version"));
 
     let n = read_dataset(&good).unwrap().total_steps() + 1;
-    let col_i = |v: i64| -> ArrayRef { Arc::new(Int64Array::from(vec![v; n])) };
-    let col_f = |v: f64| -> ArrayRef { Arc::new(Float64Array::from(vec![v; n])) };
-    let col_b = || -> ArrayRef { Arc::new(BooleanArray::from(vec![false; n])) };
 
     // Observations stored as float64 instead of int64 for a Discrete space.
     let p = tmp.path().join("wrong_type.parquet");
-    let batch = RecordBatch::try_from_iter([
-        ("episode_id", col_i(0)),
-        ("observations", col_f(0.0)),
-        ("actions", col_i(0)),
-        ("rewards", col_f(0.0)),
-        ("terminations", col_b()),
-        ("truncations", col_b()),
-    ])
-    .unwrap();
-    write_raw(&p, &batch, kv.clone());
+    write_raw(
+        &p,
+        n,
+        &[
+            ("episode_id", Raw::I64(0)),
+            ("observations", Raw::F64(0.0)),
+            ("actions", Raw::I64(0)),
+            ("rewards", Raw::F64(0.0)),
+            ("terminations", Raw::Bool(false)),
+            ("truncations", Raw::Bool(false)),
+        ],
+        kv.clone(),
+    );
     let e = read_dataset(&p).unwrap_err();
     assert!(
         matches!(&e, DataError::Schema { column, .. } if column == "observations") && names_file(&e, &p),
@@ -575,15 +605,18 @@ fn wrong_columns_and_missing_metadata_are_reported() {
 
     // A missing column.
     let p = tmp.path().join("no_rewards.parquet");
-    let batch = RecordBatch::try_from_iter([
-        ("episode_id", col_i(0)),
-        ("observations", col_i(0)),
-        ("actions", col_i(0)),
-        ("terminations", col_b()),
-        ("truncations", col_b()),
-    ])
-    .unwrap();
-    write_raw(&p, &batch, kv.clone());
+    write_raw(
+        &p,
+        n,
+        &[
+            ("episode_id", Raw::I64(0)),
+            ("observations", Raw::I64(0)),
+            ("actions", Raw::I64(0)),
+            ("terminations", Raw::Bool(false)),
+            ("truncations", Raw::Bool(false)),
+        ],
+        kv.clone(),
+    );
     let e = read_dataset(&p).unwrap_err();
     assert!(
         matches!(&e, DataError::Schema { column, .. } if column == "rewards") && names_file(&e, &p),
@@ -592,31 +625,37 @@ fn wrong_columns_and_missing_metadata_are_reported() {
 
     // No minari_metadata key.
     let p = tmp.path().join("no_meta.parquet");
-    let batch = RecordBatch::try_from_iter([
-        ("episode_id", col_i(0)),
-        ("observations", col_i(0)),
-        ("actions", col_i(0)),
-        ("rewards", col_f(0.0)),
-        ("terminations", col_b()),
-        ("truncations", col_b()),
-    ])
-    .unwrap();
-    write_raw(&p, &batch, vec![("other".into(), "x".into())]);
+    write_raw(
+        &p,
+        n,
+        &[
+            ("episode_id", Raw::I64(0)),
+            ("observations", Raw::I64(0)),
+            ("actions", Raw::I64(0)),
+            ("rewards", Raw::F64(0.0)),
+            ("terminations", Raw::Bool(false)),
+            ("truncations", Raw::Bool(false)),
+        ],
+        vec![("other".into(), "x".into())],
+    );
     let e = read_dataset(&p).unwrap_err();
     assert!(matches!(e, DataError::Metadata { .. }) && names_file(&e, &p), "{e}");
 
     // Data outside the observation space: state 9 in Discrete(5).
     let p = tmp.path().join("outside.parquet");
-    let batch = RecordBatch::try_from_iter([
-        ("episode_id", col_i(0)),
-        ("observations", col_i(9)),
-        ("actions", col_i(0)),
-        ("rewards", col_f(0.0)),
-        ("terminations", col_b()),
-        ("truncations", col_b()),
-    ])
-    .unwrap();
-    write_raw(&p, &batch, kv.clone());
+    write_raw(
+        &p,
+        n,
+        &[
+            ("episode_id", Raw::I64(0)),
+            ("observations", Raw::I64(9)),
+            ("actions", Raw::I64(0)),
+            ("rewards", Raw::F64(0.0)),
+            ("terminations", Raw::Bool(false)),
+            ("truncations", Raw::Bool(false)),
+        ],
+        kv.clone(),
+    );
     let e = read_dataset(&p).unwrap_err();
     assert!(matches!(e, DataError::SpaceMismatch { .. }) && names_file(&e, &p), "{e}");
 }
@@ -761,29 +800,19 @@ fn directory_layout_is_minari_s() {
         assert_eq!(ep["seed"].as_u64(), t.seed());
         // The padding row: actions 0, reward 0, both flags false; T + 1 rows.
         let f = std::fs::File::open(d.join(format!("data/{i}/part-0.parquet"))).unwrap();
-        let rd = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(f)
-            .unwrap()
-            .build()
-            .unwrap();
-        let batches: Vec<_> = rd.map(|b| b.unwrap()).collect();
-        let b = arrow_select::concat::concat_batches(&batches[0].schema(), &batches).unwrap();
-        assert_eq!(b.num_rows(), t.len() + 1);
-        assert!(b.column_by_name("episode_id").is_none(), "the folder is the partition key");
-        use arrow_array::cast::AsArray;
-        let last = t.len();
-        assert_eq!(
-            b.column_by_name("actions").unwrap().as_primitive::<arrow_array::types::Int64Type>().value(last),
-            0
-        );
-        assert_eq!(
-            b.column_by_name("rewards")
-                .unwrap()
-                .as_primitive::<arrow_array::types::Float64Type>()
-                .value(last),
-            0.0
-        );
-        assert!(!b.column_by_name("terminations").unwrap().as_boolean().value(last));
-        assert!(!b.column_by_name("truncations").unwrap().as_boolean().value(last));
+        use parquet::file::reader::FileReader;
+        use parquet::record::Field;
+        let rd = parquet::file::serialized_reader::SerializedFileReader::new(f).unwrap();
+        let rows: Vec<_> = rd.get_row_iter(None).unwrap().map(|r| r.unwrap()).collect();
+        assert_eq!(rows.len(), t.len() + 1);
+        let last: Vec<(String, Field)> =
+            rows[t.len()].get_column_iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+        let get = |name: &str| last.iter().find(|(k, _)| k == name).map(|(_, v)| v.clone());
+        assert!(get("episode_id").is_none(), "the folder is the partition key");
+        assert_eq!(get("actions"), Some(Field::Long(0)));
+        assert_eq!(get("rewards"), Some(Field::Double(0.0)));
+        assert_eq!(get("terminations"), Some(Field::Bool(false)));
+        assert_eq!(get("truncations"), Some(Field::Bool(false)));
     }
 }
 

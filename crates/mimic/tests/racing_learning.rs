@@ -13,8 +13,9 @@ use mimic::experiments::racing::{self, RacingConfig};
 /// DAgger laps on every seed and BC does not.
 #[test]
 fn in_the_demo_dagger_laps_and_bc_crashes() {
-    // No expert row (it is not what is asserted, and it costs a label a step).
-    let cfg = RacingConfig { expert_row: false, ..RacingConfig::demo() };
+    // No expert row and no disagreement labels: neither is asserted, each costs the expert's
+    // labels, and the learners' numbers do not depend on them.
+    let cfg = RacingConfig { expert_row: false, disagreement_every: 0, ..RacingConfig::demo() };
     assert_eq!((cfg.seeds, cfg.rounds, cfg.labels_per_round), (3, 8, 200));
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let last = cfg.rounds - 1;
@@ -56,7 +57,7 @@ fn in_the_demo_dagger_laps_and_bc_crashes() {
 fn dagger_crashes_less_than_bc_at_equal_labels() {
     // Seeds 0–2 of the experiment's default 4 rounds (one seed's rounds are a lottery: seed 0's
     // DAgger crashes 1.88 times a lap in round 3 where seeds 1 and 2 lap); no expert row.
-    let cfg = RacingConfig { seeds: 3, expert_row: false, ..RacingConfig::default() };
+    let cfg = RacingConfig { seeds: 3, expert_row: false, disagreement_every: 0, ..RacingConfig::default() };
     let res = racing::run(&cfg, |seed, b, d| {
         eprintln!(
             "seed {seed} round {} labels {}: BC crashes/lap {:.2} completion {:.2} | DAgger {:.2} {:.2}",
@@ -104,7 +105,7 @@ fn dagger_crashes_less_than_bc_at_equal_labels() {
 /// sensor.
 #[test]
 fn camera_cnn_dagger_crashes_less_than_bc_at_equal_labels() {
-    let cfg = RacingConfig { seeds: 3, expert_row: false, ..RacingConfig::camera() };
+    let cfg = RacingConfig { seeds: 3, expert_row: false, disagreement_every: 0, ..RacingConfig::camera() };
     assert!(matches!(cfg.bc.policy, mimic::policy::PolicyClass::Cnn { .. }));
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let last = cfg.rounds - 1;
@@ -144,7 +145,7 @@ fn camera_cnn_dagger_crashes_less_than_bc_at_equal_labels() {
 #[test]
 #[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn camera_dagger_beats_bc_on_held_out_seeds() {
-    let cfg = RacingConfig { expert_row: false, seed: 20, ..RacingConfig::camera() };
+    let cfg = RacingConfig { expert_row: false, disagreement_every: 0, seed: 20, ..RacingConfig::camera() };
     assert_eq!(cfg.seeds, 5);
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let last = cfg.rounds - 1;
@@ -174,7 +175,7 @@ fn camera_dagger_beats_bc_on_held_out_seeds() {
 #[test]
 #[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn more_rounds_help_dagger_and_not_bc() {
-    let cfg = RacingConfig { rounds: 8, expert_row: false, ..RacingConfig::default() };
+    let cfg = RacingConfig { rounds: 8, expert_row: false, disagreement_every: 0, ..RacingConfig::default() };
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let last = cfg.rounds - 1;
     let (bc, dg) = (res.row("bc", last).unwrap(), res.row("dagger", last).unwrap());
@@ -208,7 +209,7 @@ fn more_rounds_help_dagger_and_not_bc() {
 #[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn with_more_labels_dagger_laps_everywhere_and_bc_on_most_seeds() {
     let cfg =
-        RacingConfig { rounds: 6, labels_per_round: 1000, expert_row: false, ..RacingConfig::default() };
+        RacingConfig { rounds: 6, labels_per_round: 1000, expert_row: false, disagreement_every: 0, ..RacingConfig::default() };
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let (bc, dg) = (res.row("bc", 5).unwrap(), res.row("dagger", 5).unwrap());
     let dg_late = (3..6).map(|r| res.row("dagger", r).unwrap().crashes_per_lap.0).sum::<f64>() / 3.0;
@@ -244,7 +245,7 @@ fn with_more_labels_dagger_laps_everywhere_and_bc_on_most_seeds() {
 #[test]
 #[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn a_much_smaller_camera_cnn_laps_too() {
-    let mut cfg = RacingConfig { expert_row: false, ..RacingConfig::camera() };
+    let mut cfg = RacingConfig { expert_row: false, disagreement_every: 0, ..RacingConfig::camera() };
     let c = |channels, kernel, stride| mimic::nn::ConvLayerSpec {
         channels,
         kernel,
@@ -276,7 +277,7 @@ fn a_much_smaller_camera_cnn_laps_too() {
 #[test]
 #[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn more_rounds_on_held_out_seeds() {
-    let cfg = RacingConfig { seed: 10, rounds: 8, expert_row: false, ..RacingConfig::default() };
+    let cfg = RacingConfig { seed: 10, rounds: 8, expert_row: false, disagreement_every: 0, ..RacingConfig::default() };
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let last = cfg.rounds - 1;
     let (bc, dg) = (res.row("bc", last).unwrap(), res.row("dagger", last).unwrap());

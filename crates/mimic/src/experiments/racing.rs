@@ -62,8 +62,11 @@ pub struct RacingConfig {
     pub eval_episodes: usize,
     /// Laps a report episode drives at most. Default 2.
     pub eval_laps: u32,
-    /// Label every this many states of the first report episode to measure disagreement.
-    /// Default 4.
+    /// Label every this many states of the first report episode to measure disagreement; 0 does
+    /// not measure it (the column is then NaN, "–" in the tables). Default 4. The expert's labels
+    /// of these states cost as much as a training label each (about 190 a learner and round at 2
+    /// laps), and they change nothing the learners do: the report episodes' seeds and the
+    /// learners' actions do not depend on them.
     pub disagreement_every: usize,
     /// Sampled control sequences of the MPPI expert. Default 1,000 (AutoRally's scale).
     pub expert_samples: usize,
@@ -123,12 +126,15 @@ impl Default for RacingConfig {
 }
 
 impl RacingConfig {
-    /// The demo's setting: 8 rounds (1,600 labels each at the end) on 3 seeds, the defaults
-    /// otherwise. At 8 rounds DAgger laps on every seed 0–4 from round 5 on (last round 0.00 ±
-    /// 0.01 crashes per lap, completion 1.00) while BC crashes 1.16 ± 1.31 times a lap
-    /// (docs/racing.md, "More rounds"); 3 seeds keep the demo near 2 minutes on 2 cores.
+    /// The demo's setting: 8 rounds (1,600 labels each at the end) on 3 seeds, disagreement on
+    /// every 16th state and one expert episode, the defaults otherwise. At 8 rounds DAgger laps on
+    /// every seed 0–4 from round 5 on (last round 0.00 ± 0.01 crashes per lap, completion 1.00)
+    /// while BC crashes 1.16 ± 1.31 times a lap (docs/racing.md, "More rounds"). The sparser
+    /// disagreement (about 48 labels a learner and round instead of 190) and the single expert
+    /// episode (the expert laps in every report episode) take the demo's expert labels from about
+    /// 7,400 to 4,500 a seed; the learners' numbers are the same as with the defaults.
     pub fn demo() -> Self {
-        Self { seeds: 3, rounds: 8, ..Self::default() }
+        Self { seeds: 3, rounds: 8, disagreement_every: 16, expert_episodes: 1, ..Self::default() }
     }
 
     /// The camera learner (Pan et al.'s cheap sensor): `track=circuit,obs=camera,speed=6` (a
@@ -176,8 +182,8 @@ impl RacingConfig {
         if !(self.safety_offset > 0.0 && self.safety_offset <= 1.0) {
             return bad(format!("safety_offset must be in (0, 1], got {}", self.safety_offset));
         }
-        if self.eval_laps == 0 || self.disagreement_every == 0 || self.expert_samples == 0 {
-            return bad("eval_laps, disagreement_every and expert_samples must be at least 1".into());
+        if self.eval_laps == 0 || self.expert_samples == 0 {
+            return bad("eval_laps and expert_samples must be at least 1".into());
         }
         self.bc.validate().map_err(|e| ExperimentError::Config(format!("bc: {e}")))?;
         // The env the kwargs make and a learner of the configured class on its spaces: a bad kwarg
@@ -406,7 +412,11 @@ fn drive(
             let a = match &mut driver {
                 Driver::Learner(p) => {
                     let a = p.act_mode(&obs);
-                    if measure_disagreement && k == 0 && t % cfg.disagreement_every == 0 {
+                    if measure_disagreement
+                        && k == 0
+                        && cfg.disagreement_every > 0
+                        && t % cfg.disagreement_every == 0
+                    {
                         let t0 = std::time::Instant::now();
                         let star = label(expert, &*env, &obs, rng)?;
                         secs.0 += t0.elapsed().as_secs_f64();
@@ -758,5 +768,34 @@ mod tests {
         assert!(e.contains("bc.policy") && e.contains("at most 50,000,000 parameters"), "{e}");
         let bad = RacingConfig { env_kwargs: "track=circuit,scale=2".into(), ..RacingConfig::default() };
         assert!(bad.validate().unwrap_err().to_string().contains("scale applies to a .csv track"));
+    }
+
+    /// The demo preset and the tests turn the disagreement labels down or off: what the learners
+    /// do must not depend on them. A small run (1 seed, 2 rounds of 60 labels, 100 MPPI samples,
+    /// 3 report episodes of a lap) with disagreement on every state and off gives the same rows
+    /// but for the disagreement column.
+    #[test]
+    fn the_learners_numbers_do_not_depend_on_the_disagreement_labels() {
+        let small = RacingConfig {
+            seeds: 1,
+            rounds: 2,
+            labels_per_round: 60,
+            eval_episodes: 3,
+            eval_laps: 1,
+            expert_samples: 100,
+            expert_row: false,
+            disagreement_every: 1,
+            ..RacingConfig::default()
+        };
+        let on = run(&small, |_, _, _| {}).unwrap();
+        let off = run(&RacingConfig { disagreement_every: 0, ..small.clone() }, |_, _, _| {}).unwrap();
+        let (a, b) = (&on.seeds[0], &off.seeds[0]);
+        for (x, y) in a.bc.iter().chain(&a.dagger).zip(b.bc.iter().chain(&b.dagger)) {
+            assert!(x.drive.disagreement.is_finite() && y.drive.disagreement.is_nan());
+            // Debug strings, so that a NaN lap time (no lap finished) compares equal.
+            let same = |d: &DriveStats| format!("{:?}", DriveStats { disagreement: 0.0, ..d.clone() });
+            assert_eq!(same(&x.drive), same(&y.drive), "round {}", x.round);
+            assert_eq!((x.labels, x.training_crashes), (y.labels, y.training_crashes));
+        }
     }
 }

@@ -9,7 +9,9 @@ use arrow_array::cast::AsArray;
 use arrow_array::types::{Float32Type, Float64Type, Int64Type};
 use arrow_array::{Array, ArrayRef, RecordBatch};
 use arrow_schema::{DataType, Schema};
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::basic::Type as PhysicalType;
+use parquet::file::reader::{FileReader, SerializedFileReader};
+use parquet::schema::types::SchemaDescriptor;
 use serde_json::Value;
 
 use super::*;
@@ -87,6 +89,7 @@ pub(super) fn check_space_column(
     }
 }
 
+/// The columns of Arrow record batches (Minari's "arrow" format: Arrow IPC files).
 pub(super) fn read_columns<E: std::fmt::Display>(
     path: &Path,
     meta: &DatasetMeta,
@@ -170,7 +173,11 @@ pub(super) fn read_columns<E: std::fmt::Display>(
         c.terminations.extend(col("terminations")?.as_boolean().iter().map(|b| b == Some(true)));
         c.truncations.extend(col("truncations")?.as_boolean().iter().map(|b| b == Some(true)));
     }
-    // Every column must have one entry (or one row of numbers) per row.
+    check_rows(path, meta, c, with_episode_id)
+}
+
+/// Every column must have one entry (or one row of numbers) per row.
+fn check_rows(path: &Path, meta: &DatasetMeta, c: Columns, with_episode_id: bool) -> Result<Columns, DataError> {
     let rows = c.rewards.len();
     let (od, ad) = (
         meta.observation_space.flat_dim(),
@@ -239,12 +246,7 @@ fn read_episode_file(path: &Path, meta: &DatasetMeta, format: StepFormat) -> Res
     let corrupt =
         |e: &dyn std::fmt::Display| DataError::Corrupt { path: path.to_path_buf(), why: e.to_string() };
     match format {
-        StepFormat::Parquet => {
-            let builder = open_parquet(path)?;
-            let schema = builder.schema().clone();
-            let reader = builder.build().map_err(|e| corrupt(&e))?;
-            read_columns(path, meta, &schema, reader, false)
-        }
+        StepFormat::Parquet => read_parquet_columns(path, meta, &open_parquet(path)?, false),
         StepFormat::Arrow => {
             let mut head = [0u8; 6];
             let mut f = fs::File::open(path).map_err(|e| io_err(path, e))?;
@@ -263,11 +265,197 @@ fn read_episode_file(path: &Path, meta: &DatasetMeta, format: StepFormat) -> Res
     }
 }
 
-pub(super) fn open_parquet(path: &Path) -> Result<ParquetRecordBatchReaderBuilder<fs::File>, DataError> {
+pub(super) fn open_parquet(path: &Path) -> Result<SerializedFileReader<fs::File>, DataError> {
     check_magic(path)?;
     let file = fs::File::open(path).map_err(|e| io_err(path, e))?;
-    ParquetRecordBatchReaderBuilder::try_new(file)
-        .map_err(|e| DataError::Corrupt { path: path.to_path_buf(), why: e.to_string() })
+    SerializedFileReader::new(file).map_err(|e| DataError::Corrupt { path: path.to_path_buf(), why: e.to_string() })
+}
+
+/// Where and how a top-level column is stored: its one leaf column, the leaf's physical type, and
+/// whether it is a list (repetition level 1).
+struct Leaf {
+    index: usize,
+    physical: PhysicalType,
+    list: bool,
+    max_def: i16,
+}
+
+impl Leaf {
+    /// As a user reads the type: `int64`, `double`, `list<float>`.
+    fn describe(&self) -> String {
+        let t = self.physical.to_string().to_lowercase();
+        if self.list {
+            format!("list<{t}>")
+        } else {
+            t
+        }
+    }
+}
+
+/// The Arrow-style name of what `space` needs, for errors.
+fn needs(space: &Space) -> String {
+    match space {
+        Space::Discrete(_) => "int64".into(),
+        Space::Box(b) => format!("fixed_size_list<float32>[{}]", b.dim()),
+    }
+}
+
+fn leaf(path: &Path, schema: &SchemaDescriptor, name: &str) -> Result<Leaf, DataError> {
+    let leaves: Vec<usize> =
+        (0..schema.num_columns()).filter(|&i| schema.column(i).path().parts()[0] == name).collect();
+    match leaves[..] {
+        [] => Err(schema_err(path, name, "missing")),
+        [i] => {
+            let c = schema.column(i);
+            if c.max_rep_level() > 1 {
+                return Err(schema_err(path, name, "is a list of lists"));
+            }
+            Ok(Leaf { index: i, physical: c.physical_type(), list: c.max_rep_level() == 1, max_def: c.max_def_level() })
+        }
+        _ => Err(schema_err(path, name, format!("is a group of {} columns", leaves.len()))),
+    }
+}
+
+/// The leaf of column `name`, checked to hold what `space` needs.
+fn space_leaf(path: &Path, schema: &SchemaDescriptor, name: &str, space: &Space) -> Result<Leaf, DataError> {
+    let l = leaf(path, schema, name)?;
+    let fits = match space {
+        Space::Discrete(_) => l.physical == PhysicalType::INT64 && !l.list,
+        Space::Box(_) => l.physical == PhysicalType::FLOAT && l.list,
+    };
+    if fits {
+        Ok(l)
+    } else {
+        Err(schema_err(path, name, format!("has type {}, the space {space} needs {}", l.describe(), needs(space))))
+    }
+}
+
+/// Every value of one leaf column over the file's row groups, with its repetition levels (empty
+/// unless a list). A null (a definition level below the leaf's maximum) is an error naming the
+/// column.
+fn read_leaf<T: parquet::data_type::DataType>(
+    path: &Path,
+    file: &SerializedFileReader<fs::File>,
+    name: &str,
+    l: &Leaf,
+) -> Result<(Vec<T::T>, Vec<i16>), DataError> {
+    let corrupt = |e: parquet::errors::ParquetError| DataError::Corrupt { path: path.to_path_buf(), why: e.to_string() };
+    let (mut values, mut def, mut rep) = (Vec::new(), Vec::new(), Vec::new());
+    let mut levels = 0usize;
+    for g in 0..file.num_row_groups() {
+        let group = file.get_row_group(g).map_err(corrupt)?;
+        let rows = group.metadata().num_rows().max(0) as usize;
+        // The leaf's physical type was checked against T by the caller.
+        let mut r = parquet::column::reader::get_typed_column_reader::<T>(
+            group.get_column_reader(l.index).map_err(corrupt)?,
+        );
+        let mut done = 0usize;
+        while done < rows {
+            def.clear();
+            let (records, _, n) = r
+                .read_records(rows - done, Some(&mut def), Some(&mut rep), &mut values)
+                .map_err(corrupt)?;
+            if records == 0 {
+                return Err(DataError::Corrupt {
+                    path: path.to_path_buf(),
+                    why: format!("column `{name}` ends after {done} of row group {g}'s {rows} rows"),
+                });
+            }
+            let nulls = if l.max_def > 0 { def.iter().filter(|&&d| d < l.max_def).count() } else { 0 };
+            if nulls > 0 {
+                return Err(schema_err(path, name, format!("has {nulls} null values")));
+            }
+            levels += n;
+            done += records;
+        }
+    }
+    if !l.list {
+        rep.clear();
+    }
+    debug_assert!(!l.list || rep.len() == levels);
+    Ok((values, rep))
+}
+
+/// The numbers of a list column whose every row holds `dim` of them (a fixed-size list).
+fn read_fixed_list(
+    path: &Path,
+    file: &SerializedFileReader<fs::File>,
+    name: &str,
+    l: &Leaf,
+    dim: usize,
+    space: &Space,
+) -> Result<Vec<f32>, DataError> {
+    let (values, rep) = read_leaf::<parquet::data_type::FloatType>(path, file, name, l)?;
+    let rows = rep.iter().filter(|&&r| r == 0).count();
+    if values.len() == rows * dim && rep.iter().enumerate().all(|(k, &r)| (r == 0) == (k % dim == 0)) {
+        return Ok(values);
+    }
+    let first = rep.iter().skip(1).position(|&r| r == 0).map_or(rep.len(), |k| k + 1);
+    Err(DataError::SpaceMismatch {
+        path: path.to_path_buf(),
+        why: format!("column `{name}` holds {first} numbers in its first row, the space {space} has {dim}"),
+    })
+}
+
+/// The columns of one Parquet file, read with Parquet's column readers (no Arrow arrays).
+pub(super) fn read_parquet_columns(
+    path: &Path,
+    meta: &DatasetMeta,
+    file: &SerializedFileReader<fs::File>,
+    with_episode_id: bool,
+) -> Result<Columns, DataError> {
+    use parquet::data_type::{BoolType, DoubleType, Int32Type as I32, Int64Type as I64};
+    let schema = file.metadata().file_metadata().schema_descr_ptr();
+    let id_leaf = if with_episode_id {
+        let l = leaf(path, &schema, "episode_id")?;
+        if l.list || !matches!(l.physical, PhysicalType::INT64 | PhysicalType::INT32) {
+            return Err(schema_err(path, "episode_id", format!("has type {}, expected int64", l.describe())));
+        }
+        Some(l)
+    } else {
+        None
+    };
+    let obs_leaf = space_leaf(path, &schema, "observations", &meta.observation_space)?;
+    let act_leaf = space_leaf(path, &schema, "actions", &meta.action_space)?;
+    let scalar = |name: &str, want: PhysicalType, shown: &str| -> Result<Leaf, DataError> {
+        let l = leaf(path, &schema, name)?;
+        if l.list || l.physical != want {
+            return Err(schema_err(path, name, format!("has type {}, expected {shown}", l.describe())));
+        }
+        Ok(l)
+    };
+    let rew_leaf = scalar("rewards", PhysicalType::DOUBLE, "double")?;
+    let term_leaf = scalar("terminations", PhysicalType::BOOLEAN, "boolean")?;
+    let trunc_leaf = scalar("truncations", PhysicalType::BOOLEAN, "boolean")?;
+
+    let episode_id = match &id_leaf {
+        None => Vec::new(),
+        Some(l) if l.physical == PhysicalType::INT32 => {
+            read_leaf::<I32>(path, file, "episode_id", l)?.0.into_iter().map(i64::from).collect()
+        }
+        Some(l) => read_leaf::<I64>(path, file, "episode_id", l)?.0,
+    };
+    let obs = match &meta.observation_space {
+        Space::Discrete(_) => {
+            read_leaf::<I64>(path, file, "observations", &obs_leaf)?.0.into_iter().map(|x| x as f32).collect()
+        }
+        s @ Space::Box(b) => read_fixed_list(path, file, "observations", &obs_leaf, b.dim(), s)?,
+    };
+    let actions = match &meta.action_space {
+        Space::Discrete(_) => Actions::Discrete(read_leaf::<I64>(path, file, "actions", &act_leaf)?.0),
+        s @ Space::Box(b) => {
+            Actions::Continuous { dim: b.dim(), data: read_fixed_list(path, file, "actions", &act_leaf, b.dim(), s)? }
+        }
+    };
+    let c = Columns {
+        episode_id,
+        obs,
+        actions,
+        rewards: read_leaf::<DoubleType>(path, file, "rewards", &rew_leaf)?.0,
+        terminations: read_leaf::<BoolType>(path, file, "terminations", &term_leaf)?.0,
+        truncations: read_leaf::<BoolType>(path, file, "truncations", &trunc_leaf)?.0,
+    };
+    check_rows(path, meta, c, with_episode_id)
 }
 
 /// The dataset, checked against the spaces (mismatches name `path`) and the metadata's totals.
@@ -297,8 +485,8 @@ pub(super) fn finish(
 }
 
 pub(super) fn read_single_file(path: &Path) -> Result<Dataset, DataError> {
-    let builder = open_parquet(path)?;
-    let kv: Vec<(String, Option<String>)> = builder
+    let reader = open_parquet(path)?;
+    let kv: Vec<(String, Option<String>)> = reader
         .metadata()
         .file_metadata()
         .key_value_metadata()
@@ -317,10 +505,7 @@ pub(super) fn read_single_file(path: &Path) -> Result<Dataset, DataError> {
         },
     };
     let meta = parsed.meta.clone();
-    let schema = builder.schema().clone();
-    let reader =
-        builder.build().map_err(|e| DataError::Corrupt { path: path.to_path_buf(), why: e.to_string() })?;
-    let c = read_columns(path, &meta, &schema, reader, true)?;
+    let c = read_parquet_columns(path, &meta, &reader, true)?;
     let mut trajectories = Vec::new();
     let mut start = 0;
     while start < c.episode_id.len() {

@@ -5,14 +5,13 @@ use std::fs;
 use std::path::Path;
 use std::sync::Arc;
 
-use arrow_array::{
-    ArrayRef, BooleanArray, FixedSizeListArray, Float32Array, Float64Array, Int64Array, RecordBatch,
-};
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
-use parquet::arrow::ArrowWriter;
+use arrow_schema::{DataType, Field, Schema};
+use base64::Engine as _;
 use parquet::basic::Compression;
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
+use parquet::file::writer::SerializedFileWriter;
+use parquet::schema::types::Type;
 use serde_json::{json, Value};
 
 use super::*;
@@ -21,6 +20,7 @@ use crate::data::trajectory::{Actions, Trajectory};
 use crate::data::DataError;
 use crate::env::Space;
 
+/// The Arrow type Minari's pyarrow schema gives a space's column.
 pub(super) fn column_type(space: &Space) -> DataType {
     match space {
         Space::Discrete(_) => DataType::Int64,
@@ -30,7 +30,8 @@ pub(super) fn column_type(space: &Space) -> DataType {
     }
 }
 
-pub(super) fn schema(meta: &DatasetMeta, with_episode_id: bool) -> SchemaRef {
+/// The Arrow schema of the columns (written into the file as pyarrow's `ARROW:schema` hint).
+pub(super) fn schema(meta: &DatasetMeta, with_episode_id: bool) -> Schema {
     let mut fields = Vec::with_capacity(6);
     if with_episode_id {
         fields.push(Field::new("episode_id", DataType::Int64, false));
@@ -40,21 +41,97 @@ pub(super) fn schema(meta: &DatasetMeta, with_episode_id: bool) -> SchemaRef {
     fields.push(Field::new("rewards", DataType::Float64, false));
     fields.push(Field::new("terminations", DataType::Boolean, false));
     fields.push(Field::new("truncations", DataType::Boolean, false));
-    Arc::new(Schema::new(fields))
+    Schema::new(fields)
 }
 
-pub(super) fn fixed_list(dim: usize, data: Vec<f32>) -> ArrayRef {
-    let field = Arc::new(Field::new("element", DataType::Float32, false));
-    Arc::new(FixedSizeListArray::new(field, dim as i32, Arc::new(Float32Array::from(data)), None))
+/// The Parquet schema that Arrow's writer derives from [`schema`]: a non-null fixed-size list is
+/// the three-level `LIST` group with a required `element`.
+fn parquet_schema(meta: &DatasetMeta, with_episode_id: bool) -> Type {
+    let column = |name: &str, space: &Space| match space {
+        Space::Discrete(_) => format!("  required int64 {name};\n"),
+        Space::Box(_) => format!(
+            "  required group {name} (LIST) {{\n    repeated group list {{\n      required float element;\n    }}\n  }}\n"
+        ),
+    };
+    let mut text = String::from("message arrow_schema {\n");
+    if with_episode_id {
+        text.push_str("  required int64 episode_id;\n");
+    }
+    text.push_str(&column("observations", &meta.observation_space));
+    text.push_str(&column("actions", &meta.action_space));
+    text.push_str("  required double rewards;\n  required boolean terminations;\n  required boolean truncations;\n}\n");
+    parquet::schema::parser::parse_message_type(&text).expect("a schema mimic writes parses")
 }
 
-/// One record batch for episodes `first_id, first_id + 1, ...`, padded to `T + 1` rows each.
+/// pyarrow's `ARROW:schema` value: the IPC-encoded schema message, length-prefixed as Arrow's
+/// legacy stream format frames it, in base64 (what parquet's `ArrowWriter` stores, so that pyarrow
+/// reads `fixed_size_list<float32>[d]` back rather than a variable-length list).
+fn arrow_schema_hint(schema: &Schema) -> String {
+    use arrow_ipc::writer::{DictionaryTracker, IpcDataGenerator, IpcWriteOptions};
+    let message = IpcDataGenerator::default()
+        .schema_to_bytes_with_dictionary_tracker(
+            schema,
+            &mut DictionaryTracker::new(true),
+            &IpcWriteOptions::default(),
+        )
+        .ipc_message;
+    let mut framed = Vec::with_capacity(message.len() + 8);
+    framed.extend_from_slice(&[0xff; 4]);
+    framed.extend_from_slice(&(message.len() as u32).to_le_bytes());
+    framed.extend_from_slice(&message);
+    base64::engine::general_purpose::STANDARD.encode(framed)
+}
+
+/// One column's values, in the order of [`parquet_schema`].
+enum Col<'a> {
+    I64(&'a [i64]),
+    F64(&'a [f64]),
+    Bool(&'a [bool]),
+    /// A required fixed-size list of `dim` floats per row, row-major.
+    List(usize, &'a [f32]),
+}
+
+/// Write the row group's next column.
+fn write_column<W: std::io::Write + Send>(
+    rg: &mut parquet::file::writer::SerializedRowGroupWriter<'_, W>,
+    col: Col<'_>,
+) -> parquet::errors::Result<()> {
+    use parquet::column::writer::ColumnWriter as C;
+    let mut c = rg.next_column()?.expect("one writer per column of the schema");
+    match (c.untyped(), col) {
+        (C::Int64ColumnWriter(w), Col::I64(v)) => w.write_batch(v, None, None)?,
+        (C::DoubleColumnWriter(w), Col::F64(v)) => w.write_batch(v, None, None)?,
+        (C::BoolColumnWriter(w), Col::Bool(v)) => w.write_batch(v, None, None)?,
+        (C::FloatColumnWriter(w), Col::List(dim, v)) => {
+            // Every value defined (level 1); repetition level 0 opens a row, 1 continues it.
+            let def = vec![1i16; v.len()];
+            let rep: Vec<i16> = (0..v.len()).map(|k| i16::from(k % dim != 0)).collect();
+            w.write_batch(v, Some(&def), Some(&rep))?
+        }
+        _ => unreachable!("columns are written in the schema's order and types"),
+    };
+    c.close()
+}
+
+/// The columns of episodes `first_id, first_id + 1, ...`, padded to `T + 1` rows each.
+pub(super) struct Encoded {
+    ids: Vec<i64>,
+    /// Box observations' numbers, row-major (Discrete: the ids in `obs_ids`).
+    obs: Vec<f32>,
+    obs_ids: Vec<i64>,
+    actions: Actions,
+    rewards: Vec<f64>,
+    terms: Vec<bool>,
+    truncs: Vec<bool>,
+    with_episode_id: bool,
+}
+
 pub(super) fn encode(
     meta: &DatasetMeta,
     episodes: &[Trajectory],
     first_id: usize,
     with_episode_id: bool,
-) -> RecordBatch {
+) -> Encoded {
     let rows: usize = episodes.iter().map(|t| t.len() + 1).sum();
     let od = meta.observation_space.flat_dim();
     let mut ids = Vec::with_capacity(if with_episode_id { rows } else { 0 });
@@ -91,37 +168,55 @@ pub(super) fn encode(
         terms.push(false);
         truncs.push(false);
     }
-    let mut cols: Vec<ArrayRef> = Vec::with_capacity(6);
-    if with_episode_id {
-        cols.push(Arc::new(Int64Array::from(ids)));
-    }
-    cols.push(match &meta.observation_space {
-        // Discrete observations are exact integers (checked by Dataset::new): store them as int64.
-        Space::Discrete(_) => Arc::new(Int64Array::from(obs.iter().map(|&x| x as i64).collect::<Vec<_>>())),
-        Space::Box(_) => fixed_list(od, obs),
-    });
-    cols.push(match acts {
-        Actions::Discrete(v) => Arc::new(Int64Array::from(v)),
-        Actions::Continuous { dim, data } => fixed_list(dim, data),
-    });
-    cols.push(Arc::new(Float64Array::from(rewards)));
-    cols.push(Arc::new(BooleanArray::from(terms)));
-    cols.push(Arc::new(BooleanArray::from(truncs)));
-    RecordBatch::try_new(schema(meta, with_episode_id), cols).expect("columns built to match the schema")
+    // Discrete observations are exact integers (checked by Dataset::new): stored as int64.
+    let obs_ids = match &meta.observation_space {
+        Space::Discrete(_) => std::mem::take(&mut obs).into_iter().map(|x| x as i64).collect(),
+        Space::Box(_) => Vec::new(),
+    };
+    Encoded { ids, obs, obs_ids, actions: acts, rewards, terms, truncs, with_episode_id }
 }
 
-pub(super) fn write_parquet(path: &Path, batch: &RecordBatch, kv: Vec<KeyValue>) -> Result<(), DataError> {
-    let file = fs::File::create(path).map_err(|e| io_err(path, e))?;
+/// Write `cols` as one Parquet file (one row group), with `kv` and the Arrow schema hint in its
+/// key-value metadata, and sync it.
+pub(super) fn write_parquet(
+    path: &Path,
+    meta: &DatasetMeta,
+    cols: &Encoded,
+    mut kv: Vec<KeyValue>,
+) -> Result<(), DataError> {
+    let pq = |e: parquet::errors::ParquetError| DataError::Corrupt { path: path.to_path_buf(), why: e.to_string() };
+    kv.insert(0, KeyValue::new("ARROW:schema".to_string(), arrow_schema_hint(&schema(meta, cols.with_episode_id))));
     let props = WriterProperties::builder()
         .set_compression(Compression::SNAPPY)
-        .set_key_value_metadata(if kv.is_empty() { None } else { Some(kv) })
+        .set_key_value_metadata(Some(kv))
         .build();
-    let pq = |e: parquet::errors::ParquetError| DataError::Corrupt {
-        path: path.to_path_buf(),
-        why: e.to_string(),
-    };
-    let mut w = ArrowWriter::try_new(file, batch.schema(), Some(props)).map_err(pq)?;
-    w.write(batch).map_err(pq)?;
+    let file = fs::File::create(path).map_err(|e| io_err(path, e))?;
+    let mut w = SerializedFileWriter::new(file, Arc::new(parquet_schema(meta, cols.with_episode_id)), Arc::new(props))
+        .map_err(pq)?;
+    let mut rg = w.next_row_group().map_err(pq)?;
+    if cols.with_episode_id {
+        write_column(&mut rg, Col::I64(&cols.ids)).map_err(pq)?;
+    }
+    write_column(
+        &mut rg,
+        match &meta.observation_space {
+            Space::Discrete(_) => Col::I64(&cols.obs_ids),
+            Space::Box(b) => Col::List(b.dim(), &cols.obs),
+        },
+    )
+    .map_err(pq)?;
+    write_column(
+        &mut rg,
+        match &cols.actions {
+            Actions::Discrete(v) => Col::I64(v),
+            Actions::Continuous { dim, data } => Col::List(*dim, data),
+        },
+    )
+    .map_err(pq)?;
+    write_column(&mut rg, Col::F64(&cols.rewards)).map_err(pq)?;
+    write_column(&mut rg, Col::Bool(&cols.terms)).map_err(pq)?;
+    write_column(&mut rg, Col::Bool(&cols.truncs)).map_err(pq)?;
+    rg.close().map_err(pq)?;
     let file = w.into_inner().map_err(pq)?;
     file.sync_all().map_err(|e| io_err(path, e))
 }
@@ -131,7 +226,7 @@ pub(super) fn write_json(path: &Path, v: &Value) -> Result<(), DataError> {
 }
 
 pub(super) fn write_single_file(path: &Path, dataset: &Dataset) -> Result<(), DataError> {
-    let batch = encode(dataset.meta(), dataset.trajectories(), 0, true);
+    let cols = encode(dataset.meta(), dataset.trajectories(), 0, true);
     let episodes: Vec<Value> =
         dataset.trajectories().iter().enumerate().map(|(i, t)| episode_metadata(i, t)).collect();
     let kv = vec![
@@ -139,7 +234,7 @@ pub(super) fn write_single_file(path: &Path, dataset: &Dataset) -> Result<(), Da
         KeyValue::new(KEY_EPISODE_METADATA.to_string(), Value::Array(episodes).to_string()),
         KeyValue::new(KEY_MIMIC_VERSION.to_string(), MIMIC_VERSION.to_string()),
     ];
-    write_parquet(path, &batch, kv)
+    write_parquet(path, dataset.meta(), &cols, kv)
 }
 
 pub(super) fn write_directory(root: &Path, dataset: &Dataset) -> Result<(), DataError> {
@@ -150,7 +245,7 @@ pub(super) fn write_directory(root: &Path, dataset: &Dataset) -> Result<(), Data
         let dir = data.join(i.to_string());
         fs::create_dir(&dir).map_err(|e| io_err(&dir, e))?;
         let file = dir.join("part-0.parquet");
-        write_parquet(&file, &encode(dataset.meta(), std::slice::from_ref(t), i, false), Vec::new())?;
+        write_parquet(&file, dataset.meta(), &encode(dataset.meta(), std::slice::from_ref(t), i, false), Vec::new())?;
         let mfile = dir.join("metadata.json");
         write_json(&mfile, &episode_metadata(i, t))?;
         for f in [&file, &mfile] {
