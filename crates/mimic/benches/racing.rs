@@ -1,4 +1,5 @@
-//! Racing-v0 speed: lidar control steps/s and 64×64 camera frames/s on one core, and the MPPI
+//! Racing-v0 speed: lidar control steps/s, 64×64 camera frames/s and the forward camera's frames/s
+//! (64×64 and 160×80; issue 26's goals ≥ 50k and ≥ 15k) on one core, and the MPPI
 //! expert's decision time (1,000 samples, 2 s horizon) on the rayon pool.
 //! `cargo bench -p mimic --bench racing` (`RAYON_NUM_THREADS=2` for the issue's 2-core figure).
 //! Issue 12's goals: ≥ 200k lidar steps/s, ≥ 50k camera frames/s, MPPI ≤ 10 ms on 2 cores, and the
@@ -50,6 +51,20 @@ fn lidar_steps(c: &mut Criterion) {
             }
         })
     });
+    // The forward camera's frame alone, 64×64 and Pan et al.'s 160×80, from the same poses.
+    for (w, h) in [(64, 64), (160, 80)] {
+        let kw = format!("obs=camera_fwd,camera_fwd={w}x{h}");
+        let env = make_with("Racing-v0", &kw.parse().unwrap()).unwrap();
+        let cam = racing_env(&*env).unwrap().config().camera_fwd;
+        let mut img = vec![0.0f32; w * h];
+        g.bench_function(format!("camera_fwd {w}x{h} frame"), |b| {
+            b.iter(|| {
+                for (p, yaw) in &poses {
+                    sensors::camera_fwd(track.raster(), p[0], p[1], *yaw, &cam, &mut img);
+                }
+            })
+        });
+    }
     g.finish();
 }
 

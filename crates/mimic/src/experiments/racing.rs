@@ -144,19 +144,27 @@ impl RacingConfig {
         Self::default().with_env_kwargs("track=circuit,obs=camera,speed=6").expect("valid kwargs")
     }
 
-    /// These `Racing-v0` kwargs and the learner that fits their observation: for `obs=camera`
-    /// the CNN of [`PolicyClass::camera_cnn`] on the image side (an MLP on 1,024+ raw pixels is
-    /// not the learner of the lecture's example), unless `bc.policy` is already a CNN; the lidar
-    /// and state observations keep `bc.policy`.
+    /// These `Racing-v0` kwargs and the learner that fits their observation: for `obs=camera` and
+    /// `obs=camera_fwd` the CNN of [`PolicyClass::image_cnn`] on the image's shape (an MLP on
+    /// 1,024+ raw pixels is not the learner of the lecture's example), or, when `bc.policy` is
+    /// already a CNN, that CNN with its image shape set to the observation's; the lidar and state
+    /// observations keep `bc.policy`.
     pub fn with_env_kwargs(mut self, kwargs: &str) -> Result<Self, ExperimentError> {
         // Merged with the config's own kwargs: `obs=state` keeps the default track and speed.
         let base: EnvKwargs = self.env_kwargs.parse()?;
         let kw = base.merged(&kwargs.parse()?);
         let env_cfg = crate::envs::racing::RacingConfig::from_kwargs(&kw)?;
-        if env_cfg.obs == crate::envs::racing::ObsKind::Camera
-            && !matches!(self.bc.policy, PolicyClass::Cnn { .. })
-        {
-            self.bc.policy = PolicyClass::camera_cnn(env_cfg.camera);
+        use crate::envs::racing::ObsKind;
+        let shape = match env_cfg.obs {
+            ObsKind::Camera => Some([1, env_cfg.camera, env_cfg.camera]),
+            ObsKind::CameraFwd => Some([1, env_cfg.camera_fwd.height_px, env_cfg.camera_fwd.width]),
+            ObsKind::Lidar | ObsKind::State => None,
+        };
+        if let Some(shape) = shape {
+            match &mut self.bc.policy {
+                PolicyClass::Cnn { image, .. } => *image = shape,
+                other => *other = PolicyClass::image_cnn(shape),
+            }
         }
         self.env_kwargs = kw.to_string();
         Ok(self)

@@ -46,8 +46,13 @@ impl PolicyClass {
     /// 3×3 stride 2 (the convolution sizes of issue 11's benchmark, the first two layers of
     /// SB3's `NatureCNN` shrunk for 32–64 px images), then one hidden layer of 64.
     pub fn camera_cnn(side: usize) -> Self {
+        Self::image_cnn([1, side, side])
+    }
+    /// The same CNN for an image of shape `[channels, height, width]` (the forward camera's
+    /// `[1, H, W]`).
+    pub fn image_cnn(image: [usize; 3]) -> Self {
         let conv = |channels| ConvLayerSpec { channels, kernel: 3, stride: 2, padding: 0, pool: 0 };
-        PolicyClass::Cnn { image: [1, side, side], conv: vec![conv(16), conv(32)], hidden: vec![64] }
+        PolicyClass::Cnn { image, conv: vec![conv(16), conv(32)], hidden: vec![64] }
     }
     pub(crate) fn hidden(&self) -> &[usize] {
         match self {

@@ -13,7 +13,8 @@
 //! - **Observation** (`obs=`): `lidar` (default): `beams` distances (m) over `fov` degrees, then the
 //!   speed `v` and the rear and front wheel speeds (m/s); `camera`: a `camera × camera` road image
 //!   (1 on the track, 0 off; row-major, row 0 farthest) `camera_depth` metres ahead, then the
-//!   same three speeds; `state`: `[x, y, δ, v, ψ, ψ̇, β, s, offset, heading error]` (the
+//!   same three speeds; `camera_fwd`: the forward camera's `W × H` image of the road (1 track,
+//!   0.5 kerb, 0 off; row 0 at the top), then the speeds; `state`: `[x, y, δ, v, ψ, ψ̇, β, s, offset, heading error]` (the
 //!   privileged state an expert reads, with `ψ` and the heading error wrapped into `[−π, π]`).
 //!   See [`sensors`].
 //! - **Reward**: progress along the centreline, metres of arc length gained this step (negative
@@ -66,7 +67,7 @@ pub const START_OFFSET: f64 = 0.1;
 /// Start-pose noise: heading half-range (rad).
 pub const START_HEADING: f64 = 0.05;
 /// The kwargs `Racing-v0` takes.
-pub const KWARGS: [&str; 15] = [
+pub const KWARGS: [&str; 19] = [
     "track",
     "scale",
     "obs",
@@ -77,6 +78,10 @@ pub const KWARGS: [&str; 15] = [
     "range",
     "camera",
     "camera_depth",
+    "camera_fwd",
+    "camera_fov",
+    "camera_pitch",
+    "camera_height",
     "control_hz",
     "physics_hz",
     "max_steps",
@@ -106,8 +111,10 @@ pub struct Obstacle {
 pub enum ObsKind {
     /// Lidar beams and speeds.
     Lidar,
-    /// Road image and speeds.
+    /// Road image (top-down) and speeds.
     Camera,
+    /// The forward camera's image ([`sensors::camera_fwd`]) and speeds.
+    CameraFwd,
     /// The privileged state.
     State,
 }
@@ -119,7 +126,7 @@ pub struct RacingConfig {
     pub track: String,
     /// `scale`: factor on a CSV track's coordinates and widths (default 1).
     pub scale: f64,
-    /// `obs`: `lidar`, `camera` or `state` (default `lidar`).
+    /// `obs`: `lidar`, `camera`, `camera_fwd` or `state` (default `lidar`).
     pub obs: ObsKind,
     /// `actions`: `continuous` or `discrete` (default `continuous`).
     pub discrete: bool,
@@ -136,6 +143,13 @@ pub struct RacingConfig {
     pub camera: usize,
     /// `camera_depth`: metres the camera sees ahead (and across) (default 6).
     pub camera_depth: f64,
+    /// The forward camera (`obs=camera_fwd`): `camera_fwd=WxH` pixels (8 to 160 wide, 8 to 80
+    /// high; default 64x32: ALVINN's 30×32 and Pan et al.'s 160×80 are the ends of the range),
+    /// `camera_fov` horizontal degrees [90], `camera_pitch` degrees down [20] and `camera_height`
+    /// metres [0.4: at 0.2 m the road 1–10 m ahead fell into 7 of 32 rows; at 0.4 m and 20° it
+    /// spans rows 5–17 of 32, the horizon just above], 0.15 m ahead of the centre of gravity,
+    /// seeing the ground up to `range` metres ahead.
+    pub camera_fwd: sensors::FwdCamera,
     /// `control_hz`: control rate (Hz) (default 20).
     pub control_hz: usize,
     /// `physics_hz`: integration rate (Hz), a multiple of the control rate (default 100, f1tenth's 0.01 s).
@@ -161,6 +175,15 @@ impl Default for RacingConfig {
             range: 10.0,
             camera: 32,
             camera_depth: 6.0,
+            camera_fwd: sensors::FwdCamera {
+                width: 64,
+                height_px: 32,
+                fov: 90f64.to_radians(),
+                pitch: 20f64.to_radians(),
+                height: 0.4,
+                ahead: 0.15,
+                range: 10.0,
+            },
             control_hz: 20,
             physics_hz: 100,
             max_steps: 1200,
@@ -188,8 +211,9 @@ impl RacingConfig {
             c.obs = match o {
                 "lidar" => ObsKind::Lidar,
                 "camera" => ObsKind::Camera,
+                "camera_fwd" => ObsKind::CameraFwd,
                 "state" => ObsKind::State,
-                _ => return Err(bad("obs", o, "expected lidar, camera or state")),
+                _ => return Err(bad("obs", o, "expected lidar, camera, camera_fwd or state")),
             };
         }
         if let Some(a) = kw.get("actions") {
@@ -228,8 +252,29 @@ impl RacingConfig {
             return Err(bad("fov", kw.get("fov").unwrap_or(""), "at most 360 degrees"));
         }
         c.range = pos("range", c.range)?;
+        c.camera_fwd.range = c.range;
         c.camera = int("camera", c.camera, 8, 64)?;
         c.camera_depth = pos("camera_depth", c.camera_depth)?;
+        if let Some(v) = kw.get("camera_fwd") {
+            let size = v.split_once('x').and_then(|(a, b)| Some((a.parse::<usize>().ok()?, b.parse::<usize>().ok()?)));
+            match size {
+                Some((w, h)) if (8..=160).contains(&w) && (8..=80).contains(&h) => {
+                    c.camera_fwd.width = w;
+                    c.camera_fwd.height_px = h;
+                }
+                _ => return Err(bad("camera_fwd", v, "expected WIDTHxHEIGHT, 8 to 160 by 8 to 80 pixels")),
+            }
+        }
+        let deg = |key: &str, d: f64, hi: f64| -> Result<f64, EnvError> {
+            let x = pos(key, d.to_degrees())?;
+            if x >= hi {
+                return Err(bad(key, kw.get(key).unwrap_or(""), &format!("expected degrees in (0, {hi})")));
+            }
+            Ok(x.to_radians())
+        };
+        c.camera_fwd.fov = deg("camera_fov", c.camera_fwd.fov, 180.0)?;
+        c.camera_fwd.pitch = deg("camera_pitch", c.camera_fwd.pitch, 90.0)?;
+        c.camera_fwd.height = pos("camera_height", c.camera_fwd.height)?;
         c.control_hz = int("control_hz", c.control_hz, 1, 1000)?;
         c.physics_hz = int("physics_hz", c.physics_hz, 1, 10_000)?;
         if c.physics_hz % c.control_hz != 0 {
@@ -396,6 +441,12 @@ impl Racing {
             ObsKind::Camera => {
                 lo.resize(cfg.camera * cfg.camera, 0.0);
                 hi.resize(cfg.camera * cfg.camera, 1.0);
+                speeds(&mut lo, &mut hi);
+            }
+            ObsKind::CameraFwd => {
+                let n = cfg.camera_fwd.width * cfg.camera_fwd.height_px;
+                lo.resize(n, 0.0);
+                hi.resize(n, 1.0);
                 speeds(&mut lo, &mut hi);
             }
             ObsKind::State => {
@@ -617,6 +668,15 @@ impl Racing {
                         cfg.camera,
                         img,
                     );
+                }
+                speeds(rest);
+            }
+            ObsKind::CameraFwd => {
+                let cam = &cfg.camera_fwd;
+                let (img, rest) = obs.split_at_mut(cam.width * cam.height_px);
+                sensors::camera_fwd(raster, c.x, c.y, c.yaw, cam, img);
+                if !self.obstacles.is_empty() {
+                    sensors::camera_fwd_cones(&self.obstacles, cfg.obstacle_radius, c.x, c.y, c.yaw, cam, img);
                 }
                 speeds(rest);
             }
@@ -923,7 +983,17 @@ mod tests {
         let e = Racing::new(&"trak=oval".parse().unwrap()).unwrap_err().to_string();
         assert!(e.contains("trak") && e.contains("track, scale, obs"), "{e}");
         let e = Racing::new(&"obs=radar".parse().unwrap()).unwrap_err().to_string();
-        assert!(e.contains("obs=\"radar\"") && e.contains("lidar, camera or state"), "{e}");
+        assert!(e.contains("obs=\"radar\"") && e.contains("lidar, camera, camera_fwd or state"), "{e}");
+        for (kw, want) in [
+            ("camera_fwd=200x10", "camera_fwd=\"200x10\""),
+            ("camera_fwd=64", "WIDTHxHEIGHT"),
+            ("camera_pitch=90", "camera_pitch"),
+            ("camera_fov=0", "camera_fov"),
+            ("camera_height=-1", "camera_height"),
+        ] {
+            let e = Racing::new(&kw.parse().unwrap()).unwrap_err().to_string();
+            assert!(e.contains(want), "{kw}: {e}");
+        }
         let e = Racing::new(&"camera=128".parse().unwrap()).unwrap_err().to_string();
         assert!(e.contains("camera=\"128\"") && e.contains("8 to 64"), "{e}");
         let e = Racing::new(&"physics_hz=90".parse().unwrap()).unwrap_err().to_string();
@@ -938,6 +1008,26 @@ mod tests {
         let env = Racing::new(&"obs=camera,camera=64,actions=discrete".parse().unwrap()).unwrap();
         assert_eq!(env.spec().observation_space.flat_dim(), 64 * 64 + 3);
         assert_eq!(env.spec().action_space, Space::discrete(15));
+    }
+
+    #[test]
+    fn the_forward_camera_observation_is_the_image_then_the_speeds() {
+        let kw = "track=circuit,obs=camera_fwd,camera_fwd=160x80,camera_pitch=20";
+        let mut env = Racing::new(&kw.parse().unwrap()).unwrap();
+        let cam = env.config().camera_fwd;
+        assert_eq!((cam.width, cam.height_px, cam.pitch), (160, 80, 20f64.to_radians()));
+        let n = 160 * 80;
+        assert_eq!(env.spec().observation_space.flat_dim(), n + 3);
+        let mut obs = vec![0.0; n + 3];
+        env.reset(Some(3), &mut obs).unwrap();
+        for _ in 0..10 {
+            env.step(&Action::continuous(&[0.0, 0.5]), &mut obs).unwrap();
+        }
+        assert!(obs[..n].iter().all(|&p| p == 0.0 || p == 0.5 || p == 1.0));
+        // The car is on the track: the bottom row's middle pixel (just ahead) is road.
+        assert_eq!(obs[79 * 160 + 80], 1.0);
+        assert_eq!(obs[n], env.car().v as f32, "then v, as the other image observations");
+        assert!(env.spec().observation_space.contains_obs(&obs));
     }
 
     #[test]

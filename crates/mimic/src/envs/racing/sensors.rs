@@ -14,6 +14,20 @@
 //! heading: pixel `(r, c)` (row-major, row 0 farthest, column 0 leftmost) is 1 where the track
 //! surface is and 0 off it: ALVINN's road image in its simplest form.
 //!
+//! **Forward camera** (`obs=camera_fwd`, issue 26): what a camera on the car sees of the road, a
+//! pinhole camera [`FwdCamera::ahead`] metres in front of the centre of gravity at `height` metres,
+//! pitched down by `pitch`, `fov` wide, `width × height_px` pixels (Pan et al.'s 160×80 and
+//! ALVINN's 30×32 are both in range). Pixel `(r, c)` (row 0 at the top) looks along the ray
+//! `d = F + u R + v D` with `u = (c + ½ − W/2)/f`, `v = (r + ½ − H/2)/f`, `f = (W/2)/tan(fov/2)`,
+//! where `F = (cos θ, 0, −sin θ)` (forward, pitched), `R` the car's right and `D = (−sin θ, 0,
+//! −cos θ)` (down) in the car's frame. A ray with `sin θ + v cos θ > 0` meets the ground at
+//! `t = height/(sin θ + v cos θ)`: `t (cos θ − v sin θ)` ahead and `−t u` to the left, the same
+//! for the whole row, so the row is stepped like the top-down camera's. The pixel is the ground
+//! there: 1 on the track, 0.5 on the kerb (the band [`KERB`] inside the boundary), 0 off it; rays
+//! above the horizon or meeting the ground beyond `range` metres are 0. Cones
+//! ([`camera_fwd_cones`]) are upright cylinders [`CONE_HEIGHT`] tall, drawn 0 over what is behind
+//! them.
+//!
 //! **Cones** (`obstacles=`): [`lidar_cones`] shortens each beam to its first intersection with a
 //! cone's circle (exact ray–circle intersection), [`camera_cones`] sets the pixels whose centre
 //! lies inside a cone to 0 (off-road).
@@ -29,6 +43,143 @@ const HIT: f32 = 0.02;
 const MAX_STEPS: usize = 64;
 /// Distance from the centre of gravity to the camera's near edge (m).
 pub const CAMERA_NEAR: f64 = 0.2;
+
+/// The forward camera's kerb: the band this far inside the track's boundary (m) reads 0.5.
+pub const KERB: f32 = 0.1;
+/// The cones' height as the forward camera draws them (m).
+pub const CONE_HEIGHT: f64 = 0.3;
+
+/// The forward camera's geometry (see the module docs); `Racing-v0` builds it from its kwargs,
+/// which check the ranges.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FwdCamera {
+    /// Image width (pixels).
+    pub width: usize,
+    /// Image height (pixels).
+    pub height_px: usize,
+    /// Horizontal field of view (rad), in (0, π).
+    pub fov: f64,
+    /// Downward pitch (rad), in (0, π/2).
+    pub pitch: f64,
+    /// Height above the ground (m).
+    pub height: f64,
+    /// Distance ahead of the centre of gravity (m).
+    pub ahead: f64,
+    /// Ground points farther ahead than this are not drawn (m).
+    pub range: f64,
+}
+
+impl FwdCamera {
+    /// Focal length in pixels.
+    fn focal(&self) -> f64 {
+        self.width as f64 / 2.0 / (self.fov / 2.0).tan()
+    }
+
+    /// Where row `r`'s rays meet the ground: (metres ahead of the centre of gravity, the ray
+    /// parameter `t`), or `None` above the horizon.
+    #[inline]
+    fn row_ground(&self, r: usize, f: f64) -> Option<(f64, f64)> {
+        let (st, ct) = self.pitch.sin_cos();
+        let v = (r as f64 + 0.5 - self.height_px as f64 / 2.0) / f;
+        let denom = st + v * ct;
+        if denom <= 0.0 {
+            return None;
+        }
+        let t = self.height / denom;
+        Some((self.ahead + t * (ct - v * st), t))
+    }
+}
+
+/// Fill `out` (`height_px × width`, row-major, row 0 at the top) with the forward camera's image
+/// from pose `(x, y, yaw)`: one ground row per image row, stepped in grid units.
+pub fn camera_fwd(raster: &Raster, x: f64, y: f64, yaw: f64, cam: &FwdCamera, out: &mut [f32]) {
+    let (w, h) = (cam.width, cam.height_px);
+    assert_eq!(out.len(), w * h, "the forward camera's buffer holds width × height pixels");
+    let (s, c) = yaw.sin_cos();
+    let f = cam.focal();
+    let k = raster.inv_cell();
+    let (gx0, gy0) = raster.to_grid(x, y);
+    for r in 0..h {
+        let row = &mut out[r * w..(r + 1) * w];
+        let Some((fwd, t)) = cam.row_ground(r, f).filter(|&(fwd, _)| fwd <= cam.range) else {
+            row.fill(0.0);
+            continue;
+        };
+        // Column c sees the point `left0 + c · dleft` metres to the left.
+        let left0 = -t * (0.5 - w as f64 / 2.0) / f;
+        let dleft = -t / f;
+        let (mut gx, mut gy) = (gx0 + (fwd * c - left0 * s) * k, gy0 + (fwd * s + left0 * c) * k);
+        let (sx, sy) = (-dleft * s * k, dleft * c * k);
+        for o in row.iter_mut() {
+            let d = raster.value_grid(gx, gy);
+            *o = if d < 0.0 {
+                0.0
+            } else if d < KERB {
+                0.5
+            } else {
+                1.0
+            };
+            gx += sx;
+            gy += sy;
+        }
+    }
+}
+
+/// Draw the cones (upright cylinders of `radius`, [`CONE_HEIGHT`] tall) into a [`camera_fwd`]
+/// image of the same pose and camera: each cone's silhouette (its centre's depth, the cylinder's
+/// width and height projected) is set to 0 where the cone is nearer than the ground the pixel
+/// shows, so a cone hides the road behind it and not the road in front of it.
+#[allow(clippy::too_many_arguments)]
+pub fn camera_fwd_cones(
+    cones: &[Obstacle],
+    radius: f64,
+    x: f64,
+    y: f64,
+    yaw: f64,
+    cam: &FwdCamera,
+    out: &mut [f32],
+) {
+    let (w, h) = (cam.width, cam.height_px);
+    assert_eq!(out.len(), w * h, "the forward camera's buffer holds width × height pixels");
+    let (s, c) = yaw.sin_cos();
+    let (st, ct) = cam.pitch.sin_cos();
+    let f = cam.focal();
+    for cone in cones {
+        let (dx, dy) = (cone.x - x, cone.y - y);
+        // The cone's axis in the camera's frame: metres ahead of the camera, to the left.
+        let (px, left) = (dx * c + dy * s - cam.ahead, -dx * s + dy * c);
+        if px - radius <= 0.0 || px > cam.range - cam.ahead {
+            continue;
+        }
+        // Image coordinates (u right, v down) of a point of the axis at height z.
+        let project = |z: f64| {
+            let pz = z - cam.height;
+            let depth = px * ct - pz * st;
+            (-left / depth, (-px * st - pz * ct) / depth, depth)
+        };
+        let (u_mid, v_base, depth) = project(0.0);
+        let (_, v_top, _) = project(CONE_HEIGHT);
+        if depth <= 0.0 {
+            continue;
+        }
+        let half = radius / depth;
+        let col = |u: f64| u * f + w as f64 / 2.0;
+        let row = |v: f64| v * f + h as f64 / 2.0;
+        let (c0, c1) = (col(u_mid - half).floor().max(0.0), col(u_mid + half).ceil().min(w as f64));
+        let (r0, r1) = (row(v_top).floor().max(0.0), row(v_base).ceil().min(h as f64));
+        if c0 >= c1 || r0 >= r1 {
+            continue;
+        }
+        let dist = px + cam.ahead;
+        for r in r0 as usize..r1 as usize {
+            // Rows whose ground is nearer than the cone show that ground, not the cone.
+            if cam.row_ground(r, f).is_some_and(|(fwd, _)| fwd < dist - radius) {
+                continue;
+            }
+            out[r * w + c0 as usize..r * w + c1 as usize].fill(0.0);
+        }
+    }
+}
 
 /// One lidar ray from `(x, y)` in direction `angle` (rad): the distance to the boundary, ≤ `range`.
 #[inline]
@@ -219,5 +370,137 @@ mod tests {
         let row = &img[0..size];
         let road: Vec<usize> = (0..size).filter(|&c| row[c] == 1.0).collect();
         assert_eq!(road, (6..14).collect::<Vec<_>>(), "{row:?}");
+    }
+
+    fn fwd_cam(width: usize, height_px: usize) -> FwdCamera {
+        FwdCamera {
+            width,
+            height_px,
+            fov: 90f64.to_radians(),
+            pitch: 20f64.to_radians(),
+            height: 0.4,
+            ahead: 0.15,
+            range: 10.0,
+        }
+    }
+
+    /// The pixel (column, row; fractional) where a ground-frame point (metres ahead of the centre
+    /// of gravity, to the left, up) appears: the pinhole projection forwards, point to pixel
+    /// (the camera code goes the other way, pixel to ground).
+    fn project(cam: &FwdCamera, fwd: f64, left: f64, up: f64) -> (f64, f64) {
+        let (st, ct) = cam.pitch.sin_cos();
+        let (px, pz) = (fwd - cam.ahead, up - cam.height);
+        let depth = px * ct - pz * st;
+        let (u, v) = (-left / depth, (-px * st - pz * ct) / depth);
+        let f = cam.width as f64 / 2.0 / (cam.fov / 2.0).tan();
+        (u * f + cam.width as f64 / 2.0, v * f + cam.height_px as f64 / 2.0)
+    }
+
+    #[test]
+    fn forward_camera_sees_the_road_where_the_pinhole_projection_puts_it() {
+        // On the box's bottom straight (half-width 0.75 m), heading along it from (10, 0).
+        let pts = vec![[0.0, 0.0], [40.0, 0.0], [40.0, 20.0], [0.0, 20.0]];
+        let t = Track::new("box", pts, vec![0.75; 4], vec![0.75; 4]).unwrap();
+        let cam = fwd_cam(64, 32);
+        let mut img = vec![9.0f32; 64 * 32];
+        camera_fwd(t.raster(), 10.0, 0.0, 0.0, &cam, &mut img);
+        assert!(img.iter().all(|&p| p == 0.0 || p == 0.5 || p == 1.0));
+        // The horizon: rows whose centre ray points above it, v ≤ −tan(pitch), see the sky (0).
+        // With f = 32 px and a 20° pitch (tan 20° = 0.364) that is rows 0–3; row 4 (v = −0.359)
+        // meets the ground 87 m away, beyond the range: blank too.
+        let f = 32.0;
+        let sky: Vec<usize> = (0..32).filter(|&r| (r as f64 + 0.5 - 16.0) / f <= -cam.pitch.tan()).collect();
+        assert_eq!(sky, (0..4).collect::<Vec<_>>());
+        for &r in &sky {
+            assert!(img[r * 64..(r + 1) * 64].iter().all(|&p| p == 0.0), "row {r}");
+        }
+        let (mut seen, mut kerbed) = (0, 0);
+        for r in 4..32 {
+            let row = &img[r * 64..(r + 1) * 64];
+            // Where the row's centre meets the ground, projected back: the road's edges at
+            // ±0.75 m map to columns c_left and c_right (the forward projection above).
+            let (st, ct) = cam.pitch.sin_cos();
+            let v = (r as f64 + 0.5 - 16.0) / 32.0;
+            let fwd = cam.ahead + cam.height / (st + v * ct) * (ct - v * st);
+            if fwd > cam.range {
+                assert!(row.iter().all(|&p| p == 0.0), "row {r} is beyond the range");
+                continue;
+            }
+            seen += 1;
+            let (cl, _) = project(&cam, fwd, 0.75, 0.0);
+            let (cr, _) = project(&cam, fwd, -0.75, 0.0);
+            let road: Vec<usize> = (0..64).filter(|&c| row[c] > 0.0).collect();
+            // Every pixel whose centre lies more than a raster cell (5 cm, under 1.2 px at the
+            // nearest row) inside the edges is road, every one more than a cell outside is not.
+            let px_per_m = (cr - cl) / 1.5;
+            let margin = 0.05 * px_per_m + 0.5;
+            for c in 0..64 {
+                let x = c as f64 + 0.5;
+                if x > cl + margin && x < cr - margin {
+                    assert!(row[c] > 0.0, "row {r} column {c}: road expected in ({cl:.1}, {cr:.1})");
+                } else if x < cl - margin || x > cr + margin {
+                    assert_eq!(row[c], 0.0, "row {r} column {c}: off-road expected outside ({cl:.1}, {cr:.1})");
+                }
+            }
+            // Where both edges are in the picture, the kerb (0.1 m inside each edge) is the
+            // outermost road pixels; the centre is 1.
+            if cl > 1.0 && cr < 63.0 {
+                assert!(row[road[0]] == 0.5 && row[*road.last().unwrap()] == 0.5, "row {r}: {row:?}");
+                kerbed += 1;
+            }
+            assert_eq!(row[31], 1.0, "row {r}: the centreline ahead is road");
+        }
+        // Rows 6–31 see the ground within 10 m (row 5 meets it 11 m ahead). The road's both
+        // edges are in the picture from 1 m ahead on (about row 17 up).
+        assert!(seen == 26 && kerbed >= 8, "{seen} rows see the ground within range, {kerbed} both edges");
+        // 0.375 m to the left of the centreline, the road moves right in the image.
+        let centre = |img: &[f32], r: usize| {
+            let road: Vec<usize> = (0..64).filter(|&c| img[r * 64 + c] > 0.0).collect();
+            (road[0] + road[road.len() - 1]) as f64 / 2.0
+        };
+        let mut left = vec![0.0f32; 64 * 32];
+        camera_fwd(t.raster(), 10.0, 0.375, 0.0, &cam, &mut left);
+        assert!(centre(&left, 31) > centre(&img, 31) + 3.0);
+        // 160×80 (Pan et al.) and 30×32 (ALVINN) fill their buffers the same way.
+        for (w, h) in [(160, 80), (30, 32)] {
+            let mut big = vec![9.0f32; w * h];
+            camera_fwd(t.raster(), 10.0, 0.0, 0.0, &fwd_cam(w, h), &mut big);
+            assert!(big.iter().all(|&p| p == 0.0 || p == 0.5 || p == 1.0));
+            assert!(big[(h - 1) * w + w / 2] == 1.0, "{w}x{h}: the road right ahead");
+        }
+    }
+
+    #[test]
+    fn forward_camera_draws_a_cone_over_the_road_behind_it() {
+        let pts = vec![[0.0, 0.0], [40.0, 0.0], [40.0, 20.0], [0.0, 20.0]];
+        let t = Track::new("box", pts, vec![0.75; 4], vec![0.75; 4]).unwrap();
+        let cam = fwd_cam(64, 32);
+        let mut road = vec![0.0f32; 64 * 32];
+        camera_fwd(t.raster(), 10.0, 0.0, 0.0, &cam, &mut road);
+        // A cone 2 m ahead on the centreline: its silhouette spans the columns of its ±0.1 m and
+        // the rows from its top (0.3 m up) to its base, by the forward projection.
+        let cone = Obstacle { x: 12.0, y: 0.0, s: 12.0, lane: 0 };
+        let mut img = road.clone();
+        camera_fwd_cones(&[cone], 0.1, 10.0, 0.0, 0.0, &cam, &mut img);
+        let (c0, _) = project(&cam, 2.0, 0.1, 0.0);
+        let (c1, r_base) = project(&cam, 2.0, -0.1, 0.0);
+        let (_, r_top) = project(&cam, 2.0, 0.0, CONE_HEIGHT);
+        let changed: Vec<(usize, usize)> =
+            (0..64 * 32).filter(|&i| img[i] != road[i]).map(|i| (i / 64, i % 64)).collect();
+        assert!(!changed.is_empty(), "the cone is seen");
+        for &(r, c) in &changed {
+            assert_eq!(img[r * 64 + c], 0.0);
+            let (x, y) = (c as f64 + 0.5, r as f64 + 0.5);
+            assert!(x > c0 - 1.0 && x < c1 + 1.0 && y > r_top - 1.0 && y < r_base + 1.0,
+                "pixel ({r}, {c}) outside the cone's silhouette: columns {c0:.1}-{c1:.1}, rows {r_top:.1}-{r_base:.1}");
+        }
+        // The road in front of the cone (rows below its base) is untouched.
+        for r in (r_base.ceil() as usize + 1)..32 {
+            assert_eq!(&img[r * 64..(r + 1) * 64], &road[r * 64..(r + 1) * 64], "row {r}");
+        }
+        // Behind the car it is not seen.
+        let mut back = road.clone();
+        camera_fwd_cones(&[cone], 0.1, 14.0, 0.0, 0.0, &cam, &mut back);
+        assert_eq!(back, road);
     }
 }

@@ -153,6 +153,16 @@ impl Raster {
         }
         self.mask[j as usize * self.nx + i as usize] != 0
     }
+    /// The raster value (distance to the nearer boundary, m; negative off the track) of the cell
+    /// holding a point already in grid units; −1 outside the grid.
+    #[inline]
+    pub fn value_grid(&self, gx: f64, gy: f64) -> f32 {
+        let (i, j) = (gx as i64 as u64, gy as i64 as u64);
+        if gx < 0.0 || gy < 0.0 || i >= self.nx as u64 || j >= self.ny as u64 {
+            return -1.0;
+        }
+        self.sdf[j as usize * self.nx + i as usize]
+    }
     /// `(x, y)` in grid units.
     #[inline]
     pub fn to_grid(&self, x: f64, y: f64) -> (f64, f64) {
