@@ -3,7 +3,7 @@
 //! both; programs that die, hang, answer garbage or answer an action outside the space are clear
 //! errors that keep the labels gathered before them. Needs `python3` (fails, naming it, without).
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

@@ -3,7 +3,7 @@
 //! (§2.11).
 
 use std::path::Path;
-mod common;
+use crate::common;
 use common::{mimic, ok_json};
 use std::process::Output;
 

@@ -2,7 +2,7 @@
 //! on CarOnHill-v0: train from a Parquet file of random transitions, evaluate greedily, reload the
 //! saved Q-function with `mimic eval` and `policy:RUN`.
 
-mod common;
+use crate::common;
 use common::{mimic, ok_json};
 
 #[test]

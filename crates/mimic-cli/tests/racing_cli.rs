@@ -2,7 +2,7 @@
 //! rollout and demo, recorded in `run.toml` so that `mimic eval RUN` rebuilds the same env.
 //! Episodes are kept to 20 steps (`max_steps=20`): the mppi-race expert costs ~30 ms a label.
 
-mod common;
+use crate::common;
 use common::{mimic, ok_json};
 
 fn err_text(args: &[&str]) -> String {

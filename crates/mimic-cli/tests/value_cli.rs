@@ -2,7 +2,7 @@
 //! `mimic eval` on value-based runs.
 
 use std::path::Path;
-mod common;
+use crate::common;
 use common::{mimic, ok_json};
 
 fn err_text(args: &[&str]) -> String {

@@ -1,7 +1,6 @@
 //! Issue 13's claims on the failure envs, each with its seed and threshold (the quick config of
 //! `mimic::experiments::failure_modes`; the full sweep is `mimic experiment failure-modes`).
 
-mod support;
 
 use mimic::experiments::failure_modes::{self, FailureModesConfig};
 

@@ -1,7 +1,7 @@
 //! Issue 11 item 4: the CNN, DQN and FQI train on a GPU, resident there.
 //!
 //! Built only with `--features cuda` (or `wgpu`): `cargo test --release -p mimic --features wgpu
-//! --test gpu`. It runs the same small CNN (16×16 image plus a 2-number vector, conv 8 and 16
+//! --test integration gpu::`. It runs the same small CNN (16×16 image plus a 2-number vector, conv 8 and 16
 //! filters 3×3 stride 2, one hidden layer of 32) on the device and on the CPU: the device gradient
 //! must equal the CPU's (relative 1e-3: the device sums in its own order), and 60 Adam steps on
 //! the device, with the parameters and moments resident there, must halve the loss of a learnable

@@ -3,7 +3,7 @@
 //! Fast tests. The learning claims (DAgger ≥ 475 on CartPole, the search and MPC experts
 //! imitated) are in `tests/learning.rs`, run by the README's test command.
 
-mod support;
+use crate::support;
 use mimic::algos::bc::{self, BcConfig, BcError, Demos};
 use mimic::algos::dagger::{
     self, collect_demos, BetaSchedule, DaggerConfig, DaggerError, DaggerTrainer, RoundReport,

@@ -5,7 +5,7 @@
 //! (`EpisodeSeeds::new(seed)?.first(Purpose::Report)`), disjoint from the training episodes and
 //! from the Select episodes that choose a best round or network.
 
-mod support;
+use crate::support;
 use mimic::algos::dagger::{self, DaggerConfig};
 use mimic::algos::dqn::{evaluate_greedy, Dqn, DqnConfig};
 use mimic::env::Env;

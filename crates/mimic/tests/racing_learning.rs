@@ -5,8 +5,6 @@
 //! CNN (`RacingConfig::camera()`, seed 0). Known answers for the environment and the
 //! expert are in `tests/racing.rs`.
 
-mod support;
-
 use mimic::experiments::racing::{self, RacingConfig};
 
 /// The demo's claim (`mimic demo`: 8 rounds of 200 labels on run seeds 0–2): in the last round
@@ -14,7 +12,8 @@ use mimic::experiments::racing::{self, RacingConfig};
 #[test]
 fn in_the_demo_dagger_laps_and_bc_crashes() {
     // No expert row and no disagreement labels: neither is asserted, each costs the expert's
-    // labels, and the learners' numbers do not depend on them.
+    // labels, and the learners' numbers do not depend on them
+    // (`experiments::racing::tests::the_learners_numbers_do_not_depend_on_the_disagreement_labels`).
     let cfg = RacingConfig { expert_row: false, disagreement_every: 0, ..RacingConfig::demo() };
     assert_eq!((cfg.seeds, cfg.rounds, cfg.labels_per_round), (3, 8, 200));
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
@@ -208,8 +207,13 @@ fn more_rounds_help_dagger_and_not_bc() {
 #[test]
 #[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn with_more_labels_dagger_laps_everywhere_and_bc_on_most_seeds() {
-    let cfg =
-        RacingConfig { rounds: 6, labels_per_round: 1000, expert_row: false, disagreement_every: 0, ..RacingConfig::default() };
+    let cfg = RacingConfig {
+        rounds: 6,
+        labels_per_round: 1000,
+        expert_row: false,
+        disagreement_every: 0,
+        ..RacingConfig::default()
+    };
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let (bc, dg) = (res.row("bc", 5).unwrap(), res.row("dagger", 5).unwrap());
     let dg_late = (3..6).map(|r| res.row("dagger", r).unwrap().crashes_per_lap.0).sum::<f64>() / 3.0;
@@ -246,16 +250,9 @@ fn with_more_labels_dagger_laps_everywhere_and_bc_on_most_seeds() {
 #[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn a_much_smaller_camera_cnn_laps_too() {
     let mut cfg = RacingConfig { expert_row: false, disagreement_every: 0, ..RacingConfig::camera() };
-    let c = |channels, kernel, stride| mimic::nn::ConvLayerSpec {
-        channels,
-        kernel,
-        stride,
-        padding: 0,
-        pool: 0,
-    };
-    let mimic::policy::PolicyClass::Cnn { conv, .. } = &mut cfg.bc.policy else {
-        panic!("camera CNN")
-    };
+    let c =
+        |channels, kernel, stride| mimic::nn::ConvLayerSpec { channels, kernel, stride, padding: 0, pool: 0 };
+    let mimic::policy::PolicyClass::Cnn { conv, .. } = &mut cfg.bc.policy else { panic!("camera CNN") };
     *conv = vec![c(8, 4, 4), c(16, 3, 2)];
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let (bc, dg) = (res.row("bc", 3).unwrap(), res.row("dagger", 3).unwrap());
@@ -277,7 +274,14 @@ fn a_much_smaller_camera_cnn_laps_too() {
 #[test]
 #[ignore = "slow sweep: cargo test --release -- --ignored"]
 fn more_rounds_on_held_out_seeds() {
-    let cfg = RacingConfig { seed: 10, rounds: 8, expert_row: false, disagreement_every: 0, ..RacingConfig::default() };
+    let cfg = RacingConfig {
+        seed: 10,
+        rounds: 8,
+        expert_row: false,
+        disagreement_every: 0,
+
+        ..RacingConfig::default()
+    };
     let res = racing::run(&cfg, |_, _, _| {}).unwrap();
     let last = cfg.rounds - 1;
     let (bc, dg) = (res.row("bc", last).unwrap(), res.row("dagger", last).unwrap());

@@ -3,7 +3,7 @@
 //! (S&B's random walk when driven by a uniform policy), a two-step MDP for exact targets, the
 //! cliff-walking grid of S&B Example 6.6 and a 1-d continuous corridor for linear approximation.
 
-mod support;
+use crate::support;
 
 use mimic::algos::common::{Clock, ControlConfig, ValueEpisode};
 use mimic::algos::lstd::{LstdAccumulator, LstdConfig};

@@ -1,7 +1,7 @@
 //! The value-based algorithms on the real toy-text environments, checked against the exact
 //! dynamic-programming solutions of their models (`mimic::env::dp`).
 
-mod support;
+use crate::support;
 
 use mimic::algos::common::{Clock, ControlConfig, ValueEpisode};
 use mimic::algos::lstd::LstdConfig;

@@ -3,7 +3,6 @@
 //! with `cargo test --release -- --ignored` (`#[ignore]`d in the default suite). `cargo run --release -p mimic --example
 //! value_seeds` prints the same numbers as a table (docs/value-based.md).
 
-mod support;
 
 use mimic::algos::common::{ControlConfig, TrainLog, ValueEpisode};
 use mimic::algos::{q_learning, sarsa};

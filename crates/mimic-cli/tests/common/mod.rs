@@ -1,4 +1,4 @@
-//! Helpers shared by the CLI tests (`mod common;` in a test file): run the built `mimic` binary
+//! Helpers shared by the CLI tests (`use crate::common;` in a test file; declared in `main.rs`): run the built `mimic` binary
 //! with progress bars off, and read its `--json` output.
 
 use std::process::{Command, Output};

@@ -1,4 +1,4 @@
-//! Shared helpers of the integration tests (`mod support;` in a test file).
+//! Shared helpers of the integration tests (`use crate::support;` in a test file; declared in `main.rs`).
 
 /// Returns of `n` episodes of `policy`, episode k reset with `first_seed + k`, through the one
 /// evaluation loop (`mimic::eval`); the policy's generator is split from `first_seed`.
