@@ -23,6 +23,7 @@ import platform
 import subprocess
 import tempfile
 import time
+import warnings
 
 import gymnasium
 import numpy as np
@@ -89,6 +90,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--formats", default="hdf5,arrow,parquet")
     args = ap.parse_args()
+    warnings.filterwarnings("ignore")  # Minari's "eval_env is None" and similar, once per dataset
     import minari
     import mimic
 

@@ -145,10 +145,10 @@ pub struct RacingConfig {
     pub camera_depth: f64,
     /// The forward camera (`obs=camera_fwd`): `camera_fwd=WxH` pixels (8 to 160 wide, 8 to 80
     /// high; default 64x32: ALVINN's 30×32 and Pan et al.'s 160×80 are the ends of the range),
-    /// `camera_fov` horizontal degrees [90], `camera_pitch` degrees down [20] and `camera_height`
-    /// metres [0.4: at 0.2 m the road 1–10 m ahead fell into 7 of 32 rows; at 0.4 m and 20° it
-    /// spans rows 5–17 of 32, the horizon just above], 0.15 m ahead of the centre of gravity,
-    /// seeing the ground up to `range` metres ahead.
+    /// `camera_fov` horizontal degrees (default 90), `camera_pitch` degrees down (default 20) and
+    /// `camera_height` metres (default 0.4: at 0.2 m the road 1–10 m ahead fell into 7 of 32
+    /// rows; at 0.4 m and 20° it spans rows 5–17 of 32, the horizon just above), 0.15 m ahead of
+    /// the centre of gravity, seeing the ground up to `range` metres ahead.
     pub camera_fwd: sensors::FwdCamera,
     /// `control_hz`: control rate (Hz) (default 20).
     pub control_hz: usize,
