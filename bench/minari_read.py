@@ -99,7 +99,7 @@ def main():
     print(f"CPU: {cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, minari {minari.__version__}")
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["MINARI_DATASETS_PATH"] = tmp
-        rows = []
+        print(f"{'format':8} {'steps':>9} {'minari s':>9} {'mimic.read_dataset s':>21} {'ratio':>6} {'mimic inspect s':>16} {'ratio':>6}")
         for fmt in args.formats.split(","):
             t0 = time.perf_counter()
             dataset_id = collect(minari, fmt, args.steps)
@@ -112,11 +112,9 @@ def main():
             if fmt != "hdf5" and os.path.exists(mimic_bin):
                 run = lambda: subprocess.run([mimic_bin, "inspect", path, "--json"], check=True, capture_output=True)
                 t_bin, _ = best(run, args.repeats)
-            rows.append((fmt, n_minari, collect_s, t_minari, t_mimic, t_bin))
-        print(f"{'format':8} {'steps':>9} {'minari s':>9} {'mimic.read_dataset s':>21} {'ratio':>6} {'mimic inspect s':>16} {'ratio':>6}")
-        for fmt, n, _, tm, tr, tb in rows:
-            rb = tm / tb if tb == tb else float("nan")
-            print(f"{fmt:8} {n:9d} {tm:9.3f} {tr:21.3f} {tm / tr:6.1f} {tb:16.3f} {rb:6.1f}")
+            rb = t_minari / t_bin if t_bin == t_bin else float("nan")
+            print(f"{fmt:8} {n_minari:9d} {t_minari:9.3f} {t_mimic:21.3f} {t_minari / t_mimic:6.1f} {t_bin:16.3f} {rb:6.1f}"
+                  f"   (collected in {collect_s:.0f} s)", flush=True)
 
 
 if __name__ == "__main__":
