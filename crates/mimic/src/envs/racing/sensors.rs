@@ -308,8 +308,7 @@ mod tests {
     #[test]
     fn lidar_on_a_straight_measures_the_distance_to_the_walls() {
         // A long rectangle-ish loop: on its bottom straight, 0.75 m to either wall.
-        let pts = vec![[0.0, 0.0], [40.0, 0.0], [40.0, 20.0], [0.0, 20.0]];
-        let t = Track::new("box", pts, vec![0.75; 4], vec![0.75; 4]).unwrap();
+        let t = box_track();
         let mut out = [0.0f32; 3];
         lidar(t.raster(), 10.0, 0.25, 0.0, std::f64::consts::PI, 10.0, &mut out);
         // Left beam: 0.5 m to the left wall, right beam 1.0 m; forward: the range cap.
@@ -323,8 +322,7 @@ mod tests {
 
     #[test]
     fn lidar_and_camera_see_a_cone_ahead() {
-        let pts = vec![[0.0, 0.0], [40.0, 0.0], [40.0, 20.0], [0.0, 20.0]];
-        let t = Track::new("box", pts, vec![0.75; 4], vec![0.75; 4]).unwrap();
+        let t = box_track();
         let cone = Obstacle { x: 12.0, y: 0.0, s: 12.0, lane: 0 };
         // Three beams over 90°: the middle one (straight ahead) meets the cone at 2 − 0.1 m.
         let mut out = [0.0f32; 3];
@@ -354,8 +352,7 @@ mod tests {
 
     #[test]
     fn camera_sees_the_road_ahead() {
-        let pts = vec![[0.0, 0.0], [40.0, 0.0], [40.0, 20.0], [0.0, 20.0]];
-        let t = Track::new("box", pts, vec![0.75; 4], vec![0.75; 4]).unwrap();
+        let t = box_track();
         let size = 16;
         let mut img = vec![0.0f32; size * size];
         // Depth 3 m: 1.5 m to each side, the road ±0.75 m: the middle 8 columns are road.
@@ -370,6 +367,12 @@ mod tests {
         let row = &img[0..size];
         let road: Vec<usize> = (0..size).filter(|&c| row[c] == 1.0).collect();
         assert_eq!(road, (6..14).collect::<Vec<_>>(), "{row:?}");
+    }
+
+    /// A 40 m × 20 m loop, 0.75 m to either edge: the bottom straight runs along y = 0.
+    fn box_track() -> Track {
+        let pts = vec![[0.0, 0.0], [40.0, 0.0], [40.0, 20.0], [0.0, 20.0]];
+        Track::new("box", pts, vec![0.75; 4], vec![0.75; 4]).unwrap()
     }
 
     fn fwd_cam(width: usize, height_px: usize) -> FwdCamera {
@@ -399,8 +402,7 @@ mod tests {
     #[test]
     fn forward_camera_sees_the_road_where_the_pinhole_projection_puts_it() {
         // On the box's bottom straight (half-width 0.75 m), heading along it from (10, 0).
-        let pts = vec![[0.0, 0.0], [40.0, 0.0], [40.0, 20.0], [0.0, 20.0]];
-        let t = Track::new("box", pts, vec![0.75; 4], vec![0.75; 4]).unwrap();
+        let t = box_track();
         let cam = fwd_cam(64, 32);
         let mut img = vec![9.0f32; 64 * 32];
         camera_fwd(t.raster(), 10.0, 0.0, 0.0, &cam, &mut img);
@@ -472,8 +474,7 @@ mod tests {
 
     #[test]
     fn forward_camera_draws_a_cone_over_the_road_behind_it() {
-        let pts = vec![[0.0, 0.0], [40.0, 0.0], [40.0, 20.0], [0.0, 20.0]];
-        let t = Track::new("box", pts, vec![0.75; 4], vec![0.75; 4]).unwrap();
+        let t = box_track();
         let cam = fwd_cam(64, 32);
         let mut road = vec![0.0f32; 64 * 32];
         camera_fwd(t.raster(), 10.0, 0.0, 0.0, &cam, &mut road);
